@@ -1,0 +1,26 @@
+"""``./fes bench NAME``: the project's benchmarks, each a module that prints its figures."""
+
+import runpy
+import sys
+from typing import Dict
+
+# name -> (module run as __main__, what it measures)
+BENCHMARKS: Dict[str, tuple] = {
+}
+
+
+def main() -> int:
+    """Run the named benchmark with the remaining arguments, or list them."""
+    if len(sys.argv) < 2 or sys.argv[1] not in BENCHMARKS:
+        print('benchmarks (./fes bench NAME [ARGS]):')
+        for name, (_, what) in sorted(BENCHMARKS.items()):
+            print(f'  {name:20s} {what}')
+        return 0 if len(sys.argv) < 2 else 2
+    module, _ = BENCHMARKS[sys.argv[1]]
+    sys.argv = [module] + sys.argv[2:]
+    runpy.run_module(module, run_name='__main__')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,166 @@
+"""
+Pytest fixtures and helpers for every rclpy test of the stack.
+
+Each test that starts rclpy gets a ROS_DOMAIN_ID of its own, allocated under a file lock so that
+concurrent pytest processes on this machine never share one, and LOCALHOST discovery, so no DDS
+traffic leaves loopback. Use from a package's ``test/conftest.py``::
+
+    from fes_common.testing import ros_domain_id, rclpy_context, ros_env  # noqa: F401
+"""
+
+import fcntl
+import os
+import signal
+import pathlib
+import subprocess
+import tempfile
+import threading
+import time
+from typing import Callable, Dict, Iterator, List, Optional
+
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.node import Node
+
+# Domain IDs 0 and 1 are left to users; Fast DDS allows up to 232 with default ports.
+FIRST_TEST_DOMAIN = 2
+LAST_TEST_DOMAIN = 200
+LOCK_DIR = pathlib.Path(tempfile.gettempdir()) / 'fes_ros_test_domains'
+
+
+class DomainLease:
+    """An exclusive claim on one ROS domain ID, held through an flock'ed file."""
+
+    def __init__(self) -> None:
+        LOCK_DIR.mkdir(exist_ok=True)
+        start = FIRST_TEST_DOMAIN + (os.getpid() % (LAST_TEST_DOMAIN - FIRST_TEST_DOMAIN))
+        span = LAST_TEST_DOMAIN - FIRST_TEST_DOMAIN + 1
+        for offset in range(span):
+            domain = FIRST_TEST_DOMAIN + (start - FIRST_TEST_DOMAIN + offset) % span
+            handle = open(LOCK_DIR / f'{domain}.lock', 'w')
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                handle.close()
+                continue
+            self.domain_id = domain
+            self._handle = handle
+            return
+        raise RuntimeError('no free ROS domain ID for the test')
+
+    def release(self) -> None:
+        """Give the domain back."""
+        fcntl.flock(self._handle, fcntl.LOCK_UN)
+        self._handle.close()
+
+
+def isolated_ros_environment(domain_id: int) -> Dict[str, str]:
+    """Return os.environ with loopback-only discovery and the given domain, for child processes."""
+    env = dict(os.environ)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env.pop('ROS_STATIC_PEERS', None)
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+@pytest.fixture
+def ros_domain_id(monkeypatch: pytest.MonkeyPatch) -> Iterator[int]:
+    """Lease a domain ID of this test's own and set it, with LOCALHOST discovery, in os.environ."""
+    lease = DomainLease()
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(lease.domain_id))
+    monkeypatch.delenv('ROS_STATIC_PEERS', raising=False)
+    try:
+        yield lease.domain_id
+    finally:
+        lease.release()
+
+
+@pytest.fixture
+def ros_env(ros_domain_id: int) -> Dict[str, str]:
+    """Environment for child processes (node executables) that joins this test's domain."""
+    return isolated_ros_environment(ros_domain_id)
+
+
+@pytest.fixture
+def rclpy_context(ros_domain_id: int) -> Iterator[Context]:
+    """Init an rclpy context on this test's domain; shut it down afterwards."""
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain_id)
+    try:
+        yield context
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+class SpinningExecutor:
+    """A multi-threaded executor spinning the given nodes in a background thread."""
+
+    def __init__(self, context: Context, nodes: List[Node]) -> None:
+        self.executor = MultiThreadedExecutor(num_threads=2, context=context)
+        for node in nodes:
+            self.executor.add_node(node)
+        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+
+    def __enter__(self) -> 'SpinningExecutor':
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.executor.shutdown(timeout_sec=2.0)
+        self._thread.join(timeout=5.0)
+
+
+def wait_for(predicate: Callable[[], bool], timeout_s: float, poll_s: float = 0.01) -> bool:
+    """Poll ``predicate`` until it is true or ``timeout_s`` passes; return its last value."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(poll_s)
+    return bool(predicate())
+
+
+def node_executable(package: str, executable: str) -> str:
+    """Path of a node executable as ``ros2 run`` finds it: <prefix>/lib/<package>/<executable>."""
+    from ament_index_python.packages import get_package_prefix
+    path = pathlib.Path(get_package_prefix(package)) / 'lib' / package / executable
+    if not path.exists():
+        raise FileNotFoundError(f'{path} does not exist: is the workspace built?')
+    return str(path)
+
+
+class NodeProcess:
+    """A node executable started as a child process; always stop it (use as a context manager)."""
+
+    def __init__(self, package: str, executable: str, env: Dict[str, str],
+                 ros_args: Optional[List[str]] = None, log_path: Optional[str] = None) -> None:
+        command = [node_executable(package, executable)]
+        if ros_args:
+            command += ['--ros-args'] + list(ros_args)
+        self.command = command
+        self._log = open(log_path, 'w') if log_path else subprocess.DEVNULL
+        self.process = subprocess.Popen(command, env=env, stdout=self._log,
+                                        stderr=subprocess.STDOUT)
+
+    def __enter__(self) -> 'NodeProcess':
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.stop()
+
+    def stop(self, timeout_s: float = 5.0) -> Optional[int]:
+        """SIGINT, then SIGKILL after ``timeout_s``; return the exit code."""
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGINT)
+            try:
+                self.process.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+        if self._log is not subprocess.DEVNULL:
+            self._log.close()
+        return self.process.returncode

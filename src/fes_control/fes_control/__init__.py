@@ -1,0 +1,1 @@
+"""Phase supervisor, sit-stand-sit controllers, MCAP recording and replay."""

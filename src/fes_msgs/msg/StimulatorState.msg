@@ -1,0 +1,41 @@
+# The state of the stimulator node and device, and what it actually delivers after the safety
+# envelope (published on `stim/state`, latched, at every update period and on every change).
+
+# device_state: the serial link and the device
+uint8 DEVICE_DISCONNECTED = 0   # no serial port open (lifecycle unconfigured, or the port vanished)
+uint8 DEVICE_CONNECTING = 1     # port open, handshake/initialisation in progress
+uint8 DEVICE_READY = 2          # link up, device initialised, no output (lifecycle inactive or disarmed)
+uint8 DEVICE_STIMULATING = 3    # output allowed and channel list running
+uint8 DEVICE_FAULT = 4          # device error, missing acks or CRC errors; re-arm required
+
+# envelope_state: the software safety envelope
+uint8 ENVELOPE_DISARMED = 0     # no output until re-armed
+uint8 ENVELOPE_TRACKING = 1     # following commands within limits and rate bounds
+uint8 ENVELOPE_HOLDING = 2      # commands stopped: holding the last output briefly
+uint8 ENVELOPE_RAMPING_DOWN = 3 # commands stopped: ramping every channel to zero
+uint8 ENVELOPE_ESTOP = 4        # emergency stop latched: output zero, re-arm required
+uint8 ENVELOPE_FAULT = 5        # fault latched: output zero, re-arm required
+
+std_msgs/Header header
+string protocol                 # "sciencemode1" or "sciencemode2"
+string port                     # serial device path
+uint8 device_state              # DEVICE_* above
+uint8 envelope_state            # ENVELOPE_* above
+bool armed                      # true once re-armed after start, e-stop or fault
+float32[8] pulse_width_us       # delivered pulse width per channel after the envelope, microseconds
+float32[8] current_ma           # delivered current per channel after the envelope, milliamperes
+float32[8] current_density_ma_cm2 # rms current over electrode area per channel, mA/cm^2
+string last_command_source      # source of the last accepted command
+uint8 last_command_phase        # phase of the last accepted command
+uint32 last_command_sequence    # sequence of the last accepted command
+float64 command_age_s           # time since the last accepted command, seconds (inf if none)
+string fault                    # text of the latched fault, empty if none
+uint32 commands_received        # every StimulationCommand received
+uint32 commands_rejected        # stale, wrong-phase, out-of-order or malformed commands
+uint32 values_clamped           # channel values limited by the envelope (per channel, per command)
+uint32 nonfinite_values         # NaN or infinite channel values replaced by zero
+uint32 crc_errors               # replies that failed CRC/checksum or framing
+uint32 missing_acks             # commands that got no ack in time
+uint32 device_errors            # StimulationError packets and negative acks
+uint32 reconnects               # successful reconnections to the port
+uint32 packets_sent             # packets written to the serial port

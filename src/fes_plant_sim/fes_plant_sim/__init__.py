@@ -1,0 +1,1 @@
+"""Pinocchio patient model with FES-driven muscles, plant node, batch API."""

@@ -1,0 +1,1 @@
+"""Goniometer, insole, gyroscope and handle-force nodes with health checks."""

@@ -1,0 +1,1 @@
+"""ScienceMode1/2 RehaStim drivers, safety envelope and device emulator."""
