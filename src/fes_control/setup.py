@@ -20,6 +20,10 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'supervisor = fes_control.supervisor_node:main',
+            'controller = fes_control.controller_node:main',
+            'recorder = fes_control.recorder_node:main',
+            'bag_player = fes_control.bag_player_node:main',
         ],
     },
 )

@@ -20,6 +20,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'plant = fes_plant_sim.plant_node:main',
         ],
     },
 )

@@ -20,6 +20,11 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'goniometer = fes_sensors.goniometer_node:main',
+            'insole = fes_sensors.insole_node:main',
+            'gyro = fes_sensors.gyro_node:main',
+            'handle = fes_sensors.handle_node:main',
+            'board_emulator = fes_sensors.board_emulator_node:main',
         ],
     },
 )

@@ -20,6 +20,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'stimulator = fes_stimulator.stimulator_node:main',
+            'stimulator_emulator = fes_stimulator.emulator_node:main',
         ],
     },
 )
