@@ -10,19 +10,19 @@ traffic leaves loopback. Use from a package's ``test/conftest.py``::
 
 import fcntl
 import os
-import signal
 import pathlib
-import subprocess
 import tempfile
 import threading
 import time
-from typing import Callable, Dict, Iterator, List, Optional
+from typing import Callable, Dict, Iterator, List
 
 import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
+
+from fes_common.processes import node_executable, NodeProcess  # noqa: F401 (re-exported)
 
 # Domain IDs 0 and 1 are left to users; Fast DDS allows up to 232 with default ports.
 FIRST_TEST_DOMAIN = 2
@@ -122,45 +122,3 @@ def wait_for(predicate: Callable[[], bool], timeout_s: float, poll_s: float = 0.
             return True
         time.sleep(poll_s)
     return bool(predicate())
-
-
-def node_executable(package: str, executable: str) -> str:
-    """Path of a node executable as ``ros2 run`` finds it: <prefix>/lib/<package>/<executable>."""
-    from ament_index_python.packages import get_package_prefix
-    path = pathlib.Path(get_package_prefix(package)) / 'lib' / package / executable
-    if not path.exists():
-        raise FileNotFoundError(f'{path} does not exist: is the workspace built?')
-    return str(path)
-
-
-class NodeProcess:
-    """A node executable started as a child process; always stop it (use as a context manager)."""
-
-    def __init__(self, package: str, executable: str, env: Dict[str, str],
-                 ros_args: Optional[List[str]] = None, log_path: Optional[str] = None) -> None:
-        command = [node_executable(package, executable)]
-        if ros_args:
-            command += ['--ros-args'] + list(ros_args)
-        self.command = command
-        self._log = open(log_path, 'w') if log_path else subprocess.DEVNULL
-        self.process = subprocess.Popen(command, env=env, stdout=self._log,
-                                        stderr=subprocess.STDOUT)
-
-    def __enter__(self) -> 'NodeProcess':
-        return self
-
-    def __exit__(self, *exc_info: object) -> None:
-        self.stop()
-
-    def stop(self, timeout_s: float = 5.0) -> Optional[int]:
-        """SIGINT, then SIGKILL after ``timeout_s``; return the exit code."""
-        if self.process.poll() is None:
-            self.process.send_signal(signal.SIGINT)
-            try:
-                self.process.wait(timeout=timeout_s)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
-        if self._log is not subprocess.DEVNULL:
-            self._log.close()
-        return self.process.returncode
