@@ -2,11 +2,10 @@
 
 from typing import Callable, List, Optional
 
-import rclpy
-from rclpy.executors import ExternalShutdownException, Executor
-from rclpy.node import Node
-
 from fes_common.ros_env import default_to_localhost_discovery
+import rclpy
+from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.node import Node
 
 
 def run_node(make_node: Callable[[], Node], args: Optional[List[str]] = None,

@@ -16,13 +16,12 @@ import threading
 import time
 from typing import Callable, Dict, Iterator, List
 
+from fes_common.processes import node_executable, NodeProcess  # noqa: F401 (re-exported)
 import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
-
-from fes_common.processes import node_executable, NodeProcess  # noqa: F401 (re-exported)
 
 # Domain IDs 0 and 1 are left to users; Fast DDS allows up to 232 with default ports.
 FIRST_TEST_DOMAIN = 2

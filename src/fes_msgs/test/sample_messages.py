@@ -62,7 +62,7 @@ def fill(message: Any, seed: int = 1) -> Any:
 
 
 def sample(name: str, seed: int = 1) -> Any:
-    """A filled instance of the fes_msgs message ``name``."""
+    """Return a filled instance of the fes_msgs message ``name``."""
     return fill(message_types()[name](), seed)
 
 
