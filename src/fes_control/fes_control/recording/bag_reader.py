@@ -1,0 +1,140 @@
+"""
+Read recorded MCAP files: raw or decoded messages, metadata, and recovery of a killed recording.
+
+A recording cut short (SIGKILL, power loss) has no summary and may end inside a record.
+``recover()`` reads it record by record, as far as its records are complete and their chunk
+CRCs valid, and writes those records again as a complete, indexed MCAP.
+"""
+
+import dataclasses
+from typing import Dict, Iterable, Iterator, List, Optional, Tuple
+
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+from mcap.records import Channel, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
+from mcap_ros2.decoder import DecoderFactory
+
+from fes_control.recording.bag_writer import LIBRARY, PROFILE
+
+MAGIC = b'\x89MCAP0\r\n'
+
+
+@dataclasses.dataclass
+class RawMessage:
+    """One recorded message, undecoded."""
+
+    topic: str
+    type_name: str
+    log_time_ns: int
+    publish_time_ns: int
+    sequence: int
+    data: bytes
+
+
+@dataclasses.dataclass
+class RecoveryReport:
+    """What ``recover()`` found in a recording."""
+
+    messages: int
+    channels: int
+    metadata: int
+    complete: bool          # the source already had its footer (a clean finish)
+    stop_reason: str        # why reading stopped ('' at a clean end)
+
+
+def is_complete(path: str) -> bool:
+    """Return whether the file ends with the MCAP footer magic (finished cleanly)."""
+    with open(path, 'rb') as stream:
+        stream.seek(0, 2)
+        if stream.tell() < 2 * len(MAGIC):
+            return False
+        stream.seek(-len(MAGIC), 2)
+        return stream.read() == MAGIC
+
+
+def iter_raw(path: str, topics: Optional[Iterable[str]] = None) -> Iterator[RawMessage]:
+    """Yield the messages of a complete MCAP in log-time order, undecoded."""
+    with open(path, 'rb') as stream:
+        reader = make_reader(stream)
+        for schema, channel, message in reader.iter_messages(topics=topics):
+            yield RawMessage(channel.topic, schema.name if schema else '', message.log_time,
+                             message.publish_time, message.sequence, message.data)
+
+
+def iter_decoded(path: str, topics: Optional[Iterable[str]] = None
+                 ) -> Iterator[Tuple[str, int, object]]:
+    """Yield (topic, log time ns, decoded message) with the mcap_ros2 decoder of each schema."""
+    with open(path, 'rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        for _, channel, message, decoded in reader.iter_decoded_messages(topics=topics):
+            yield channel.topic, message.log_time, decoded
+
+
+def read_metadata(path: str) -> Dict[str, Dict[str, str]]:
+    """Return every metadata record of a complete MCAP, by name."""
+    with open(path, 'rb') as stream:
+        reader = make_reader(stream)
+        return {record.name: dict(record.metadata) for record in reader.iter_metadata()}
+
+
+def read_channels(path: str) -> Dict[str, Tuple[str, Dict[str, str]]]:
+    """Return {topic: (type name, channel metadata)} of a complete MCAP."""
+    with open(path, 'rb') as stream:
+        summary = make_reader(stream).get_summary()
+    if summary is None:
+        raise ValueError(f'{path} has no summary (not finished; recover it first)')
+    channels = {}
+    for channel in summary.channels.values():
+        schema = summary.schemas.get(channel.schema_id)
+        channels[channel.topic] = (schema.name if schema else '', dict(channel.metadata))
+    return channels
+
+
+def _complete_records(path: str) -> Tuple[List[object], str]:
+    """Read records in file order up to the first incomplete or corrupt one."""
+    records: List[object] = []
+    with open(path, 'rb') as stream:
+        reader = StreamReader(stream, validate_crcs=True)
+        try:
+            for record in reader.records:
+                records.append(record)
+        except (McapError, EOFError, ValueError, OSError) as error:
+            return records, f'{type(error).__name__}: {error}'
+    return records, ''
+
+
+def recover(source: str, destination: str) -> RecoveryReport:
+    """
+    Write the complete records of ``source`` (a possibly cut recording) as a finished MCAP.
+
+    A chunk is read whole or not at all (its length and CRC are checked), so what is lost is
+    what had not reached the file: at most the chunk being filled when the writer died.
+    """
+    complete = is_complete(source)
+    records, stop_reason = _complete_records(source)
+    schemas: Dict[int, int] = {}
+    channels: Dict[int, int] = {}
+    counts = {'messages': 0, 'metadata': 0}
+    with open(destination, 'wb') as stream:
+        writer = Writer(stream, compression=CompressionType.ZSTD)
+        writer.start(profile=PROFILE, library=LIBRARY)
+        for record in records:
+            if isinstance(record, Schema) and record.id not in schemas:
+                schemas[record.id] = writer.register_schema(record.name, record.encoding,
+                                                            record.data)
+            elif isinstance(record, Channel) and record.id not in channels:
+                channels[record.id] = writer.register_channel(
+                    record.topic, record.message_encoding, schemas.get(record.schema_id, 0),
+                    dict(record.metadata))
+            elif isinstance(record, Message) and record.channel_id in channels:
+                writer.add_message(channels[record.channel_id], record.log_time, record.data,
+                                   record.publish_time, record.sequence)
+                counts['messages'] += 1
+            elif isinstance(record, Metadata):
+                writer.add_metadata(record.name, dict(record.metadata))
+                counts['metadata'] += 1
+        writer.finish()
+    return RecoveryReport(counts['messages'], len(channels), counts['metadata'], complete,
+                          stop_reason)

@@ -1,0 +1,270 @@
+"""
+The recorder node against a live graph: two independent readers, and SIGKILL mid-session.
+
+Must show 1: every message published in the test is decoded from the file, message by message,
+by the ``mcap`` reader with ``mcap_ros2`` and by ``rosbags`` (from the embedded schemas), and
+equals what was published. Must show 2: a recorder killed with SIGKILL leaves a file whose
+complete chunks are recovered, and what is lost is only the chunk that was open.
+"""
+
+import array
+import math
+import os
+import pathlib
+import signal
+from typing import Dict, List
+
+from fes_common.qos import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
+from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
+from fes_control.recording import bag_reader
+from fes_control.recording.qos_metadata import profiles_from_yaml
+from fes_msgs.msg import FootForce, Insoles, Phase, SensorHealth, SignalHealth
+from fes_msgs.msg import StimulationCommand
+import numpy
+import pytest
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.highlevel import AnyReader
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+JOINTS = ['hip_left', 'knee_left', 'ankle_left', 'hip_right', 'knee_right', 'ankle_right']
+DEEP_RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                           reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.VOLATILE)
+
+
+def plain(value: object) -> object:
+    """Turn a message from rclpy, mcap_ros2 or rosbags into nested lists/dicts of numbers."""
+    if hasattr(value, 'get_fields_and_field_types'):
+        return {name: plain(getattr(value, name)) for name in value.get_fields_and_field_types()}
+    if isinstance(value, (bytes, bytearray)):
+        return list(value)
+    if isinstance(value, (list, tuple, array.array, numpy.ndarray)):
+        return [plain(item) for item in value]
+    if isinstance(value, (numpy.generic,)):
+        return value.item()
+    return value
+
+
+def decoded_like(reference: object, decoded: object) -> object:
+    """Read ``decoded`` (any reader's object) with the field names of the rclpy ``reference``."""
+    if hasattr(reference, 'get_fields_and_field_types'):
+        return {name: decoded_like(getattr(reference, name), getattr(decoded, name))
+                for name in reference.get_fields_and_field_types()}
+    if isinstance(reference, (list, tuple, array.array, numpy.ndarray)):
+        items = list(decoded)
+        assert len(items) == len(reference)
+        return [decoded_like(r, d) for r, d in zip(reference, items)]
+    return plain(decoded)
+
+
+def same(expected: object, actual: object) -> bool:
+    """Exact equality of plain values, NaN equal to NaN."""
+    if isinstance(expected, dict):
+        return isinstance(actual, dict) and expected.keys() == actual.keys() and all(
+            same(expected[k], actual[k]) for k in expected)
+    if isinstance(expected, list):
+        return isinstance(actual, list) and len(expected) == len(actual) and all(
+            same(e, a) for e, a in zip(expected, actual))
+    if isinstance(expected, float) and math.isnan(expected):
+        return isinstance(actual, float) and math.isnan(actual)
+    return expected == actual
+
+
+def make_joint_state(i: int) -> JointState:
+    msg = JointState()
+    msg.header.stamp.sec = 10 + i // 100
+    msg.header.stamp.nanosec = (i % 100) * 10_000_000
+    msg.header.frame_id = 'body'
+    msg.name = JOINTS
+    msg.position = [0.01 * i + 0.1 * j for j in range(6)]
+    msg.velocity = [-0.5 + 0.003 * i * j for j in range(6)]
+    return msg
+
+
+def make_command(i: int, source: str = 'onzoff') -> StimulationCommand:
+    msg = StimulationCommand()
+    msg.header.stamp.sec = 10 + i // 100
+    msg.header.stamp.nanosec = (i % 100) * 10_000_000
+    msg.source = source
+    msg.phase = Phase.BUCKLE2
+    msg.sequence = i
+    msg.pulse_width_us = [float(i % 500) + 0.1 * c for c in range(8)]   # float32: rounded
+    msg.current_ma = [110.0 if c % 4 != 3 else 0.0 for c in range(8)]
+    return msg
+
+
+def make_insoles(i: int) -> Insoles:
+    msg = Insoles()
+    msg.header.frame_id = 'foot'
+    msg.left = FootForce(side='left', force_n=300.0 + i, cop_x_m=0.1, cop_y_m=float('nan'),
+                         cell_forces_n=[100.0, 100.0 + i, 100.0])
+    msg.right = FootForce(side='right', force_n=float('nan'), cop_x_m=0.11, cop_y_m=-0.01,
+                          cell_forces_n=[])
+    return msg
+
+
+def make_health() -> SensorHealth:
+    msg = SensorHealth(sensor='goniometer', healthy=False, frames_received=1234,
+                       frames_corrupted=2, frames_dropped=1)
+    msg.signals = [SignalHealth(name='knee_left', flags=SignalHealth.FLAG_STALE, age_s=0.25,
+                                last_value=1.2),
+                   SignalHealth(name='knee_right', flags=0, age_s=float('inf'),
+                                last_value=float('nan'))]
+    return msg
+
+
+def read_with_mcap(path: str) -> Dict[str, List[object]]:
+    """Decode every message with the mcap reader and the mcap_ros2 decoder factory."""
+    topics: Dict[str, List[object]] = {}
+    for topic, _, decoded in bag_reader.iter_decoded(path):
+        topics.setdefault(topic, []).append(decoded)
+    return topics
+
+
+def read_with_rosbags(path: str) -> Dict[str, List[object]]:
+    """Decode every message with rosbags, which builds its types from the embedded schemas."""
+    topics: Dict[str, List[object]] = {}
+    with AnyReader([pathlib.Path(path)]) as reader:
+        for connection, _, raw in reader.messages():
+            topics.setdefault(connection.topic, []).append(
+                reader.deserialize(raw, connection.msgtype))
+    return topics
+
+
+def recorder_args(tmp_path: pathlib.Path, name: str, *extra: str) -> List[str]:
+    return ['-p', f'output_dir:={tmp_path}', '-p', f'session_name:={name}',
+            '-p', 'discovery_period_s:=0.05', *extra]
+
+
+def assert_published_equal(published: Dict[str, List[object]],
+                           decoded: Dict[str, List[object]], reader: str) -> None:
+    for topic, messages in published.items():
+        got = decoded.get(topic, [])
+        assert len(got) == len(messages), f'{reader}: {topic} has {len(got)}/{len(messages)}'
+        for index, (sent, read) in enumerate(zip(messages, got)):
+            assert same(plain(sent), decoded_like(sent, read)), (
+                f'{reader}: {topic}[{index}] differs: {plain(sent)} != {decoded_like(sent, read)}')
+
+
+@pytest.mark.graph
+def test_two_readers_decode_what_was_published(rclpy_context, ros_env, tmp_path) -> None:
+    node = Node('rec_test_publisher', context=rclpy_context)
+    phase_pub = node.create_publisher(Phase, 'phase', LATCHED_QOS)
+    health_pub = node.create_publisher(SensorHealth, 'sensors/health', LATCHED_QOS)
+    # Latched state published before the recorder exists must still be recorded.
+    phase = Phase(phase=Phase.STANDING, previous_phase=Phase.STANDING_UP, reason='upright')
+    phase_pub.publish(phase)
+    health = make_health()
+    health_pub.publish(health)
+    joints_pub = node.create_publisher(JointState, 'joint_states', SENSOR_QOS)
+    command_pub = node.create_publisher(StimulationCommand, 'stim/command', COMMAND_QOS)
+    insoles_pub = node.create_publisher(Insoles, 'insoles', SENSOR_QOS)
+    excluded_pub = node.create_publisher(String, 'excluded/chatter', COMMAND_QOS)
+    args = recorder_args(tmp_path, 'readers', '-p', 'exclude_regex:=["/excluded/.*"]')
+    log = str(tmp_path / 'recorder.log')
+    with SpinningExecutor(rclpy_context, [node]), \
+            NodeProcess('fes_control', 'recorder', ros_env, args, log_path=log) as recorder:
+        for publisher in (joints_pub, command_pub, insoles_pub):
+            assert wait_for(lambda p=publisher: p.get_subscription_count() >= 1, 20.0), \
+                pathlib.Path(log).read_text()
+        published: Dict[str, List[object]] = {'/phase': [phase], '/sensors/health': [health],
+                                              '/joint_states': [], '/stim/command': [],
+                                              '/insoles': []}
+        for i in range(60):
+            for topic, publisher, message in (
+                    ('/joint_states', joints_pub, make_joint_state(i)),
+                    ('/stim/command', command_pub, make_command(i)),
+                    ('/insoles', insoles_pub, make_insoles(i))):
+                publisher.publish(message)
+                published[topic].append(message)
+            excluded_pub.publish(String(data=f'not recorded {i}'))
+        # A topic that appears late, after recording has started, is discovered and recorded.
+        late_pub = node.create_publisher(String, 'late/topic', COMMAND_QOS)
+        assert wait_for(lambda: late_pub.get_subscription_count() >= 1, 20.0)
+        published['/late/topic'] = [String(data='late but recorded'), String(data='')]
+        for message in published['/late/topic']:
+            late_pub.publish(message)
+        # The recorder asks every node for its parameters and records them as metadata.
+        assert wait_for(lambda: 'parameters:/rec_test_publisher' in _metadata_names(
+            tmp_path / 'readers.mcap'), 10.0, poll_s=0.1)
+        recorder.process.send_signal(signal.SIGTERM)
+        assert recorder.process.wait(timeout=10.0) == 0
+    path = str(tmp_path / 'readers.mcap')
+    assert bag_reader.is_complete(path), pathlib.Path(log).read_text()
+    assert_published_equal(published, read_with_mcap(path), 'mcap+mcap_ros2')
+    assert_published_equal(published, read_with_rosbags(path), 'rosbags')
+
+    channels = bag_reader.read_channels(path)
+    assert not any(topic.startswith('/excluded') for topic in channels)
+    assert channels['/stim/command'][0] == 'fes_msgs/msg/StimulationCommand'
+    for topic, qos in (('/stim/command', COMMAND_QOS), ('/phase', LATCHED_QOS),
+                       ('/joint_states', SENSOR_QOS)):
+        (offered,) = profiles_from_yaml(channels[topic][1]['offered_qos_profiles'])
+        assert offered['reliability'] == qos.reliability.name.lower()
+        assert offered['durability'] == qos.durability.name.lower()
+        # Discovery does not carry history and depth (rosbag2 records the same 'unknown', 0).
+    metadata = bag_reader.read_metadata(path)
+    assert metadata['session']['session_name'] == 'readers'
+    assert len(metadata['session']['git_revision']) in (40, len('unknown'))
+    assert 'use_sim_time: false' in metadata['parameters:/rec_test_publisher']['parameters_yaml']
+    node.destroy_node()
+
+
+def _metadata_names(path: pathlib.Path) -> List[str]:
+    """Names of the metadata records already in a file being written."""
+    scratch = str(path) + '.peek'
+    bag_reader.recover(str(path), scratch)
+    names = list(bag_reader.read_metadata(scratch))
+    os.remove(scratch)
+    return names
+
+
+@pytest.mark.graph
+def test_sigkill_loses_at_most_the_open_chunk(rclpy_context, ros_env, tmp_path) -> None:
+    chunk_bytes = 2000
+    node = Node('rec_kill_publisher', context=rclpy_context)
+    publisher = node.create_publisher(StimulationCommand, 'stim/command', DEEP_RELIABLE)
+    # Chunks close on size only (the time bound is a minute), so the chunk boundaries are known.
+    args = recorder_args(tmp_path, 'killed', '-p', f'chunk_size_bytes:={chunk_bytes}',
+                         '-p', 'chunk_interval_s:=60.0', '-p', 'include_regex:=["/stim/.*"]')
+    path = tmp_path / 'killed.mcap'
+    recovered = str(tmp_path / 'recovered.mcap')
+    with NodeProcess('fes_control', 'recorder', ros_env, args,
+                     log_path=str(tmp_path / 'recorder.log')) as recorder:
+        assert wait_for(lambda: publisher.get_subscription_count() >= 1, 20.0)
+        sent = [make_command(i) for i in range(173)]
+        for message in sent:
+            publisher.publish(message)
+        # Every message has the same CDR size s, so a chunk closes after M = ceil(2000 / s)
+        # messages: 173 messages make K = 173 // M full chunks, and 173 - K*M stay open.
+        size = _first_message_size(path, recovered)
+        per_chunk = -(-chunk_bytes // size)
+        full = (len(sent) // per_chunk) * per_chunk
+        assert 0 < len(sent) - full < per_chunk, 'the test needs an open, non-empty chunk'
+        assert wait_for(lambda: bag_reader.recover(str(path), recovered).messages >= full,
+                        10.0, poll_s=0.1)
+        recorder.process.send_signal(signal.SIGKILL)
+        recorder.process.wait(timeout=10.0)
+        assert recorder.process.returncode == -signal.SIGKILL
+    assert not bag_reader.is_complete(str(path))       # no footer: it really was cut
+    report = bag_reader.recover(str(path), recovered)
+    assert not report.complete
+    assert report.messages == full                      # everything but the open chunk
+    assert len(sent) - report.messages < per_chunk      # lost: less than one chunk
+    # The recovered file is a standard ros2 MCAP: both readers decode the kept messages.
+    kept = {'/stim/command': sent[:full]}
+    assert_published_equal(kept, read_with_mcap(recovered), 'mcap+mcap_ros2')
+    assert_published_equal(kept, read_with_rosbags(recovered), 'rosbags')
+    assert 'session' in bag_reader.read_metadata(recovered)
+    node.destroy_node()
+
+
+def _first_message_size(path: pathlib.Path, scratch: str) -> int:
+    """Wait for the first chunk to reach the file and return the CDR size of its messages."""
+    assert wait_for(lambda: path.exists() and bag_reader.recover(str(path), scratch).messages,
+                    10.0, poll_s=0.1)
+    sizes = {len(m.data) for m in bag_reader.iter_raw(scratch)}
+    assert len(sizes) == 1
+    return sizes.pop()
