@@ -13,17 +13,16 @@ from typing import Dict, List, Optional, Set
 from fes_common.node_main import run_node
 from fes_common.parameters import (
     declare_float, declare_int, declare_string, declare_string_list, ParameterError)
-from rclpy.node import Node
-from rclpy.parameter import parameter_value_to_python
-from rclpy.parameter_client import AsyncParameterClient
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-import yaml
-
 from fes_control.recording.bag_writer import BagWriter, COMPRESSIONS
 from fes_control.recording.schemas import ros2msg_schema, SchemaError, split_type_name
 from fes_control.recording.session_info import (
     default_session_name, session_path, software_identity)
 from fes_control.recording.topic_filter import TopicFilter
+from rclpy.node import Node
+from rclpy.parameter import parameter_value_to_python
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+import yaml
 
 
 def qos_to_dict(qos: QoSProfile) -> Dict[str, object]:

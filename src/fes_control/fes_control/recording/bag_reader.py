@@ -9,6 +9,7 @@ CRCs valid, and writes those records again as a complete, indexed MCAP.
 import dataclasses
 from typing import Dict, Iterable, Iterator, List, Optional, Tuple
 
+from fes_control.recording.bag_writer import LIBRARY, PROFILE
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Channel, Message, Metadata, Schema
@@ -16,7 +17,6 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 from mcap_ros2.decoder import DecoderFactory
 
-from fes_control.recording.bag_writer import LIBRARY, PROFILE
 
 MAGIC = b'\x89MCAP0\r\n'
 

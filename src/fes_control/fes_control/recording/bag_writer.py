@@ -11,9 +11,9 @@ SIGKILL loses only the open chunk: everything before it is complete records in t
 import time
 from typing import Callable, Dict, Mapping, Optional, Sequence
 
+from fes_control.recording.qos_metadata import profiles_to_yaml
 from mcap.writer import CompressionType, Writer
 
-from fes_control.recording.qos_metadata import profiles_to_yaml
 
 PROFILE = 'ros2'
 SCHEMA_ENCODING = 'ros2msg'
