@@ -21,6 +21,7 @@ setup(
     entry_points={
         'console_scripts': [
             'plant = fes_plant_sim.plant_node:main',
+            'paper000_kinematics = fes_plant_sim.kinematics000_report:main',
         ],
     },
 )

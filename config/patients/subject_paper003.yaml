@@ -1,0 +1,82 @@
+# paper 003 IV (66.7 kg, 1.72 m).
+# What the paper does not give comes from the tables named below or is chosen as in p3_paper000.yaml (see its comments); max torques scaled from P3 by body mass.
+name: subject_paper003
+source: paper 003 IV (66.7 kg, 1.72 m)
+sex: male
+height_m: 1.72
+mass_kg: 66.7
+segments:
+  # Drillis and Contini proportions (Winter 2009 Fig. 4.1): paper 003 gives height and mass only
+  ankle_height_m: 0.0671
+  shank_m: 0.4231
+  thigh_m: 0.4214
+  trunk_m: 0.4954
+  head_neck_m: 0.3130
+  foot_length_m: 0.2614
+  upper_arm_m: 0.3199
+  forearm_m: 0.2511
+environment:
+  handle_forward_m: 0.290   # paper 000 Table 1 scaled by height
+  handle_height_m: 0.947    # paper 000 Table 1 scaled by height
+  seat_height_m: 0.420      # chosen: thigh horizontal when seated (knee height - 7 cm tissue)
+  seat_front_m: -0.05       # chosen: seat front edge 5 cm behind the ankle axis
+  seat_stiffness_n_m: 40000.0   # chosen: a firm cushion, 1-2 cm under the seated body
+  seat_damping_n_s_m: 2500.0    # chosen: near-critical for the seated mass
+stimulation:
+  reference_current_ma: 110.0   # paper 002 III.A: current kept constant at 110 mA
+muscles:
+  # Per group and side. Pulse widths at the reference current (paper 002 II.A: threshold and
+  # maximal-contraction pulse widths found by palpation; ON level 320 us for the quadriceps and
+  # 250 us for hamstrings and gluteals, paper 002 III.B). max_torque_nm: isometric joint moment
+  # at saturation and optimal angle, chosen for a trained paraplegic quadriceps of this size.
+  quadriceps_left:  {threshold_pw_us: 90.0, saturation_pw_us: 330.0, max_torque_nm: 74.1}
+  quadriceps_right: {threshold_pw_us: 100.0, saturation_pw_us: 340.0, max_torque_nm: 68.6}
+  hamstrings_left:  {threshold_pw_us: 80.0, saturation_pw_us: 260.0, max_torque_nm: 31.2}
+  hamstrings_right: {threshold_pw_us: 85.0, saturation_pw_us: 270.0, max_torque_nm: 28.1}
+  gluteal_left:     {threshold_pw_us: 80.0, saturation_pw_us: 260.0, max_torque_nm: 35.1}
+  gluteal_right:    {threshold_pw_us: 80.0, saturation_pw_us: 260.0, max_torque_nm: 32.8}
+muscle_dynamics:
+  # Shared by every group of this patient unless a muscle entry above overrides a key.
+  activation_time_s: 0.10     # chosen: rise of the FES twitch-summed torque
+  deactivation_time_s: 0.15   # chosen: relaxation slower than rise
+  fatigue_time_s: 40.0        # Riener et al. 1996 fatigue model form; chosen for paraplegic muscle
+  recovery_time_s: 300.0      # idem
+  min_fitness: 0.25           # idem
+  max_velocity_rad_s: 12.0    # chosen: maximal knee extension velocity
+  angle_width_rad: 1.0        # chosen: Gaussian width of the torque-angle factor
+  frequency_half_hz: 12.0     # chosen: force-frequency half point (fused above ~30 Hz)
+  reference_frequency_hz: 25.0  # chosen: frequency at which max_torque_nm is given
+passive:
+  # Double-exponential elastic moment plus viscous damping (form of Riener and Edrich 1999);
+  # angles in the contract's conventions (docs/contracts.md). Values chosen: about 10 N m a few
+  # degrees past each end of the range, steep beyond.
+  knee:  {low_rad: -0.05, high_rad: 2.1, k_low_nm: 4.0, k_high_nm: 4.0, slope_per_rad: 12.0,
+          damping_nm_s_rad: 3.0}
+  hip:   {low_rad: -0.30, high_rad: 2.0, k_low_nm: 4.0, k_high_nm: 4.0, slope_per_rad: 8.0,
+          damping_nm_s_rad: 3.0}
+  ankle: {low_rad: -0.35, high_rad: 0.35, k_low_nm: 4.0, k_high_nm: 4.0, slope_per_rad: 10.0,
+          damping_nm_s_rad: 3.0}
+  neck_stiffness_nm_rad: 60.0   # chosen: voluntary neck control (not paralysed)
+  neck_damping_nm_s_rad: 8.0
+spasticity:
+  # Knee flexor spasticity, velocity dependent (Lance 1980 definition), per side. Paper 002 III.A
+  # blames it, with the varying hand forces, for the irreproducible sit-down.
+  gain: 0.3                     # chosen: share of the hamstrings' max torque at full spasm
+  velocity_threshold_rad_s: 0.8 # chosen
+  time_constant_s: 0.15         # chosen
+arm_effort:
+  # Share of body weight carried through the handles (paper 002 IV: under 50 % after a few
+  # trials, about 50 % while sitting down; paper 000: about 10 % in standing, after Bernhardt
+  # 2012). It reacts to knee flexion velocity (paper 002 III.A-B) after a voluntary lag.
+  share_mean: 0.30
+  share_sd: 0.10
+  share_max: 0.80
+  reaction_gain_s_rad: 0.25     # chosen: extra share per rad/s of knee flexion over comfort
+  comfort_velocity_rad_s: 0.9   # chosen: ~50 deg/s
+  reaction_time_s: 0.25         # chosen: voluntary reaction lag
+  horizontal_stiffness_n_m: 600.0   # chosen: arms hold the shoulders over the feet
+  horizontal_damping_n_s_m: 150.0
+  horizontal_max_n: 150.0
+  trunk_stiffness_nm_rad: 120.0     # chosen: arms/shoulder girdle keep the trunk upright
+  trunk_damping_nm_s_rad: 30.0
+  trunk_max_nm: 60.0
