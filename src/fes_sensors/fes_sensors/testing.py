@@ -1,0 +1,119 @@
+"""
+Test support: a scripted plant publishing known trajectories, and a message collector.
+
+Used by the package's graph tests and benchmarks until (and beside) the real plant node.
+"""
+
+import math
+import threading
+from typing import Callable, Dict, List, Optional, Sequence
+
+from fes_common.qos import SENSOR_QOS
+from fes_msgs.msg import AcquisitionFrame
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from fes_sensors.boards import board
+from fes_sensors.goniometer_node import JOINT_NAMES
+from fes_sensors.trajectories import quantise
+
+def joint_trajectory(t_s: float) -> Dict[str, np.ndarray]:
+    """Return angles and velocities of six joints moving differently (each sample unique)."""
+    angles, velocities = [], []
+    for index, _ in enumerate(JOINT_NAMES):
+        # Different amplitudes and phases per joint, inside every joint's plausible range.
+        amplitude = 0.15 + 0.05 * index
+        period = 1.2 + 0.3 * index
+        omega = 2.0 * math.pi / period
+        angles.append(0.3 + amplitude * math.sin(omega * t_s + index))
+        velocities.append(amplitude * omega * math.cos(omega * t_s + index))
+    return {'position': np.array(angles), 'velocity': np.array(velocities)}
+
+
+class ScriptedPlant(Node):
+    """
+    Publish a board's AcquisitionFrames from a known trajectory, with the ground truth.
+
+    ``counts_of(k, t)`` gives frame k's counts; for the goniometer the default quantises
+    ``joint_trajectory`` exactly as docs/contracts.md encodes angles, and the truth goes out
+    on plant/truth/joint_states with the frame's stamp. ``paused`` stops publishing,
+    ``skip`` drops that many sequence numbers once.
+    """
+
+    def __init__(self, board_name: str = 'goniometer',
+                 counts_of: Optional[Callable[[int, float], Sequence[int]]] = None) -> None:
+        super().__init__(f'scripted_plant_{board_name}')
+        self.spec = board(board_name)
+        self.counts_of = counts_of or self._goniometer_counts
+        self.raw_pub = self.create_publisher(AcquisitionFrame, f'plant/raw/{board_name}',
+                                             SENSOR_QOS)
+        self.truth_pub = self.create_publisher(JointState, 'plant/truth/joint_states',
+                                               SENSOR_QOS)
+        self.lock = threading.Lock()
+        self.sequence = 0
+        self.paused = False
+        self.skip = 0
+        self.truth: List[Dict[str, object]] = []
+        self._t0: Optional[float] = None
+        self.timer = self.create_timer(1.0 / self.spec.rate_hz, self._tick)
+
+    def _goniometer_counts(self, k: int, t_s: float) -> Sequence[int]:
+        angles = joint_trajectory(t_s)['position']
+        return quantise(angles, self.spec.gain, self.spec.offset, self.spec.count_min,
+                        self.spec.count_max).tolist()
+
+    def _tick(self) -> None:
+        with self.lock:
+            if self.paused:
+                return
+            self.sequence += 1 + self.skip
+            self.skip = 0
+            k = self.sequence
+        # Sample time from the sequence, as a board clocks its samples.
+        t_s = k / self.spec.rate_hz
+        stamp = self.get_clock().now().to_msg()
+        frame = AcquisitionFrame()
+        frame.header.stamp = stamp
+        frame.board = self.spec.name
+        frame.sequence = k
+        frame.counts = [int(c) for c in self.counts_of(k, t_s)]
+        if self.spec.name == 'goniometer':
+            truth = joint_trajectory(t_s)
+            msg = JointState()
+            msg.header.stamp = stamp
+            msg.name = list(JOINT_NAMES)
+            msg.position = truth['position'].tolist()
+            msg.velocity = truth['velocity'].tolist()
+            with self.lock:
+                self.truth.append({'k': k, 'stamp': stamp, **truth})
+            self.truth_pub.publish(msg)
+        self.raw_pub.publish(frame)
+
+
+class Collector(Node):
+    """Keep every message of some topics, thread-safely."""
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name)
+        self.lock = threading.Lock()
+        self.messages: Dict[str, List[object]] = {}
+
+    def collect(self, msg_type: type, topic: str, qos: object = SENSOR_QOS) -> None:
+        """Start keeping the messages of ``topic``."""
+        self.messages[topic] = []
+
+        def store(msg: object) -> None:
+            with self.lock:
+                self.messages[topic].append(msg)
+        self.create_subscription(msg_type, topic, store, qos)
+
+    def of(self, topic: str) -> List[object]:
+        """Return a copy of what ``topic`` has received."""
+        with self.lock:
+            return list(self.messages[topic])
+
+    def last(self, topic: str) -> Optional[object]:
+        """Return the newest message of ``topic``, or None."""
+        with self.lock:
+            return self.messages[topic][-1] if self.messages[topic] else None
