@@ -1,0 +1,299 @@
+"""
+The phase supervisor as a pure state machine (no ROS).
+
+The phases of fes_msgs/Phase, the transitions of 002's application program, and the fault
+behaviour of DESIGN.md.
+
+Transitions (t is the caller's clock, seconds):
+- SITTING --STAND_UP request (knee signals valid, stimulator neither faulted nor e-stopped)-->
+  STANDING_UP --both knees at or below ``upright_knee_deg``--> STANDING, with a calibration
+  request (002 II.D: "Once the subject reaches the standing position an automatic calibration is
+  made").
+- STANDING or STANDING_UP --SIT_DOWN request--> BUCKLE1 --each leg at its unlock angle--> BUCKLE2
+  --each leg at its seat angle--> SIT_DOWN --after the SitDown ramp time--> SITTING. Each leg
+  moves through the stages on its own knee (sit_down.SitDownStages, shared with the controllers);
+  the phase is the stage of the leg furthest behind.
+- Any phase --e-stop (own service, or the stimulator reporting its e-stop latch)--> ESTOP, the
+  e-stop being forwarded to the stimulator. ESTOP --RESET, once the stimulator is re-armed-->
+  SITTING.
+- A stimulator fault (device or envelope fault on stim/state) --> FAULT with zero output.
+- A sensor fault (knee sample stale, NaN or out of range, or a knee signal flagged on
+  sensors/health) while standing up or standing --> FAULT holding the standing pattern
+  open-loop, with an alarm; while sitting down --> FAULT with the open-loop ramp-down. In FAULT
+  holding the standing pattern, a SIT_DOWN request starts the closed-loop sit-down if the knee
+  signals are valid again, and the open-loop ramp-down (FAULT after FAULT) if not. RESET leaves
+  FAULT for SITTING only once no standing pattern is held and the ramp-down is over.
+"""
+
+from dataclasses import dataclass, field
+import math
+from typing import Dict, List, Mapping, Optional, Sequence, Tuple
+
+from fes_control.controllers.params import LEGS, ParamSpec
+from fes_control.controllers.phases import BUCKLE1, BUCKLE2, ESTOP, FAULT, NAMES, SIT_DOWN
+from fes_control.controllers.phases import SITTING, STANDING
+from fes_control.controllers.phases import STANDING_PHASES, STANDING_UP
+from fes_control.controllers.sit_down import SitDownStages
+
+# fes_msgs/srv/RequestTransition constants.
+REQUEST_STAND_UP = 1
+REQUEST_SIT_DOWN = 2
+REQUEST_RESET = 3
+REQUEST_NAMES = {REQUEST_STAND_UP: 'STAND_UP', REQUEST_SIT_DOWN: 'SIT_DOWN',
+                 REQUEST_RESET: 'RESET'}
+
+ACTION_CALIBRATE = 'calibrate'
+ACTION_ESTOP = 'emergency_stop'
+
+SUPERVISOR_SPECS = (
+    ParamSpec('upright_knee_deg', 10.0, 0.0, 30.0,
+              'standing up ends when both knees are at or below this flexion, deg (002 II.D: '
+              '"until standing upright is achieved"; chosen at the unlock angle of Fig. 7)'),
+    ParamSpec('sensor_timeout_s', 0.1, 0.02, 2.0,
+              'a knee sample older than this is stale, s (10 periods of the 100 Hz goniometer)'),
+    ParamSpec('knee_min_deg', -20.0, -90.0, 0.0,
+              'lowest plausible knee angle, deg (hyperextension beyond it is a sensor fault)'),
+    ParamSpec('knee_max_deg', 140.0, 90.0, 180.0,
+              'highest plausible knee angle, deg'),
+)
+KNEES = tuple(f'knee_{leg}' for leg in LEGS)
+
+
+@dataclass
+class SupervisorConfig:
+    """Thresholds of the supervisor; ``sit_down`` is the controllers' per-leg sit-down table."""
+
+    sit_down: Mapping[str, Mapping[str, float]]
+    upright_knee_deg: float = 10.0
+    sensor_timeout_s: float = 0.1
+    knee_min_deg: float = -20.0
+    knee_max_deg: float = 140.0
+    fallback_ramp_down_s: float = 1.5
+    calibrate_on_standing: bool = True
+    monitored_signals: Sequence[str] = KNEES
+
+
+@dataclass
+class Transition:
+    """One phase change, as published on ``phase``."""
+
+    t_s: float
+    phase: int
+    previous_phase: int
+    reason: str
+
+
+@dataclass
+class _Faults:
+    sample_problem: Optional[str] = 'no knee sample yet'
+    flagged: Dict[str, List[str]] = field(default_factory=dict)
+    stimulator_fault: Optional[str] = None
+    stimulator_estop: bool = False
+    stimulator_armed: bool = False
+
+
+def knee_sample_problem(angles_rad: Mapping[str, float], knee_min_deg: float,
+                        knee_max_deg: float) -> Optional[str]:
+    """Return what is wrong with a sample's knee angles (missing, NaN, out of range), or None."""
+    for name in KNEES:
+        if name not in angles_rad:
+            return f'{name} missing from the sample'
+        value = float(angles_rad[name])
+        if not math.isfinite(value):
+            return f'{name} is {value}'
+        degrees = math.degrees(value)
+        if not knee_min_deg <= degrees <= knee_max_deg:
+            return f'{name} = {degrees:.1f} deg is outside [{knee_min_deg}, {knee_max_deg}] deg'
+    return None
+
+
+class Supervisor:
+    """Decide the phase from requests, knee angles, e-stops and faults."""
+
+    def __init__(self, cfg: SupervisorConfig) -> None:
+        self.cfg = cfg
+        self.stages = {leg: SitDownStages(cfg.sit_down[leg]['unlock_knee_deg'],
+                                          cfg.sit_down[leg]['seat_knee_deg'], leg)
+                       for leg in LEGS}
+        self.sit_down_ramp_s = max(cfg.sit_down[leg]['ramp_down_s'] for leg in LEGS)
+        self.reset()
+
+    def reset(self) -> None:
+        """Start SITTING with no sample seen and the stimulator not yet armed."""
+        self.phase = SITTING
+        self.previous_phase = SITTING
+        self.reason = 'start'
+        self.entered_t: Optional[float] = None
+        self.faults = _Faults()
+        self.last_sample_t: Optional[float] = None
+        self.holding_standing = False
+        self.transitions: List[Transition] = []
+        self.actions: List[str] = []
+        self.alarms: List[str] = []
+
+    # -- state -----------------------------------------------------------------------------
+    @property
+    def sensor_fault(self) -> Optional[str]:
+        """Return why the knee signals cannot be trusted, or None."""
+        if self.faults.sample_problem:
+            return self.faults.sample_problem
+        for sensor, signals in sorted(self.faults.flagged.items()):
+            if signals:
+                return f"{sensor} flags {', '.join(signals)}"
+        return None
+
+    @property
+    def stimulator_blocked(self) -> bool:
+        """Return True while the stimulator reports a fault or its e-stop latch."""
+        return self.faults.stimulator_fault is not None or self.faults.stimulator_estop
+
+    def drain_actions(self) -> List[str]:
+        """Return and clear the actions the node must carry out (calibrate, forward e-stop)."""
+        actions, self.actions = self.actions, []
+        return actions
+
+    def _enter(self, t_s: float, phase: int, reason: str) -> None:
+        self.previous_phase = self.phase
+        self.phase = phase
+        self.reason = reason
+        self.entered_t = t_s
+        self.transitions.append(Transition(t_s, phase, self.previous_phase, reason))
+        if phase == BUCKLE1:
+            for stages in self.stages.values():
+                stages.reset()
+        if phase == STANDING and self.cfg.calibrate_on_standing:
+            self.actions.append(ACTION_CALIBRATE)
+
+    # -- inputs ----------------------------------------------------------------------------
+    def request(self, t_s: float, kind: int) -> Tuple[bool, int, str]:
+        """Handle a RequestTransition; return (accepted, phase after, message)."""
+        name = REQUEST_NAMES.get(kind)
+        if name is None:
+            return False, self.phase, f'unknown request {kind}'
+        here = NAMES[self.phase]
+        if kind == REQUEST_STAND_UP:
+            if self.phase != SITTING:
+                return False, self.phase, f'STAND_UP is only allowed from SITTING, not {here}'
+            problem = self._not_ready()
+            if problem:
+                return False, self.phase, f'STAND_UP refused: {problem}'
+            self._enter(t_s, STANDING_UP, 'stand-up requested')
+            return True, self.phase, 'standing up: open-loop ramp'
+        if kind == REQUEST_SIT_DOWN:
+            return self._request_sit_down(t_s)
+        return self._request_reset(t_s)
+
+    def _not_ready(self) -> Optional[str]:
+        if self.sensor_fault:
+            return f'sensor fault ({self.sensor_fault})'
+        if self.faults.stimulator_fault:
+            return f'stimulator fault ({self.faults.stimulator_fault})'
+        if self.faults.stimulator_estop:
+            return 'stimulator e-stop latched'
+        return None
+
+    def _request_sit_down(self, t_s: float) -> Tuple[bool, int, str]:
+        if self.phase in STANDING_PHASES:
+            self._enter(t_s, BUCKLE1, 'sit-down requested')
+            return True, self.phase, 'sitting down'
+        if self.phase == FAULT and self.holding_standing:
+            self.holding_standing = False
+            if self.sensor_fault is None:
+                self._enter(t_s, BUCKLE1, 'sit-down requested after a sensor fault cleared')
+                return True, self.phase, 'sitting down, closed loop (knee signals valid again)'
+            self._enter(t_s, FAULT, f'sit-down requested with a sensor fault ({self.sensor_fault})'
+                        ': open-loop ramp-down')
+            return True, self.phase, 'sitting down open-loop: every channel ramps to zero'
+        return False, self.phase, f'SIT_DOWN is not allowed in {NAMES[self.phase]}'
+
+    def _request_reset(self, t_s: float) -> Tuple[bool, int, str]:
+        if self.phase not in (FAULT, ESTOP):
+            return False, self.phase, f'RESET is only allowed from FAULT or ESTOP, not ' \
+                f'{NAMES[self.phase]}'
+        if self.stimulator_blocked or not self.faults.stimulator_armed:
+            return False, self.phase, 'RESET refused: re-arm the stimulator first'
+        if self.phase == FAULT and self.holding_standing:
+            return False, self.phase, 'RESET refused: the standing pattern is held; request ' \
+                'SIT_DOWN first'
+        if self.phase == FAULT and self.entered_t is not None \
+                and t_s - self.entered_t < self.cfg.fallback_ramp_down_s:
+            return False, self.phase, 'RESET refused: the open-loop ramp-down is not over'
+        self._enter(t_s, SITTING, f'reset from {NAMES[self.phase]}')
+        return True, self.phase, 'sitting'
+
+    def emergency_stop(self, t_s: float, reason: str = 'emergency stop requested') -> None:
+        """Enter ESTOP at once and ask the node to forward the e-stop to the stimulator."""
+        self.actions.append(ACTION_ESTOP)
+        self.holding_standing = False
+        if self.phase != ESTOP:
+            self._enter(t_s, ESTOP, reason)
+
+    def on_joint_sample(self, t_s: float, angles_rad: Mapping[str, float]) -> None:
+        """Take one joint_states sample: validity, then the knee-angle transitions."""
+        problem = knee_sample_problem(angles_rad, self.cfg.knee_min_deg, self.cfg.knee_max_deg)
+        self.faults.sample_problem = problem
+        if problem is not None:
+            self._check_sensor_fault(t_s)
+            return
+        self.last_sample_t = t_s
+        if self.sensor_fault:
+            self._check_sensor_fault(t_s)
+            return
+        knees = {leg: math.degrees(float(angles_rad[f'knee_{leg}'])) for leg in LEGS}
+        if self.phase == STANDING_UP and all(
+                knee <= self.cfg.upright_knee_deg for knee in knees.values()):
+            self._enter(t_s, STANDING, 'upright: both knees at or below '
+                        f'{self.cfg.upright_knee_deg} deg')
+        elif self.phase in (BUCKLE1, BUCKLE2):
+            stage = min(self.stages[leg].update(knees[leg]) for leg in LEGS)
+            if self.phase == BUCKLE1 and stage >= BUCKLE2:
+                self._enter(t_s, BUCKLE2, 'knees unlocked')
+            if self.phase == BUCKLE2 and stage >= SIT_DOWN:
+                self._enter(t_s, SIT_DOWN, 'knees at the seat angle')
+
+    def on_sensor_health(self, t_s: float, sensor: str, flagged_signals: Sequence[str]) -> None:
+        """Take a sensors/health report: the signals of ``sensor`` whose flags are not zero."""
+        monitored = [name for name in flagged_signals if name in self.cfg.monitored_signals]
+        self.faults.flagged[sensor] = monitored
+        self._check_sensor_fault(t_s)
+
+    def on_stimulator_state(self, t_s: float, fault: Optional[str], estop: bool,
+                            armed: bool) -> None:
+        """Take a stim/state report: fault text (None if none), e-stop latch, armed."""
+        self.faults.stimulator_fault = fault
+        self.faults.stimulator_estop = estop
+        self.faults.stimulator_armed = armed
+        if estop and self.phase != ESTOP:
+            self.holding_standing = False
+            self._enter(t_s, ESTOP, 'the stimulator reports its e-stop latch')
+        elif fault and self.phase not in (ESTOP, FAULT):
+            self.holding_standing = False
+            self._enter(t_s, FAULT, f'stimulator fault: {fault}; output zero, re-arm needed')
+        elif fault and self.phase == FAULT and self.holding_standing:
+            # The standing pattern cannot be delivered any more: nothing is held.
+            self.holding_standing = False
+            self.alarms.append(f'stimulator fault while holding the standing pattern: {fault}')
+
+    def tick(self, t_s: float) -> None:
+        """Check for a stale knee signal and end the SitDown ramp; call periodically."""
+        if self.last_sample_t is not None and self.faults.sample_problem is None \
+                and t_s - self.last_sample_t > self.cfg.sensor_timeout_s:
+            self.faults.sample_problem = \
+                f'knee samples stale ({t_s - self.last_sample_t:.3f} s since the last)'
+        self._check_sensor_fault(t_s)
+        if self.phase == SIT_DOWN and self.entered_t is not None \
+                and t_s - self.entered_t >= self.sit_down_ramp_s:
+            self._enter(t_s, SITTING, 'SitDown ramp complete')
+
+    def _check_sensor_fault(self, t_s: float) -> None:
+        problem = self.sensor_fault
+        if problem is None or self.phase in (SITTING, FAULT, ESTOP):
+            return
+        if self.phase in STANDING_PHASES:
+            self.holding_standing = True
+            message = f'sensor fault while standing ({problem}): standing pattern held ' \
+                'open-loop, alarm'
+        else:
+            message = f'sensor fault while sitting down ({problem}): open-loop ramp-down'
+        self.alarms.append(message)
+        self._enter(t_s, FAULT, message)

@@ -1,0 +1,47 @@
+"""The session controller (supervisor + phase controllers) behind the controller API."""
+
+import math
+
+from fes_control.controllers.factory import load_config
+from fes_control.controllers.phases import BUCKLE1, BUCKLE2, SIT_DOWN, SITTING, STANDING
+from fes_control.controllers.phases import STANDING_UP
+from fes_control.supervisor.machine import REQUEST_STAND_UP, SupervisorConfig
+from fes_control.supervisor.session import ScriptedRequest, SessionController
+import numpy as np
+
+
+def knee_trajectory(t: float) -> float:
+    """Return a sit-stand-sit knee angle, deg: seated, up over 1 s, standing, down over 2 s."""
+    if t < 1.0:
+        return 90.0
+    if t < 2.0:
+        return 90.0 - 87.0 * (t - 1.0)
+    if t < 5.0:
+        return 3.0
+    return min(3.0 + 45.0 * (t - 5.0), 90.0)
+
+
+def test_a_scripted_session_runs_through_every_phase_with_one_source_per_phase() -> None:
+    cfg = load_config({})
+    session = SessionController(cfg, SupervisorConfig(sit_down=cfg.groups['sit_down']),
+                                [ScriptedRequest(1.0, REQUEST_STAND_UP)],
+                                sit_after_standing_s=2.0)
+    sources = {}
+    peak = np.zeros(8)
+    for i in range(1000):
+        t = i * 0.01
+        knee = knee_trajectory(t)
+        velocity = (knee_trajectory(t + 0.01) - knee) / 0.01
+        angles = {'knee_left': math.radians(knee), 'knee_right': math.radians(knee)}
+        velocities = {'knee_left': math.radians(velocity), 'knee_right': math.radians(velocity)}
+        pulse_width, _ = session.step(t, angles, velocities)
+        peak = np.maximum(peak, pulse_width)
+        sources.setdefault(session.phase, set()).add(session.source)
+    phases = [item.phase for item in session.supervisor.transitions]
+    assert phases == [STANDING_UP, STANDING, BUCKLE1, BUCKLE2, SIT_DOWN, SITTING]
+    assert sources[STANDING_UP] == {'stand_up_ramp'}
+    assert sources[STANDING] == {'pid'}
+    assert sources[BUCKLE1] == sources[BUCKLE2] == sources[SIT_DOWN] == {'onzoff'}
+    assert sources[SITTING] == {'idle'}
+    assert session.phase == SITTING and not session.step(10.0, angles, velocities)[0].any()
+    assert peak[0] <= 320.0 and peak[0] > 0.0
