@@ -1,0 +1,34 @@
+# Example channel map and patient limits of the stimulator node (docs/contracts.md, "Stimulation
+# channels"): module A (channels 1-4) drives the left leg, module B (channels 5-8) the right.
+# The limits are an EXAMPLE from paper 002's sessions (quadriceps 320 us in ON, hamstrings and
+# gluteal 250 us, current 110 mA); set them per patient from the palpation tests.
+# Run: ./fes run fes_stimulator stimulator --ros-args --params-file config/stimulator/channels.yaml
+stimulator:
+  ros__parameters:
+    protocol: sciencemode2           # sciencemode1 (RehaStim 1) or sciencemode2 (RehaStim 2)
+    port: /dev/ttyUSB0               # or the emulator's link, e.g. /tmp/fes_stim_emulator
+    autostart: false                 # true: configure at start, activate once the link is up
+    channel_muscles: [quadriceps_left, hamstrings_left, gluteal_left, none,
+                      quadriceps_right, hamstrings_right, gluteal_right, none]
+    max_pulse_width_us: [320.0, 250.0, 250.0, 0.0, 320.0, 250.0, 250.0, 0.0]
+    max_current_ma: [110.0, 110.0, 110.0, 0.0, 110.0, 110.0, 110.0, 0.0]
+    # Electrode areas (example: 9 x 10 cm over quadriceps, 5 x 10 cm elsewhere), cm^2.
+    electrode_area_cm2: [90.0, 50.0, 50.0, 50.0, 90.0, 50.0, 50.0, 50.0]
+    frequency_hz: 20.0               # channel list period t1 = 50 ms
+    update_period_s: 0.01            # envelope/link timer (commands are written at once)
+    command_max_age_s: 0.1
+    clock_stall_s: 0.5
+    current_density_warning_ma_cm2: 2.0
+    envelope:
+      max_rise_pulse_width_us_s: 2000.0   # 0 -> 320 us takes at least 0.16 s
+      max_rise_current_ma_s: 500.0
+    timeout:
+      command_timeout_s: 0.1         # 10 control periods at 100 Hz
+      hold_s: 0.5
+      ramp_down_s: 2.0
+    link:
+      ack_timeout_s: 0.2
+      max_consecutive_errors: 3
+      keepalive_s: 0.3
+      reconnect_backoff_initial_s: 0.25
+      reconnect_backoff_max_s: 4.0

@@ -1,0 +1,225 @@
+"""
+What the stimulator node does, without ROS: filter commands, apply the envelope, drive the link.
+
+``StimulatorCore`` ties a ``CommandFilter`` (phase, staleness, order), the ``SafetyEnvelope`` and
+the ``StimulatorLink`` together. Every accepted command is written to the link at once; ``tick``
+(the node's timer) polls the link, latches its faults into the envelope and writes whenever the
+envelope's output changes (rate bound, timeout hold and ramp-down). ``EnvelopeClock`` gives the
+envelope a monotone time that follows the node clock and, if that clock stalls (a lockstep
+/clock that stopped), the steady wall clock, so a ramp-down still happens.
+"""
+
+from dataclasses import dataclass
+import math
+from typing import Dict, List, Optional, Sequence, Tuple
+
+from fes_stimulator.current_density import current_density_ma_cm2
+from fes_stimulator.driver import LinkState, StimulatorLink
+from fes_stimulator.envelope import EnvelopeState, SafetyEnvelope
+
+NUM_CHANNELS = 8
+PHASE_ESTOP = 7       # fes_msgs/Phase.ESTOP
+SEQUENCE_MODULUS = 2 ** 32
+
+
+class EnvelopeClock:
+    """Monotone time: the node clock, or the wall clock once the node clock has stalled."""
+
+    def __init__(self, stall_s: float) -> None:
+        self.stall_s = stall_s
+        self.stalled = False
+        self._clock_s: Optional[float] = None
+        self._wall_at_clock_s = 0.0
+        self._t_s = -math.inf
+
+    def now(self, clock_s: float, wall_s: float) -> float:
+        """Return the envelope time for a node-clock reading and a steady wall-clock reading."""
+        if self._clock_s is None or clock_s > self._clock_s:
+            self._clock_s = clock_s
+            self._wall_at_clock_s = wall_s
+            self.stalled = False
+            self._t_s = max(self._t_s, clock_s)
+        elif wall_s - self._wall_at_clock_s > self.stall_s:
+            self.stalled = True
+            self._t_s = max(self._t_s, self._clock_s + (wall_s - self._wall_at_clock_s))
+        return self._t_s
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """Rules for commands before they reach the envelope."""
+
+    max_age_s: float = 0.1           # stamp older (or newer) than this: stale
+    new_stream_after_s: float = 1.0  # silence after which a source may restart its sequence
+
+
+class CommandFilter:
+    """Reject commands of the wrong phase, stale commands and out-of-order sequences."""
+
+    def __init__(self, config: FilterConfig) -> None:
+        self.config = config
+        self.phase: Optional[int] = None
+        self._last: Dict[str, Tuple[int, float]] = {}
+
+    def check(self, t_s: float, stamp_s: float, source: str, phase: int,
+              sequence: int) -> str:
+        """Return why the command is rejected, or '' if it passes."""
+        if self.phase is None:
+            return 'no phase received yet'
+        if phase != self.phase:
+            return f'phase {phase} is not the current phase {self.phase}'
+        age = t_s - stamp_s
+        if not abs(age) <= self.config.max_age_s:
+            return f'stale: stamp is {age:.3f} s from now'
+        last = self._last.get(source)
+        if last is not None and t_s - last[1] <= self.config.new_stream_after_s:
+            step = (sequence - last[0]) % SEQUENCE_MODULUS
+            if step == 0 or step >= SEQUENCE_MODULUS // 2:
+                return f'out of order: sequence {sequence} after {last[0]}'
+        self._last[source] = (sequence, t_s)
+        return ''
+
+
+@dataclass
+class LastCommand:
+    """The last accepted command, for stim/state."""
+
+    source: str = ''
+    phase: int = 0
+    sequence: int = 0
+    t_s: Optional[float] = None
+
+
+class StimulatorCore:
+    """The stimulator's logic: lifecycle activity, commands, e-stop, re-arm, periodic tick."""
+
+    def __init__(self, envelope: SafetyEnvelope, link: StimulatorLink, command_filter:
+                 CommandFilter, frequency_hz: float, electrode_area_cm2: Sequence[float],
+                 density_warning_ma_cm2: float) -> None:
+        self.envelope = envelope
+        self.link = link
+        self.filter = command_filter
+        self.frequency_hz = frequency_hz
+        self.electrode_area_cm2 = list(electrode_area_cm2)
+        self.density_warning_ma_cm2 = density_warning_ma_cm2
+        self.active = False
+        self.commands_received = 0
+        self.commands_rejected = 0
+        self.last_rejection = ''
+        self.last = LastCommand()
+
+    # --- lifecycle ------------------------------------------------------------------------
+
+    def activate(self, t_s: float) -> Tuple[bool, str]:
+        """Arm: allowed only with the link up; output starts at zero."""
+        self.link.poll(t_s)
+        if not self.link.connected:
+            return False, f'device link is not up ({self.link.last_open_error or "connecting"})'
+        self.active = True
+        return self.rearm(t_s)
+
+    def deactivate(self, t_s: float) -> None:
+        """Stop output (Stop on the wire) and disarm."""
+        self.active = False
+        self.envelope.disarm('inactive')
+        self.link.stop(t_s)
+
+    # --- inputs ---------------------------------------------------------------------------
+
+    def set_phase(self, t_s: float, phase: int) -> None:
+        """Take the supervisor's phase; ESTOP acts as an emergency stop."""
+        self.filter.phase = phase
+        if phase == PHASE_ESTOP:
+            self.emergency_stop(t_s, 'phase ESTOP')
+
+    def command(self, t_s: float, stamp_s: float, source: str, phase: int, sequence: int,
+                pulse_width_us: Sequence[float], current_ma: Sequence[float]) -> str:
+        """Take a command; write the resulting output at once. Return the rejection, or ''."""
+        self.commands_received += 1
+        reason = 'stimulator is not active' if not self.active else \
+            self.filter.check(t_s, stamp_s, source, phase, sequence)
+        if not reason and not self.envelope.command(t_s, pulse_width_us, current_ma):
+            reason = f'envelope refused it ({self.envelope.state.name.lower()})'
+        if reason:
+            self.commands_rejected += 1
+            self.last_rejection = reason
+            return reason
+        self.last = LastCommand(source, phase, sequence, t_s)
+        self._write(t_s, always=True)
+        return ''
+
+    def emergency_stop(self, t_s: float, reason: str = 'emergency stop') -> bool:
+        """Latch the e-stop and write Stop at once; return whether Stop was written."""
+        self.envelope.emergency_stop(reason)
+        return self.link.stop(t_s)
+
+    def rearm(self, t_s: float) -> Tuple[bool, str]:
+        """Clear e-stop and fault latches if it is safe; restart the channel list at zero."""
+        if not self.active:
+            return False, 'stimulator is not active'
+        if self.filter.phase == PHASE_ESTOP:
+            return False, 'phase is ESTOP: the supervisor must leave it first'
+        if not self.link.connected:
+            return False, 'device link is not up'
+        self.link.clear_fault()
+        self.envelope.rearm()
+        zeros = [0] * NUM_CHANNELS
+        if self.link.state == LinkState.READY and not self.link.start(zeros, zeros, t_s):
+            self.envelope.fault('could not start the channel list')
+            return False, 'could not start the channel list'
+        return True, 'armed'
+
+    # --- periodic -------------------------------------------------------------------------
+
+    def tick(self, t_s: float) -> None:
+        """Poll the link, latch its faults, write the output when it changed."""
+        self.link.poll(t_s)
+        self._latch_link_fault()
+        self._write(t_s, always=False)
+
+    def _latch_link_fault(self) -> None:
+        if (self.link.faulted or self.link.state == LinkState.DISCONNECTED) and \
+                self.envelope.state not in (EnvelopeState.FAULT, EnvelopeState.ESTOP,
+                                            EnvelopeState.DISARMED):
+            self.envelope.fault(self.link.fault or 'serial port lost')
+
+    def _write(self, t_s: float, always: bool) -> None:
+        width, current = self.envelope.output(t_s)
+        if self.link.state != LinkState.STIMULATING:
+            return
+        values = ([int(w) for w in width], [int(c) for c in current])
+        if always or values != self.link.last_written:
+            self.link.update(values[0], values[1], t_s)
+        self._latch_link_fault()
+
+    # --- reporting ------------------------------------------------------------------------
+
+    def delivered(self) -> Tuple[List[float], List[float]]:
+        """Return what is on the wire now (zero unless the channel list runs)."""
+        if self.link.state == LinkState.STIMULATING and self.link.last_written is not None:
+            return ([float(w) for w in self.link.last_written[0]],
+                    [float(c) for c in self.link.last_written[1]])
+        return [0.0] * NUM_CHANNELS, [0.0] * NUM_CHANNELS
+
+    def current_density(self) -> List[float]:
+        """Return the rms current density of what is delivered, per channel (mA/cm^2)."""
+        width, current = self.delivered()
+        return current_density_ma_cm2(current, width, self.frequency_hz,
+                                      self.electrode_area_cm2)
+
+    def density_warnings(self) -> List[int]:
+        """Return the channels (0-based) above the current density warning level."""
+        return [c for c, d in enumerate(self.current_density())
+                if d > self.density_warning_ma_cm2]
+
+    def device_state(self) -> int:
+        """Return the DEVICE_* state of fes_msgs/StimulatorState."""
+        if self.link.state == LinkState.DISCONNECTED:
+            return 0
+        if self.link.faulted:
+            return 4
+        return int(self.link.state)
+
+    def command_age_s(self, t_s: float) -> float:
+        """Return the time since the last accepted command (inf if none)."""
+        return math.inf if self.last.t_s is None else t_s - self.last.t_s

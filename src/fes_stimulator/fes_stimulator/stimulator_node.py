@@ -1,0 +1,356 @@
+"""
+The ``stimulator`` lifecycle node: the last software guard between the controllers and a RehaStim.
+
+Unconfigured: port closed. Inactive: link up, state published, no output. Active: output
+allowed. Activation arms the envelope; after an emergency stop or a fault only
+``stimulator/rearm`` resumes stimulation. With ``autostart`` the node configures itself at start
+and activates as soon as the device link is up (there is no lifecycle manager in this stack).
+The logic is in ``StimulatorCore``; this class only declares parameters, moves messages and runs
+the timers. The envelope's time is the node clock (so a lockstep graph on /clock is
+deterministic), guarded by the steady wall clock: the timers run on the steady clock, and if the
+node clock stops advancing while stimulating, ``EnvelopeClock`` advances on wall time so the
+command timeout still ramps the output down.
+"""
+
+import time
+from typing import List, Optional
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from fes_common import parameters as p
+from fes_common.node_main import run_node
+from fes_common.qos import COMMAND_QOS, LATCHED_QOS
+from fes_msgs.msg import Phase, StimulationCommand, StimulatorState
+import rclpy.clock
+from rclpy.lifecycle import Node, State, TransitionCallbackReturn
+from std_srvs.srv import Trigger
+
+from fes_stimulator import sciencemode1, sciencemode2
+from fes_stimulator.driver import LinkConfig, make_protocol, open_serial, StimulatorLink
+from fes_stimulator.envelope import DEVICE_LIMITS, EnvelopeConfig, SafetyEnvelope
+from fes_stimulator.stimulator_core import (CommandFilter, EnvelopeClock, FilterConfig,
+                                            StimulatorCore)
+
+NUM_CHANNELS = 8
+PROTOCOLS = ('sciencemode1', 'sciencemode2')
+# Example channel map of docs/contracts.md (module A left leg, module B right leg).
+DEFAULT_MUSCLES = ['quadriceps_left', 'hamstrings_left', 'gluteal_left', 'none',
+                   'quadriceps_right', 'hamstrings_right', 'gluteal_right', 'none']
+MUSCLE_GROUPS = ('quadriceps', 'hamstrings', 'gluteal')
+SIDES = ('left', 'right')
+DIAGNOSTIC_LEVELS = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}
+
+
+def check_muscle(name: str, index: int) -> None:
+    """Raise ParameterError unless ``name`` is 'none' or <group>_<side>."""
+    group, _, side = name.rpartition('_')
+    if name != 'none' and (group not in MUSCLE_GROUPS or side not in SIDES):
+        raise p.ParameterError('channel_muscles', f"element {index} '{name}' is not 'none' or "
+                               f'<{"|".join(MUSCLE_GROUPS)}>_<{"|".join(SIDES)}>')
+
+
+class StimulatorNode(Node):
+    """Lifecycle driver node of the RehaStim with its safety envelope."""
+
+    def __init__(self) -> None:
+        super().__init__('stimulator')
+        self._declare_parameters()
+        self._steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
+        self._envelope_clock = EnvelopeClock(self.clock_stall_s)
+        self.core: Optional[StimulatorCore] = None
+        self._stage = 'unconfigured'
+        self._last_fault = ''
+        self._state_pub = self.create_publisher(StimulatorState, 'stim/state', LATCHED_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(StimulationCommand, 'stim/command', self._on_command,
+                                 COMMAND_QOS)
+        self.create_subscription(Phase, 'phase', self._on_phase, LATCHED_QOS)
+        self.create_service(Trigger, 'emergency_stop', self._on_emergency_stop)
+        self.create_service(Trigger, 'stimulator/rearm', self._on_rearm)
+        self.create_timer(self.update_period_s, self._on_tick, clock=self._steady)
+        self.create_timer(self.diagnostics_period_s, self._publish_diagnostics,
+                          clock=self._steady)
+        if self.autostart:
+            self.trigger_configure()
+
+    # --- parameters ---------------------------------------------------------------------------
+
+    def _declare_parameters(self) -> None:
+        self.protocol = p.declare_string(self, 'protocol', 'sciencemode2',
+                                         'serial protocol of the device', PROTOCOLS, True)
+        self.port = p.declare_string(self, 'port', '/dev/ttyUSB0',
+                                     'serial device path (or an emulator pty link)',
+                                     read_only=True)
+        self.autostart = p.declare_bool(self, 'autostart', False,
+                                        'configure at start, activate once the link is up',
+                                        read_only=True)
+        self.muscles = p.declare_string_list(self, 'channel_muscles', DEFAULT_MUSCLES,
+                                             'muscle_side driven by channels 1..8, or none',
+                                             NUM_CHANNELS, True)
+        for index, name in enumerate(self.muscles):
+            check_muscle(name, index)
+        if all(m == 'none' for m in self.muscles):
+            raise p.ParameterError('channel_muscles', 'no channel drives a muscle')
+        device = DEVICE_LIMITS[self.protocol]
+        self.max_width = p.declare_float_list(
+            self, 'max_pulse_width_us', [0.0] * NUM_CHANNELS,
+            'patient maximum pulse width per channel (palpation test), us', NUM_CHANNELS, 0.0,
+            device.max_pulse_width_us, True)
+        self.max_current = p.declare_float_list(
+            self, 'max_current_ma', [0.0] * NUM_CHANNELS,
+            'patient maximum current per channel, mA', NUM_CHANNELS, 0.0,
+            device.max_current_ma, True)
+        self.area = p.declare_float_list(self, 'electrode_area_cm2', [50.0] * NUM_CHANNELS,
+                                         'electrode area per channel, cm^2', NUM_CHANNELS, 1.0,
+                                         1000.0, True)
+        self.frequency_hz = p.declare_float(self, 'frequency_hz', 20.0, 1.0, 100.0,
+                                            'stimulation (channel list) frequency, Hz',
+                                            read_only=True)
+        self.update_period_s = p.declare_float(self, 'update_period_s', 0.01, 0.002, 0.5,
+                                               'envelope and link update period, s', True)
+        self.diagnostics_period_s = p.declare_float(self, 'diagnostics_period_s', 1.0, 0.1,
+                                                    10.0, '/diagnostics period, s', True)
+        self.envelope_config = EnvelopeConfig(
+            max_pulse_width_us=[w if m != 'none' else 0.0
+                                for w, m in zip(self.max_width, self.muscles)],
+            max_current_ma=[c if m != 'none' else 0.0
+                            for c, m in zip(self.max_current, self.muscles)],
+            device=device,
+            rise_pulse_width_us_s=p.declare_float(
+                self, 'envelope.max_rise_pulse_width_us_s', 2000.0, 1.0, 100000.0,
+                'bound on the rate of increase of pulse width, us/s', True),
+            rise_current_ma_s=p.declare_float(
+                self, 'envelope.max_rise_current_ma_s', 500.0, 1.0, 100000.0,
+                'bound on the rate of increase of current, mA/s', True),
+            command_timeout_s=p.declare_float(
+                self, 'timeout.command_timeout_s', 0.1, 0.01, 5.0,
+                'silence of the controller after which the output is held, s', True),
+            hold_s=p.declare_float(self, 'timeout.hold_s', 0.5, 0.0, 10.0,
+                                   'how long the output is held before the ramp-down, s', True),
+            ramp_down_s=p.declare_float(self, 'timeout.ramp_down_s', 2.0, 0.05, 30.0,
+                                        'duration of the ramp-down to zero, s', True))
+        self.filter_config = FilterConfig(
+            max_age_s=p.declare_float(self, 'command_max_age_s', 0.1, 0.001, 10.0,
+                                      'commands stamped further than this from now are stale, s',
+                                      read_only=True))
+        self.clock_stall_s = p.declare_float(
+            self, 'clock_stall_s', 0.5, 0.05, 10.0,
+            'wall time without node-clock progress after which the envelope runs on wall time, s',
+            read_only=True)
+        self.density_warning = p.declare_float(
+            self, 'current_density_warning_ma_cm2', 2.0, 0.1, 100.0,
+            'warn above this rms current density (issue 3: 2 mA/cm^2)', read_only=True)
+        self.link_config = LinkConfig(
+            protocol=self.protocol,
+            active_channels=[c for c, m in enumerate(self.muscles) if m != 'none'],
+            frequency_hz=self.frequency_hz,
+            ack_timeout_s=p.declare_float(self, 'link.ack_timeout_s', 0.2, 0.01, 5.0,
+                                          'an ack later than this is missing, s', True),
+            max_consecutive_errors=p.declare_int(
+                self, 'link.max_consecutive_errors', 3, 1, 100,
+                'missing/corrupt acks in a row that make a fault', True),
+            keepalive_s=p.declare_float(self, 'link.keepalive_s', 0.3, 0.05, 1.0,
+                                        'ScienceMode2 Watchdog period when idle (< 1.2 s), s',
+                                        True),
+            backoff_initial_s=p.declare_float(self, 'link.reconnect_backoff_initial_s', 0.25,
+                                              0.01, 10.0, 'first reconnect delay, s', True),
+            backoff_max_s=p.declare_float(self, 'link.reconnect_backoff_max_s', 4.0, 0.01, 60.0,
+                                          'longest reconnect delay (doubling), s', True))
+        try:
+            make_protocol(self.link_config)   # checks t1/t2 of the frequency and channels
+        except (sciencemode1.ScienceMode1Error, sciencemode2.ScienceMode2Error) as error:
+            raise p.ParameterError('frequency_hz', str(error)) from error
+
+    # --- lifecycle ----------------------------------------------------------------------------
+
+    def _now(self) -> float:
+        return self._envelope_clock.now(self.get_clock().now().nanoseconds * 1e-9,
+                                        time.monotonic())
+
+    def on_configure(self, state: State) -> TransitionCallbackReturn:
+        """Build the envelope and the link; the port is opened (and reopened) by the link."""
+        link = StimulatorLink(self.link_config, open_serial(self.port, self.protocol))
+        self.core = StimulatorCore(SafetyEnvelope(self.envelope_config), link,
+                                   CommandFilter(self.filter_config), self.frequency_hz,
+                                   self.area, self.density_warning)
+        self.core.link.poll(self._now())
+        self._stage = 'inactive'
+        self.get_logger().info(f'configured: {self.protocol} on {self.port}')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: State) -> TransitionCallbackReturn:
+        """Arm the envelope and start the channel list at zero (only with the link up)."""
+        ok, message = self.core.activate(self._now())
+        if not ok:
+            self.get_logger().warning(f'activation refused: {message}')
+            return TransitionCallbackReturn.FAILURE
+        self._stage = 'active'
+        self.get_logger().info('active: stimulation armed')
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: State) -> TransitionCallbackReturn:
+        """Stop output and disarm."""
+        self.core.deactivate(self._now())
+        self._stage = 'inactive'
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: State) -> TransitionCallbackReturn:
+        """Close the port."""
+        self._close()
+        self._stage = 'unconfigured'
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: State) -> TransitionCallbackReturn:
+        """Stop output and close the port."""
+        self._close()
+        self._stage = 'finalized'
+        return TransitionCallbackReturn.SUCCESS
+
+    def _close(self) -> None:
+        if self.core is not None:
+            now = self._now()
+            self.core.deactivate(now)
+            self.core.link.close()
+            self.core = None
+
+    def destroy_node(self) -> None:
+        """Stop output and close the port before the node goes."""
+        self._close()
+        super().destroy_node()
+
+    # --- callbacks ----------------------------------------------------------------------------
+
+    def _on_phase(self, msg: Phase) -> None:
+        if self.core is not None:
+            self.core.set_phase(self._now(), int(msg.phase))
+            self._publish_state()
+
+    def _on_command(self, msg: StimulationCommand) -> None:
+        if self.core is None:
+            return
+        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        self.core.command(self._now(), stamp, msg.source, int(msg.phase), int(msg.sequence),
+                          list(msg.pulse_width_us), list(msg.current_ma))
+
+    def _on_emergency_stop(self, request: Trigger.Request,
+                           response: Trigger.Response) -> Trigger.Response:
+        if self.core is None:
+            response.success = True
+            response.message = 'not configured: nothing to stop'
+            return response
+        written = self.core.emergency_stop(self._now(), 'emergency_stop service')
+        response.success = True
+        response.message = 'emergency stop latched' + (', Stop written' if written else '')
+        self.get_logger().warning(response.message)
+        self._publish_state()
+        return response
+
+    def _on_rearm(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        if self.core is None:
+            response.success, response.message = False, 'not configured'
+            return response
+        response.success, response.message = self.core.rearm(self._now())
+        self.get_logger().info(f'rearm: {response.message}')
+        self._publish_state()
+        return response
+
+    def _on_tick(self) -> None:
+        if self.core is None:
+            self._publish_state()
+            return
+        self.core.tick(self._now())
+        if self.autostart and self._stage == 'inactive' and self.core.link.connected:
+            self.autostart = False
+            self.trigger_activate()
+        fault = self.core.envelope.reason if self.core.envelope.state >= 4 else ''
+        if fault and fault != self._last_fault:
+            self.get_logger().error(f'stimulation stopped: {fault}')
+        self._last_fault = fault
+        self._publish_state()
+
+    # --- reporting ----------------------------------------------------------------------------
+
+    def _publish_state(self) -> None:
+        msg = StimulatorState()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.protocol = self.protocol
+        msg.port = self.port
+        core = self.core
+        if core is None:
+            msg.device_state = StimulatorState.DEVICE_DISCONNECTED
+            msg.envelope_state = StimulatorState.ENVELOPE_DISARMED
+            msg.command_age_s = float('inf')
+            self._state_pub.publish(msg)
+            return
+        envelope, link = core.envelope, core.link
+        now = self._now()
+        msg.device_state = core.device_state()
+        msg.envelope_state = int(envelope.state)
+        msg.armed = envelope.armed
+        width, current = core.delivered()
+        msg.pulse_width_us = width
+        msg.current_ma = current
+        msg.current_density_ma_cm2 = core.current_density()
+        msg.last_command_source = core.last.source
+        msg.last_command_phase = core.last.phase
+        msg.last_command_sequence = core.last.sequence
+        msg.command_age_s = core.command_age_s(now)
+        msg.fault = envelope.reason if envelope.state >= 4 else ''
+        msg.commands_received = core.commands_received
+        msg.commands_rejected = core.commands_rejected
+        msg.values_clamped = envelope.values_clamped
+        msg.nonfinite_values = envelope.nonfinite_values
+        counters = link.counters
+        msg.crc_errors = counters.crc_errors
+        msg.missing_acks = counters.missing_acks
+        msg.device_errors = counters.device_errors
+        msg.reconnects = counters.reconnects
+        msg.packets_sent = counters.packets_sent
+        self._state_pub.publish(msg)
+
+    def _diagnostic_level(self) -> tuple:
+        core = self.core
+        if core is None:
+            return 1, 'unconfigured'
+        if core.envelope.state >= 4:
+            return 2, core.envelope.reason
+        if not core.link.connected:
+            return 2, f'device link down: {core.link.last_open_error or "connecting"}'
+        warnings: List[int] = core.density_warnings()
+        if warnings:
+            channels = ', '.join(str(c + 1) for c in warnings)
+            self.get_logger().warning(
+                f'rms current density above {self.density_warning} mA/cm^2 on channel(s) '
+                f'{channels}', throttle_duration_sec=5.0)
+            return 1, f'current density above {self.density_warning} mA/cm^2 on {channels}'
+        if self._envelope_clock.stalled:
+            return 1, 'node clock stalled: envelope on wall time'
+        return 0, core.envelope.state.name.lower()
+
+    def _publish_diagnostics(self) -> None:
+        level, message = self._diagnostic_level()
+        status = DiagnosticStatus(level=DIAGNOSTIC_LEVELS[level], name='stimulator',
+                                  message=message, hardware_id=f'{self.protocol}:{self.port}')
+        if self.core is not None:
+            core, counters = self.core, self.core.link.counters
+            values = {'lifecycle': self._stage, 'device_state': core.device_state(),
+                      'envelope_state': core.envelope.state.name,
+                      'commands_received': core.commands_received,
+                      'commands_rejected': core.commands_rejected,
+                      'last_rejection': core.last_rejection,
+                      'values_clamped': core.envelope.values_clamped,
+                      'nonfinite_values': core.envelope.nonfinite_values,
+                      'max_current_density_ma_cm2': f'{max(core.current_density()):.3f}'}
+            values.update(vars(counters))
+            status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(array)
+
+
+def main(args: Optional[list] = None) -> None:
+    """Run the stimulator node."""
+    run_node(StimulatorNode, args)
+
+
+if __name__ == '__main__':
+    main()
