@@ -30,7 +30,7 @@ RANK_RTOL = 1e-3
 
 
 class SingularPassiveJacobian(ValueError):
-    """J_p is rank-deficient: the active DOF do not determine the passive ones (no unique tau_a)."""
+    """J_p is rank-deficient: the active DOF do not fix the passive ones (no unique tau_a)."""
 
 
 @dataclass(frozen=True)

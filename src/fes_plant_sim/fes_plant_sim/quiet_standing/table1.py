@@ -87,8 +87,9 @@ def candidate_sets() -> List[Tuple[str, ...]]:
     return [tuple(c) for c in itertools.combinations(COLUMN_NAMES, 6)]
 
 
-def perturbed_postures(chain: ClosedChain, directions: Optional[Dict[str, Sequence[float]]] = None,
-                  push_n: float = PUSH_N) -> Dict[str, Trace]:
+def perturbed_postures(chain: ClosedChain,
+                       directions: Optional[Dict[str, Sequence[float]]] = None,
+                       push_n: float = PUSH_N) -> Dict[str, Trace]:
     """Return the perturbed, gravity-compensated runs whose samples are the test postures."""
     directions = DIRECTIONS if directions is None else directions
 
@@ -109,7 +110,8 @@ def analyse(chain: ClosedChain, active: Sequence[str], runs: Dict[str, Trace],
     which = nakamura.split(chain, active)
 
     def sigma(q: np.ndarray) -> np.ndarray:
-        return nakamura.scaled_singular_values(chain, nakamura.passive_jacobian(chain, q, which))
+        jacobian = nakamura.passive_jacobian(chain, q, which)
+        return nakamura.scaled_singular_values(chain, jacobian)
 
     ranks, ratios = {}, {}
     for label, run in runs.items():
@@ -169,7 +171,7 @@ def format_table(results: Sequence[CaseResult]) -> str:
         lines.append(row('case ' + paper_by_set[frozenset(result.active)], result))
     for result in extra:
         lines.append(row('extra', result))
-    lines.append(f'-- {len(full)} full-rank sets ({len(in_paper)} of the paper\'s 6, '
+    lines.append(f"-- {len(full)} full-rank sets ({len(in_paper)} of the paper's 6, "
                  f'{len(extra)} it does not list); {len(deficient)} rank-deficient sets:')
     for result in deficient:
         lines.append(row('singular', result))

@@ -1,0 +1,353 @@
+"""
+PD plus gravity compensation for arm-free quiet standing (paper 003 section IV, equation (4)).
+
+``u = -Kp e_a - Kv qdot_a + N_hat(q)`` on six active DOF of the 12-DOF closed-chain model, with
+``e_a = q_a - q_a^d`` and ``N_hat = W^T N_t`` from Nakamura's method (equation (3)); the six
+passive DOF get no torque. Paper 003's gains: Kp = 1000 I Nm/rad, Kv = 300 I Nm s/rad (section
+V, after [20]); its equilibrium: upright, all angles zero. Equation (5) is the Lyapunov function.
+
+``PdGravityLaw`` is the law on the model's state (the torque law section V simulates, ideal FES
+as in the paper). ``PdGravityController`` is the contract's controller (docs/contracts.md):
+``step(t_s, angles_rad, velocities_rad_s)`` takes the twelve DOF by joint name (the contract's
+``ankle_*``, ``knee_*``, ``hip_*`` for dorsiflexion, knee flexion and hip flexion, plus
+``ankle_inversion_*``, ``hip_abduction_*``, ``hip_rotation_*``; signs in
+``fes_plant_sim.quiet_standing.model``) and returns the eight pulse widths and currents. Each
+active DOF's torque goes, by its sign, to one muscle (``DEFAULT_DOF_MUSCLES``: e.g. knee
+extension to the quadriceps), and the muscle's torque to a pulse width by inverting a linear
+recruitment curve: zero torque below threshold, ``max_torque_nm`` at ``saturation_pw_us``
+(the shape chosen here; the issue-4 muscle model was not in git when this was written, so the
+parameters come from the patient profile for the quadriceps, hamstrings and gluteals, and from
+config/controllers/quiet_standing.yaml for the others). A torque whose muscle has no channel in
+``channel_muscles`` is not delivered; it is reported in ``unrealised_torque_nm``.
+
+Run ``python -m fes_control.controllers.pd_gravity`` for paper 003's section V simulation.
+"""
+
+import argparse
+from dataclasses import dataclass
+import math
+import pathlib
+import sys
+from typing import Dict, Mapping, Optional, Sequence, Tuple
+
+from fes_plant_sim.quiet_standing import nakamura, section_v
+from fes_plant_sim.quiet_standing.closed_chain import ChainParameters, ClosedChain
+from fes_plant_sim.quiet_standing.model import QuietStandingModel
+from fes_plant_sim.quiet_standing.table1 import PAPER_TABLE_I
+import numpy as np
+
+# Paper 003 section V (gains from [20]).
+PAPER_KP_NM_RAD = 1000.0
+PAPER_KV_NM_S_RAD = 300.0
+# Paper 003 section V simulates case VI of Table I.
+CASE_VI: Tuple[str, ...] = PAPER_TABLE_I['VI']
+
+NUM_CHANNELS = 8
+# docs/contracts.md channel map (module A left, module B right; channels 4 and 8 spare).
+CONTRACT_CHANNEL_MUSCLES: Tuple[str, ...] = (
+    'quadriceps_left', 'hamstrings_left', 'gluteal_left', 'none',
+    'quadriceps_right', 'hamstrings_right', 'gluteal_right', 'none')
+# Device limit, docs/sciencemode.md: pulse width 0 or 10..500 us.
+MAX_PULSE_WIDTH_US = 500.0
+MAX_CURRENT_MA = 127.0
+
+
+def _default_dof_muscles() -> Dict[str, Tuple[str, str]]:
+    """(muscle for positive torque, muscle for negative torque) per DOF, 'none' if no muscle."""
+    table = {}
+    for side in ('left', 'right'):
+        # Knee: flexion by the hamstrings, extension by the quadriceps (002 II.A).
+        table[f'knee_{side}'] = (f'hamstrings_{side}', f'quadriceps_{side}')
+        # Hip: extension by the gluteals (002); the hip flexors are not reachable by surface
+        # electrodes.
+        table[f'hip_{side}'] = ('none', f'gluteal_{side}')
+        # Ankle: dorsiflexion by tibialis anterior, plantarflexion by triceps surae (the
+        # "ankle flexion torque" paper 003 section V measured under FES).
+        table[f'ankle_{side}'] = (f'tibialis_anterior_{side}', f'triceps_surae_{side}')
+        # Hip abduction by gluteus medius; the adductors are not stimulated.
+        table[f'hip_abduction_{side}'] = (f'gluteus_medius_{side}', 'none')
+        table[f'ankle_inversion_{side}'] = ('none', 'none')
+        table[f'hip_rotation_{side}'] = ('none', 'none')
+    return table
+
+
+DEFAULT_DOF_MUSCLES: Dict[str, Tuple[str, str]] = _default_dof_muscles()
+
+
+class ControllerConfigError(ValueError):
+    """A bad quiet-standing controller parameter (the message names it)."""
+
+    def __init__(self, name: str, message: str) -> None:
+        super().__init__(f'{name}: {message}')
+        self.name = name
+
+
+@dataclass(frozen=True)
+class Recruitment:
+    """A muscle's linear recruitment at a fixed current: 0 at threshold, max at saturation."""
+
+    threshold_pw_us: float
+    saturation_pw_us: float
+    max_torque_nm: float
+
+    def __post_init__(self) -> None:
+        values = (self.threshold_pw_us, self.saturation_pw_us, self.max_torque_nm)
+        if not all(math.isfinite(v) for v in values):
+            raise ValueError(f'recruitment values must be finite, got {values}')
+        if not 0.0 <= self.threshold_pw_us < self.saturation_pw_us <= MAX_PULSE_WIDTH_US:
+            raise ValueError('need 0 <= threshold_pw_us < saturation_pw_us <= '
+                             f'{MAX_PULSE_WIDTH_US}, got {values[:2]}')
+        if self.max_torque_nm <= 0.0:
+            raise ValueError(f'max_torque_nm must be > 0, got {self.max_torque_nm}')
+
+    def pulse_width_us(self, torque_nm: float) -> float:
+        """Return the pulse width for a (non-negative) torque; 0 (off) for zero torque."""
+        if not torque_nm > 0.0:
+            return 0.0
+        share = min(torque_nm / self.max_torque_nm, 1.0)
+        return self.threshold_pw_us + share * (self.saturation_pw_us - self.threshold_pw_us)
+
+    def torque_nm(self, pulse_width_us: float) -> float:
+        """Return the torque of a pulse width (the forward model this class inverts)."""
+        span = self.saturation_pw_us - self.threshold_pw_us
+        share = min(max((pulse_width_us - self.threshold_pw_us) / span, 0.0), 1.0)
+        return share * self.max_torque_nm
+
+
+class PdGravityLaw:
+    """
+    Equation (4) on the 12-DOF state, in the model's tree order.
+
+    ``q_desired`` (tree order) is the equilibrium, upright by default. Raises
+    ``nakamura.SingularPassiveJacobian`` at construction when the active set cannot hold
+    ``q_desired`` (J_p singular there), so a bad ``active_dof`` fails at start.
+    """
+
+    def __init__(self, chain: ClosedChain, active_dof: Sequence[str] = CASE_VI,
+                 kp_nm_rad: float = PAPER_KP_NM_RAD, kv_nm_s_rad: float = PAPER_KV_NM_S_RAD,
+                 q_desired: Optional[np.ndarray] = None) -> None:
+        for name, value in (('kp_nm_rad', kp_nm_rad), ('kv_nm_s_rad', kv_nm_s_rad)):
+            if not (math.isfinite(value) and value > 0.0):
+                raise ControllerConfigError(name, f'must be a positive finite gain, got {value!r}')
+        self.chain = chain
+        self.split = nakamura.split(chain, active_dof)
+        self.active = list(self.split.active)
+        self.kp = float(kp_nm_rad)
+        self.kv = float(kv_nm_s_rad)
+        self.q_desired = (chain.standing.q_upright.copy() if q_desired is None
+                          else np.array(q_desired, dtype=float))
+        nakamura.w_matrix(chain, self.q_desired, self.split)
+
+    def active_torques(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Return u (six torques, Nm, in ``split.active_names`` order)."""
+        error = q[self.active] - self.q_desired[self.active]
+        return -self.kp * error - self.kv * v[self.active] + \
+            nakamura.reduced_gravity(self.chain, q, self.split)
+
+    def __call__(self, t_s: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Return the 12 joint torques (tree order): u on the active DOF, zero on the passive."""
+        tau = np.zeros(self.chain.nv)
+        tau[self.active] = self.active_torques(q, v)
+        return tau
+
+    def lyapunov(self, q: np.ndarray, v: np.ndarray) -> float:
+        """Return V = 1/2 qdot_a^T M_hat qdot_a + 1/2 e_a^T Kp e_a (equation (5))."""
+        qdot_a = v[self.active]
+        error = q[self.active] - self.q_desired[self.active]
+        m_hat = nakamura.reduced_mass(self.chain, q, self.split)
+        return float(0.5 * qdot_a @ m_hat @ qdot_a + 0.5 * self.kp * error @ error)
+
+
+class PdGravityController:
+    """
+    The contract's controller around ``PdGravityLaw``: joint names in, 8 channels out.
+
+    A sample with a NaN or infinite angle or velocity, or a posture where J_p is singular,
+    does not change the output: the previous command is held (stopping stimulation would drop
+    a standing patient) and the event is counted in ``rejected_samples`` /
+    ``singular_samples``. Missing joint names are a wiring error and raise ``KeyError``.
+    """
+
+    name = 'pd_gravity'
+
+    def __init__(self, law: PdGravityLaw, recruitment: Mapping[str, Recruitment],
+                 channel_muscles: Sequence[str] = CONTRACT_CHANNEL_MUSCLES,
+                 current_ma: Sequence[float] = (110.0,) * NUM_CHANNELS,
+                 dof_muscles: Mapping[str, Tuple[str, str]] = DEFAULT_DOF_MUSCLES) -> None:
+        self.law = law
+        self.standing = law.chain.standing
+        self.channel_of = _channel_index(channel_muscles)
+        self.current_ma = _currents(current_ma)
+        self.dof_muscles = {name: tuple(dof_muscles[name]) for name in law.split.active_names}
+        needed = {m for pair in self.dof_muscles.values() for m in pair
+                  if m != 'none' and m in self.channel_of}
+        missing = sorted(needed - set(recruitment))
+        if missing:
+            raise ControllerConfigError('recruitment', f'no recruitment curve for {missing}')
+        self.recruitment = dict(recruitment)
+        self.rejected_samples = 0
+        self.singular_samples = 0
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the last output (all channels off) and the last torques."""
+        self._output = (np.zeros(NUM_CHANNELS), np.zeros(NUM_CHANNELS))
+        self.torques_nm = np.zeros(len(self.law.active))
+        self.unrealised_torque_nm: Dict[str, float] = {}
+
+    def step(self, t_s: float, angles_rad: Mapping[str, float],
+             velocities_rad_s: Mapping[str, float]) -> Tuple[np.ndarray, np.ndarray]:
+        """Return (pulse_width_us[8], current_ma[8]) for the 12-DOF state at ``t_s``."""
+        q = self.standing.from_mapping(angles_rad)
+        v = self.standing.from_mapping(velocities_rad_s)
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+            self.rejected_samples += 1
+            return self._copy_output()
+        try:
+            torques = self.law.active_torques(q, v)
+        except nakamura.SingularPassiveJacobian:
+            self.singular_samples += 1
+            return self._copy_output()
+        self.torques_nm = torques
+        pulse_width = np.zeros(NUM_CHANNELS)
+        current = np.zeros(NUM_CHANNELS)
+        unrealised = {}
+        for name, torque in zip(self.law.split.active_names, torques):
+            muscle = self.dof_muscles[name][0 if torque > 0.0 else 1]
+            channel = self.channel_of.get(muscle)
+            if channel is None:
+                if torque != 0.0:
+                    unrealised[name] = float(torque)
+                continue
+            width = self.recruitment[muscle].pulse_width_us(abs(float(torque)))
+            pulse_width[channel] = width
+            current[channel] = self.current_ma[channel] if width > 0.0 else 0.0
+        self.unrealised_torque_nm = unrealised
+        self._output = (pulse_width, current)
+        return self._copy_output()
+
+    def _copy_output(self) -> Tuple[np.ndarray, np.ndarray]:
+        return self._output[0].copy(), self._output[1].copy()
+
+
+def _channel_index(channel_muscles: Sequence[str]) -> Dict[str, int]:
+    entries = list(channel_muscles)
+    if len(entries) != NUM_CHANNELS:
+        raise ControllerConfigError('channel_muscles',
+                                    f'expected {NUM_CHANNELS} entries, got {len(entries)}')
+    index: Dict[str, int] = {}
+    for channel, muscle in enumerate(entries):
+        if muscle == 'none':
+            continue
+        if muscle in index:
+            raise ControllerConfigError('channel_muscles', f'{muscle!r} appears twice')
+        index[muscle] = channel
+    return index
+
+
+def _currents(current_ma: Sequence[float]) -> np.ndarray:
+    values = np.array(list(current_ma), dtype=float)
+    if values.shape != (NUM_CHANNELS,):
+        raise ControllerConfigError('current_ma', f'expected {NUM_CHANNELS} values')
+    if not np.all(np.isfinite(values)) or np.any(values < 0.0) or \
+            np.any(values > MAX_CURRENT_MA):
+        raise ControllerConfigError('current_ma', f'each must be in [0, {MAX_CURRENT_MA}] mA')
+    return values
+
+
+def controller_from_config(config: Mapping[str, object]) -> PdGravityController:
+    """
+    Build the controller from a ros__parameters-style mapping (config/controllers/).
+
+    Keys: ``active_dof`` (six names), ``kp_nm_rad``, ``kv_nm_s_rad``, ``mass_kg``,
+    ``height_m``, ``channel_muscles`` (eight), ``current_ma`` (eight), ``patient_profile``
+    (a name in config/patients/ whose quadriceps, hamstrings and gluteal curves are used) and
+    ``recruitment.<muscle>.{threshold_pw_us, saturation_pw_us, max_torque_nm}`` for others.
+    """
+    from fes_plant_sim import patient
+
+    def get(name: str, default: object) -> object:
+        return config.get(name, default)
+
+    try:
+        standing = QuietStandingModel(float(get('mass_kg', 66.7)), float(get('height_m', 1.72)))
+    except ValueError as error:
+        raise ControllerConfigError('mass_kg/height_m', str(error)) from None
+    active = list(get('active_dof', CASE_VI))
+    try:
+        law = PdGravityLaw(ClosedChain(standing), active, float(get('kp_nm_rad', PAPER_KP_NM_RAD)),
+                           float(get('kv_nm_s_rad', PAPER_KV_NM_S_RAD)))
+    except (KeyError, nakamura.SingularPassiveJacobian) as error:
+        raise ControllerConfigError('active_dof', str(error)) from None
+    except ValueError as error:
+        raise ControllerConfigError('active_dof', str(error)) from None
+    curves: Dict[str, Recruitment] = {}
+    profile_name = get('patient_profile', '')
+    if profile_name:
+        try:
+            profile = patient.load_named(str(profile_name))
+        except (OSError, ValueError, KeyError) as error:
+            raise ControllerConfigError('patient_profile', str(error)) from None
+        for muscle, params in profile.muscles.items():
+            curves[muscle] = Recruitment(params.threshold_pw_us, params.saturation_pw_us,
+                                         params.max_torque_nm)
+    table = get('recruitment', {}) or {}
+    if not isinstance(table, Mapping):
+        raise ControllerConfigError('recruitment', 'must be a mapping muscle -> curve')
+    for muscle, params in table.items():
+        try:
+            curves[str(muscle)] = Recruitment(float(params['threshold_pw_us']),
+                                              float(params['saturation_pw_us']),
+                                              float(params['max_torque_nm']))
+        except (KeyError, TypeError, ValueError) as error:
+            raise ControllerConfigError(f'recruitment.{muscle}', str(error)) from None
+    return PdGravityController(law, curves,
+                               list(get('channel_muscles', CONTRACT_CHANNEL_MUSCLES)),
+                               list(get('current_ma', (110.0,) * NUM_CHANNELS)))
+
+
+def default_config_path() -> pathlib.Path:
+    """Return config/controllers/quiet_standing.yaml of the source tree."""
+    here = pathlib.Path(__file__).resolve()
+    for parent in here.parents:
+        candidate = parent / 'config' / 'controllers' / 'quiet_standing.yaml'
+        if candidate.is_file():
+            return candidate
+    raise FileNotFoundError('config/controllers/quiet_standing.yaml not found above '
+                            f'{here}')
+
+
+def load_config(path: Optional[pathlib.Path] = None) -> Dict[str, object]:
+    """Return the ros__parameters of the quiet-standing controller's YAML file."""
+    import yaml
+    path = default_config_path() if path is None else pathlib.Path(path)
+    with open(path, encoding='utf-8') as stream:
+        data = yaml.safe_load(stream) or {}
+    for node in data.values():
+        if isinstance(node, Mapping) and 'ros__parameters' in node:
+            return dict(node['ros__parameters'])
+    raise ControllerConfigError(str(path), 'no <node>: ros__parameters: section')
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Run paper 003's section V with PD plus gravity compensation and print its figures."""
+    parser = argparse.ArgumentParser(description='Paper 003 section V: case VI under PD plus '
+                                     'gravity compensation, pushed at the HAT COM for 0.5 s.')
+    parser.add_argument('--frame', choices=sorted(section_v.PAPER_FRAMES), default='lateral',
+                        help="paper's x_w axis: 'lateral' (to the right, the default) or "
+                        "'forward'")
+    parser.add_argument('--plot', type=pathlib.Path, default=None,
+                        help='write a plot like Figure 3 to this PNG')
+    parser.add_argument('--dt', type=float, default=section_v.DT_S, help='RK4 step, s')
+    args = parser.parse_args(argv)
+    law = PdGravityLaw(ClosedChain(QuietStandingModel(), ChainParameters()))
+    run = section_v.simulate(law, frame=args.frame, dt_s=args.dt)
+    print(section_v.format_report(run))
+    if args.plot is not None:
+        section_v.plot_figure3(run, args.plot)
+        print(f'wrote {args.plot}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
