@@ -12,7 +12,7 @@ import math
 import os
 import pathlib
 import signal
-from typing import Dict, List
+from typing import Dict, List, Optional
 
 from fes_common.qos import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
 from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
@@ -29,9 +29,13 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 JOINTS = ['hip_left', 'knee_left', 'ankle_left', 'hip_right', 'knee_right', 'ankle_right']
-DEEP_RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                           reliability=ReliabilityPolicy.RELIABLE,
-                           durability=DurabilityPolicy.VOLATILE)
+# Latched with a deep history: the recorder gets every message whenever it matches.
+DEEP_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def plain(value: object) -> object:
@@ -139,13 +143,39 @@ def recorder_args(tmp_path: pathlib.Path, name: str, *extra: str) -> List[str]:
 
 
 def assert_published_equal(published: Dict[str, List[object]],
-                           decoded: Dict[str, List[object]], reader: str) -> None:
+                           decoded: Dict[str, List[object]], reader: str,
+                           probes: Optional[Dict[str, object]] = None) -> None:
+    """Assert each topic holds the published messages, after any leading handshake probes."""
     for topic, messages in published.items():
         got = decoded.get(topic, [])
+        probe = (probes or {}).get(topic)
+        while probe is not None and got and same(plain(probe), decoded_like(probe, got[0])):
+            got = got[1:]
         assert len(got) == len(messages), f'{reader}: {topic} has {len(got)}/{len(messages)}'
         for index, (sent, read) in enumerate(zip(messages, got)):
             assert same(plain(sent), decoded_like(sent, read)), (
                 f'{reader}: {topic}[{index}] differs: {plain(sent)} != {decoded_like(sent, read)}')
+
+
+def _recorded_topics(path: pathlib.Path) -> Dict[str, int]:
+    """Count the messages per topic already in a file being written."""
+    if not path.exists():
+        return {}
+    scratch = str(path) + '.peek'
+    bag_reader.recover(str(path), scratch)
+    counts: Dict[str, int] = {}
+    for message in bag_reader.iter_raw(scratch):
+        counts[message.topic] = counts.get(message.topic, 0) + 1
+    os.remove(scratch)
+    return counts
+
+
+def _probe(volatile: Dict[str, tuple], path: pathlib.Path) -> bool:
+    """Publish one probe on each topic; return whether every topic has reached the file."""
+    for publisher, probe in volatile.values():
+        publisher.publish(probe)
+    counts = _recorded_topics(path)
+    return all(counts.get(topic, 0) > 0 for topic in volatile)
 
 
 @pytest.mark.graph
@@ -162,46 +192,54 @@ def test_two_readers_decode_what_was_published(rclpy_context, ros_env, tmp_path)
     command_pub = node.create_publisher(StimulationCommand, 'stim/command', COMMAND_QOS)
     insoles_pub = node.create_publisher(Insoles, 'insoles', SENSOR_QOS)
     excluded_pub = node.create_publisher(String, 'excluded/chatter', COMMAND_QOS)
-    args = recorder_args(tmp_path, 'readers', '-p', 'exclude_regex:=["/excluded/.*"]')
+    args = recorder_args(tmp_path, 'readers', '-p', 'exclude_regex:=["/excluded/.*"]',
+                         '-p', 'chunk_interval_s:=0.05')
     log = str(tmp_path / 'recorder.log')
+    path = tmp_path / 'readers.mcap'
+    volatile = {'/joint_states': (joints_pub, make_joint_state(999)),
+                '/stim/command': (command_pub, make_command(999, source='probe')),
+                '/insoles': (insoles_pub, make_insoles(999))}
     with SpinningExecutor(rclpy_context, [node]), \
             NodeProcess('fes_control', 'recorder', ros_env, args, log_path=log) as recorder:
-        for publisher in (joints_pub, command_pub, insoles_pub):
-            assert wait_for(lambda p=publisher: p.get_subscription_count() >= 1, 20.0), \
-                pathlib.Path(log).read_text()
+        # A volatile reader takes only what is published after it has matched the writer, and
+        # only the reader knows when: publish probes until each topic has one in the file.
+        assert wait_for(lambda: _probe(volatile, path), 20.0, poll_s=0.05), \
+            pathlib.Path(log).read_text()
         published: Dict[str, List[object]] = {'/phase': [phase], '/sensors/health': [health],
                                               '/joint_states': [], '/stim/command': [],
                                               '/insoles': []}
         for i in range(60):
-            for topic, publisher, message in (
-                    ('/joint_states', joints_pub, make_joint_state(i)),
-                    ('/stim/command', command_pub, make_command(i)),
-                    ('/insoles', insoles_pub, make_insoles(i))):
+            for topic, (publisher, _) in volatile.items():
+                message = {'/joint_states': make_joint_state, '/stim/command': make_command,
+                           '/insoles': make_insoles}[topic](i)
                 publisher.publish(message)
                 published[topic].append(message)
             excluded_pub.publish(String(data=f'not recorded {i}'))
-        # A topic that appears late, after recording has started, is discovered and recorded.
-        late_pub = node.create_publisher(String, 'late/topic', COMMAND_QOS)
-        assert wait_for(lambda: late_pub.get_subscription_count() >= 1, 20.0)
+        # A topic that appears late, after recording has started, is discovered and recorded
+        # (latched, so that its messages reach the recorder whenever it matches).
+        late_pub = node.create_publisher(String, 'late/topic', LATE_QOS)
         published['/late/topic'] = [String(data='late but recorded'), String(data='')]
         for message in published['/late/topic']:
             late_pub.publish(message)
+        assert wait_for(lambda: _recorded_topics(path).get('/late/topic', 0) == 2, 20.0,
+                        poll_s=0.05)
         # The recorder asks every node for its parameters and records them as metadata.
-        assert wait_for(lambda: 'parameters:/rec_test_publisher' in _metadata_names(
-            tmp_path / 'readers.mcap'), 10.0, poll_s=0.1)
+        assert wait_for(lambda: 'parameters:/rec_test_publisher' in _metadata_names(path),
+                        10.0, poll_s=0.1)
         recorder.process.send_signal(signal.SIGTERM)
         assert recorder.process.wait(timeout=10.0) == 0
-    path = str(tmp_path / 'readers.mcap')
+    path = str(path)
     assert bag_reader.is_complete(path), pathlib.Path(log).read_text()
-    assert_published_equal(published, read_with_mcap(path), 'mcap+mcap_ros2')
-    assert_published_equal(published, read_with_rosbags(path), 'rosbags')
+    probes = {topic: message for topic, (_, message) in volatile.items()}
+    assert_published_equal(published, read_with_mcap(path), 'mcap+mcap_ros2', probes)
+    assert_published_equal(published, read_with_rosbags(path), 'rosbags', probes)
 
     channels = bag_reader.read_channels(path)
     assert not any(topic.startswith('/excluded') for topic in channels)
-    assert channels['/stim/command'][0] == 'fes_msgs/msg/StimulationCommand'
+    assert channels['/stim/command'].type_name == 'fes_msgs/msg/StimulationCommand'
     for topic, qos in (('/stim/command', COMMAND_QOS), ('/phase', LATCHED_QOS),
                        ('/joint_states', SENSOR_QOS)):
-        (offered,) = profiles_from_yaml(channels[topic][1]['offered_qos_profiles'])
+        (offered,) = profiles_from_yaml(channels[topic].metadata['offered_qos_profiles'])
         assert offered['reliability'] == qos.reliability.name.lower()
         assert offered['durability'] == qos.durability.name.lower()
         # Discovery does not carry history and depth (rosbag2 records the same 'unknown', 0).
@@ -225,7 +263,7 @@ def _metadata_names(path: pathlib.Path) -> List[str]:
 def test_sigkill_loses_at_most_the_open_chunk(rclpy_context, ros_env, tmp_path) -> None:
     chunk_bytes = 2000
     node = Node('rec_kill_publisher', context=rclpy_context)
-    publisher = node.create_publisher(StimulationCommand, 'stim/command', DEEP_RELIABLE)
+    publisher = node.create_publisher(StimulationCommand, 'stim/command', DEEP_LATCHED)
     # Chunks close on size only (the time bound is a minute), so the chunk boundaries are known.
     args = recorder_args(tmp_path, 'killed', '-p', f'chunk_size_bytes:={chunk_bytes}',
                          '-p', 'chunk_interval_s:=60.0', '-p', 'include_regex:=["/stim/.*"]')

@@ -79,8 +79,18 @@ def read_metadata(path: str) -> Dict[str, Dict[str, str]]:
         return {record.name: dict(record.metadata) for record in reader.iter_metadata()}
 
 
-def read_channels(path: str) -> Dict[str, Tuple[str, Dict[str, str]]]:
-    """Return {topic: (type name, channel metadata)} of a complete MCAP."""
+@dataclasses.dataclass
+class TopicInfo:
+    """A recorded channel: its type, schema and channel metadata."""
+
+    type_name: str
+    schema_encoding: str
+    schema_text: Optional[str]      # None for a channel recorded without schema
+    metadata: Dict[str, str]
+
+
+def read_channels(path: str) -> Dict[str, TopicInfo]:
+    """Return the channels of a complete MCAP by topic."""
     with open(path, 'rb') as stream:
         summary = make_reader(stream).get_summary()
     if summary is None:
@@ -88,7 +98,9 @@ def read_channels(path: str) -> Dict[str, Tuple[str, Dict[str, str]]]:
     channels = {}
     for channel in summary.channels.values():
         schema = summary.schemas.get(channel.schema_id)
-        channels[channel.topic] = (schema.name if schema else '', dict(channel.metadata))
+        channels[channel.topic] = TopicInfo(
+            schema.name if schema else '', schema.encoding if schema else '',
+            schema.data.decode() if schema else None, dict(channel.metadata))
     return channels
 
 
