@@ -16,15 +16,14 @@ from fes_common import parameters
 from fes_common.node_main import run_node
 from fes_common.qos import SENSOR_QOS
 from fes_msgs.msg import AcquisitionFrame
+from fes_sensors.boards import board, BOARD_NAMES
+from fes_sensors.frame_codec import HEADER_LEN
+from fes_sensors.pty_board import PtyBoard
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
-
-from fes_sensors.boards import BOARD_NAMES, board
-from fes_sensors.frame_codec import HEADER_LEN
-from fes_sensors.pty_board import PtyBoard
 
 # Noise between frames: contains a false sync pair, so the parser's resynchronisation is tested.
 GARBAGE = b'\x00\xa5\x5a\xff\x13'

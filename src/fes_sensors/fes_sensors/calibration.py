@@ -84,4 +84,3 @@ def counts_in_range(counts: Sequence[float], count_min: int, count_max: int) -> 
     """Return a mask of the counts the ADC can produce (outside = a broken link or board)."""
     counts_a = np.asarray(counts, dtype=float)
     return (counts_a >= count_min) & (counts_a <= count_max) & ~np.isnan(counts_a)
-

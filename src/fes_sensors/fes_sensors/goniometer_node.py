@@ -11,13 +11,12 @@ from typing import List, Optional
 from fes_common import parameters
 from fes_common.node_main import run_node
 from fes_common.qos import SENSOR_QOS
-from rclpy.time import Time
-from sensor_msgs.msg import JointState
-from std_srvs.srv import Trigger
-
 from fes_sensors.pipeline import Sample
 from fes_sensors.sensor_node import SensorNode
 from fes_sensors.velocity_filter import delay_samples, design_lowpass, VelocityEstimator
+from rclpy.time import Time
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
 
 JOINT_NAMES = ('hip_left', 'knee_left', 'ankle_left', 'hip_right', 'knee_right', 'ankle_right')
 # Plausible angles, rad (a choice, not from the papers: beyond these a goniometer has slipped or
@@ -89,8 +88,11 @@ class GoniometerNode(SensorNode):
                 response.message = 'zeroed: ' + ', '.join(
                     f'{name}={math.degrees(value):.2f} deg'
                     for name, value in zip(self.channel_names, reference))
-        log = self.get_logger().info if response.success else self.get_logger().warning
-        log(response.message)
+        # Two call sites: rclpy refuses one call site logging at two severities.
+        if response.success:
+            self.get_logger().info(response.message)
+        else:
+            self.get_logger().warning(response.message)
         return response
 
 

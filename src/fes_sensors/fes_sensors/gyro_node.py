@@ -6,11 +6,10 @@ from fes_common import parameters
 from fes_common.node_main import run_node
 from fes_common.parameters import ParameterError
 from fes_common.qos import SENSOR_QOS
-from rclpy.time import Time
-from sensor_msgs.msg import Imu
-
 from fes_sensors.pipeline import Sample
 from fes_sensors.sensor_node import SensorNode
+from rclpy.time import Time
+from sensor_msgs.msg import Imu
 
 # Paper 002: gyroscopes at pelvis, thighs, shanks and feet; channel order of docs/contracts.md.
 SEGMENTS = ('pelvis', 'thigh_left', 'shank_left', 'foot_left', 'thigh_right', 'shank_right',

@@ -6,11 +6,10 @@ from typing import List, Optional
 from fes_common import parameters
 from fes_common.node_main import run_node
 from fes_common.qos import SENSOR_QOS
-from geometry_msgs.msg import WrenchStamped
-from rclpy.time import Time
-
 from fes_sensors.pipeline import Sample
 from fes_sensors.sensor_node import SensorNode
+from geometry_msgs.msg import WrenchStamped
+from rclpy.time import Time
 
 SIDES = ('left', 'right')
 CHANNEL_NAMES = ('left_fx', 'left_fy', 'left_fz', 'right_fx', 'right_fy', 'right_fz')

@@ -6,11 +6,10 @@ from fes_common import parameters
 from fes_common.node_main import run_node
 from fes_common.qos import SENSOR_QOS
 from fes_msgs.msg import FootForce, Insoles
-from rclpy.time import Time
-
 from fes_sensors.insole_cop import centre_of_pressure
 from fes_sensors.pipeline import Sample
 from fes_sensors.sensor_node import SensorNode
+from rclpy.time import Time
 
 CELL_NAMES = ('left_heel', 'left_first_metatarsal', 'left_fifth_metatarsal',
               'right_heel', 'right_first_metatarsal', 'right_fifth_metatarsal')

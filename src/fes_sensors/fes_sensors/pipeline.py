@@ -8,12 +8,11 @@ parser) and publish what it returns.
 from dataclasses import dataclass
 from typing import List, Optional, Sequence
 
-import numpy as np
-
 from fes_sensors.boards import BoardSpec
 from fes_sensors.calibration import Calibration, counts_in_range
 from fes_sensors.frame_codec import FrameParser
 from fes_sensors.health import FLAG_CORRUPTED, HealthMonitor, SequenceTracker
+import numpy as np
 
 
 @dataclass(frozen=True)

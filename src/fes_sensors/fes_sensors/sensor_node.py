@@ -14,16 +14,15 @@ from fes_common import parameters
 from fes_common.parameters import ParameterError
 from fes_common.qos import LATCHED_QOS, SENSOR_QOS
 from fes_msgs.msg import AcquisitionFrame, SensorHealth, SignalHealth
-from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.time import Time
-
 from fes_sensors.boards import board
 from fes_sensors.calibration import Calibration
 from fes_sensors.health import FLAG_CORRUPTED, HealthMonitor
 from fes_sensors.latency import LatencyStats
 from fes_sensors.pipeline import BoardPipeline, Sample
 from fes_sensors.serial_link import Backoff, SerialReader
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
 
 SOURCES = ('sim', 'serial')
 
@@ -252,4 +251,3 @@ class SensorNode(Node):
         if self._reader is not None:
             self._reader.stop()
         super().destroy_node()
-

@@ -9,14 +9,18 @@ import threading
 from typing import Callable, Dict, List, Optional, Sequence
 
 from fes_common.qos import SENSOR_QOS
+from fes_common.testing import wait_for
 from fes_msgs.msg import AcquisitionFrame
-import numpy as np
-from rclpy.node import Node
-from sensor_msgs.msg import JointState
-
 from fes_sensors.boards import board
 from fes_sensors.goniometer_node import JOINT_NAMES
 from fes_sensors.trajectories import quantise
+import numpy as np
+from rcl_interfaces.srv import SetParameters
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
 
 def joint_trajectory(t_s: float) -> Dict[str, np.ndarray]:
     """Return angles and velocities of six joints moving differently (each sample unique)."""
@@ -42,8 +46,9 @@ class ScriptedPlant(Node):
     """
 
     def __init__(self, board_name: str = 'goniometer',
-                 counts_of: Optional[Callable[[int, float], Sequence[int]]] = None) -> None:
-        super().__init__(f'scripted_plant_{board_name}')
+                 counts_of: Optional[Callable[[int, float], Sequence[int]]] = None,
+                 context: Optional[Context] = None) -> None:
+        super().__init__(f'scripted_plant_{board_name}', context=context)
         self.spec = board(board_name)
         self.counts_of = counts_of or self._goniometer_counts
         self.raw_pub = self.create_publisher(AcquisitionFrame, f'plant/raw/{board_name}',
@@ -57,6 +62,13 @@ class ScriptedPlant(Node):
         self.truth: List[Dict[str, object]] = []
         self._t0: Optional[float] = None
         self.timer = self.create_timer(1.0 / self.spec.rate_hz, self._tick)
+
+    def vanish(self) -> None:
+        """Stop publishing and destroy the raw publisher, as a plant that exits."""
+        with self.lock:
+            self.paused = True
+        self.destroy_timer(self.timer)
+        self.destroy_publisher(self.raw_pub)
 
     def _goniometer_counts(self, k: int, t_s: float) -> Sequence[int]:
         angles = joint_trajectory(t_s)['position']
@@ -94,8 +106,8 @@ class ScriptedPlant(Node):
 class Collector(Node):
     """Keep every message of some topics, thread-safely."""
 
-    def __init__(self, name: str) -> None:
-        super().__init__(name)
+    def __init__(self, name: str, context: Optional[Context] = None) -> None:
+        super().__init__(name, context=context)
         self.lock = threading.Lock()
         self.messages: Dict[str, List[object]] = {}
 
@@ -117,3 +129,38 @@ class Collector(Node):
         """Return the newest message of ``topic``, or None."""
         with self.lock:
             return self.messages[topic][-1] if self.messages[topic] else None
+
+
+def call(node: Node, srv_type: type, name: str, request: object,
+         timeout_s: float = 10.0, attempts: int = 3) -> object:
+    """
+    Call a service from a node spun elsewhere; return the response (raise on timeout).
+
+    One client per node and service is kept: a fresh client's first response can be lost
+    while DDS is still matching the response topic, so an unanswered call is sent again
+    (the services called here are idempotent).
+    """
+    clients = node.__dict__.setdefault('_fes_test_clients', {})
+    if name not in clients:
+        clients[name] = node.create_client(srv_type, name)
+    client = clients[name]
+    if not client.wait_for_service(timeout_sec=timeout_s):
+        raise TimeoutError(f'service {name} did not appear')
+    for _ in range(attempts):
+        future = client.call_async(request)
+        if wait_for(future.done, timeout_s / attempts):
+            return future.result()
+        client.remove_pending_request(future)
+    raise TimeoutError(f'service {name} did not answer')
+
+
+def set_parameters(node: Node, target: str, values: Dict[str, object],
+                   timeout_s: float = 10.0) -> None:
+    """Set parameters of the node ``target`` through its parameter service."""
+    request = SetParameters.Request()
+    request.parameters = [Parameter(name, value=value).to_parameter_msg()
+                          for name, value in values.items()]
+    response = call(node, SetParameters, f'{target}/set_parameters', request, timeout_s)
+    failed = [r.reason for r in response.results if not r.successful]
+    if failed:
+        raise ValueError(f'could not set {values} on {target}: {failed}')

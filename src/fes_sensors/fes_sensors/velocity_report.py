@@ -10,12 +10,11 @@ import argparse
 import math
 from typing import Dict
 
-import numpy as np
-
 from fes_sensors.boards import BOARDS
 from fes_sensors.trajectories import quantise, sit_down_knee
 from fes_sensors.velocity_filter import (delay_samples, design_lowpass, magnitude,
                                          VelocityEstimator)
+import numpy as np
 
 
 def velocity_error(num_taps: int = 7, cutoff_hz: float = 27.5,

@@ -58,8 +58,6 @@ def test_unplugged_board_is_reopened_and_frames_flow_again(tmp_path: os.PathLike
         sequence = 0
 
         def send_until(predicate) -> bool:
-            nonlocal sequence
-
             def step() -> bool:
                 nonlocal sequence
                 sequence += 1

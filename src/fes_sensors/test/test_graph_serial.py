@@ -1,0 +1,153 @@
+"""
+Must show 2 and 3 over the serial path: scripted plant, board emulator, pty, goniometer node.
+
+The plant node (fes_plant_sim) was not in git when this was written; a scripted plant publishes
+the AcquisitionFrames of a known trajectory with its ground truth instead.
+"""
+
+import pathlib
+
+from fes_common.qos import LATCHED_QOS, SENSOR_QOS
+from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
+from fes_msgs.msg import SensorHealth, SignalHealth
+from fes_sensors.boards import BOARDS
+from fes_sensors.testing import call, Collector, joint_trajectory, ScriptedPlant, set_parameters
+from fes_sensors.velocity_filter import delay_samples, design_lowpass
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+CONFIG = pathlib.Path(__file__).resolve().parents[3] / 'config' / 'sensors'
+SPEC = BOARDS['goniometer']
+TAPS = 7
+
+pytestmark = [pytest.mark.graph, pytest.mark.slow]
+
+
+def start_pair(ros_env: dict, tmp_path: pathlib.Path, emulator_args: list = ()) -> tuple:
+    link = tmp_path / 'goniometer_board'
+    emulator = NodeProcess('fes_sensors', 'board_emulator', ros_env, ros_args=[
+        '-p', 'board:=goniometer', '-p', f'link:={link}', *emulator_args],
+        log_path=str(tmp_path / 'emulator.log'))
+    goniometer = NodeProcess('fes_sensors', 'goniometer', ros_env, ros_args=[
+        '--params-file', str(CONFIG / 'goniometer.yaml'), '-p', 'source:=serial',
+        '-p', f'port:={link}', '-p', 'reconnect.initial_s:=0.05', '-p', 'reconnect.max_s:=0.2',
+        '-p', 'health.corruption_window_s:=0.3', '-p', 'health.period_s:=0.1'],
+        log_path=str(tmp_path / 'goniometer.log'))
+    return emulator, goniometer
+
+
+def combined_flags(msg: SensorHealth) -> int:
+    flags = 0
+    for signal in msg.signals:
+        flags |= signal.flags
+    return flags
+
+
+def test_serial_joint_states_equal_the_ground_truth(rclpy_context: object, ros_env: dict,
+                                                    tmp_path: pathlib.Path,
+                                                    capsys: pytest.CaptureFixture) -> None:
+    emulator, goniometer = start_pair(ros_env, tmp_path)
+    with emulator, goniometer:
+        plant = ScriptedPlant(context=rclpy_context)
+        probe = Collector('probe', context=rclpy_context)
+        probe.collect(JointState, 'joint_states', SENSOR_QOS)
+        probe.collect(SensorHealth, 'sensors/health', LATCHED_QOS)
+        with SpinningExecutor(rclpy_context, [plant, probe]):
+            # Connected and receiving: the health turns clean once frames flow.
+            assert wait_for(lambda: probe.last('sensors/health') is not None
+                            and combined_flags(probe.last('sensors/health')) == 0, 20.0)
+            assert wait_for(lambda: len(probe.of('joint_states')) >= 250, 20.0)
+            with plant.lock:
+                plant.paused = True
+                truth = list(plant.truth)
+            measured = probe.of('joint_states')
+        health = probe.last('sensors/health')
+        assert goniometer.process.poll() is None and emulator.process.poll() is None
+    assert list(measured[0].name) == ['hip_left', 'knee_left', 'ankle_left', 'hip_right',
+                                      'knee_right', 'ankle_right']
+    truth_positions = np.array([t['position'] for t in truth])
+    truth_k = np.array([t['k'] for t in truth])
+    positions = np.array([m.position for m in measured])
+    # Pair each published sample with the ground-truth sample it came from: the one whose six
+    # angles all match within half a count (every sample of the trajectory is distinct).
+    distance = np.max(np.abs(positions[:, None, :] - truth_positions[None, :, :]), axis=2)
+    match = np.argmin(distance, axis=1)
+    half_count = SPEC.gain / 2.0
+    assert np.all(distance[np.arange(len(match)), match] <= half_count + 1e-9)
+    assert np.all(np.diff(match) > 0)                    # in order, none repeated
+    assert len(match) >= 0.9 * (match[-1] - match[0] + 1)  # best effort: few lost on loopback
+    # Velocities: the true velocity one filter delay earlier, within the quantisation noise
+    # through the filter (each difference is off by at most one count per period).
+    taps = design_lowpass(TAPS, 27.5, SPEC.rate_hz)
+    noise_bound = np.sum(np.abs(taps)) * SPEC.gain * SPEC.rate_hz
+    delay_s = delay_samples(TAPS) / SPEC.rate_hz
+    velocities = np.array([m.velocity for m in measured])
+    steady = slice(TAPS + 2, None)                       # after the filter has filled
+    expected = np.array([joint_trajectory(k / SPEC.rate_hz - delay_s)['velocity']
+                         for k in truth_k[match]])
+    error = np.abs(velocities[steady] - expected[steady])
+    # 2e-3 rad/s: the residual of the delay approximation on these sinusoids (<= 0.9 Hz).
+    with capsys.disabled():
+        print(f'\nserial end to end: {len(match)} of {match[-1] - match[0] + 1} samples, '
+              f'angle error max {np.max(distance[np.arange(len(match)), match]):.2e} rad '
+              f'(half count {half_count:.2e}), velocity error after the {delay_s * 1e3:.0f} ms '
+              f'delay max {np.max(error):.2e} rad/s (bound {noise_bound + 2e-3:.2e})')
+    assert np.max(error) <= noise_bound + 2e-3
+    assert health.frames_corrupted == 0 and health.disconnects == 0
+
+
+def test_serial_faults_end_in_the_right_flags_and_no_crash(rclpy_context: object,
+                                                           ros_env: dict,
+                                                           tmp_path: pathlib.Path) -> None:
+    emulator, goniometer = start_pair(ros_env, tmp_path, ['-p', 'unplug_duration_s:=1.0'])
+    with emulator, goniometer:
+        plant = ScriptedPlant(context=rclpy_context)
+        probe = Collector('probe', context=rclpy_context)
+        probe.collect(JointState, 'joint_states', SENSOR_QOS)
+        probe.collect(SensorHealth, 'sensors/health', LATCHED_QOS)
+
+        def health() -> SensorHealth:
+            return probe.last('sensors/health')
+
+        def clean() -> bool:
+            return health() is not None and combined_flags(health()) == 0
+
+        with SpinningExecutor(rclpy_context, [plant, probe]):
+            assert wait_for(clean, 20.0)
+
+            # Corrupted frames: every 10th frame fails its checksum.
+            set_parameters(probe, '/board_emulator', {'fault.corrupt_every_n': 10})
+            assert wait_for(lambda: health().frames_corrupted >= 3, 10.0)
+            assert any(combined_flags(m) == SignalHealth.FLAG_CORRUPTED
+                       for m in probe.of('sensors/health'))
+            # Each corrupted frame is also missing from the sequence.
+            assert abs(health().frames_dropped - health().frames_corrupted) <= 1
+            set_parameters(probe, '/board_emulator', {'fault.corrupt_every_n': 0})
+            assert wait_for(clean, 10.0)
+
+            # Noise bytes between frames: counted as corruption, no frame lost.
+            dropped = health().frames_dropped
+            corrupted = health().frames_corrupted
+            set_parameters(probe, '/board_emulator', {'fault.garbage_every_n': 5})
+            assert wait_for(lambda: health().frames_corrupted >= corrupted + 3, 10.0)
+            set_parameters(probe, '/board_emulator', {'fault.garbage_every_n': 0})
+            assert wait_for(clean, 10.0)
+            assert health().frames_dropped == dropped
+
+            # Unplugged, then plugged back after 1 s on a new pty.
+            response = call(probe, Trigger, '/board_emulator/unplug', Trigger.Request())
+            assert response.success
+            assert wait_for(lambda: combined_flags(health()) & SignalHealth.FLAG_DISCONNECTED
+                            and health().disconnects == 1, 10.0)
+            disconnected = health()
+            assert all(s.flags & SignalHealth.FLAG_DISCONNECTED for s in disconnected.signals)
+            assert wait_for(lambda: combined_flags(health()) & SignalHealth.FLAG_STALE, 10.0)
+            received = len(probe.of('joint_states'))
+            assert wait_for(clean, 20.0)
+            assert wait_for(lambda: len(probe.of('joint_states')) > received + 50, 10.0)
+            assert health().disconnects == 1
+        assert goniometer.process.poll() is None, 'the goniometer node died'
+        assert emulator.process.poll() is None
+        assert goniometer.stop() == 0
