@@ -7,14 +7,13 @@ work (schemas, QoS metadata, chunks flushed for crash safety) is in fes_control.
 """
 
 from array import array
-import importlib
 from typing import Dict, List, Optional, Set
 
 from fes_common.node_main import run_node
 from fes_common.parameters import (
     declare_float, declare_int, declare_string, declare_string_list, ParameterError)
 from fes_control.recording.bag_writer import BagWriter, COMPRESSIONS
-from fes_control.recording.schemas import ros2msg_schema, SchemaError, split_type_name
+from fes_control.recording.schemas import import_message_class, ros2msg_schema, SchemaError
 from fes_control.recording.session_info import (
     default_session_name, session_path, software_identity)
 from fes_control.recording.topic_filter import TopicFilter
@@ -52,12 +51,6 @@ def matching_qos(offered: List[QoSProfile], depth: int) -> QoSProfile:
         depth=max([depth] + [q.depth for q in offered]),
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
-
-
-def import_message_class(type_name: str) -> type:
-    """Import the Python class of ``pkg/msg/Type`` (needed for its type support)."""
-    package, name = split_type_name(type_name)
-    return getattr(importlib.import_module(f'{package}.msg'), name)
 
 
 class _ChannelCallback:

@@ -7,6 +7,7 @@ type's .msg text. The .msg files come from the installed packages (ament index),
 is the exact definition the publishers were built from.
 """
 
+import importlib
 import pathlib
 import re
 from typing import Callable, Dict, List, Optional
@@ -94,3 +95,9 @@ def ros2msg_schema(type_name: str,
         sections.append(f'{SEPARATOR}\nMSG: {dependency}\n{text.rstrip(chr(10))}')
         pending.extend(d for d in dependencies(text, dep_package) if d not in seen)
     return '\n'.join(sections) + '\n'
+
+
+def import_message_class(type_name: str) -> type:
+    """Import the Python class of ``pkg/msg/Type`` (its type support, for raw pub/sub)."""
+    package, name = split_type_name(type_name)
+    return getattr(importlib.import_module(f'{package}.msg'), name)
