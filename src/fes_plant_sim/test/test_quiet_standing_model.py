@@ -122,3 +122,13 @@ def test_both_legs_mean_the_same_anatomical_angles(standing):
             left = left_prox.T @ r[f'{distal}_left']
             right = right_prox.T @ r[f'{distal}_right']
             assert right == pytest.approx(MIRROR @ left @ MIRROR, abs=1e-12)
+
+
+def test_measured_geometry_overrides_the_proportions():
+    from dataclasses import replace
+    from fes_plant_sim.quiet_standing.model import geometry_from_height
+    wide = replace(geometry_from_height(PAPER_HEIGHT_M), hip_width=0.4)
+    standing = QuietStandingModel(geometry=wide)
+    assert standing.foot_reference.translation[1] == pytest.approx(-0.2)
+    with pytest.raises(ValueError, match='geometry.thigh'):
+        QuietStandingModel(geometry=replace(wide, thigh=-0.4))

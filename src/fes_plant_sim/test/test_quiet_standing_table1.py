@@ -64,10 +64,19 @@ def test_the_table_is_mirror_symmetric(reproduction):
     # A bilaterally symmetric model: a set and its left-right mirror have the same rank.
     _, results, _ = reproduction
     by_set = {frozenset(r.active): r.full_rank for r in results}
-    swap = {'left': 'right', 'right': 'left'}
     for active, full in by_set.items():
-        mirror = frozenset(f'{_kind(n)}_{swap[n.rsplit("_", 1)[1]]}' for n in active)
-        assert by_set[mirror] == full
+        assert by_set[frozenset(table1.mirror(active))] == full
+    assert table1.mirror(('knee_left', 'hip_abduction_right')) == \
+        ('knee_right', 'hip_abduction_left')
+
+
+def test_the_sets_the_paper_does_not_list_are_the_mirrors_of_its_cases(reproduction):
+    _, results, _ = reproduction
+    full = {frozenset(r.active) for r in results if r.full_rank}
+    paper = {frozenset(v) for v in table1.PAPER_TABLE_I.values()}
+    assert full - paper == {frozenset(table1.mirror(v)) for v in paper}
+    lines = table1.format_table(results).splitlines()
+    assert sorted(line.split()[1] for line in lines[9:15]) == sorted(table1.PAPER_TABLE_I)
 
 
 def test_rank_deficient_set_is_reported_singular(reproduction):

@@ -24,7 +24,7 @@ feet are massless in the tree root (welded) and carry Winter's foot parameters o
 
 from dataclasses import dataclass
 import math
-from typing import Dict, List, Sequence, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple
 
 from fes_plant_sim import anthropometry as anth
 import numpy as np
@@ -130,17 +130,24 @@ class QuietStandingModel:
     """
     Hold the Pinocchio model of paper 003's closed chain and its index maps.
 
+    ``geometry`` overrides the lengths from height (a measured patient).
+
     ``q`` and ``v`` everywhere in this subpackage are in Pinocchio's order (the tree order);
     ``paper_index`` maps paper order (``PAPER_DOFS``) to it, ``index(name)`` one joint name.
     """
 
-    def __init__(self, mass_kg: float = PAPER_MASS_KG, height_m: float = PAPER_HEIGHT_M):
+    def __init__(self, mass_kg: float = PAPER_MASS_KG, height_m: float = PAPER_HEIGHT_M,
+                 geometry: Optional[Geometry] = None):
         for label, value in (('mass_kg', mass_kg), ('height_m', height_m)):
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f'{label} must be a positive finite number, got {value!r}')
         self.mass_kg = float(mass_kg)
         self.height_m = float(height_m)
-        self.geometry = geometry_from_height(height_m)
+        self.geometry = geometry_from_height(height_m) if geometry is None else geometry
+        for label, value in vars(self.geometry).items():
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f'geometry.{label} must be a positive finite length, '
+                                 f'got {value!r}')
         self.model = self._build()
         self.data = self.model.createData()
         self.nv = self.model.nv

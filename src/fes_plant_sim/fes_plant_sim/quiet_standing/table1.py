@@ -130,6 +130,12 @@ def reproduce(chain: Optional[ClosedChain] = None) -> Tuple[List[CaseResult], Di
     return [analyse(chain, case, runs) for case in candidate_sets()], runs
 
 
+def mirror(active: Sequence[str]) -> Tuple[str, ...]:
+    """Return a set of DOF with legs A (left) and B (right) swapped."""
+    swap = {'left': 'right', 'right': 'left'}
+    return tuple(f'{name.rsplit("_", 1)[0]}_{swap[name.rsplit("_", 1)[1]]}' for name in active)
+
+
 def _cells(values: Sequence[str]) -> str:
     """Return eight 5-wide cells, two per joint group, groups two spaces apart."""
     groups = [' '.join(f'{v:^5}' for v in values[i:i + 2]) for i in range(0, 8, 2)]
@@ -140,7 +146,8 @@ def format_table(results: Sequence[CaseResult]) -> str:
     """
     Return the full-rank cases in Table I's layout, then the rank-deficient ones.
 
-    Paper cases keep the paper's numeral; full-rank sets the paper does not list are 'extra'.
+    Paper cases keep the paper's numeral; a full-rank set the paper does not list is labelled
+    'mirror N' when it is case N with legs A and B swapped, 'extra' otherwise.
     Each direction's column is the minimum rank of J_p over the perturbed postures, with the
     smallest sigma_min / sigma_max ratio; 'upright' is the rank at the equilibrium itself.
     """
@@ -169,8 +176,10 @@ def format_table(results: Sequence[CaseResult]) -> str:
     extra = [r for r in full if frozenset(r.active) not in paper_by_set]
     for result in in_paper:
         lines.append(row('case ' + paper_by_set[frozenset(result.active)], result))
+    mirrors = {frozenset(mirror(v)): k for k, v in PAPER_TABLE_I.items()}
     for result in extra:
-        lines.append(row('extra', result))
+        case = mirrors.get(frozenset(result.active))
+        lines.append(row('extra' if case is None else f'mirror {case}', result))
     lines.append(f"-- {len(full)} full-rank sets ({len(in_paper)} of the paper's 6, "
                  f'{len(extra)} it does not list); {len(deficient)} rank-deficient sets:')
     for result in deficient:
