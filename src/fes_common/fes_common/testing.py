@@ -8,52 +8,18 @@ traffic leaves loopback. Use from a package's ``test/conftest.py``::
     from fes_common.testing import ros_domain_id, rclpy_context, ros_env  # noqa: F401
 """
 
-import fcntl
 import os
-import pathlib
-import tempfile
 import threading
 import time
 from typing import Callable, Dict, Iterator, List
 
+from fes_common.domains import DomainLease, LOCK_DIR  # noqa: F401 (re-exported)
 from fes_common.processes import node_executable, NodeProcess  # noqa: F401 (re-exported)
 import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
-
-# Domain IDs 0 and 1 are left to users; Fast DDS allows up to 232 with default ports.
-FIRST_TEST_DOMAIN = 2
-LAST_TEST_DOMAIN = 200
-LOCK_DIR = pathlib.Path(tempfile.gettempdir()) / 'fes_ros_test_domains'
-
-
-class DomainLease:
-    """An exclusive claim on one ROS domain ID, held through an flock'ed file."""
-
-    def __init__(self) -> None:
-        LOCK_DIR.mkdir(exist_ok=True)
-        start = FIRST_TEST_DOMAIN + (os.getpid() % (LAST_TEST_DOMAIN - FIRST_TEST_DOMAIN))
-        span = LAST_TEST_DOMAIN - FIRST_TEST_DOMAIN + 1
-        for offset in range(span):
-            domain = FIRST_TEST_DOMAIN + (start - FIRST_TEST_DOMAIN + offset) % span
-            handle = open(LOCK_DIR / f'{domain}.lock', 'w')
-            try:
-                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                handle.close()
-                continue
-            self.domain_id = domain
-            self._handle = handle
-            return
-        raise RuntimeError('no free ROS domain ID for the test')
-
-    def release(self) -> None:
-        """Give the domain back."""
-        fcntl.flock(self._handle, fcntl.LOCK_UN)
-        self._handle.close()
-
 
 def isolated_ros_environment(domain_id: int) -> Dict[str, str]:
     """Return os.environ with loopback-only discovery and the given domain, for child processes."""

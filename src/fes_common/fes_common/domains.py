@@ -1,0 +1,42 @@
+"""
+Leases of ROS domain IDs, so that concurrent graphs on one machine never share a domain.
+
+Tests and the session launcher each take a domain of their own; the lease is an flock on a file,
+so it is released even when the process dies.
+"""
+
+import fcntl
+import os
+import pathlib
+import tempfile
+
+# Domain IDs 0 and 1 are left to users; Fast DDS allows up to 232 with default ports.
+FIRST_DOMAIN = 2
+LAST_DOMAIN = 200
+LOCK_DIR = pathlib.Path(tempfile.gettempdir()) / 'fes_ros_domains'
+
+
+class DomainLease:
+    """An exclusive claim on one ROS domain ID, held through an flock'ed file."""
+
+    def __init__(self) -> None:
+        LOCK_DIR.mkdir(exist_ok=True)
+        start = FIRST_DOMAIN + (os.getpid() % (LAST_DOMAIN - FIRST_DOMAIN))
+        span = LAST_DOMAIN - FIRST_DOMAIN + 1
+        for offset in range(span):
+            domain = FIRST_DOMAIN + (start - FIRST_DOMAIN + offset) % span
+            handle = open(LOCK_DIR / f'{domain}.lock', 'w')
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                handle.close()
+                continue
+            self.domain_id = domain
+            self._handle = handle
+            return
+        raise RuntimeError('no free ROS domain ID left to lease')
+
+    def release(self) -> None:
+        """Give the domain back."""
+        fcntl.flock(self._handle, fcntl.LOCK_UN)
+        self._handle.close()
