@@ -21,6 +21,7 @@ from rclpy.context import Context
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 
+
 def isolated_ros_environment(domain_id: int) -> Dict[str, str]:
     """Return os.environ with loopback-only discovery and the given domain, for child processes."""
     env = dict(os.environ)
