@@ -10,7 +10,6 @@ import dataclasses
 from typing import Dict, Iterable, Iterator, List, Optional, Tuple
 
 from fes_control.recording.bag_writer import LIBRARY, PROFILE
-from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
@@ -112,7 +111,7 @@ def _complete_records(path: str) -> Tuple[List[object], str]:
         try:
             for record in reader.records:
                 records.append(record)
-        except (McapError, EOFError, ValueError, OSError) as error:
+        except Exception as error:  # noqa: B902 - a cut record fails in struct, zstd, lz4 or mcap
             return records, f'{type(error).__name__}: {error}'
     return records, ''
 
