@@ -50,11 +50,11 @@ passive:
   # Double-exponential elastic moment plus viscous damping (form of Riener and Edrich 1999);
   # angles in the contract's conventions (docs/contracts.md). Values chosen: about 10 N m a few
   # degrees past each end of the range, steep beyond.
-  knee:  {low_rad: -0.05, high_rad: 2.1, k_low_nm: 4.0, k_high_nm: 4.0, slope_per_rad: 12.0,
+  knee:  {low_rad: -0.05, high_rad: 2.1, k_low_nm: 10.0, k_high_nm: 4.0, slope_per_rad: 20.0,
           damping_nm_s_rad: 3.0}
-  hip:   {low_rad: -0.30, high_rad: 2.0, k_low_nm: 4.0, k_high_nm: 4.0, slope_per_rad: 8.0,
+  hip:   {low_rad: -0.25, high_rad: 2.0, k_low_nm: 10.0, k_high_nm: 4.0, slope_per_rad: 10.0,
           damping_nm_s_rad: 3.0}
-  ankle: {low_rad: -0.35, high_rad: 0.35, k_low_nm: 4.0, k_high_nm: 4.0, slope_per_rad: 10.0,
+  ankle: {low_rad: -0.10, high_rad: 0.35, k_low_nm: 10.0, k_high_nm: 10.0, slope_per_rad: 10.0,
           damping_nm_s_rad: 3.0}
   neck_stiffness_nm_rad: 60.0   # chosen: voluntary neck control (not paralysed)
   neck_damping_nm_s_rad: 8.0
@@ -74,9 +74,9 @@ arm_effort:
   reaction_gain_s_rad: 0.25     # chosen: extra share per rad/s of knee flexion over comfort
   comfort_velocity_rad_s: 0.9   # chosen: ~50 deg/s
   reaction_time_s: 0.25         # chosen: voluntary reaction lag
-  horizontal_stiffness_n_m: 600.0   # chosen: arms hold the shoulders over the feet
-  horizontal_damping_n_s_m: 150.0
-  horizontal_max_n: 150.0
-  trunk_stiffness_nm_rad: 120.0     # chosen: arms/shoulder girdle keep the trunk upright
-  trunk_damping_nm_s_rad: 30.0
-  trunk_max_nm: 60.0
+  horizontal_stiffness_n_m: 1000.0  # chosen: arms hold the shoulders over the feet
+  horizontal_damping_n_s_m: 250.0
+  horizontal_max_n: 250.0
+  trunk_stiffness_nm_rad: 400.0     # chosen: above the trunk's gravity stiffness m g l
+  trunk_damping_nm_s_rad: 80.0
+  trunk_max_nm: 150.0

@@ -1,0 +1,505 @@
+"""
+The sit-stand-sit plant: the Pinocchio model of a profile with contacts, arms and muscles.
+
+State: q, v of the four joints (ankle, knee, hip, neck; body.JOINTS). Each call of
+``advance(duration)`` holds the delivered stimulation, and the slow forces (muscle torques,
+voluntary arm effort, spasticity) over at most one control period (CONTROL_CHUNK_S) and
+integrates the fast ones (compliant seat, passive joint moments, gravity) every ``dt_s`` with
+Pinocchio's articulated-body algorithm and semi-implicit (symplectic) Euler.
+
+Forces and why they are where they are:
+
+* feet: fixed to the ground (the foot link is the fixed base). The ground reaction and its
+  centre of pressure are computed from the ankle's joint reaction (``ground_reaction``); a
+  negative vertical reaction (the ground would have to pull) is counted, not prevented.
+* seat: a horizontal cushion at ``seat_height_m`` behind ``seat_front_m``, a spring-damper
+  (force >= 0) with regularised Coulomb friction at two points under the thigh (ischium under
+  the hip, and mid-thigh), SEAT_TISSUE_M below the thigh axis.
+* arms: the hands on the handles push the shoulders up by a share of body weight (ArmEffort),
+  and hold the shoulders over a reference (horizontal spring-damper) and the trunk upright (a
+  moment through the shoulder girdle), all bounded and faded out when the shoulder is out of
+  the arms' reach of the handles.
+* muscles: fes_plant_sim.muscles; knee flexor spasticity: a velocity-dependent flexion torque.
+* passive joint moments: double exponential at both ends of the range plus viscous damping;
+  the neck has a voluntary spring-damper (neck muscles are not paralysed).
+"""
+
+from dataclasses import dataclass, field
+import math
+from typing import Dict, Optional, Sequence, Tuple
+
+import numpy as np
+import pinocchio as pin
+
+from fes_plant_sim.body import AXIS_SIGN, Body, build_body, HEEL_BEHIND_ANKLE_FRACTION, to_urdf
+from fes_plant_sim.muscles import MuscleSet
+from fes_plant_sim.patient import MUSCLES, Profile
+
+GRAVITY = 9.81
+CONTROL_CHUNK_S = 0.01          # slow forces are held at most this long (one control period)
+SEAT_TISSUE_M = 0.07            # chosen: soft tissue and bone between thigh axis and seat
+SEAT_POINTS = (0.5, 1.0)        # contact points at these fractions of the thigh from the knee
+SEAT_FRICTION = 1.0             # chosen: clothing on an upholstered cushion
+FRICTION_VELOCITY_M_S = 0.02    # regularisation of Coulomb friction
+ARM_REACH_MARGIN_M = 0.05       # voluntary arm force fades over this margin at full reach
+# Straight arms on the handles: paper 000's second branch (handle - forearm - upper arm -
+# shoulder) as a one-sided distance constraint, stiff spring-damper when the arms are taut.
+ARM_TETHER_STIFFNESS_N_M = 20000.0   # chosen: both straight arms and the shoulder girdle
+ARM_TETHER_DAMPING_N_S_M = 800.0     # chosen: near-critical for the body on the arms
+SEATED_TRUNK_LEAN_RAD = 0.15    # chosen: the seated trunk leans about 9 deg forward
+STANDING_TRUNK_LEAN_RAD = 0.03  # chosen: reference trunk lean of the arms when standing
+STOP_DAMPING_S_RAD = 1.5        # chosen: Hunt-Crossley factor of the range-end moments
+EXP_FLOOR = -30.0               # e^-30: passive moment negligible, skipped (and its energy)
+EXP_KNEE = 6.0                  # passive moments grow linearly past e^6 (bounded stiffness)
+FOOT_COM_FRACTION = 0.25        # foot COM in front of the ankle axis, share of foot length
+# Insole cell positions along the foot from the heel, m (docs/contracts.md).
+HEEL_CELL_M, FORE_CELL_M = 0.02, 0.165
+
+DEFAULT_CHANNEL_MUSCLES = ('quadriceps_left', 'hamstrings_left', 'gluteal_left', 'none',
+                           'quadriceps_right', 'hamstrings_right', 'gluteal_right', 'none')
+JOINT_NAMES = ('hip_left', 'knee_left', 'ankle_left', 'hip_right', 'knee_right', 'ankle_right')
+
+
+@dataclass(frozen=True)
+class PlantOptions:
+    """Switches for the physics checks, and the integration step."""
+
+    muscles: bool = True
+    passive: bool = True       # elastic joint moments and the neck spring (conservative)
+    damping: bool = True       # joint and neck viscous damping
+    seat: bool = True
+    arms: bool = True
+    spasticity: bool = True
+    integrator: str = 'rk4'    # 'rk4' or 'euler' (semi-implicit)
+    dt_s: float = 0.005
+
+
+@dataclass(frozen=True)
+class TrialConditions:
+    """What varies between trials of one patient (batch draws these from a seed)."""
+
+    arm_share: float = 0.3               # the share of body weight the arms carry at rest
+    arm_left_fraction: float = 0.5       # share of the arm force on the left handle
+    arm_reaction_scale: float = 1.0      # scales the arm reaction to knee flexion velocity
+    spasticity_scale: float = 1.0        # scales the profile's spasticity gain
+    strength_scale: Tuple[float, ...] = field(default=(1.0,) * len(MUSCLES))
+
+    @staticmethod
+    def nominal(profile: Profile) -> 'TrialConditions':
+        """Return the profile's mean conditions."""
+        return TrialConditions(arm_share=profile.arm_effort.share_mean)
+
+
+def _u(phi: float) -> Tuple[float, float]:
+    return math.sin(phi), math.cos(phi)
+
+
+def _exp_linear(x: float) -> float:
+    """Return e^x, continued linearly past x = EXP_KNEE so the stiffness stays bounded."""
+    if x <= EXP_KNEE:
+        return math.exp(x)
+    return math.exp(EXP_KNEE) * (1.0 + x - EXP_KNEE)
+
+
+def _exp_linear_integral(x: float) -> float:
+    """Return the integral of _exp_linear from -infinity to x (its potential energy)."""
+    if x <= EXP_KNEE:
+        return math.exp(x)
+    d = x - EXP_KNEE
+    return math.exp(EXP_KNEE) * (1.0 + d + 0.5 * d * d)
+
+
+class Plant:
+    """One patient in the sit-stand-sit task, integrated without ROS."""
+
+    def __init__(self, profile: Profile, options: PlantOptions = PlantOptions(),
+                 conditions: Optional[TrialConditions] = None,
+                 channel_muscles: Sequence[str] = DEFAULT_CHANNEL_MUSCLES) -> None:
+        if len(channel_muscles) != 8:
+            raise ValueError(f'channel_muscles needs 8 entries, got {len(channel_muscles)}')
+        for name in channel_muscles:
+            if name != 'none' and name not in MUSCLES:
+                raise ValueError(f'channel_muscles: unknown muscle {name!r}; expected one of '
+                                 f'{list(MUSCLES)} or none')
+        self.profile = profile
+        self.options = options
+        self.conditions = conditions or TrialConditions.nominal(profile)
+        self.body: Body = build_body(profile)
+        self.urdf = to_urdf(self.body, profile.name)
+        self.model = pin.buildModelFromXML(self.urdf)
+        self.data = self.model.createData()
+        self.channel_index = [MUSCLES.index(n) if n != 'none' else -1 for n in channel_muscles]
+        self.muscles = MuscleSet(profile.muscles, profile.reference_current_ma,
+                                 self.conditions.strength_scale)
+        self._lengths = [link.length_m for link in self.body.links]
+        env = profile.environment
+        seg = profile.segments
+        self.handle = (env.handle_forward_m, env.handle_height_m)
+        self._seat_pack = (env.seat_height_m, env.seat_front_m, env.seat_stiffness_n_m,
+                           env.seat_damping_n_s_m)
+        self.reach_m = seg.upper_arm_m + seg.forearm_m
+        self.seated_hip_z = env.seat_height_m + SEAT_TISSUE_M
+        self.standing_hip_z = seg.ankle_height_m + seg.shank_m + seg.thigh_m
+        damp = 1.0 if options.damping else 0.0
+        self._passive_pack = tuple(
+            (p.low_rad, p.high_rad, p.k_low_nm, p.k_high_nm, p.slope_per_rad,
+             damp * p.damping_nm_s_rad)
+            for p in (profile.passive[j] for j in ('ankle', 'knee', 'hip')))
+        self._neck_k = profile.neck_stiffness_nm_rad
+        self._stop_damping = damp * STOP_DAMPING_S_RAD
+        self._neck_d = damp * profile.neck_damping_nm_s_rad
+        hamstrings = [profile.muscles[f'hamstrings_{s}'].max_torque_nm for s in ('left', 'right')]
+        self._spastic_max = np.array(hamstrings) * profile.spasticity.gain * \
+            self.conditions.spasticity_scale
+        self.reset('seated')
+
+    # ----------------------------------------------------------------- state and postures
+    def seated_posture(self) -> np.ndarray:
+        """Return q seated: shank vertical, thigh horizontal, trunk leaning slightly forward."""
+        return np.array([0.0, 0.5 * math.pi, 0.5 * math.pi + SEATED_TRUNK_LEAN_RAD, 0.0])
+
+    def standing_posture(self) -> np.ndarray:
+        """Return q standing: knees and hips nearly straight, trunk upright."""
+        return np.array([0.02, 0.03, 0.01 + STANDING_TRUNK_LEAN_RAD, 0.0])
+
+    def reset(self, posture: str = 'seated', q: Optional[Sequence[float]] = None,
+              v: Optional[Sequence[float]] = None) -> None:
+        """Reset time, state, muscles (rested, relaxed), spasticity and arm effort."""
+        if q is None:
+            if posture not in ('seated', 'standing'):
+                raise ValueError(f"posture must be 'seated' or 'standing', got {posture!r}")
+            q = self.seated_posture() if posture == 'seated' else self.standing_posture()
+        self.q = np.array(q, float)
+        self.v = np.zeros(4) if v is None else np.array(v, float)
+        self.t = 0.0
+        self.muscles.activation[:] = 0.0
+        self.muscles.fitness[:] = 1.0
+        self.muscles.drive[:] = 0.0
+        self.spasm = np.zeros(2)
+        self.arm_share = self.conditions.arm_share
+        self.seat_force = (0.0, 0.0)
+        self.arm_force = (0.0, 0.0)
+        self.tether_force = (0.0, 0.0)
+        self.arm_moment = 0.0
+        self.last_a = np.zeros(4)
+        self.ground_tension_count = 0
+        self.delivered = (np.zeros(8), np.zeros(8))
+
+    # ------------------------------------------------------------------------ stimulation
+    def set_stimulation(self, pulse_width_us: Sequence[float], current_ma: Sequence[float],
+                        frequency_hz: Optional[Sequence[float]] = None,
+                        pulses_per_period: Optional[Sequence[int]] = None) -> None:
+        """Set the delivered pulses of the 8 channels (held until the next call)."""
+        pw = np.nan_to_num(np.asarray(pulse_width_us, float), nan=0.0)
+        cur = np.nan_to_num(np.asarray(current_ma, float), nan=0.0)
+        if pw.shape != (8,) or cur.shape != (8,):
+            raise ValueError('pulse_width_us and current_ma need 8 values each')
+        freq = np.full(8, self.muscles.reference_hz[0]) if frequency_hz is None else \
+            np.asarray(frequency_hz, float)
+        ppp = np.ones(8) if pulses_per_period is None else np.asarray(pulses_per_period, float)
+        m_pw, m_cur, m_f, m_p = (np.zeros(len(MUSCLES)) for _ in range(4))
+        for channel, muscle in enumerate(self.channel_index):
+            if muscle >= 0 and pw[channel] * cur[channel] > m_pw[muscle] * m_cur[muscle]:
+                m_pw[muscle], m_cur[muscle] = pw[channel], cur[channel]
+                m_f[muscle], m_p[muscle] = freq[channel], ppp[channel]
+        self.delivered = (np.clip(pw, 0.0, None), np.clip(cur, 0.0, None))
+        self.muscles.set_stimulation(np.clip(m_pw, 0.0, None), np.clip(m_cur, 0.0, None),
+                                     m_f, m_p)
+
+    # ------------------------------------------------------------------------- kinematics
+    def absolute_angles(self, q: Optional[np.ndarray] = None) -> Tuple[float, ...]:
+        """Return each link's angle from the vertical, forward positive (shank..head)."""
+        q = self.q if q is None else q
+        shank = AXIS_SIGN[0] * q[0]
+        thigh = shank + AXIS_SIGN[1] * q[1]
+        trunk = thigh + AXIS_SIGN[2] * q[2]
+        return shank, thigh, trunk, trunk + AXIS_SIGN[3] * q[3]
+
+    def points(self, q: Optional[np.ndarray] = None) -> Dict[str, Tuple[float, float]]:
+        """Return the (x, z) of ankle, knee, hip, shoulder and head top in the world."""
+        x, z = 0.0, self.body.ankle_height_m
+        result = {'ankle': (x, z)}
+        for name, phi, length in zip(('knee', 'hip', 'shoulder', 'head_top'),
+                                     self.absolute_angles(q), self._lengths):
+            s, c = _u(phi)
+            x, z = x + length * s, z + length * c
+            result[name] = (x, z)
+        return result
+
+    def joint_states(self) -> Tuple[Dict[str, float], Dict[str, float]]:
+        """Return the true angles and velocities under the contract's joint names."""
+        ankle, knee, hip = self.q[0], self.q[1], self.q[2]
+        angles = {'hip': hip, 'knee': knee, 'ankle': ankle}
+        rates = {'hip': self.v[2], 'knee': self.v[1], 'ankle': self.v[0]}
+        return ({f'{j}_{s}': float(angles[j]) for s in ('left', 'right') for j in angles},
+                {f'{j}_{s}': float(rates[j]) for s in ('left', 'right') for j in rates})
+
+    # --------------------------------------------------------------------- slow forces
+    def _update_slow(self, dt: float) -> None:
+        opts = self.options
+        self.muscles.update(dt)
+        self._tau_slow = np.zeros(4)
+        if opts.spasticity:
+            sp = self.profile.spasticity
+            drive = min(1.0, max(0.0, (abs(self.v[1]) - sp.velocity_threshold_rad_s)
+                                 / sp.velocity_threshold_rad_s))
+            self.spasm += (drive - self.spasm) * (1.0 - math.exp(-dt / sp.time_constant_s))
+            self._tau_slow = self._tau_slow + np.array(
+                [0.0, float(self._spastic_max @ self.spasm), 0.0, 0.0])
+        self._arm_forces(dt)
+
+    def _arm_forces(self, dt: float) -> None:
+        if not self.options.arms:
+            self.arm_force, self.arm_moment = (0.0, 0.0), 0.0
+            return
+        arm = self.profile.arm_effort
+        pts = self.points()
+        sx, sz = pts['shoulder']
+        phi = self.absolute_angles()
+        trunk_rate = AXIS_SIGN[0] * self.v[0] + AXIS_SIGN[1] * self.v[1] + \
+            AXIS_SIGN[2] * self.v[2]
+        # Shoulder velocity from the chain (planar).
+        vx = vz = 0.0
+        rate = 0.0
+        for index in range(3):
+            rate += AXIS_SIGN[index] * self.v[index]
+            s, c = _u(phi[index])
+            vx += self._lengths[index] * rate * c
+            vz -= self._lengths[index] * rate * s
+        # Voluntary support: reacts to knee flexion velocity over comfort, after a lag.
+        flexion = max(0.0, self.v[1] - arm.comfort_velocity_rad_s)
+        target = min(arm.share_max, self.conditions.arm_share + arm.reaction_gain_s_rad *
+                     self.conditions.arm_reaction_scale * flexion)
+        self.arm_share += (target - self.arm_share) * (1.0 - math.exp(-dt / arm.reaction_time_s))
+        distance = math.hypot(sx - self.handle[0], sz - self.handle[1])
+        reach = min(1.0, max(0.0, (self.reach_m - distance) / ARM_REACH_MARGIN_M + 1.0))
+        hz = self.profile.mass_kg * GRAVITY * self.arm_share * reach
+        up = min(1.0, max(0.0, (pts['hip'][1] - self.seated_hip_z) /
+                          (self.standing_hip_z - self.seated_hip_z)))
+        # The arms keep the shoulders over the ankles (x = 0), sitting or standing.
+        fx = -arm.horizontal_stiffness_n_m * sx - arm.horizontal_damping_n_s_m * vx
+        fx = reach * max(-arm.horizontal_max_n, min(arm.horizontal_max_n, fx))
+        lean_ref = (1.0 - up) * SEATED_TRUNK_LEAN_RAD + up * STANDING_TRUNK_LEAN_RAD
+        moment = -arm.trunk_stiffness_nm_rad * (phi[2] - lean_ref) - \
+            arm.trunk_damping_nm_s_rad * trunk_rate
+        self.arm_moment = reach * max(-arm.trunk_max_nm, min(arm.trunk_max_nm, moment))
+        self.arm_force = (fx, hz)
+
+    # --------------------------------------------------------------------- fast forces
+    def _passive_torques(self, q: Sequence[float], v: Sequence[float]) -> list:
+        # Hot path (four times per step): plain floats, parameters pre-packed in __init__.
+        if not self.options.passive:
+            return [0.0, 0.0, 0.0, 0.0]
+        tau = [0.0, 0.0, 0.0, 0.0]
+        hunt = self._stop_damping
+        for index, (low, high, k_low, k_high, slope, damping) in enumerate(self._passive_pack):
+            angle = q[index]
+            x_low = slope * (low - angle)
+            x_high = slope * (angle - high)
+            rate = v[index]
+            moment = 0.0
+            # Hunt-Crossley style stop damping: the end-of-range moment grows with the rate of
+            # going further in (never pulls), so hitting a range end dissipates energy.
+            if x_low > EXP_FLOOR:
+                moment += k_low * (math.exp(x_low) if x_low <= EXP_KNEE else
+                                   _exp_linear(x_low)) * max(0.0, 1.0 - hunt * rate)
+            if x_high > EXP_FLOOR:
+                moment -= k_high * (math.exp(x_high) if x_high <= EXP_KNEE else
+                                    _exp_linear(x_high)) * max(0.0, 1.0 + hunt * rate)
+            tau[index] = moment - damping * rate
+        tau[3] = -self._neck_k * q[3] - self._neck_d * v[3]
+        return tau
+
+    def elastic_energy(self, q: Optional[np.ndarray] = None) -> float:
+        """Return the potential energy (J) stored in the passive elastic moments."""
+        q = self.q if q is None else q
+        if not self.options.passive:
+            return 0.0
+        total = 0.5 * self.profile.neck_stiffness_nm_rad * q[3] ** 2
+        for index, (low, high, k_low, k_high, slope, _) in enumerate(self._passive_pack):
+            for k, x in ((k_low, slope * (low - q[index])), (k_high, slope * (q[index] - high))):
+                if x > EXP_FLOOR:
+                    total += k / slope * _exp_linear_integral(x)
+        return total
+
+    def _seat(self, q: Sequence[float], v: Sequence[float], tau: list) -> Tuple[float, float]:
+        seat_height, seat_front, stiffness, damping = self._seat_pack
+        shank, thigh = AXIS_SIGN[0] * q[0], AXIS_SIGN[0] * q[0] + AXIS_SIGN[1] * q[1]
+        ws, wt = AXIS_SIGN[0] * v[0], AXIS_SIGN[0] * v[0] + AXIS_SIGN[1] * v[1]
+        ss, cs = _u(shank)
+        st, ct = _u(thigh)
+        ls, lt = self._lengths[0], self._lengths[1]
+        kx, kz = ls * ss, self.body.ankle_height_m + ls * cs
+        kvx, kvz = ls * ws * cs, -ls * ws * ss
+        total_x = total_z = 0.0
+        for fraction in SEAT_POINTS:
+            along = fraction * lt
+            # Point = knee + along * u(thigh) - tissue * n(thigh), n = (cos, -sin).
+            px = kx + along * st - SEAT_TISSUE_M * ct
+            pz = kz + along * ct + SEAT_TISSUE_M * st
+            depth = seat_height - pz
+            if depth <= 0.0 or px > seat_front:
+                continue
+            pvx = kvx + wt * (along * ct + SEAT_TISSUE_M * st)
+            pvz = kvz + wt * (-along * st + SEAT_TISSUE_M * ct)
+            fz = max(0.0, stiffness * depth - damping * pvz)
+            fx = -SEAT_FRICTION * fz * math.tanh(pvx / FRICTION_VELOCITY_M_S)
+            # Generalised forces on ankle and knee: s_j * ((p - p_j) x F)_y.
+            tau[0] += AXIS_SIGN[0] * ((pz - self.body.ankle_height_m) * fx - px * fz)
+            tau[1] += AXIS_SIGN[1] * ((pz - kz) * fx - (px - kx) * fz)
+            total_x += fx
+            total_z += fz
+        return total_x, total_z
+
+    def _arm_generalised(self) -> np.ndarray:
+        fx, fz = self.arm_force
+        if fx == 0.0 and fz == 0.0 and self.arm_moment == 0.0:
+            return np.zeros(4)
+        pts = self.points()
+        sx, sz = pts['shoulder']
+        tau = np.zeros(4)
+        for index, joint in enumerate(('ankle', 'knee', 'hip')):
+            jx, jz = pts[joint]
+            tau[index] = AXIS_SIGN[index] * ((sz - jz) * fx - (sx - jx) * fz + self.arm_moment)
+        return tau
+
+    # ------------------------------------------------------------------------ integration
+    def _acceleration(self, q: np.ndarray, v: np.ndarray, slow: np.ndarray) -> np.ndarray:
+        ql, vl = q.tolist(), v.tolist()
+        tau = self._passive_torques(ql, vl)
+        if self.options.seat:
+            self.seat_force = self._seat(ql, vl, tau)
+        if self.options.arms:
+            self.tether_force = self._tether(ql, vl, tau)
+        if self.options.muscles:
+            # Evaluated at every stage: the eccentric torque-velocity slope is a stiff damper
+            # on the light shank, unstable if held over a control period.
+            return pin.aba(self.model, self.data, q, v,
+                           slow + tau + self.muscles.joint_torques(q, v))
+        return pin.aba(self.model, self.data, q, v, slow + tau)
+
+    def _tether(self, q: Sequence[float], v: Sequence[float], tau: list) -> Tuple[float, float]:
+        # Shoulder position and velocity along the chain, and the joint positions on the way.
+        x, z = 0.0, self.body.ankle_height_m
+        vx = vz = phi = rate = 0.0
+        joints = []
+        for index in range(3):
+            joints.append((x, z))
+            phi += AXIS_SIGN[index] * q[index]
+            rate += AXIS_SIGN[index] * v[index]
+            s, c = math.sin(phi), math.cos(phi)
+            length = self._lengths[index]
+            x, z = x + length * s, z + length * c
+            vx, vz = vx + length * rate * c, vz - length * rate * s
+        dx, dz = self.handle[0] - x, self.handle[1] - z
+        distance = math.hypot(dx, dz)
+        stretch = distance - self.reach_m
+        if stretch <= 0.0:
+            return 0.0, 0.0
+        ux, uz = dx / distance, dz / distance
+        opening = -(vx * ux + vz * uz)   # rate at which the shoulder moves away
+        pull = max(0.0, ARM_TETHER_STIFFNESS_N_M * stretch + ARM_TETHER_DAMPING_N_S_M * opening)
+        fx, fz = pull * ux, pull * uz
+        for index, (jx, jz) in enumerate(joints):
+            tau[index] += AXIS_SIGN[index] * ((z - jz) * fx - (x - jx) * fz)
+        return fx, fz
+
+    def _rk4_step(self, slow: np.ndarray, h: float) -> None:
+        q, v = self.q, self.v
+        a1 = self._acceleration(q, v, slow)
+        v2 = v + 0.5 * h * a1
+        a2 = self._acceleration(q + 0.5 * h * v, v2, slow)
+        v3 = v + 0.5 * h * a2
+        a3 = self._acceleration(q + 0.5 * h * v2, v3, slow)
+        v4 = v + h * a3
+        a4 = self._acceleration(q + h * v3, v4, slow)
+        self.q = q + h / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4)
+        self.v = v + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        self.last_a = a1
+    def advance(self, duration_s: float) -> None:
+        """Integrate ``duration_s`` with the present stimulation (in control-period chunks)."""
+        dt = self.options.dt_s
+        remaining = duration_s
+        while remaining > 1e-12:
+            chunk = min(CONTROL_CHUNK_S, remaining)
+            self._update_slow(chunk)
+            slow = self._tau_slow + self._arm_generalised()
+            steps = max(1, int(round(chunk / dt)))
+            h = chunk / steps
+            if self.options.integrator == 'rk4':
+                for _ in range(steps):
+                    self._rk4_step(slow, h)
+            else:
+                for _ in range(steps):
+                    a = self._acceleration(self.q, self.v, slow)
+                    self.v = self.v + h * a
+                    self.q = self.q + h * self.v
+                    self.last_a = a
+            self.t += chunk
+            remaining -= chunk
+
+    # --------------------------------------------------------------------------- outputs
+    def energy(self) -> float:
+        """Return kinetic + gravitational (Pinocchio) + passive elastic energy (J)."""
+        kinetic = pin.computeKineticEnergy(self.model, self.data, self.q, self.v)
+        potential = pin.computePotentialEnergy(self.model, self.data, self.q)
+        return float(kinetic + potential) + self.elastic_energy()
+
+    def gravity_torques(self, q: Optional[np.ndarray] = None) -> np.ndarray:
+        """Return Pinocchio's generalised gravity torques g(q) (the torques that hold q)."""
+        q = self.q if q is None else np.asarray(q, float)
+        return np.array(pin.computeGeneralizedGravity(self.model, self.data, q))
+
+    def ground_reaction(self) -> Tuple[float, float, float]:
+        """
+        Return the ground's force on both feet (Fx, Fz, N) and the COP x from the ankle (m).
+
+        From the moving links' momentum rate (Pinocchio COM acceleration), gravity, seat and arm
+        forces, and the foot's moment balance about the ankle (the passive ankle moment is the
+        only moment the ankle transmits).
+        """
+        pin.centerOfMass(self.model, self.data, self.q, self.v, self.last_a)
+        moving = sum(link.mass_kg for link in self.body.links)
+        acom = self.data.acom[0]
+        sum_ma = acom * self.data.mass[0]
+        hands_x, hands_z = self.hand_force()
+        fos_x = sum_ma[0] - self.seat_force[0] - hands_x
+        fos_z = sum_ma[2] + moving * GRAVITY - self.seat_force[1] - hands_z
+        foot_weight = self.body.foot_mass_kg * GRAVITY
+        fx, fz = fos_x, fos_z + foot_weight
+        ankle_tau = self._passive_torques(self.q.tolist(), self.v.tolist())[0]
+        if fz <= 1e-6:
+            self.ground_tension_count += 1
+            return fx, fz, 0.0
+        foot_x = FOOT_COM_FRACTION * self.body.foot_length_m
+        cop = (foot_x * foot_weight - AXIS_SIGN[0] * ankle_tau -
+               self.body.ankle_height_m * fx) / fz
+        return fx, fz, cop
+
+    def insole_forces(self) -> np.ndarray:
+        """Return the six insole cell forces (N): left heel, 1st, 5th, right heel, 1st, 5th."""
+        _, fz, cop = self.ground_reaction()
+        if fz <= 0.0:
+            return np.zeros(6)
+        from_heel = cop + HEEL_BEHIND_ANKLE_FRACTION * self.body.foot_length_m
+        fore = min(1.0, max(0.0, (from_heel - HEEL_CELL_M) / (FORE_CELL_M - HEEL_CELL_M)))
+        side = 0.5 * fz
+        cells = [side * (1.0 - fore), 0.5 * side * fore, 0.5 * side * fore]
+        return np.array(cells + cells)
+
+    def hand_force(self) -> Tuple[float, float]:
+        """Return the total force (x, z; N) the handles exert on the patient through the arms."""
+        return (self.arm_force[0] + self.tether_force[0], self.arm_force[1] + self.tether_force[1])
+
+    def handle_forces(self) -> np.ndarray:
+        """Return the handles' reaction on the patient: left Fx, Fy, Fz, right Fx, Fy, Fz (N)."""
+        fx, fz = self.hand_force()
+        left = self.conditions.arm_left_fraction
+        return np.array([left * fx, left * fz, 0.0, (1 - left) * fx, (1 - left) * fz, 0.0])
+
+    def segment_rates(self) -> Dict[str, float]:
+        """Return the sagittal angular velocity of pelvis, thighs, shanks, feet (rad/s)."""
+        shank = AXIS_SIGN[0] * self.v[0]
+        thigh = shank + AXIS_SIGN[1] * self.v[1]
+        pelvis = thigh + AXIS_SIGN[2] * self.v[2]
+        return {'pelvis': pelvis, 'thigh': thigh, 'shank': shank, 'foot': 0.0}
