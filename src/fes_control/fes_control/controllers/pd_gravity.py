@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import math
 import pathlib
 import sys
+import time
 from typing import Dict, Mapping, Optional, Sequence, Tuple
 
 from fes_plant_sim.quiet_standing import nakamura, section_v
@@ -340,9 +341,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         help='write a plot like Figure 3 to this PNG')
     parser.add_argument('--dt', type=float, default=section_v.DT_S, help='RK4 step, s')
     args = parser.parse_args(argv)
+    from fes_common.machine import describe_machine
     law = PdGravityLaw(ClosedChain(QuietStandingModel(), ChainParameters()))
+    start = time.perf_counter()
     run = section_v.simulate(law, frame=args.frame, dt_s=args.dt)
+    wall = time.perf_counter() - start
     print(section_v.format_report(run))
+    steps = int(round(section_v.DURATION_S / args.dt))
+    print(f'simulation: {steps} RK4 steps of {args.dt * 1e3:g} ms in {wall:.2f} s wall time '
+          f'({section_v.DURATION_S / wall:.2f} x real time) on {describe_machine()}')
     if args.plot is not None:
         section_v.plot_figure3(run, args.plot)
         print(f'wrote {args.plot}')
