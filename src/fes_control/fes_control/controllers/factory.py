@@ -16,12 +16,12 @@ from fes_control.controllers.onzoff import ONZOFF_SPECS, OnZoffSitDown
 from fes_control.controllers.open_loop import Hold, OPEN_LOOP_SIT_DOWN_SPECS, RampToZero
 from fes_control.controllers.open_loop import STAND_UP_SPECS, StandUpRamp
 from fes_control.controllers.params import check_value, ControllerConfigError, LEGS, ParamSpec
-from fes_control.controllers.params import flatten, validate_group
+from fes_control.controllers.params import validate_group
 from fes_control.controllers.phases import BUCKLE1, FAULT, SITTING, STANDING, STANDING_UP
 from fes_control.controllers.sit_down import OpenLoopSitDown, SIT_DOWN_SPECS
 from fes_control.controllers.standing import KEC_SPECS, KneeExtensionController, KneePid
 from fes_control.controllers.standing import PID_SPECS
-import yaml
+from fes_control.recording.parameter_files import node_parameters
 
 # Per-leg parameter groups: ``<group>.<leg>.<name>``.
 GROUPS: Dict[str, Sequence[ParamSpec]] = {
@@ -78,13 +78,10 @@ def load_config(values: Mapping[str, object]) -> ControllerConfig:
 
 def read_parameter_files(paths: Iterable[Union[str, pathlib.Path]],
                          node_name: str = 'controller') -> Dict[str, object]:
-    """Merge the ros__parameters of ``/**`` and of ``node_name`` from YAML files, flattened."""
+    """Merge what ``node_name`` gets from each ros__parameters YAML file, flattened, in order."""
     merged: Dict[str, object] = {}
     for path in paths:
-        document = yaml.safe_load(pathlib.Path(path).read_text()) or {}
-        for key in ('/**', node_name, '/' + node_name):
-            block = document.get(key, {})
-            merged.update(flatten(block.get('ros__parameters', {})))
+        merged.update(node_parameters(pathlib.Path(path).read_text(), node_name))
     return merged
 
 

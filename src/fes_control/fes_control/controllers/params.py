@@ -80,18 +80,6 @@ def require_order(key: str, lower: float, upper: float, what: str) -> None:
         raise ControllerConfigError(key, f'{what} (got {lower} and {upper})')
 
 
-def flatten(tree: Mapping[str, object], prefix: str = '') -> Dict[str, object]:
-    """Flatten nested dicts (a YAML ``ros__parameters`` block) to dotted keys."""
-    flat: Dict[str, object] = {}
-    for key, value in tree.items():
-        name = f'{prefix}{key}'
-        if isinstance(value, Mapping):
-            flat.update(flatten(value, name + '.'))
-        else:
-            flat[name] = value
-    return flat
-
-
 def all_keys(group: str, specs: Iterable[ParamSpec]) -> Dict[str, ParamSpec]:
     """Return every dotted key of a group (both legs) with its spec, for declaring ROS params."""
     return {leg_key(group, leg, spec.name): spec for leg in LEGS for spec in specs}
