@@ -17,7 +17,7 @@ from fes_common.node_main import run_node
 from fes_common.qos import SENSOR_QOS
 from fes_msgs.msg import AcquisitionFrame
 from fes_sensors.boards import board, BOARD_NAMES
-from fes_sensors.frame_codec import HEADER_LEN
+from fes_sensors.frame_codec import HEADER_LEN, MAX_CHANNELS
 from fes_sensors.pty_board import PtyBoard
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -54,6 +54,7 @@ class BoardEmulatorNode(Node):
             raise parameters.ParameterError('link', f'{link} exists and is not a symlink')
         path = self.board.plug()
         self.frames_in = 0
+        self.frames_ignored = 0
         self._replug_timer = None
         qos = SENSOR_QOS
         if reliable:
@@ -75,7 +76,11 @@ class BoardEmulatorNode(Node):
         return every > 0 and self.frames_in % every == 0
 
     def _on_frame(self, msg: AcquisitionFrame) -> None:
-        if msg.board != self.board.spec.name or not msg.counts:
+        if msg.board != self.board.spec.name or not 1 <= len(msg.counts) <= MAX_CHANNELS:
+            self.frames_ignored += 1
+            self.get_logger().warning(
+                f"ignoring frames of board '{msg.board}' with {len(msg.counts)} counts",
+                once=True)
             return
         self.frames_in += 1
         if self._due('fault.drop_every_n'):

@@ -63,10 +63,9 @@ class GoniometerNode(SensorNode):
         """Publish the angles and their filtered velocities."""
         # Velocities from the uncorrected angles: zeroing shifts them by a constant, which must
         # not show up as a step in the difference.
-        uncorrected = self.pipeline.last_uncorrected
         velocities: List[float] = [
             estimator.update(float(angle), sample.periods)
-            for estimator, angle in zip(self.estimators, uncorrected)]
+            for estimator, angle in zip(self.estimators, sample.uncorrected)]
         msg = JointState()
         msg.header.stamp = stamp.to_msg()
         msg.header.frame_id = self.frame_id

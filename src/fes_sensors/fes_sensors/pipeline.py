@@ -20,7 +20,8 @@ class Sample:
     """The calibrated values of one frame, and the sample periods since the previous frame."""
 
     sequence: int
-    values: np.ndarray
+    values: np.ndarray          # calibrated, zero reference subtracted
+    uncorrected: np.ndarray     # calibrated, before the zero reference
     periods: int
 
 
@@ -57,7 +58,7 @@ class BoardPipeline:
         impossible = ~counts_in_range(counts, self.spec.count_min, self.spec.count_max)
         self.health.record_frame(values, now_s, impossible)
         self.last_uncorrected = uncorrected
-        return Sample(sequence, values, periods)
+        return Sample(sequence, values, uncorrected, periods)
 
     def feed_bytes(self, data: bytes, now_s: float) -> List[Sample]:
         """Parse serial bytes; process the frames of this board they complete."""

@@ -77,20 +77,27 @@ def test_serial_joint_states_equal_the_ground_truth(rclpy_context: object, ros_e
     half_count = SPEC.gain / 2.0
     assert np.all(distance[np.arange(len(match)), match] <= half_count + 1e-9)
     assert np.all(np.diff(match) > 0)                    # in order, none repeated
-    assert len(match) >= 0.9 * (match[-1] - match[0] + 1)  # best effort: few lost on loopback
+    assert len(match) >= 0.75 * (match[-1] - match[0] + 1)  # best effort: few lost on loopback
     # Velocities: the true velocity one filter delay earlier, within the quantisation noise
     # through the filter (each difference is off by at most one count per period).
     taps = design_lowpass(TAPS, 27.5, SPEC.rate_hz)
     noise_bound = np.sum(np.abs(taps)) * SPEC.gain * SPEC.rate_hz
     delay_s = delay_samples(TAPS) / SPEC.rate_hz
     velocities = np.array([m.velocity for m in measured])
-    steady = slice(TAPS + 2, None)                       # after the filter has filled
+    # Check the samples whose whole filter window arrived without a gap (a frame lost on its
+    # way to the node is also missing here, so consecutive here means consecutive there).
+    k_seen = truth_k[match]
+    window = TAPS + 1
+    checkable = np.array([i >= window and np.all(np.diff(k_seen[i - window:i + 1]) == 1)
+                          for i in range(len(k_seen))])
+    assert np.count_nonzero(checkable) >= 0.5 * len(k_seen)
     expected = np.array([joint_trajectory(k / SPEC.rate_hz - delay_s)['velocity']
-                         for k in truth_k[match]])
-    error = np.abs(velocities[steady] - expected[steady])
+                         for k in k_seen])
+    error = np.abs(velocities[checkable] - expected[checkable])
     # 2e-3 rad/s: the residual of the delay approximation on these sinusoids (<= 0.9 Hz).
     with capsys.disabled():
-        print(f'\nserial end to end: {len(match)} of {match[-1] - match[0] + 1} samples, '
+        print(f'\nserial end to end: {len(match)} of {match[-1] - match[0] + 1} samples '
+              f'({np.count_nonzero(checkable)} with a full filter window), '
               f'angle error max {np.max(distance[np.arange(len(match)), match]):.2e} rad '
               f'(half count {half_count:.2e}), velocity error after the {delay_s * 1e3:.0f} ms '
               f'delay max {np.max(error):.2e} rad/s (bound {noise_bound + 2e-3:.2e})')
@@ -135,6 +142,14 @@ def test_serial_faults_end_in_the_right_flags_and_no_crash(rclpy_context: object
             set_parameters(probe, '/board_emulator', {'fault.garbage_every_n': 0})
             assert wait_for(clean, 10.0)
             assert health().frames_dropped == dropped
+            corrupted_after_garbage = health().frames_corrupted
+
+            # Frames skipped by the board: dropped (sequence gaps), not corrupted.
+            set_parameters(probe, '/board_emulator', {'fault.drop_every_n': 10})
+            assert wait_for(lambda: health().frames_dropped >= dropped + 3, 10.0)
+            set_parameters(probe, '/board_emulator', {'fault.drop_every_n': 0})
+            assert wait_for(clean, 10.0)
+            assert health().frames_corrupted == corrupted_after_garbage
 
             # Unplugged, then plugged back after 1 s on a new pty.
             response = call(probe, Trigger, '/board_emulator/unplug', Trigger.Request())

@@ -95,3 +95,17 @@ def test_zero_refuses_an_unhealthy_or_seated_posture_and_accepts_standing() -> N
     np.testing.assert_allclose(reference, -math.pi + standing * SPEC.gain)
     sample = chain.process(3, [standing] * 6, 0.03)
     np.testing.assert_allclose(sample.values, 0.0, atol=1e-12)
+
+
+def test_every_sample_of_one_read_keeps_its_own_values() -> None:
+    # Several frames arrive in one read under load: each sample must carry its own frame's
+    # values (the velocity filter is fed from them), not the last frame's.
+    chain = pipeline()
+    chain.process(0, [MID] * 6, 0.0)
+    chain.zero(0.35, 0.0)
+    chunk = b''.join(encode_frame(SPEC.board_id, k, [MID + 100 * k] * 6) for k in range(1, 5))
+    samples = chain.feed_bytes(chunk, 0.01)
+    expected = [-math.pi + (MID + 100 * k) * SPEC.gain for k in range(1, 5)]
+    np.testing.assert_allclose([s.uncorrected[3] for s in samples], expected)
+    np.testing.assert_allclose([s.values[3] for s in samples],
+                               [e - expected[0] + 100 * SPEC.gain for e in expected])
