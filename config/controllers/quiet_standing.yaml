@@ -19,7 +19,9 @@ quiet_standing_controller:
     # Quadriceps, hamstrings and gluteal recruitment curves of this patient profile
     # (config/patients/subject_paper003.yaml).
     patient_profile: subject_paper003
-    # Linear recruitment curves for the muscles the profile does not have (at the current above).
+    # Recruitment curves for the muscles the profile does not have, in the issue-4 muscle model's
+    # form (fes_plant_sim.muscles: smoothstep between threshold and saturation pulse width at the
+    # reference current, 110 mA unless reference_current_ma is given), no torque-angle factor.
     recruitment:
       # Paper 003 section V: up to 52 Nm of ankle (plantar)flexion torque at 300 us (35 Hz,
       # 20-48 mA, Compex Motion); threshold chosen as for the profile's hamstrings.

@@ -3,7 +3,7 @@
 import math
 
 from fes_control.controllers import pd_gravity
-from fes_plant_sim import patient
+from fes_plant_sim import muscles, patient
 from fes_plant_sim.quiet_standing import nakamura, section_v
 from fes_plant_sim.quiet_standing.closed_chain import ClosedChain
 from fes_plant_sim.quiet_standing.model import DOF_NAMES, QuietStandingModel
@@ -136,13 +136,31 @@ def test_bad_config_fails_with_the_parameter_name(key, value):
         pd_gravity.controller_from_config(config)
 
 
-def test_recruitment_inverse_round_trips_and_saturates():
-    curve = pd_gravity.Recruitment(80.0, 300.0, 52.0)
-    for torque in (0.5, 13.0, 26.0, 51.9):
-        assert curve.torque_nm(curve.pulse_width_us(torque)) == pytest.approx(torque)
-    assert curve.pulse_width_us(26.0) == pytest.approx(80.0 + 0.5 * 220.0)
-    assert curve.pulse_width_us(500.0) == 300.0
-    assert curve.pulse_width_us(0.0) == 0.0 and curve.pulse_width_us(-5.0) == 0.0
+def _smoothstep_inverse(r: float) -> float:
+    """Return x in [0, 1] with 3 x^2 - 2 x^3 = r (issue-4 recruitment) from the cubic's roots."""
+    roots = np.roots([-2.0, 3.0, 0.0, -r])
+    real = [z.real for z in roots if abs(z.imag) < 1e-9 and -1e-9 <= z.real <= 1.0 + 1e-9]
+    return min(real)
+
+
+def test_recruitment_inverse_matches_the_muscle_model_by_hand():
+    curve = pd_gravity.Recruitment(80.0, 300.0, 52.0, reference_current_ma=110.0,
+                                   optimal_angle_rad=1.05, angle_width_rad=1.0)
+    angle = 0.2
+    factor = math.exp(-((angle - 1.05) / 1.0) ** 2)
+    for torque in (0.5, 10.0, 20.0):
+        width = curve.pulse_width_us(torque, 110.0, angle)
+        x = _smoothstep_inverse(torque / (52.0 * factor))
+        assert width == pytest.approx(80.0 + x * 220.0, abs=1e-6)
+        assert curve.torque_nm(width, 110.0, angle) == pytest.approx(torque, rel=1e-9)
+    # Twice the current, half the pulse width for the same charge (issue-4 model).
+    assert curve.pulse_width_us(10.0, 55.0, angle) == \
+        pytest.approx(2.0 * curve.pulse_width_us(10.0, 110.0, angle))
+    # More than the muscle gives at this angle: saturation; nothing asked: off.
+    assert curve.pulse_width_us(52.0 * factor * 1.01, 110.0, angle) == 300.0
+    assert curve.pulse_width_us(500.0, 30.0, angle) == pd_gravity.MAX_PULSE_WIDTH_US
+    assert curve.pulse_width_us(0.0, 110.0) == 0.0 and curve.pulse_width_us(-5.0, 110.0) == 0.0
+    assert curve.pulse_width_us(5.0, 0.0) == 0.0
     with pytest.raises(ValueError):
         pd_gravity.Recruitment(300.0, 80.0, 52.0)
 
@@ -159,22 +177,31 @@ def _state(**angles: float):
 
 
 def test_controller_routes_torques_to_channels(controller):
-    angles, velocities = _state(knee_left=0.05, knee_right=-0.02)
+    angles, velocities = _state(knee_left=0.01, knee_right=-0.02)
     pulse_width, current = controller.step(0.0, angles, velocities)
     torques = dict(zip(controller.law.split.active_names, controller.torques_nm))
     profile = patient.load_named('subject_paper003')
     # Left knee flexed: an extension (negative) torque, to the left quadriceps on channel 1.
     assert torques['knee_left'] < 0.0
     quad = profile.muscles['quadriceps_left']
-    share = min(-torques['knee_left'] / quad.max_torque_nm, 1.0)
-    expected = quad.threshold_pw_us + share * (quad.saturation_pw_us - quad.threshold_pw_us)
-    assert pulse_width[0] == pytest.approx(expected)
+    factor = math.exp(-((0.01 - muscles.OPTIMAL_ANGLE_RAD['quadriceps'])
+                        / quad.angle_width_rad) ** 2)
+    share = -torques['knee_left'] / (quad.max_torque_nm * factor)
+    assert 0.0 < share < 1.0
+    x = _smoothstep_inverse(share)
+    expected = quad.threshold_pw_us + x * (quad.saturation_pw_us - quad.threshold_pw_us)
+    assert pulse_width[0] == pytest.approx(expected, abs=1e-6)
     assert current[0] == 110.0
     assert pulse_width[1] == 0.0 and current[1] == 0.0  # hamstrings off
     # The ankles have no channel in the contract's map: reported, not delivered.
     assert set(controller.unrealised_torque_nm) >= {'ankle_left', 'ankle_right'}
     assert pulse_width[3] == 0.0 and pulse_width[7] == 0.0
     assert np.all(pulse_width <= pd_gravity.MAX_PULSE_WIDTH_US)
+    # Near full extension the quadriceps are weak (torque-angle factor): 3 deg of flexion asks
+    # more than they give, and they saturate.
+    pulse_width, _ = controller.step(0.01, *_state(knee_left=0.05))
+    assert -controller.torques_nm[2] > quad.max_torque_nm * math.exp(-1.0)
+    assert pulse_width[0] == quad.saturation_pw_us
 
 
 def test_controller_holds_its_output_on_bad_samples(controller):

@@ -13,11 +13,11 @@ as in the paper). ``PdGravityController`` is the contract's controller (docs/con
 ``ankle_inversion_*``, ``hip_abduction_*``, ``hip_rotation_*``; signs in
 ``fes_plant_sim.quiet_standing.model``) and returns the eight pulse widths and currents. Each
 active DOF's torque goes, by its sign, to one muscle (``DEFAULT_DOF_MUSCLES``: e.g. knee
-extension to the quadriceps), and the muscle's torque to a pulse width by inverting a linear
-recruitment curve: zero torque below threshold, ``max_torque_nm`` at ``saturation_pw_us``
-(the shape chosen here; the issue-4 muscle model was not in git when this was written, so the
-parameters come from the patient profile for the quadriceps, hamstrings and gluteals, and from
-config/controllers/quiet_standing.yaml for the others). A torque whose muscle has no channel in
+extension to the quadriceps), and the muscle's torque to a pulse width by inverting the issue-4
+muscle model (``fes_plant_sim.muscles``: smoothstep recruitment between threshold and
+saturation, torque-angle factor; steady, isometric, fresh muscle), with the patient profile's
+curves for the quadriceps, hamstrings and gluteals and config/controllers/quiet_standing.yaml's
+for the muscles the profile does not have. A torque whose muscle has no channel in
 ``channel_muscles`` is not delivered; it is reported in ``unrealised_torque_nm``.
 
 Run ``python -m fes_control.controllers.pd_gravity`` for paper 003's section V simulation.
@@ -31,6 +31,7 @@ import sys
 import time
 from typing import Dict, Mapping, Optional, Sequence, Tuple
 
+from fes_plant_sim import muscles as muscle_model
 from fes_plant_sim.quiet_standing import nakamura, section_v
 from fes_plant_sim.quiet_standing.closed_chain import ChainParameters, ClosedChain
 from fes_plant_sim.quiet_standing.model import QuietStandingModel
@@ -85,34 +86,71 @@ class ControllerConfigError(ValueError):
 
 @dataclass(frozen=True)
 class Recruitment:
-    """A muscle's linear recruitment at a fixed current: 0 at threshold, max at saturation."""
+    """
+    One muscle's steady isometric torque under FES, as the issue-4 muscle model computes it.
+
+    ``fes_plant_sim.muscles``: torque = max_torque * recruitment(pulse width * current /
+    reference current; smoothstep between threshold and saturation) * torque_angle(angle), for a
+    fresh muscle at the profile's reference frequency, without velocity effects. Muscles the
+    issue-4 model does not have get no torque-angle factor (``optimal_angle_rad`` None).
+    """
 
     threshold_pw_us: float
     saturation_pw_us: float
     max_torque_nm: float
+    reference_current_ma: float = 110.0
+    optimal_angle_rad: Optional[float] = None
+    angle_width_rad: float = 1.0
 
     def __post_init__(self) -> None:
-        values = (self.threshold_pw_us, self.saturation_pw_us, self.max_torque_nm)
+        values = (self.threshold_pw_us, self.saturation_pw_us, self.max_torque_nm,
+                  self.reference_current_ma, self.angle_width_rad)
         if not all(math.isfinite(v) for v in values):
             raise ValueError(f'recruitment values must be finite, got {values}')
         if not 0.0 <= self.threshold_pw_us < self.saturation_pw_us <= MAX_PULSE_WIDTH_US:
             raise ValueError('need 0 <= threshold_pw_us < saturation_pw_us <= '
                              f'{MAX_PULSE_WIDTH_US}, got {values[:2]}')
-        if self.max_torque_nm <= 0.0:
-            raise ValueError(f'max_torque_nm must be > 0, got {self.max_torque_nm}')
+        if min(self.max_torque_nm, self.reference_current_ma, self.angle_width_rad) <= 0.0:
+            raise ValueError('max_torque_nm, reference_current_ma and angle_width_rad must be '
+                             f'> 0, got {values[2:]}')
 
-    def pulse_width_us(self, torque_nm: float) -> float:
-        """Return the pulse width for a (non-negative) torque; 0 (off) for zero torque."""
-        if not torque_nm > 0.0:
+    def torque_nm(self, pulse_width_us: float, current_ma: float, angle_rad: float = 0.0) -> float:
+        """Return the torque of a pulse width at a current and joint angle (the forward model)."""
+        recruited = float(muscle_model.recruitment(
+            pulse_width_us, current_ma, self.threshold_pw_us, self.saturation_pw_us,
+            self.reference_current_ma))
+        return self.max_torque_nm * recruited * self.angle_factor(angle_rad)
+
+    def angle_factor(self, angle_rad: float) -> float:
+        """Return the torque-angle factor at ``angle_rad`` (1 without an optimal angle)."""
+        if self.optimal_angle_rad is None:
+            return 1.0
+        return float(muscle_model.torque_angle(angle_rad, self.optimal_angle_rad,
+                                               self.angle_width_rad))
+
+    def pulse_width_us(self, torque_nm: float, current_ma: float,
+                       angle_rad: float = 0.0) -> float:
+        """
+        Return the pulse width giving ``torque_nm`` (0, off, for no torque or no current).
+
+        Above what the muscle can give at this angle, the saturation pulse width (clamped to
+        the device's 500 us). Bisection on the forward model, which is monotonic in the pulse
+        width, so a change of the model's curve shape needs no change here.
+        """
+        if not (torque_nm > 0.0 and current_ma > 0.0):
             return 0.0
-        share = min(torque_nm / self.max_torque_nm, 1.0)
-        return self.threshold_pw_us + share * (self.saturation_pw_us - self.threshold_pw_us)
-
-    def torque_nm(self, pulse_width_us: float) -> float:
-        """Return the torque of a pulse width (the forward model this class inverts)."""
-        span = self.saturation_pw_us - self.threshold_pw_us
-        share = min(max((pulse_width_us - self.threshold_pw_us) / span, 0.0), 1.0)
-        return share * self.max_torque_nm
+        scale = self.reference_current_ma / current_ma
+        low = self.threshold_pw_us * scale
+        high = min(self.saturation_pw_us * scale, MAX_PULSE_WIDTH_US)
+        if low >= high or torque_nm >= self.torque_nm(high, current_ma, angle_rad):
+            return high
+        for _ in range(60):
+            middle = 0.5 * (low + high)
+            if self.torque_nm(middle, current_ma, angle_rad) < torque_nm:
+                low = middle
+            else:
+                high = middle
+        return 0.5 * (low + high)
 
 
 class PdGravityLaw:
@@ -220,7 +258,9 @@ class PdGravityController:
                 if torque != 0.0:
                     unrealised[name] = float(torque)
                 continue
-            width = self.recruitment[muscle].pulse_width_us(abs(float(torque)))
+            # The muscle's torque-angle factor reads the angle of the DOF it drives.
+            width = self.recruitment[muscle].pulse_width_us(
+                abs(float(torque)), self.current_ma[channel], float(angles_rad[name]))
             pulse_width[channel] = width
             current[channel] = self.current_ma[channel] if width > 0.0 else 0.0
         self.unrealised_torque_nm = unrealised
@@ -290,8 +330,11 @@ def controller_from_config(config: Mapping[str, object]) -> PdGravityController:
         except (OSError, ValueError, KeyError) as error:
             raise ControllerConfigError('patient_profile', str(error)) from None
         for muscle, params in profile.muscles.items():
+            group = muscle.rsplit('_', 1)[0]
             curves[muscle] = Recruitment(params.threshold_pw_us, params.saturation_pw_us,
-                                         params.max_torque_nm)
+                                         params.max_torque_nm, profile.reference_current_ma,
+                                         muscle_model.OPTIMAL_ANGLE_RAD[group],
+                                         params.angle_width_rad)
     table = get('recruitment', {}) or {}
     if not isinstance(table, Mapping):
         raise ControllerConfigError('recruitment', 'must be a mapping muscle -> curve')
@@ -299,7 +342,8 @@ def controller_from_config(config: Mapping[str, object]) -> PdGravityController:
         try:
             curves[str(muscle)] = Recruitment(float(params['threshold_pw_us']),
                                               float(params['saturation_pw_us']),
-                                              float(params['max_torque_nm']))
+                                              float(params['max_torque_nm']),
+                                              float(params.get('reference_current_ma', 110.0)))
         except (KeyError, TypeError, ValueError) as error:
             raise ControllerConfigError(f'recruitment.{muscle}', str(error)) from None
     return PdGravityController(law, curves,
