@@ -69,10 +69,10 @@ def phase_at(i: int):
     return [(p, q) for start, p, q in PHASES if start <= i][-1]
 
 
-def expected_command(i: int, steps: int, gain: float = GAIN):
+def expected_command(i: int, steps: int, gain: float = GAIN, lag: int = 0):
     """Compute the command for sample i by the formula (not by the controller class)."""
     t_s = 5.0 + i / RATE_HZ
-    phase, previous = phase_at(i)
+    phase, previous = phase_at(max(i - lag, 0))
     pulse_width = [200.0 + gain * knee(i), steps, 10.0 * phase + t_s, 0.0,
                    200.0 + gain * (knee(i) * 0.9) + 0.4, 0.0, 0.0, 0.0]
     current = [110.0, 0.0, 0.0, 10.0 * previous, 110.0, 0.0, 0.0, 0.0]
@@ -84,8 +84,14 @@ def stamp(i: int) -> Dict[str, int]:
     return {'sec': total_ns // 1_000_000_000, 'nanosec': total_ns % 1_000_000_000}
 
 
-def write_session(path: pathlib.Path, gain: float = GAIN, with_controller: bool = True) -> int:
-    """Write the synthetic session; return the number of recorded commands."""
+def write_session(path: pathlib.Path, gain: float = GAIN, with_controller: bool = True,
+                  lag: int = 0) -> int:
+    """
+    Write the synthetic session; return the number of recorded commands.
+
+    With ``lag``, the controller node took each phase change ``lag`` samples after the
+    recorder did (the two nodes' arrival orders disagree).
+    """
     encoders = {}
     writer = BagWriter(str(path), chunk_size_bytes=4096)
     channels = {}
@@ -115,7 +121,7 @@ def write_session(path: pathlib.Path, gain: float = GAIN, with_controller: bool 
         if i % DROPPED_EVERY == 3:
             continue
         commands += 1
-        phase, pulse_width, current = expected_command(i, commands, gain)
+        phase, pulse_width, current = expected_command(i, commands, gain, lag)
         writer.write(channels['/stim/command'], log_ns + 500_000, encoders['/stim/command']({
             'header': {'stamp': stamp(i), 'frame_id': ''}, 'source': 'counting',
             'phase': phase, 'sequence': commands, 'pulse_width_us': pulse_width,
@@ -212,3 +218,10 @@ def test_parameter_files_merge_like_rcl() -> None:
     assert node_parameters(text, '/ns/other') == {'a': 4, 'g.x': 2}
     with pytest.raises(ValueError):
         node_parameters('- 1\n', 'controller')
+
+
+def test_the_phase_the_command_names_wins_over_arrival_order(tmp_path, factory_module) -> None:
+    bag = tmp_path / 'late.mcap'
+    write_session(bag, lag=2)
+    outcome = replay.run_replay(str(bag))
+    assert outcome.comparison.identical, replaying.format_comparison(outcome.comparison)

@@ -143,14 +143,50 @@ def _previous_phase(phases: Sequence[PhaseChange], phase: int, log_ns: int) -> i
     return candidates[-1].previous_phase if candidates else phase
 
 
-def _topic_phase(phases: Sequence[PhaseChange], log_ns: int) -> Optional[Tuple[int, int]]:
-    """Return the (phase, previous_phase) last recorded at or before ``log_ns``."""
-    current = None
-    for change in phases:
-        if change.log_ns > log_ns:
-            break
-        current = (change.phase, change.previous_phase)
-    return current
+class _PhaseFeed:
+    """
+    Tell the controller the recorded phases, in order, as the controller node saw them.
+
+    Every phase message recorded before the command of a sample is applied in order (so a phase
+    passed through between two samples still makes its hand-over), up to the last entry into
+    the phase the command names; if the recording's arrival order disagrees, the command's
+    phase wins, since it is the phase the controller node actually ran.
+    """
+
+    def __init__(self, phases: Sequence[PhaseChange], set_phase) -> None:
+        self._phases = sorted(phases, key=lambda p: p.log_ns)
+        self._next = 0
+        self._set_phase = set_phase
+        self.current: Optional[Tuple[int, int]] = None
+
+    def _apply(self, wanted: Tuple[int, int]) -> None:
+        if wanted != self.current:
+            if self._set_phase is not None:
+                self._set_phase(*wanted)
+            self.current = wanted
+
+    def for_command(self, command: Command) -> None:
+        """Bring the phase to the one ``command`` was computed in."""
+        end = self._next
+        while end < len(self._phases) and self._phases[end].log_ns <= command.log_ns:
+            end += 1
+        entries = [i for i in range(self._next, end) if self._phases[i].phase == command.phase]
+        if entries:
+            # Messages after the last entry into the command's phase reached the controller
+            # node after this sample: they stay pending for the next one.
+            for change in self._phases[self._next:entries[-1] + 1]:
+                self._apply((change.phase, change.previous_phase))
+            self._next = entries[-1] + 1
+        if self.current is None or self.current[0] != command.phase:
+            self._apply((command.phase,
+                         _previous_phase(self._phases, command.phase, command.log_ns)))
+
+    def for_arrival(self, log_ns: int) -> None:
+        """Apply every phase message recorded up to ``log_ns`` (no command to go by)."""
+        while self._next < len(self._phases) and self._phases[self._next].log_ns <= log_ns:
+            change = self._phases[self._next]
+            self._apply((change.phase, change.previous_phase))
+            self._next += 1
 
 
 def replay(session: Session, controller: object, all_samples: bool = False) -> List[Command]:
@@ -158,31 +194,26 @@ def replay(session: Session, controller: object, all_samples: bool = False) -> L
     Run the controller over the session's samples and return the recomputed commands.
 
     By default only the samples that a recorded command answers are stepped (what the live
-    controller node processed; best-effort samples it never received are skipped). With
-    ``all_samples`` (or a recording without commands) every sample is stepped, with the phase
-    of the phase topic at the sample's arrival.
+    controller node processed: samples it rejected or never received are skipped). With
+    ``all_samples`` (or a recording without commands) every sample is stepped; samples without
+    a recorded command take the phase of the phase topic at their arrival.
     """
     answered = {c.stamp_ns: c for c in session.commands}
     step_all = all_samples or not answered
-    phases = sorted(session.phases, key=lambda p: p.log_ns)
     name = str(getattr(controller, 'name', type(controller).__name__))
-    set_phase = getattr(controller, 'set_phase', None)
     controller.reset()
-    current: Optional[Tuple[int, int]] = None
+    feed = _PhaseFeed(session.phases, getattr(controller, 'set_phase', None))
     recomputed: List[Command] = []
     for sample in session.samples:
         recorded = answered.get(sample.stamp_ns)
         if recorded is None and not step_all:
             continue
         if recorded is not None:
-            wanted = (recorded.phase, _previous_phase(phases, recorded.phase, recorded.log_ns))
+            feed.for_command(recorded)
         else:
-            wanted = _topic_phase(phases, sample.log_ns)
-        if set_phase is not None and wanted is not None and wanted != current:
-            set_phase(*wanted)
-            current = wanted
+            feed.for_arrival(sample.log_ns)
         pulse_width, current_ma = controller.step(sample.t_s, sample.angles, sample.velocities)
-        phase = wanted[0] if wanted is not None else int(getattr(controller, 'phase', 0))
+        phase = feed.current[0] if feed.current else int(getattr(controller, 'phase', 0))
         recomputed.append(Command(
             recorded.log_ns if recorded is not None else sample.log_ns, sample.stamp_ns, phase,
             name, _float32(pulse_width), _float32(current_ma)))
