@@ -23,9 +23,8 @@ The joint actions: quadriceps extend the knee; hamstrings flex the knee and exte
 import math
 from typing import Dict, Mapping, Sequence
 
-import numpy as np
-
 from fes_plant_sim.patient import GROUPS, Muscle, MUSCLES
+import numpy as np
 
 KNEE, HIP = 1, 2  # joint indices of body.JOINTS (ankle, knee, hip, neck)
 # Optimal joint angle per group (rad, contract conventions): knee extensor moment peaks near
@@ -67,7 +66,7 @@ def torque_angle(angle_rad: np.ndarray, optimal_rad: np.ndarray,
 
 
 def torque_velocity(shortening_rad_s: np.ndarray, max_velocity_rad_s: np.ndarray) -> np.ndarray:
-    """Return the torque-velocity factor: 1 isometric, 0 at max shortening, up to 1.8 lengthening."""
+    """Return the torque-velocity factor: 1 isometric, 0 at max shortening, to 1.8 lengthening."""
     x = np.asarray(shortening_rad_s, float) / max_velocity_rad_s
     k = HILL_CURVATURE
     shortening = np.clip((1.0 - x) / (1.0 + x / k), 0.0, None)

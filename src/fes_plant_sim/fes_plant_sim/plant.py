@@ -28,12 +28,11 @@ from dataclasses import dataclass, field
 import math
 from typing import Dict, Optional, Sequence, Tuple
 
-import numpy as np
-import pinocchio as pin
-
 from fes_plant_sim.body import AXIS_SIGN, Body, build_body, HEEL_BEHIND_ANKLE_FRACTION, to_urdf
 from fes_plant_sim.muscles import MuscleSet
 from fes_plant_sim.patient import MUSCLES, Profile
+import numpy as np
+import pinocchio as pin
 
 GRAVITY = 9.81
 CONTROL_CHUNK_S = 0.01          # slow forces are held at most this long (one control period)
@@ -182,6 +181,7 @@ class Plant:
         self.tether_force = (0.0, 0.0)
         self.arm_moment = 0.0
         self.last_a = np.zeros(4)
+        self._slow_total = np.zeros(4)
         self.ground_tension_count = 0
         self.delivered = (np.zeros(8), np.zeros(8))
 
@@ -416,6 +416,7 @@ class Plant:
         self.q = q + h / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4)
         self.v = v + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
         self.last_a = a1
+
     def advance(self, duration_s: float) -> None:
         """Integrate ``duration_s`` with the present stimulation (in control-period chunks)."""
         dt = self.options.dt_s
@@ -424,6 +425,7 @@ class Plant:
             chunk = min(CONTROL_CHUNK_S, remaining)
             self._update_slow(chunk)
             slow = self._tau_slow + self._arm_generalised()
+            self._slow_total = slow
             steps = max(1, int(round(chunk / dt)))
             h = chunk / steps
             if self.options.integrator == 'rk4':
@@ -440,7 +442,7 @@ class Plant:
 
     # --------------------------------------------------------------------------- outputs
     def energy(self) -> float:
-        """Return kinetic + gravitational (Pinocchio) + passive elastic energy (J)."""
+        """Return the mechanical energy in joules: kinetic, gravity (Pinocchio), elastic."""
         kinetic = pin.computeKineticEnergy(self.model, self.data, self.q, self.v)
         potential = pin.computePotentialEnergy(self.model, self.data, self.q)
         return float(kinetic + potential) + self.elastic_energy()
@@ -458,7 +460,9 @@ class Plant:
         forces, and the foot's moment balance about the ankle (the passive ankle moment is the
         only moment the ankle transmits).
         """
-        pin.centerOfMass(self.model, self.data, self.q, self.v, self.last_a)
+        # Acceleration at the present state, with the forces held over this period.
+        a = self._acceleration(self.q, self.v, self._slow_total)
+        pin.centerOfMass(self.model, self.data, self.q, self.v, a)
         moving = sum(link.mass_kg for link in self.body.links)
         acom = self.data.acom[0]
         sum_ma = acom * self.data.mass[0]
@@ -492,10 +496,15 @@ class Plant:
         return (self.arm_force[0] + self.tether_force[0], self.arm_force[1] + self.tether_force[1])
 
     def handle_forces(self) -> np.ndarray:
-        """Return the handles' reaction on the patient: left Fx, Fy, Fz, right Fx, Fy, Fz (N)."""
+        """
+        Return the handles' reaction on the patient: left Fx, Fy, Fz, right Fx, Fy, Fz (N).
+
+        REP 103 axes: x forward, y to the left (lateral, zero in this sagittal model), z up (the
+        vertical support, "F_z" in paper 002's text).
+        """
         fx, fz = self.hand_force()
         left = self.conditions.arm_left_fraction
-        return np.array([left * fx, left * fz, 0.0, (1 - left) * fx, (1 - left) * fz, 0.0])
+        return np.array([left * fx, 0.0, left * fz, (1 - left) * fx, 0.0, (1 - left) * fz])
 
     def segment_rates(self) -> Dict[str, float]:
         """Return the sagittal angular velocity of pelvis, thighs, shanks, feet (rad/s)."""

@@ -1,0 +1,197 @@
+"""
+The ``plant`` node: the simulated patient between the emulated stimulator and the sensor nodes.
+
+Subscribes ``stim/delivered`` (fes_msgs/StimulationPulses); publishes ``plant/raw/<board>``
+(fes_msgs/AcquisitionFrame: noisy, quantised counts per docs/contracts.md),
+``plant/truth/joint_states`` and ``plant/truth/handles/<side>``. Two modes:
+
+* ``realtime``: a wall timer integrates one control period per tick;
+* ``lockstep``: the node owns ``/clock``. For each period it publishes the period's raw frames,
+  then ``/clock`` at the period's start, and integrates the period once a ``stim/delivered``
+  stamped at or after that start has arrived, or after ``lockstep.wait_timeout_s`` of wall time
+  (it then uses the last delivered pulses and counts a lockstep timeout).
+
+The physics is fes_plant_sim.plant.Plant; this node only moves messages.
+"""
+
+import math
+import time
+from typing import List, Optional
+
+from fes_common.node_main import run_node
+from fes_common.parameters import (declare_bool, declare_float, declare_int, declare_string,
+                                   declare_string_list, ParameterError)
+from fes_common.qos import COMMAND_QOS, SENSOR_QOS
+from fes_msgs.msg import AcquisitionFrame, StimulationPulses
+from fes_plant_sim import patient, sensors
+from fes_plant_sim.plant import DEFAULT_CHANNEL_MUSCLES, JOINT_NAMES, Plant, TrialConditions
+from geometry_msgs.msg import WrenchStamped
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+
+
+CLOCK_REPEAT_S = 0.1   # lockstep: repeat the waiting /clock this often (wall time)
+
+
+def _stamp(seconds: float):
+    return Time(nanoseconds=int(round(seconds * 1e9))).to_msg()
+
+
+class PlantNode(Node):
+    """Thin rclpy wrapper around Plant: parameters, topics, real-time or lockstep stepping."""
+
+    def __init__(self) -> None:
+        super().__init__('plant')
+        name = declare_string(self, 'profile', 'p3_paper000',
+                              'patient profile: a name in config/patients or a YAML path')
+        try:
+            profile = patient.load_profile(name) if name.endswith('.yaml') else \
+                patient.load_named(name)
+        except patient.ProfileError as error:
+            raise ParameterError('profile', str(error)) from None
+        self.mode = declare_string(self, 'mode', 'realtime', 'stepping mode',
+                                   choices=('realtime', 'lockstep'))
+        self.period = declare_float(self, 'control_period_s', 0.01, 0.005, 0.05,
+                                    'integration period per stimulation update (s)')
+        self.wait_timeout = declare_float(self, 'lockstep.wait_timeout_s', 0.5, 0.001, 10.0,
+                                          'lockstep: wall time to wait for stim/delivered (s)')
+        posture = declare_string(self, 'initial_posture', 'seated', 'posture at start',
+                                 choices=('seated', 'standing'))
+        seed = declare_int(self, 'seed', 0, 0, 2 ** 31 - 1, 'seed of the sensor noise')
+        noise = declare_bool(self, 'noise', True, 'add sensor noise before quantisation')
+        share = declare_float(self, 'arm_share', profile.arm_effort.share_mean, 0.0, 1.0,
+                              'share of body weight the arms carry at rest')
+        channels = declare_string_list(self, 'channel_muscles', list(DEFAULT_CHANNEL_MUSCLES),
+                                       'muscle per stimulation channel (or none)', length=8)
+        try:
+            self.plant = Plant(profile, conditions=TrialConditions(arm_share=share),
+                               channel_muscles=channels)
+        except ValueError as error:
+            raise ParameterError('channel_muscles', str(error)) from None
+        self.plant.reset(posture)
+        self.rng = np.random.default_rng(seed) if noise else None
+        lockstep = self.mode == 'lockstep'
+        raw_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE) if lockstep \
+            else SENSOR_QOS
+        self.raw_pubs = {b: self.create_publisher(AcquisitionFrame, f'plant/raw/{b}', raw_qos)
+                         for b in sensors.BOARDS}
+        self.sequence = dict.fromkeys(sensors.BOARDS, 0)
+        self.truth_pub = self.create_publisher(JointState, 'plant/truth/joint_states', SENSOR_QOS)
+        self.handle_pubs = {s: self.create_publisher(WrenchStamped, f'plant/truth/handles/{s}',
+                                                     SENSOR_QOS) for s in ('left', 'right')}
+        self.clock_pub = self.create_publisher(ClockMsg, '/clock', 10) if lockstep else None
+        self.create_subscription(StimulationPulses, 'stim/delivered', self._on_pulses,
+                                 COMMAND_QOS)
+        self.last_stamp_s = -math.inf
+        self.bad_messages = 0
+        self.lockstep_timeouts = 0
+        self.periods = 0
+        self.settled = False
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        if lockstep:
+            self.waiting_since = time.monotonic()
+            self.last_clock_repeat = 0.0
+            self._publish_period()
+            self.timer = self.create_timer(0.0005, self._lockstep_tick, clock=wall)
+        else:
+            self.wall_start = self.get_clock().now().nanoseconds * 1e-9
+            self.timer = self.create_timer(self.period, self._realtime_tick, clock=wall)
+        self.get_logger().info(
+            f"plant '{profile.name}' in {self.mode} mode, period {self.period} s, "
+            f'{posture}, arm share {share:.2f}')
+
+    # ------------------------------------------------------------------------- callbacks
+    def _on_pulses(self, msg: StimulationPulses) -> None:
+        pw = np.asarray(msg.pulse_width_us, float)
+        cur = np.asarray(msg.current_ma, float)
+        freq = np.asarray(msg.frequency_hz, float)
+        finite = bool(np.all(np.isfinite(pw)) and np.all(np.isfinite(cur)) and
+                      np.all(np.isfinite(freq)))
+        if pw.shape != (8,) or cur.shape != (8,) or not finite:
+            self.bad_messages += 1
+            self.get_logger().warning(
+                f'stim/delivered: malformed message ignored ({self.bad_messages} so far)',
+                throttle_duration_sec=1.0)
+            return
+        self.plant.set_stimulation(pw, cur, freq, list(msg.pulses_per_period))
+        if self.periods == 0 and not self.settled:
+            # Start of a session: the patient was already in the initial posture with this
+            # stimulation (a standing start does not begin with relaxed muscles).
+            self.plant.muscles.settle()
+            self.settled = True
+        self.last_stamp_s = Time.from_msg(msg.header.stamp).nanoseconds * 1e-9
+
+    def _realtime_tick(self) -> None:
+        self.plant.advance(self.period)
+        self.periods += 1
+        self._publish_period(self.wall_start)
+
+    def _lockstep_tick(self) -> None:
+        start = self.plant.t
+        arrived = self.last_stamp_s >= start - 1e-9
+        if not arrived:
+            waited = time.monotonic() - self.waiting_since
+            if waited < self.wait_timeout:
+                # Repeat /clock (same time, harmless) in case a late joiner missed it.
+                if waited - self.last_clock_repeat >= CLOCK_REPEAT_S:
+                    self.last_clock_repeat = waited
+                    self.clock_pub.publish(ClockMsg(clock=_stamp(start)))
+                return
+            self.lockstep_timeouts += 1
+            self.get_logger().warning(
+                f'lockstep: no stim/delivered for t = {start:.3f} s within '
+                f'{self.wait_timeout} s; integrating with the last pulses '
+                f'({self.lockstep_timeouts} timeouts)', throttle_duration_sec=1.0)
+        self.plant.advance(self.period)
+        self.periods += 1
+        self._publish_period()
+        self.waiting_since = time.monotonic()
+        self.last_clock_repeat = 0.0
+
+    # ------------------------------------------------------------------------- publishing
+    def _publish_period(self, offset_s: float = 0.0) -> None:
+        """Publish the raw frames of the period starting now, truth, then /clock (lockstep)."""
+        start = self.plant.t
+        for board in sensors.BOARDS:
+            values = sensors.true_values(board, self.plant)
+            for offset in sensors.sample_offsets(board, self.period):
+                frame = AcquisitionFrame()
+                frame.header.stamp = _stamp(offset_s + start + offset)
+                frame.header.frame_id = board
+                frame.board = board
+                frame.sequence = self.sequence[board] % (2 ** 32)
+                frame.counts = sensors.encode(sensors.BOARDS[board], values, self.rng).tolist()
+                self.sequence[board] += 1
+                self.raw_pubs[board].publish(frame)
+        stamp = _stamp(offset_s + start)
+        angles, rates = self.plant.joint_states()
+        truth = JointState()
+        truth.header.stamp = stamp
+        truth.name = list(JOINT_NAMES)
+        truth.position = [angles[n] for n in JOINT_NAMES]
+        truth.velocity = [rates[n] for n in JOINT_NAMES]
+        self.truth_pub.publish(truth)
+        forces = self.plant.handle_forces()
+        for index, side in enumerate(('left', 'right')):
+            wrench = WrenchStamped()
+            wrench.header.stamp = stamp
+            wrench.header.frame_id = f'handle_{side}'
+            wrench.wrench.force.x, wrench.wrench.force.y, wrench.wrench.force.z = (
+                float(f) for f in forces[3 * index:3 * index + 3])
+            self.handle_pubs[side].publish(wrench)
+        if self.clock_pub is not None:
+            self.clock_pub.publish(ClockMsg(clock=stamp))
+
+
+def main(args: Optional[List[str]] = None) -> None:
+    """Run the plant node."""
+    run_node(PlantNode, args)
+
+
+if __name__ == '__main__':
+    main()

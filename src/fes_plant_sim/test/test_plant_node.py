@@ -1,0 +1,144 @@
+"""The plant executable: lockstep on /clock, raw frames that decode to the truth, stimulation."""
+
+import threading
+from typing import Dict, Iterator, List, Tuple
+
+from fes_common.qos import SENSOR_QOS
+from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
+from fes_msgs.msg import AcquisitionFrame, StimulationPulses
+from fes_plant_sim import sensors
+import numpy as np
+import pytest
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+TIMEOUT_S = 20.0
+QUAD_ON = [400.0, 0.0, 0.0, 0.0, 400.0, 0.0, 0.0, 0.0]
+
+
+class Stimulator(Node):
+    """Stands in for the emulated stimulator: answers every /clock with stim/delivered."""
+
+    def __init__(self, context: Context) -> None:
+        super().__init__('fake_emulator', context=context)
+        self.lock = threading.Lock()
+        self.clocks: List[float] = []
+        self.frames: Dict[str, List[Tuple[float, List[int]]]] = {b: [] for b in sensors.BOARDS}
+        self.truth: List[Tuple[float, List[float]]] = []
+        self.pulse_width = [0.0] * 8
+        self.answer = True
+        self.nan_next = False
+        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub = self.create_publisher(StimulationPulses, 'stim/delivered', reliable)
+        self.create_subscription(Clock, '/clock', self._on_clock, 10)
+        for board in sensors.BOARDS:
+            self.create_subscription(AcquisitionFrame, f'plant/raw/{board}',
+                                     lambda m, b=board: self._on_frame(b, m), reliable)
+        self.create_subscription(JointState, 'plant/truth/joint_states', self._on_truth,
+                                 SENSOR_QOS)
+
+    @staticmethod
+    def _seconds(stamp) -> float:
+        return Time.from_msg(stamp).nanoseconds * 1e-9
+
+    def _on_frame(self, board: str, msg: AcquisitionFrame) -> None:
+        with self.lock:
+            self.frames[board].append((self._seconds(msg.header.stamp), list(msg.counts)))
+
+    def _on_truth(self, msg: JointState) -> None:
+        with self.lock:
+            self.truth.append((self._seconds(msg.header.stamp), list(msg.position)))
+
+    def _on_clock(self, msg: Clock) -> None:
+        with self.lock:
+            self.clocks.append(self._seconds(msg.clock))
+        if not self.answer:
+            return
+        pulses = StimulationPulses()
+        pulses.header.stamp = msg.clock
+        pulses.pulse_width_us = [float('nan')] * 8 if self.nan_next else self.pulse_width
+        self.nan_next = False
+        pulses.current_ma = [110.0] * 8
+        pulses.pulses_per_period = [1] * 8
+        pulses.frequency_hz = [25.0] * 8
+        self.pub.publish(pulses)
+
+    def sim_time(self) -> float:
+        with self.lock:
+            return self.clocks[-1] if self.clocks else -1.0
+
+    def knee_at(self, t: float) -> float:
+        with self.lock:
+            return next(p[1] for s, p in reversed(self.truth) if s <= t + 1e-6)
+
+
+@pytest.fixture
+def lockstep(rclpy_context: Context, ros_env: Dict[str, str], tmp_path) -> Iterator[Stimulator]:
+    """Start the plant in lockstep, standing, with a long wait timeout, and the fake stimulator."""
+    probe = Stimulator(rclpy_context)
+    params = ['-p', 'mode:=lockstep', '-p', 'lockstep.wait_timeout_s:=5.0',
+              '-p', 'initial_posture:=standing', '-p', 'seed:=3']
+    with SpinningExecutor(rclpy_context, [probe]), \
+            NodeProcess('fes_plant_sim', 'plant', ros_env, params, str(tmp_path / 'plant.log')):
+        yield probe
+    probe.destroy_node()
+
+
+def test_lockstep_frames_clock_and_stimulation(lockstep: Stimulator, tmp_path) -> None:
+    probe = lockstep
+    # The first /clock may go out before discovery; the 5 s wait timeout then restarts the loop.
+    probe.pulse_width = QUAD_ON
+    assert wait_for(lambda: probe.sim_time() >= 0.5, TIMEOUT_S)
+    with probe.lock:
+        clocks = list(probe.clocks)
+    # Each period is integrated only after our answer: clocks step by exactly one period.
+    steps = np.diff(clocks)
+    assert np.allclose(steps[1:], 0.01, atol=1e-6), steps
+    # Raw frames: goniometer at 100 Hz, gyro at 200 Hz, stamped at the sampling instants.
+    with probe.lock:
+        gon = list(probe.frames['goniometer'])
+        gyro = list(probe.frames['gyro'])
+        truth = list(probe.truth)
+    assert len(gyro) >= 2 * len(gon) - 4
+    assert len(gon[-1][1]) == 6 and len(gyro[-1][1]) == 21
+    # Counts decode to the truth within noise (0.1 deg sd) and quantisation (one count).
+    truth_by_stamp = {round(s, 6): p for s, p in truth}
+    board = sensors.BOARDS['goniometer']
+    matched = 0
+    for stamp, counts in gon:
+        if round(stamp, 6) in truth_by_stamp:
+            decoded = sensors.decode(board, counts)
+            assert np.allclose(decoded, truth_by_stamp[round(stamp, 6)],
+                               atol=6 * board.noise_sd + board.gain)
+            matched += 1
+    assert matched >= 20
+    # With the quadriceps on, standing holds: the knee stays nearly straight.
+    held = probe.sim_time()
+    assert probe.knee_at(held) < 0.2
+    # A malformed (NaN) message is ignored: the plant keeps the last pulses and keeps stepping.
+    probe.nan_next = True
+    assert wait_for(lambda: probe.sim_time() >= held + 0.3, TIMEOUT_S)
+    assert probe.knee_at(probe.sim_time()) < 0.2
+    # Stimulation off: the knees buckle.
+    probe.pulse_width = [0.0] * 8
+    off = probe.sim_time()
+    assert wait_for(lambda: probe.sim_time() >= off + 1.0, TIMEOUT_S)
+    assert probe.knee_at(probe.sim_time()) > 0.6
+    assert 'malformed message ignored' in (tmp_path / 'plant.log').read_text()
+
+
+def test_bad_profile_fails_at_start_with_the_parameter_name(ros_env: Dict[str, str],
+                                                            tmp_path) -> None:
+    log = tmp_path / 'bad.log'
+    process = NodeProcess('fes_plant_sim', 'plant', ros_env, ['-p', 'profile:=no_such_patient'],
+                          str(log))
+    try:
+        process.process.wait(timeout=TIMEOUT_S)
+    finally:
+        code = process.stop()
+    assert code != 0
+    assert "parameter 'profile'" in log.read_text()
