@@ -136,7 +136,7 @@ class ScienceMode1Device(_Device):
     def receive(self, data: bytes, now_s: float) -> bytes:
         """Execute the host's bytes; return the immediate replies."""
         out = bytearray()
-        for command in self.parser.feed(data):
+        for command in self.parser.iter_feed(data):
             self.commands_received += 1
             ok = command.checksum_ok and self._execute(command)
             if not ok:
@@ -180,7 +180,8 @@ class ScienceMode1Device(_Device):
         try:
             for mode, width, current in pulses:
                 sm1.check_pulse(width, current, mode)
-                sm1.check_timing(stim, group, main, mode + 1)
+            pulses_per_group = 1 + max((mode for mode, _, _ in pulses), default=0)
+            sm1.check_timing(stim, group, main, pulses_per_group)
         except sm1.ScienceMode1Error:
             return False
         self._deliver(channel_list_delivery(self._active, pulses, sm1.main_period_ms(main),
@@ -314,7 +315,8 @@ class ScienceMode2Device(_Device):
         try:
             for mode, width, current in pulses:
                 sm2.check_pulse(mode, width, current)
-                sm2.check_timing(t2_code, t1_code, mode + 1)
+            pulses_per_group = 1 + max((mode for mode, _, _ in pulses), default=0)
+            sm2.check_timing(t2_code, t1_code, pulses_per_group)
         except sm2.ScienceMode2Error:
             return sm2.RESULT_PARAMETER_ERROR
         self.mode = sm2.MODE_STARTED
@@ -360,5 +362,3 @@ def make_device(protocol: str, now_s: float = 0.0) -> _Device:
         return DEVICES[protocol](now_s)
     except KeyError:
         raise ValueError(f"unknown protocol '{protocol}': use one of {sorted(DEVICES)}")
-
-

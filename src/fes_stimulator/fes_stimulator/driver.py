@@ -36,9 +36,9 @@ class SerialTransport:
 
     SETTINGS = {
         # 115200 baud, 8N2, RTS/CTS
-        'sciencemode1': dict(baudrate=115200, parity='N', stopbits=2, rtscts=True),
+        'sciencemode1': {'baudrate': 115200, 'parity': 'N', 'stopbits': 2, 'rtscts': True},
         # 460800 baud, 8E1, no flow control
-        'sciencemode2': dict(baudrate=460800, parity='E', stopbits=1, rtscts=False),
+        'sciencemode2': {'baudrate': 460800, 'parity': 'E', 'stopbits': 1, 'rtscts': False},
     }
 
     def __init__(self, port: str, protocol: str) -> None:
@@ -182,7 +182,8 @@ class ScienceMode2Protocol:
 _SM2_ACK_OF = {'init': sm2.INIT_CHANNEL_LIST_MODE_ACK, 'update': sm2.START_CHANNEL_LIST_MODE_ACK,
                'stop': sm2.STOP_CHANNEL_LIST_MODE_ACK}
 _SM2_ERRORS = {sm2.ERROR_EMERGENCY_SWITCH: 'emergency switch activated or not connected',
-               sm2.ERROR_ELECTRODE: 'electrode error', sm2.ERROR_MODULE: 'stimulation module error'}
+               sm2.ERROR_ELECTRODE: 'electrode error',
+               sm2.ERROR_MODULE: 'stimulation module error'}
 _SM1_IDENT = {'init': sm1.IDENT_INIT, 'update': sm1.IDENT_UPDATE, 'stop': sm1.IDENT_STOP}
 
 
@@ -249,7 +250,7 @@ class StimulatorLink:
             self._latch(f'{self._consecutive_errors} link errors in a row, last: {text}')
 
     def _lost(self, error: Exception) -> None:
-        """The port vanished: close it, latch the fault, retry with back-off."""
+        """Close the vanished port, latch the fault and retry with back-off."""
         if self._transport is not None:
             self._transport.close()
         self._transport = None

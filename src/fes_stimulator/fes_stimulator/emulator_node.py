@@ -22,13 +22,12 @@ from fes_common import parameters as p
 from fes_common.node_main import run_node
 from fes_common.qos import COMMAND_QOS
 from fes_msgs.msg import StimulationPulses
+from fes_stimulator import sciencemode2
+from fes_stimulator.device_emulator import Delivery, make_device
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
-
-from fes_stimulator import sciencemode2
-from fes_stimulator.device_emulator import Delivery, make_device
 
 PROTOCOLS = ('sciencemode1', 'sciencemode2')
 READ_SIZE = 4096

@@ -173,8 +173,8 @@ class SafetyEnvelope:
             dt = 0.0
         else:
             dt = t_s - self._last_output_t
-        self._last_output_t = t_s if self._last_output_t is None else max(t_s,
-                                                                           self._last_output_t)
+        if self._last_output_t is None or t_s > self._last_output_t:
+            self._last_output_t = t_s
         now = self._last_output_t
         if not self.armed:
             return [0.0] * NUM_CHANNELS, [0.0] * NUM_CHANNELS

@@ -8,7 +8,7 @@ byte: bits 7..6 = the Ident of the acknowledged command, bit 0 = 1 OK / 0 error.
 """
 
 from dataclasses import dataclass
-from typing import Iterable, List, Optional, Sequence, Tuple
+from typing import Iterable, Iterator, List, Optional, Sequence, Tuple
 
 NUM_CHANNELS = 8
 
@@ -255,7 +255,8 @@ class CommandParser:
     A byte with bit 7 set starts a command; a new start before a command is complete drops the
     partial one (counted in ``framing_errors``); bytes without a start are counted in
     ``garbage_bytes``. ``update_channels`` (the channel count of the last accepted Init) fixes
-    the length of an Update.
+    the length of an Update, so a device must execute each command before the next is parsed
+    (``iter_feed``).
     """
 
     def __init__(self) -> None:
@@ -267,7 +268,15 @@ class CommandParser:
 
     def feed(self, data: bytes) -> List[Command]:
         """Consume bytes and return the commands completed by them."""
-        commands = []
+        return list(self.iter_feed(data))
+
+    def iter_feed(self, data: bytes) -> Iterator[Command]:
+        """
+        Consume bytes, yielding each command as soon as it is complete.
+
+        The consumer may change ``update_channels`` between commands (an Init followed by an
+        Update in one write), which a list returned at the end would miss.
+        """
         for byte in data:
             if byte & 0x80:
                 if self._buffer:
@@ -280,9 +289,9 @@ class CommandParser:
                 self.garbage_bytes += 1
                 continue
             if len(self._buffer) == self._expected:
-                commands.append(decode_command(bytes(self._buffer), self.update_channels))
+                raw = bytes(self._buffer)
                 self._buffer = bytearray()
-        return commands
+                yield decode_command(raw, self.update_channels)
 
 
 class ReplyParser:

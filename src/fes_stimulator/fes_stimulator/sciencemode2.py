@@ -71,13 +71,24 @@ class ScienceMode2Error(ValueError):
     """A ScienceMode2 parameter outside what the protocol or the device allows."""
 
 
-def crc8(data: bytes) -> int:
-    """Return CRC-8 with polynomial 0x07, init 0x00, no reflection, no final XOR."""
+def crc8_bitwise(data: bytes) -> int:
+    """Return CRC-8 with polynomial 0x07, init 0x00, no reflection, no final XOR (bit by bit)."""
     crc = 0
     for byte in data:
         crc ^= byte
         for _ in range(8):
             crc = ((crc << 1) ^ 0x07) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+    return crc
+
+
+_CRC_TABLE = bytes(crc8_bitwise(bytes([i])) for i in range(256))
+
+
+def crc8(data: bytes) -> int:
+    """Return the same CRC-8 as ``crc8_bitwise``, a byte at a time through a table."""
+    crc = 0
+    for byte in data:
+        crc = _CRC_TABLE[crc ^ byte]
     return crc
 
 
@@ -330,7 +341,7 @@ class PacketParser:
                 del self._buffer[:end + 1]
 
     def _scan(self) -> Tuple[str, int]:
-        """Find the stop of the frame at buffer[0]: ('stop', index), ('partial', 0), ('restart', i)."""
+        """Find the end of the frame at buffer[0]: ('stop' | 'partial' | 'restart', index)."""
         buffer = self._buffer
         if len(buffer) > 1 and buffer[1] != STUFF:
             return 'restart', 1

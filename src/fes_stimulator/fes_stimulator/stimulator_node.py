@@ -20,15 +20,14 @@ from fes_common import parameters as p
 from fes_common.node_main import run_node
 from fes_common.qos import COMMAND_QOS, LATCHED_QOS
 from fes_msgs.msg import Phase, StimulationCommand, StimulatorState
-import rclpy.clock
-from rclpy.lifecycle import Node, State, TransitionCallbackReturn
-from std_srvs.srv import Trigger
-
 from fes_stimulator import sciencemode1, sciencemode2
 from fes_stimulator.driver import LinkConfig, make_protocol, open_serial, StimulatorLink
 from fes_stimulator.envelope import DEVICE_LIMITS, EnvelopeConfig, SafetyEnvelope
 from fes_stimulator.stimulator_core import (CommandFilter, EnvelopeClock, FilterConfig,
                                             StimulatorCore)
+import rclpy.clock
+from rclpy.lifecycle import Node, State, TransitionCallbackReturn
+from std_srvs.srv import Trigger
 
 NUM_CHANNELS = 8
 PROTOCOLS = ('sciencemode1', 'sciencemode2')

@@ -50,8 +50,8 @@ def test_update_fields_are_three_bytes_per_channel() -> None:
 def test_replies() -> None:
     parser = sm1.ReplyParser()
     replies = parser.feed(bytes([0x01, 0x41, 0x81, 0xC1, 0xC0, 0x40, 0x7F]))
-    assert [(r.ident, r.ok) for r in replies] == [(0, True), (1, True), (2, True), (3, True),
-                                                   (3, False), (1, False)]
+    expected = [(0, True), (1, True), (2, True), (3, True), (3, False), (1, False)]
+    assert [(r.ident, r.ok) for r in replies] == expected
     assert parser.corrupt_bytes == 1
     assert sm1.encode_ack(sm1.IDENT_UPDATE, True) == b'\x41'
 

@@ -1,4 +1,4 @@
-"""ScienceMode2 codec: the test vectors of docs/sciencemode.md, stuffing, CRC, resynchronisation."""
+"""ScienceMode2 codec: the test vectors of docs/sciencemode.md, stuffing, CRC, resynchronising."""
 
 import random
 
@@ -49,7 +49,11 @@ def test_all_vectors_in_one_stream_byte_by_byte() -> None:
 
 def test_crc8_check_value() -> None:
     # The standard check value of CRC-8 (poly 0x07, init 0, no reflection): "123456789" -> 0xF4.
-    assert sm2.crc8(b'123456789') == 0xF4
+    assert sm2.crc8(b'123456789') == 0xF4 == sm2.crc8_bitwise(b'123456789')
+    rng = random.Random(7)
+    for _ in range(200):
+        data = bytes(rng.randrange(256) for _ in range(rng.randint(0, 70)))
+        assert sm2.crc8(data) == sm2.crc8_bitwise(data)
 
 
 def test_stuffed_crc_and_len_may_be_framing_bytes() -> None:

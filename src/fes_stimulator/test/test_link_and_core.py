@@ -1,0 +1,280 @@
+"""
+Link, command filter and core against the in-process emulated device (no ROS, no pty).
+
+Each safety row of DESIGN.md is shown here on the logic, and again over a real pty by
+test_graph.py.
+"""
+
+from typing import List, Optional
+
+from fes_stimulator import sciencemode1 as sm1
+from fes_stimulator import sciencemode2 as sm2
+from fes_stimulator.device_emulator import make_device
+from fes_stimulator.driver import LinkConfig, LinkState, StimulatorLink
+from fes_stimulator.envelope import DEVICE_LIMITS, EnvelopeConfig, EnvelopeState, SafetyEnvelope
+from fes_stimulator.loopback import LoopbackTransport
+from fes_stimulator.stimulator_core import (CommandFilter, EnvelopeClock, FilterConfig,
+                                            StimulatorCore)
+import pytest
+
+PROTOCOLS = ['sciencemode1', 'sciencemode2']
+ACTIVE = [0, 1, 2, 4, 5, 6]
+WIDTH_LIMITS = [320.0, 250.0, 250.0, 0.0, 300.0, 200.0, 180.0, 0.0]
+CURRENT_LIMITS = [110.0, 100.0, 90.0, 0.0, 120.0, 80.0, 60.0, 0.0]
+STANDING = 2
+DT = 1.0 / 128.0
+
+
+class Rig:
+    """A core, its link and an emulated device on a loopback transport, on a simulated time."""
+
+    def __init__(self, protocol: str, **envelope_overrides) -> None:
+        self.device = make_device(protocol)
+        self.transport = LoopbackTransport(self.device)
+        self.opens = 0
+        self.vanished = False
+        self.link = StimulatorLink(LinkConfig(protocol, ACTIVE), self._open)
+        settings = {'max_pulse_width_us': WIDTH_LIMITS, 'max_current_ma': CURRENT_LIMITS,
+                    'device': DEVICE_LIMITS[protocol], 'rise_pulse_width_us_s': 1e5,
+                    'rise_current_ma_s': 1e5, 'command_timeout_s': 0.1, 'hold_s': 0.5,
+                    'ramp_down_s': 1.0}
+        settings.update(envelope_overrides)
+        self.envelope = SafetyEnvelope(EnvelopeConfig(**settings))
+        self.core = StimulatorCore(self.envelope, self.link, CommandFilter(FilterConfig()),
+                                   20.0, [50.0] * 8, 2.0)
+        self.t = 0.0
+        self.sequence = 0
+
+    def _open(self) -> LoopbackTransport:
+        if self.vanished:
+            raise OSError('No such file or directory')
+        self.opens += 1
+        self.transport.broken = None
+        return self.transport
+
+    def advance(self, seconds: float, width: Optional[List[float]] = None,
+                current: Optional[List[float]] = None) -> None:
+        """Tick (and command, if given) every DT for ``seconds``."""
+        end = self.t + seconds
+        while self.t < end - 1e-12:
+            self.t += DT
+            self.transport.t_s = self.t
+            self.core.tick(self.t)
+            if width is not None:
+                self.command(width, current)
+
+    def command(self, width: List[float], current: List[float]) -> str:
+        self.sequence += 1
+        return self.core.command(self.t, self.t, 'test', STANDING, self.sequence, width,
+                                 current)
+
+    def start(self) -> None:
+        self.advance(1.0)
+        assert self.link.connected
+        ok, message = self.core.activate(self.t)
+        assert ok, message
+        self.core.set_phase(self.t, STANDING)
+
+    def delivered(self) -> List[float]:
+        return self.device.delivering.pulse_width_us
+
+
+@pytest.fixture(params=PROTOCOLS)
+def rig(request) -> Rig:
+    return Rig(request.param)
+
+
+def test_handshake_and_tracking(rig: Rig) -> None:
+    rig.advance(1.0)
+    assert rig.link.state == LinkState.READY and not rig.link.faulted
+    rig.start()
+    rig.advance(0.2, [1000.0] * 8, [100.0] * 8)
+    # Delivered: the command clamped to each channel's limit; unmapped channels off.
+    assert rig.device.delivering.pulse_width_us == WIDTH_LIMITS
+    assert rig.device.delivering.current_ma == [min(100.0, c) if w else 0.0
+                                                for w, c in zip(WIDTH_LIMITS, CURRENT_LIMITS)]
+    assert rig.core.delivered()[0] == WIDTH_LIMITS
+    assert rig.link.counters.missing_acks == 0 and rig.link.counters.crc_errors == 0
+
+
+def test_every_accepted_command_is_written_at_once(rig: Rig) -> None:
+    rig.start()
+    for value in (100.0, 100.0, 150.0):
+        rig.t += 0.05  # time for the rate bound to allow the step, but no tick
+        rig.transport.t_s = rig.t
+        before = len(rig.transport.wire)
+        assert rig.command([value] * 8, [50.0] * 8) == ''
+        assert len(rig.transport.wire) > before  # written before any tick
+        assert rig.delivered()[0] == value
+
+
+def test_commands_while_inactive_are_never_executed(rig: Rig) -> None:
+    rig.advance(1.0)
+    rig.core.set_phase(rig.t, STANDING)
+    assert rig.command([200.0] * 8, [50.0] * 8) == 'stimulator is not active'
+    rig.core.activate(rig.t)
+    rig.advance(0.5)
+    assert rig.delivered() == [0.0] * 8
+
+
+def test_silence_holds_then_ramps_down(rig: Rig) -> None:
+    rig.start()
+    rig.advance(0.1, [200.0] * 8, [50.0] * 8)
+    last_command = rig.t
+    rig.advance(0.5)      # 0.1 s timeout + 0.4 s of the 0.5 s hold
+    assert rig.delivered()[0] == 200.0 and rig.envelope.state == EnvelopeState.HOLDING
+    rig.advance(0.6)      # 0.5 s into the 1 s ramp (hold ends 0.6 s after the last command)
+    assert rig.envelope.state == EnvelopeState.RAMPING_DOWN
+    assert rig.delivered()[0] == pytest.approx(200.0 * (1 - (rig.t - last_command - 0.6)),
+                                               abs=2.0)
+    rig.advance(0.6)
+    assert rig.delivered() == [0.0] * 8
+
+
+def test_emergency_stop_writes_stop_at_once_and_latches(rig: Rig) -> None:
+    rig.start()
+    rig.advance(0.1, [200.0] * 8, [50.0] * 8)
+    before = len(rig.transport.wire)
+    assert rig.core.emergency_stop(rig.t)
+    stop = bytes(rig.transport.wire[before:])
+    if rig.link.config.protocol == 'sciencemode1':
+        assert stop == sm1.encode_stop()
+    else:
+        (packet,) = sm2.PacketParser().feed(stop)
+        assert packet.command == sm2.STOP_CHANNEL_LIST_MODE
+    assert rig.delivered() == [0.0] * 8  # the device executed Stop before any tick
+    rig.advance(0.2, [200.0] * 8, [50.0] * 8)
+    assert rig.delivered() == [0.0] * 8 and rig.envelope.state == EnvelopeState.ESTOP
+    ok, _ = rig.core.rearm(rig.t)
+    assert ok
+    rig.advance(0.1)
+    assert rig.delivered() == [0.0] * 8  # nothing sent before the re-arm is executed
+    rig.advance(0.1, [200.0] * 8, [50.0] * 8)
+    assert rig.delivered()[0] == 200.0
+
+
+def test_phase_estop_and_wrong_phase(rig: Rig) -> None:
+    rig.start()
+    rig.advance(0.1, [200.0] * 8, [50.0] * 8)
+    assert rig.core.command(rig.t, rig.t, 'test', 4, 10 ** 6, [250.0] * 8, [50.0] * 8) \
+        .startswith('phase 4 is not')
+    rig.core.set_phase(rig.t, 7)
+    assert rig.delivered() == [0.0] * 8 and rig.envelope.state == EnvelopeState.ESTOP
+    assert rig.core.rearm(rig.t) == (False, 'phase is ESTOP: the supervisor must leave it first')
+    rig.core.set_phase(rig.t, STANDING)
+    assert rig.core.rearm(rig.t)[0]
+
+
+def test_stimulation_error_latches_a_fault(rig: Rig) -> None:
+    rig.start()
+    rig.advance(0.1, [200.0] * 8, [50.0] * 8)
+    rig.transport.inject(rig.device.stimulation_error(sm2.ERROR_ELECTRODE, rig.t))
+    rig.advance(0.3, [200.0] * 8, [50.0] * 8)
+    assert rig.envelope.state == EnvelopeState.FAULT
+    assert rig.delivered() == [0.0] * 8
+    assert rig.core.device_state() == 4 and rig.link.counters.device_errors >= 1
+    assert rig.core.rearm(rig.t)[0]
+    rig.advance(0.1, [200.0] * 8, [50.0] * 8)
+    assert rig.delivered()[0] == 200.0 and not rig.link.faulted
+
+
+@pytest.mark.parametrize('fault', ['corrupt_replies', 'drop_acks', 'ack_delay_s'])
+def test_bad_acks_latch_a_fault(rig: Rig, fault: str) -> None:
+    rig.start()
+    rig.advance(0.1, [200.0] * 8, [50.0] * 8)
+    setattr(rig.device.faults, fault, 0.5 if fault == 'ack_delay_s' else True)
+    rig.advance(0.5, [200.0] * 8, [50.0] * 8)
+    assert rig.envelope.state == EnvelopeState.FAULT
+    assert rig.delivered() == [0.0] * 8
+    counters = rig.link.counters
+    assert counters.crc_errors if fault == 'corrupt_replies' else counters.missing_acks
+
+
+def test_vanished_and_returning_port(rig: Rig) -> None:
+    rig.start()
+    rig.advance(0.1, [200.0] * 8, [50.0] * 8)
+    rig.transport.broken = OSError('Input/output error')
+    rig.vanished = True
+    rig.advance(0.5, [200.0] * 8, [50.0] * 8)
+    assert rig.link.state == LinkState.DISCONNECTED and rig.core.device_state() == 0
+    assert rig.envelope.state == EnvelopeState.FAULT
+    assert not rig.core.rearm(rig.t)[0]
+    rig.device.__init__(rig.t)  # the device comes back powered up
+    rig.vanished = False
+    rig.advance(6.0)          # back-off doubles from 0.25 s; SM2 waits for the device's Init
+    assert rig.link.connected and rig.link.counters.reconnects == 1 and rig.opens >= 2
+    assert rig.envelope.state == EnvelopeState.FAULT  # still latched: re-arm required
+    assert rig.core.rearm(rig.t)[0]
+    rig.advance(0.1, [200.0] * 8, [50.0] * 8)
+    assert rig.delivered()[0] == 200.0
+
+
+def test_sm2_keepalive_keeps_the_device_watchdog_fed() -> None:
+    rig = Rig('sciencemode2')
+    rig.start()
+    rig.advance(5.0)          # no commands for 5 s: only the keep-alive
+    assert rig.device.watchdog_resets == 0 and rig.link.connected
+    packets = sm2.PacketParser().feed(bytes(rig.transport.wire))
+    assert sum(p.command == sm2.WATCHDOG for p in packets) >= 5.0 / 0.3 - 2
+
+
+def test_sm2_device_reset_while_stimulating_is_a_fault() -> None:
+    rig = Rig('sciencemode2')
+    rig.start()
+    rig.advance(0.1, [200.0] * 8, [50.0] * 8)
+    rig.transport.inject(sm2.encode_init(0))
+    rig.advance(0.1, [200.0] * 8, [50.0] * 8)
+    assert rig.envelope.state == EnvelopeState.FAULT and 'reset' in rig.link.fault
+
+
+def test_command_filter_rules() -> None:
+    command_filter = CommandFilter(FilterConfig(max_age_s=0.1, new_stream_after_s=1.0))
+    assert command_filter.check(0.0, 0.0, 'a', 2, 1) == 'no phase received yet'
+    command_filter.phase = 2
+    assert command_filter.check(0.0, 0.0, 'a', 3, 1).startswith('phase 3')
+    assert command_filter.check(1.0, 0.8, 'a', 2, 1).startswith('stale')
+    assert command_filter.check(1.0, 1.2, 'a', 2, 1).startswith('stale')  # from the future
+    assert command_filter.check(1.0, 1.0, 'a', 2, 5) == ''
+    assert command_filter.check(1.01, 1.01, 'a', 2, 5).startswith('out of order')
+    assert command_filter.check(1.02, 1.02, 'a', 2, 4).startswith('out of order')
+    assert command_filter.check(1.03, 1.03, 'a', 2, 7) == ''   # gaps are fine
+    assert command_filter.check(1.04, 1.04, 'b', 2, 0) == ''   # another source
+    # After a silence longer than new_stream_after_s a restarted source may begin again.
+    assert command_filter.check(2.5, 2.5, 'a', 2, 0) == ''
+    # Sequence wrap-around.
+    assert command_filter.check(2.51, 2.51, 'a', 2, 2 ** 32 - 1).startswith('out of order')
+    command_filter._last['c'] = (2 ** 32 - 1, 2.5)
+    assert command_filter.check(2.52, 2.52, 'c', 2, 0) == ''
+
+
+def test_envelope_clock_follows_node_clock_and_guards_a_stall() -> None:
+    clock = EnvelopeClock(stall_s=0.5)
+    assert clock.now(100.0, 0.0) == 100.0
+    assert clock.now(100.01, 0.01) == 100.01      # follows the node clock (lockstep)
+    assert clock.now(105.0, 0.02) == 105.0        # faster than real time is fine
+    assert clock.now(105.0, 0.4) == 105.0         # not advancing, not yet a stall
+    assert clock.now(105.0, 1.02) == pytest.approx(106.0) and clock.stalled
+    assert clock.now(105.5, 1.03) == pytest.approx(106.0)   # never goes back
+    assert not clock.stalled
+
+
+def test_stalled_clock_still_ramps_down() -> None:
+    """With /clock stopped, the envelope time goes on with the wall clock: a ramp-down follows."""
+    rig = Rig('sciencemode2')
+    rig.start()
+    clock = EnvelopeClock(stall_s=0.5)
+    sim = rig.t
+    wall = 0.0
+    for _ in range(20):
+        sim += DT
+        wall += DT
+        rig.transport.t_s = wall
+        t = clock.now(sim, wall)
+        rig.core.tick(t)
+        rig.core.command(t, sim, 'test', STANDING, int(sim * 1e3), [200.0] * 8, [50.0] * 8)
+    assert rig.delivered()[0] == 200.0
+    for _ in range(int(3.0 / DT)):   # the sim clock stalls; 3 s of wall time pass
+        wall += DT
+        rig.transport.t_s = wall
+        rig.core.tick(clock.now(sim, wall))
+    assert clock.stalled and rig.delivered() == [0.0] * 8
