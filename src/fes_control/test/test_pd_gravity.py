@@ -191,10 +191,12 @@ def test_controller_routes_torques_to_channels(controller):
     x = _smoothstep_inverse(share)
     expected = quad.threshold_pw_us + x * (quad.saturation_pw_us - quad.threshold_pw_us)
     assert pulse_width[0] == pytest.approx(expected, abs=1e-6)
+    assert controller.delivered_torque_nm['knee_left'] == pytest.approx(torques['knee_left'])
     assert current[0] == 110.0
     assert pulse_width[1] == 0.0 and current[1] == 0.0  # hamstrings off
     # The ankles have no channel in the contract's map: reported, not delivered.
     assert set(controller.unrealised_torque_nm) >= {'ankle_left', 'ankle_right'}
+    assert controller.delivered_torque_nm['ankle_left'] == 0.0
     assert pulse_width[3] == 0.0 and pulse_width[7] == 0.0
     assert np.all(pulse_width <= pd_gravity.MAX_PULSE_WIDTH_US)
     # Near full extension the quadriceps are weak (torque-angle factor): 3 deg of flexion asks
@@ -202,6 +204,9 @@ def test_controller_routes_torques_to_channels(controller):
     pulse_width, _ = controller.step(0.01, *_state(knee_left=0.05))
     assert -controller.torques_nm[2] > quad.max_torque_nm * math.exp(-1.0)
     assert pulse_width[0] == quad.saturation_pw_us
+    capacity = quad.max_torque_nm * math.exp(-((0.05 - muscles.OPTIMAL_ANGLE_RAD['quadriceps'])
+                                               / quad.angle_width_rad) ** 2)
+    assert controller.delivered_torque_nm['knee_left'] == pytest.approx(-capacity)
 
 
 def test_controller_holds_its_output_on_bad_samples(controller):

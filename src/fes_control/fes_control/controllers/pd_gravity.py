@@ -34,7 +34,7 @@ from typing import Dict, Mapping, Optional, Sequence, Tuple
 from fes_plant_sim import muscles as muscle_model
 from fes_plant_sim.quiet_standing import nakamura, section_v
 from fes_plant_sim.quiet_standing.closed_chain import ChainParameters, ClosedChain
-from fes_plant_sim.quiet_standing.model import QuietStandingModel
+from fes_plant_sim.quiet_standing.model import DOF_NAMES, QuietStandingModel
 from fes_plant_sim.quiet_standing.table1 import PAPER_TABLE_I
 import numpy as np
 
@@ -201,6 +201,10 @@ class PdGravityController:
     """
     The contract's controller around ``PdGravityLaw``: joint names in, 8 channels out.
 
+    After each step ``torques_nm`` holds the six demanded torques, ``delivered_torque_nm`` what
+    the muscle model says the commanded pulses give (saturation, torque-angle factor), and
+    ``unrealised_torque_nm`` the demands with no channel.
+
     A sample with a NaN or infinite angle or velocity, or a posture where J_p is singular,
     does not change the output: the previous command is held (stopping stimulation would drop
     a standing patient) and the event is counted in ``rejected_samples`` /
@@ -233,6 +237,7 @@ class PdGravityController:
         self._output = (np.zeros(NUM_CHANNELS), np.zeros(NUM_CHANNELS))
         self.torques_nm = np.zeros(len(self.law.active))
         self.unrealised_torque_nm: Dict[str, float] = {}
+        self.delivered_torque_nm: Dict[str, float] = {}
 
     def step(self, t_s: float, angles_rad: Mapping[str, float],
              velocities_rad_s: Mapping[str, float]) -> Tuple[np.ndarray, np.ndarray]:
@@ -250,20 +255,25 @@ class PdGravityController:
         self.torques_nm = torques
         pulse_width = np.zeros(NUM_CHANNELS)
         current = np.zeros(NUM_CHANNELS)
-        unrealised = {}
+        unrealised, delivered = {}, {}
         for name, torque in zip(self.law.split.active_names, torques):
             muscle = self.dof_muscles[name][0 if torque > 0.0 else 1]
             channel = self.channel_of.get(muscle)
+            delivered[name] = 0.0
             if channel is None:
                 if torque != 0.0:
                     unrealised[name] = float(torque)
                 continue
             # The muscle's torque-angle factor reads the angle of the DOF it drives.
-            width = self.recruitment[muscle].pulse_width_us(
-                abs(float(torque)), self.current_ma[channel], float(angles_rad[name]))
+            angle = float(angles_rad[name])
+            curve = self.recruitment[muscle]
+            width = curve.pulse_width_us(abs(float(torque)), self.current_ma[channel], angle)
             pulse_width[channel] = width
             current[channel] = self.current_ma[channel] if width > 0.0 else 0.0
+            delivered[name] = math.copysign(curve.torque_nm(width, current[channel], angle),
+                                            torque)
         self.unrealised_torque_nm = unrealised
+        self.delivered_torque_nm = delivered
         self._output = (pulse_width, current)
         return self._copy_output()
 
@@ -351,6 +361,35 @@ def controller_from_config(config: Mapping[str, object]) -> PdGravityController:
                                list(get('current_ma', (110.0,) * NUM_CHANNELS)))
 
 
+def replay_through_channels(controller: PdGravityController,
+                            run: section_v.SectionVRun) -> Dict[str, Tuple[float, float]]:
+    """
+    Return, per active DOF, (peak demanded |torque|, share of the demand the pulses deliver).
+
+    The controller is replayed on the run's ideal-FES trajectory (open loop: the trajectory
+    is not re-simulated with the muscles); the share is the integral of the delivered |torque|
+    over that of the demanded |torque|.
+    """
+    standing = controller.standing
+    names = controller.law.split.active_names
+    demanded = {n: [] for n in names}
+    delivered = {n: [] for n in names}
+    controller.reset()
+    for t, q, v in zip(run.trace.t, run.trace.q, run.trace.v):
+        angles = {n: float(q[standing.index(n)]) for n in DOF_NAMES}
+        rates = {n: float(v[standing.index(n)]) for n in DOF_NAMES}
+        controller.step(float(t), angles, rates)
+        for name, torque in zip(names, controller.torques_nm):
+            demanded[name].append(abs(float(torque)))
+            delivered[name].append(abs(controller.delivered_torque_nm.get(name, 0.0)))
+    out = {}
+    for name in names:
+        total = float(np.trapezoid(demanded[name], run.trace.t))
+        given = float(np.trapezoid(delivered[name], run.trace.t))
+        out[name] = (max(demanded[name]), given / total if total > 0.0 else 1.0)
+    return out
+
+
 def default_config_path() -> pathlib.Path:
     """Return config/controllers/quiet_standing.yaml of the source tree."""
     here = pathlib.Path(__file__).resolve()
@@ -384,6 +423,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--plot', type=pathlib.Path, default=None,
                         help='write a plot like Figure 3 to this PNG')
     parser.add_argument('--dt', type=float, default=section_v.DT_S, help='RK4 step, s')
+    parser.add_argument('--config', type=pathlib.Path, default=None,
+                        help='controller parameters (default config/controllers/'
+                        'quiet_standing.yaml) for the replay through the channels')
     args = parser.parse_args(argv)
     from fes_common.machine import describe_machine
     law = PdGravityLaw(ClosedChain(QuietStandingModel(), ChainParameters()))
@@ -392,6 +434,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     wall = time.perf_counter() - start
     print(section_v.format_report(run))
     steps = int(round(section_v.DURATION_S / args.dt))
+    controller = controller_from_config(load_config(args.config))
+    print(f'through the stimulation channels ({args.config or default_config_path()}, issue-4 '
+          'muscle model, replayed open loop on this trajectory):')
+    for name, (peak, share) in replay_through_channels(controller, run).items():
+        print(f'  {name:<22} peak demand {peak:6.1f} Nm, delivered {100.0 * share:5.1f} %')
     print(f'simulation: {steps} RK4 steps of {args.dt * 1e3:g} ms in {wall:.2f} s wall time '
           f'({section_v.DURATION_S / wall:.2f} x real time) on {describe_machine()}')
     if args.plot is not None:
