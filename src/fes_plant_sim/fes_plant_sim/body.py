@@ -101,10 +101,10 @@ def _inertial(link: Link) -> str:
     # Planar motion uses only iyy; ixx equals it, izz (long axis) is a tenth (placeholder that
     # keeps the tensor physical for other tools).
     i = link.inertia_kg_m2
-    return (f'    <inertial>\n      <origin xyz="0 0 {link.com_m:.6f}" rpy="0 0 0"/>\n'
-            f'      <mass value="{link.mass_kg:.6f}"/>\n'
-            f'      <inertia ixx="{i:.6f}" ixy="0" ixz="0" iyy="{i:.6f}" iyz="0" '
-            f'izz="{0.1 * i:.6f}"/>\n    </inertial>\n')
+    return (f'    <inertial>\n      <origin xyz="0 0 {link.com_m:.10g}" rpy="0 0 0"/>\n'
+            f'      <mass value="{link.mass_kg:.10g}"/>\n'
+            f'      <inertia ixx="{i:.10g}" ixy="0" ixz="0" iyy="{i:.10g}" iyz="0" '
+            f'izz="{0.1 * i:.10g}"/>\n    </inertial>\n')
 
 
 def to_urdf(body: Body, name: str = 'patient') -> str:
@@ -120,7 +120,7 @@ def to_urdf(body: Body, name: str = 'patient') -> str:
         parts.append(
             f'  <joint name="{joint}" type="revolute">\n'
             f'    <parent link="{parent}"/>\n    <child link="{link.name}"/>\n'
-            f'    <origin xyz="0 0 {offset:.6f}" rpy="0 0 0"/>\n'
+            f'    <origin xyz="0 0 {offset:.10g}" rpy="0 0 0"/>\n'
             f'    <axis xyz="0 {sign:.0f} 0"/>\n'
             f'    <limit lower="-3.14" upper="3.14" effort="1000" velocity="50"/>\n'
             f'  </joint>\n')

@@ -49,7 +49,7 @@ SEATED_TRUNK_LEAN_RAD = 0.15    # chosen: the seated trunk leans about 9 deg for
 STANDING_TRUNK_LEAN_RAD = 0.03  # chosen: reference trunk lean of the arms when standing
 STOP_DAMPING_S_RAD = 1.5        # chosen: Hunt-Crossley factor of the range-end moments
 EXP_FLOOR = -30.0               # e^-30: passive moment negligible, skipped (and its energy)
-EXP_KNEE = 6.0                  # passive moments grow linearly past e^6 (bounded stiffness)
+EXP_KNEE = 4.0                  # passive moments grow linearly past e^4 (bounded stiffness)
 FOOT_COM_FRACTION = 0.25        # foot COM in front of the ankle axis, share of foot length
 # Insole cell positions along the foot from the heel, m (docs/contracts.md).
 HEEL_CELL_M, FORE_CELL_M = 0.02, 0.165
