@@ -14,7 +14,8 @@ Per muscle (quadriceps, hamstrings, gluteal per side), vectorised over the six:
   df/dt = (f_min - f) a / T_fat + (1 - f)(1 - a) / T_rec;
 * torque: T_max a f F_angle(theta) F_velocity(omega), F_angle a Gaussian about the group's
   optimal angle, F_velocity Hill's hyperbola (curvature 0.25) for shortening and a saturating
-  branch to 1.8 (Thelen 2003) for lengthening.
+  branch 1.8 - 0.8 / (1 - 7.56 x / 0.25) rising to 1.8 (the asymptote of Thelen 2003) for
+  lengthening (x = shortening velocity / v_max < 0).
 
 The joint actions: quadriceps extend the knee; hamstrings flex the knee and extend the hip
 (paper 002 II.C) with HAMSTRING_HIP_RATIO of their knee torque; gluteals extend the hip.
@@ -36,7 +37,7 @@ OPTIMAL_ANGLE_RAD = {'quadriceps': 1.05, 'hamstrings': 0.52, 'gluteal': 1.2}
 HAMSTRING_HIP_RATIO = 0.6
 HILL_CURVATURE = 0.25        # Hill 1938 a/F0
 ECCENTRIC_ASYMPTOTE = 1.8    # Thelen 2003, maximal lengthening force over isometric
-ECCENTRIC_SLOPE = 7.56       # Thelen 2003 shape factor of the lengthening branch
+ECCENTRIC_SLOPE = 7.56       # shape factor of the lengthening branch (Thelen 2003's value)
 
 
 def recruitment(pulse_width_us: np.ndarray, current_ma: np.ndarray, threshold_us: np.ndarray,
@@ -71,7 +72,7 @@ def torque_velocity(shortening_rad_s: np.ndarray, max_velocity_rad_s: np.ndarray
     k = HILL_CURVATURE
     shortening = np.clip((1.0 - x) / (1.0 + x / k), 0.0, None)
     xl = np.minimum(x, 0.0)
-    lengthening = ECCENTRIC_ASYMPTOTE - (ECCENTRIC_ASYMPTOTE - 1.0) * (1.0 + xl) / (
+    lengthening = ECCENTRIC_ASYMPTOTE - (ECCENTRIC_ASYMPTOTE - 1.0) / (
         1.0 - ECCENTRIC_SLOPE * xl / k)
     return np.where(x >= 0.0, shortening, lengthening)
 
@@ -183,7 +184,7 @@ class MuscleSet:
             if x >= 0.0:
                 fv = max(0.0, (1.0 - x) / (1.0 + x / k))
             else:
-                fv = ECCENTRIC_ASYMPTOTE - (ECCENTRIC_ASYMPTOTE - 1.0) * (1.0 + x) / (
+                fv = ECCENTRIC_ASYMPTOTE - (ECCENTRIC_ASYMPTOTE - 1.0) / (
                     1.0 - ECCENTRIC_SLOPE * x / k)
             torque = t_max * a * math.exp(-((ql[joint] - optimal) / width) ** 2) * fv
             for j in range(4):
