@@ -9,6 +9,7 @@ import fcntl
 import os
 import pathlib
 import tempfile
+from typing import Dict
 
 # Domain IDs 0 and 1 are left to users; Fast DDS allows up to 232 with default ports.
 FIRST_DOMAIN = 2
@@ -40,3 +41,13 @@ class DomainLease:
         """Give the domain back."""
         fcntl.flock(self._handle, fcntl.LOCK_UN)
         self._handle.close()
+
+
+def isolated_ros_environment(domain_id: int) -> Dict[str, str]:
+    """Return os.environ with loopback-only discovery and the given domain, for child processes."""
+    env = dict(os.environ)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env.pop('ROS_STATIC_PEERS', None)
+    env['PYTHONUNBUFFERED'] = '1'
+    return env

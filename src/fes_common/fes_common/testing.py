@@ -8,28 +8,17 @@ traffic leaves loopback. Use from a package's ``test/conftest.py``::
     from fes_common.testing import ros_domain_id, rclpy_context, ros_env  # noqa: F401
 """
 
-import os
 import threading
 import time
 from typing import Callable, Dict, Iterator, List
 
-from fes_common.domains import DomainLease, LOCK_DIR  # noqa: F401 (re-exported)
+from fes_common.domains import DomainLease, isolated_ros_environment, LOCK_DIR  # noqa: F401
 from fes_common.processes import node_executable, NodeProcess  # noqa: F401 (re-exported)
 import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
-
-
-def isolated_ros_environment(domain_id: int) -> Dict[str, str]:
-    """Return os.environ with loopback-only discovery and the given domain, for child processes."""
-    env = dict(os.environ)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env['ROS_DOMAIN_ID'] = str(domain_id)
-    env.pop('ROS_STATIC_PEERS', None)
-    env['PYTHONUNBUFFERED'] = '1'
-    return env
 
 
 @pytest.fixture
