@@ -7,6 +7,7 @@ work (schemas, QoS metadata, chunks flushed for crash safety) is in fes_control.
 """
 
 from array import array
+import time
 from typing import Dict, List, Optional, Set
 
 from fes_common.node_main import run_node
@@ -17,10 +18,12 @@ from fes_control.recording.schemas import import_message_class, ros2msg_schema, 
 from fes_control.recording.session_info import (
     default_session_name, session_path, software_identity)
 from fes_control.recording.topic_filter import TopicFilter
+from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
-from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
+from rclpy.task import Future
 import yaml
 
 
@@ -54,14 +57,31 @@ def matching_qos(offered: List[QoSProfile], depth: int) -> QoSProfile:
 
 
 class _ChannelCallback:
-    """The raw-subscription callback of one channel (message and message info)."""
+    """
+    The raw-subscription callback of one channel (message and message info).
+
+    Each executor wake-up costs far more than a message, so the callback also takes what else
+    is already queued on its subscription (up to DRAIN_LIMIT), the way the executor takes one.
+    """
+
+    DRAIN_LIMIT = 100
 
     def __init__(self, node: 'RecorderNode', channel_id: int) -> None:
         self._node = node
         self._channel_id = channel_id
+        self.subscription: Optional[Subscription] = None
 
     def __call__(self, data: bytes, info: dict) -> None:
         self._node.on_message(self._channel_id, data, info)
+        subscription = self.subscription
+        if subscription is None:
+            return
+        for _ in range(self.DRAIN_LIMIT):
+            with subscription.handle:
+                taken = subscription.handle.take_message(subscription.msg_type, True)
+            if taken is None:
+                return
+            self._node.on_message(self._channel_id, taken[0], taken[1])
 
 
 class RecorderNode(Node):
@@ -104,11 +124,12 @@ class RecorderNode(Node):
         controller_text = _read_optional(controller_file, 'controller_params_file')
         self.path = session_path(output_dir, name)
         self._writer = BagWriter(str(self.path), chunk_size, chunk_interval_s, compression)
+        self._sim_time = bool(self.get_parameter('use_sim_time').value)
         session = {
             'session_name': self.path.stem, 'recorder_node': self.get_fully_qualified_name(),
             'include_regex': yaml.safe_dump(include), 'exclude_regex': yaml.safe_dump(exclude),
             'chunk_size_bytes': str(chunk_size), 'chunk_interval_s': str(chunk_interval_s),
-            'clock': 'sim' if self.get_parameter('use_sim_time').value else 'system'}
+            'clock': 'sim' if self._sim_time else 'system'}
         session.update(software_identity())
         self._writer.add_metadata('session', session)
         if patient_file:
@@ -122,7 +143,7 @@ class RecorderNode(Node):
         self._subscriptions_by_topic: Dict[str, object] = {}
         self._skipped: Set[str] = set()
         self._nodes_seen: Set[str] = set()
-        self._param_clients: Dict[str, AsyncParameterClient] = {}
+        self._param_clients: Dict[str, tuple] = {}
         self._discovery_timer = self.create_timer(self._discovery_period_s, self.discover)
         self._flush_timer = self.create_timer(min(chunk_interval_s / 2.0, 0.1),
                                               self._writer.maybe_flush)
@@ -160,17 +181,21 @@ class RecorderNode(Node):
         channel_id = self._writer.add_channel(topic, type_name, schema,
                                               [qos_to_dict(q) for q in offered])
         self._channels[topic] = channel_id
-        self._subscriptions_by_topic[topic] = self.create_subscription(
-            message_class, topic, _ChannelCallback(self, channel_id),
-            matching_qos(offered, self._queue_depth), raw=True)
+        callback = _ChannelCallback(self, channel_id)
+        callback.subscription = self.create_subscription(
+            message_class, topic, callback, matching_qos(offered, self._queue_depth), raw=True)
+        self._subscriptions_by_topic[topic] = callback.subscription
         self.get_logger().info(f'recording {topic} ({type_name})')
 
     def on_message(self, channel_id: int, data: bytes, info: dict) -> None:
-        """Write one raw message: log time from the node clock, publish time from the sender."""
+        """Write one raw message: log time = reception time, publish time = the sender's."""
         if self._writer.closed:
             return
-        self._writer.write(channel_id, self.get_clock().now().nanoseconds, data,
-                           info.get('source_timestamp'))
+        # On system time the middleware's reception stamp is the log time (as rosbag2 does);
+        # on sim time, the node clock.
+        log_ns = (self.get_clock().now().nanoseconds if self._sim_time
+                  else info.get('received_timestamp') or time.time_ns())
+        self._writer.write(channel_id, log_ns, data, info.get('source_timestamp'))
 
     def _query_new_nodes(self) -> None:
         """Ask each node seen for the first time for all its parameters (asynchronously)."""
@@ -178,26 +203,32 @@ class RecorderNode(Node):
             fqn = namespace.rstrip('/') + '/' + name
             if fqn == self.get_fully_qualified_name() or fqn in self._nodes_seen:
                 continue
-            client = self._param_clients.get(fqn) or AsyncParameterClient(self, fqn)
-            self._param_clients[fqn] = client
-            if not client.services_are_ready():
+            clients = self._param_clients.get(fqn)
+            if clients is None:
+                clients = (self.create_client(ListParameters, f'{fqn}/list_parameters'),
+                           self.create_client(GetParameters, f'{fqn}/get_parameters'))
+                self._param_clients[fqn] = clients
+            if not all(c.service_is_ready() for c in clients):
                 continue            # try again at the next discovery tick
             self._nodes_seen.add(fqn)
-            client.list_parameters(
-                callback=lambda future, c=client, n=fqn: self._on_parameter_names(c, n, future))
+            future = clients[0].call_async(ListParameters.Request())
+            future.add_done_callback(lambda f, n=fqn: self._on_parameter_names(n, f))
 
-    def _on_parameter_names(self, client: AsyncParameterClient, fqn: str, future) -> None:
+    def _on_parameter_names(self, fqn: str, future: Future) -> None:
         """Request the values of the listed parameters."""
         result = future.result()
         if result is None:
+            self._drop_parameter_clients(fqn)
             return
         names = list(result.result.names)
-        client.get_parameters(
-            names, callback=lambda f, n=fqn, ns=names: self._on_parameter_values(n, ns, f))
+        request = GetParameters.Request(names=names)
+        future = self._param_clients[fqn][1].call_async(request)
+        future.add_done_callback(lambda f, n=fqn, ns=names: self._on_parameter_values(n, ns, f))
 
-    def _on_parameter_values(self, fqn: str, names: List[str], future) -> None:
+    def _on_parameter_values(self, fqn: str, names: List[str], future: Future) -> None:
         """Record a node's parameters as a ros__parameters YAML metadata record."""
         result = future.result()
+        self._drop_parameter_clients(fqn)
         if result is None or self._writer.closed:
             return
         values = {}
@@ -208,6 +239,11 @@ class RecorderNode(Node):
             values[name] = list(python_value) if is_array else python_value
         text = yaml.safe_dump({fqn: {'ros__parameters': values}}, sort_keys=True)
         self._writer.add_metadata(f'parameters:{fqn}', {'node': fqn, 'parameters_yaml': text})
+
+    def _drop_parameter_clients(self, fqn: str) -> None:
+        """Destroy a node's parameter clients once done (each one costs every executor wait)."""
+        for client in self._param_clients.pop(fqn, ()):
+            self.destroy_client(client)
 
     def destroy_node(self) -> None:
         """Finish the file (last chunk, summary, footer) before the node goes away."""

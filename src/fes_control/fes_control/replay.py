@@ -95,7 +95,8 @@ def run_replay(bag: str, output: Optional[str] = None, factory: Optional[str] = 
     start = time.perf_counter()
     recomputed = replaying.replay(session, controller, all_samples)
     wall_s = time.perf_counter() - start
-    comparison = replaying.compare(session.commands, recomputed)
+    comparison = replaying.compare(session.commands, recomputed,
+                                   {s.stamp_ns for s in session.samples})
     if output:
         summary = {'source': bag, 'factory': factory, 'parameter_files': ','.join(
             parameter_files or []), 'identical': str(comparison.identical).lower(),

@@ -8,6 +8,7 @@ reproduce every recorded command exactly. Run as a script, it writes the same se
 as a regression fixture (``python src/fes_control/test/test_record_sample_session.py``).
 """
 
+import contextlib
 import math
 import pathlib
 import sys
@@ -88,18 +89,23 @@ def record_session(context: Context, env: Dict[str, str], output_dir: pathlib.Pa
                      '-p', f'controller_params_file:={CONTROLLER_PARAMS}',
                      '-p', 'exclude_regex:=["/rosout"]']
     phase_pub.publish(Phase(phase=Phase.SITTING, previous_phase=Phase.SITTING, reason='start'))
-    with NodeProcess('fes_control', 'recorder', env, recorder_args,
-                     log_path=str(output_dir / f'{name}_recorder.log')) as recorder, \
-            NodeProcess('fes_control', 'controller', env,
-                        ['--params-file', str(CONTROLLER_PARAMS)],
-                        log_path=str(output_dir / f'{name}_controller.log')) as controller:
-        # Seated pre-roll until the recorder holds both a sample and the command answering it
-        # (volatile readers only get what is published after they have matched).
+    with contextlib.ExitStack() as processes:
+        recorder = processes.enter_context(NodeProcess(
+            'fes_control', 'recorder', env, recorder_args,
+            log_path=str(output_dir / f'{name}_recorder.log')))
+        # Seated pre-roll: first until the recorder holds a sample, then, with the controller
+        # started, until it holds a command too (volatile readers only get what is published
+        # after they matched; so every command answers a sample the recorder has).
         stamp_s = START_S - 2.0
-        while not wait_for(lambda: _count(path, '/stim/command') > 0, 0.05, poll_s=0.05):
-            assert stamp_s < START_S, 'the recorder or the controller does not start'
-            joints_pub.publish(joint_state(0, stamp_s))
-            stamp_s += 1.0 / RATE_HZ
+        for topic, start_controller in (('/joint_states', True), ('/stim/command', False)):
+            while not wait_for(lambda t=topic: _count(path, t) > 0, 0.05, poll_s=0.05):
+                assert stamp_s < START_S, 'the recorder or the controller does not start'
+                joints_pub.publish(joint_state(0, stamp_s))
+                stamp_s += 1.0 / RATE_HZ
+            if start_controller:
+                controller = processes.enter_context(NodeProcess(
+                    'fes_control', 'controller', env, ['--params-file', str(CONTROLLER_PARAMS)],
+                    log_path=str(output_dir / f'{name}_controller.log')))
         previous = Phase.SITTING
         for i in range(SAMPLES):
             for first, phase in TIMELINE:

@@ -225,3 +225,20 @@ def test_the_phase_the_command_names_wins_over_arrival_order(tmp_path, factory_m
     write_session(bag, lag=2)
     outcome = replay.run_replay(str(bag))
     assert outcome.comparison.identical, replaying.format_comparison(outcome.comparison)
+
+
+def test_commands_without_recorded_input_are_counted_not_compared() -> None:
+    def command(stamp: int) -> replaying.Command:
+        return replaying.Command(stamp, stamp, 2, 'x', np.zeros(8, np.float32),
+                                 np.zeros(8, np.float32))
+    recorded = [command(1), command(2), command(3)]
+    recomputed = [command(1), command(2)]
+    # Sample 3 never reached the recorder: its command cannot be replayed.
+    lost_input = replaying.compare(recorded, recomputed, {1, 2})
+    assert (lost_input.unanswerable, lost_input.recorded_only) == (1, 0)
+    assert lost_input.identical
+    # Sample 3 was recorded but the replay produced nothing for it: a real difference.
+    missed = replaying.compare(recorded, recomputed, {1, 2, 3})
+    assert (missed.unanswerable, missed.recorded_only) == (0, 1)
+    assert not missed.identical
+    assert not replaying.compare([], [], set()).identical      # nothing compared: no claim

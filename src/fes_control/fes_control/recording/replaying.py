@@ -12,7 +12,7 @@ header stamp, the command's ``header.stamp`` being the sample's), in stamp order
 """
 
 import dataclasses
-from typing import Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Dict, List, Mapping, Optional, Sequence, Set, Tuple
 
 from fes_control.recording import bag_reader
 import numpy as np
@@ -78,15 +78,22 @@ class Comparison:
     """Recomputed commands against the recorded ones, matched by header stamp."""
 
     matched: int
-    recorded_only: int          # recorded commands with no recomputed one at their stamp
+    recorded_only: int          # recorded commands answering a recorded sample, not recomputed
     recomputed_only: int        # recomputed commands with no recorded one at their stamp
     phase_mismatches: int
     channels: List[ChannelDifference]
+    unanswerable: int = 0       # recorded commands whose input sample is not in the recording
 
     @property
     def identical(self) -> bool:
-        """Return whether every matched command equals the recorded one on every channel."""
-        return (self.recorded_only == 0 and self.phase_mismatches == 0
+        """
+        Return whether every replayable recorded command was recomputed exactly.
+
+        Commands answering a sample the recorder never received (a best-effort drop, or the
+        moments before its subscription matched) cannot be replayed and are only counted; had
+        the controller's state depended on that sample, the later commands would differ.
+        """
+        return (self.matched > 0 and self.recorded_only == 0 and self.phase_mismatches == 0
                 and all(c.differing == 0 for c in self.channels))
 
 
@@ -220,11 +227,19 @@ def replay(session: Session, controller: object, all_samples: bool = False) -> L
     return recomputed
 
 
-def compare(recorded: Sequence[Command], recomputed: Sequence[Command]) -> Comparison:
-    """Match commands by header stamp and measure the differences per channel."""
+def compare(recorded: Sequence[Command], recomputed: Sequence[Command],
+            sample_stamps: Optional[Set[int]] = None) -> Comparison:
+    """
+    Match commands by header stamp and measure the differences per channel.
+
+    ``sample_stamps`` (the stamps of the recorded samples) separates the recorded commands that
+    could not be replayed, for want of their input, from those the replay failed to produce.
+    """
     by_stamp = {c.stamp_ns: c for c in recomputed}
     pairs = [(r, by_stamp[r.stamp_ns]) for r in recorded if r.stamp_ns in by_stamp]
     recorded_stamps = {r.stamp_ns for r in recorded}
+    unanswerable = 0 if sample_stamps is None else sum(
+        1 for r in recorded if r.stamp_ns not in sample_stamps)
     channels = []
     for index in range(NUM_CHANNELS):
         width = np.array([float(n.pulse_width_us[index]) - float(r.pulse_width_us[index])
@@ -240,7 +255,8 @@ def compare(recorded: Sequence[Command], recomputed: Sequence[Command]) -> Compa
             differing))
     return Comparison(
         matched=len(pairs),
-        recorded_only=len(recorded) - len(pairs),
+        recorded_only=len(recorded) - len(pairs) - unanswerable,
+        unanswerable=unanswerable,
         recomputed_only=sum(1 for c in recomputed if c.stamp_ns not in recorded_stamps),
         phase_mismatches=sum(1 for r, n in pairs if r.phase != n.phase),
         channels=channels)
@@ -250,7 +266,8 @@ def format_comparison(comparison: Comparison) -> str:
     """Return the per-channel difference table of a comparison, for people."""
     lines = [f'matched commands: {comparison.matched}, recorded only: '
              f'{comparison.recorded_only}, recomputed only: {comparison.recomputed_only}, '
-             f'phase mismatches: {comparison.phase_mismatches}',
+             f'phase mismatches: {comparison.phase_mismatches}, without recorded input: '
+             f'{comparison.unanswerable}',
              'channel  max|dPW| us  rms dPW us  max|dI| mA  differing']
     for c in comparison.channels:
         lines.append(f'{c.channel:7d}  {c.max_abs_pulse_width_us:11.3f}  '
