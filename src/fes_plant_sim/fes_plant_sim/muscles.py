@@ -115,12 +115,39 @@ class MuscleSet:
                 self.action[HIP, i] = -1.0
         # Shortening velocity = -(sign of the main action) * joint velocity.
         self.main_sign = np.array([self.action[j, i] for i, j in enumerate(self.angle_joint)])
+        self._strength = None   # activation * fitness * max torque, cached until they change
         self.activation = np.zeros(len(MUSCLES))
         self.fitness = np.ones(len(MUSCLES))
         self.drive = np.zeros(len(MUSCLES))
         self._gain_dt = -1.0
         self._pack = None
         assert set(groups) == set(GROUPS)
+
+    @property
+    def activation(self) -> np.ndarray:
+        """Return the activation per muscle (assign a new array to change it)."""
+        return self._activation
+
+    @activation.setter
+    def activation(self, value: np.ndarray) -> None:
+        self._activation = np.array(value, float)
+        self._strength = None
+
+    @property
+    def fitness(self) -> np.ndarray:
+        """Return the fatigue fitness per muscle (assign a new array to change it)."""
+        return self._fitness
+
+    @fitness.setter
+    def fitness(self, value: np.ndarray) -> None:
+        self._fitness = np.array(value, float)
+        self._strength = None
+
+    def rest(self) -> None:
+        """Relax and rest every muscle (start of a trial)."""
+        self.activation = np.zeros(len(MUSCLES))
+        self.fitness = np.ones(len(MUSCLES))
+        self.drive = np.zeros(len(MUSCLES))
 
     def set_stimulation(self, pulse_width_us: np.ndarray, current_ma: np.ndarray,
                         frequency_hz: np.ndarray, pulses_per_period: np.ndarray) -> None:
@@ -151,8 +178,8 @@ class MuscleSet:
             f = fit[i] + (self._fmin[i] - fit[i]) * a * self._fatigue_rate[i] + \
                 (1.0 - fit[i]) * (1.0 - a) * self._recovery_rate[i]
             fit[i] = min(1.0, max(self._fmin[i], f))
-        self.activation[:] = act
-        self.fitness[:] = fit
+        self.activation = act
+        self.fitness = fit
 
     def muscle_torques(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Return each muscle's torque about its main joint (N m, >= 0)."""
@@ -173,12 +200,13 @@ class MuscleSet:
                                   self.width.tolist(), self.max_velocity.tolist(),
                                   self.action.T.tolist()))
         ql, vl = q.tolist(), v.tolist()
-        act, fit = self.activation.tolist(), self.fitness.tolist()
+        if self._strength is None:
+            self._strength = (self.activation * self.fitness * self.max_torque).tolist()
         tau = [0.0, 0.0, 0.0, 0.0]
         k = HILL_CURVATURE
-        for i, (joint, sign, t_max, optimal, width, v_max, action) in enumerate(self._pack):
-            a = act[i] * fit[i]
-            if a <= 0.0:
+        for i, (joint, sign, _, optimal, width, v_max, action) in enumerate(self._pack):
+            t_max_a = self._strength[i]
+            if t_max_a <= 0.0:
                 continue
             x = -sign * vl[joint] / v_max
             if x >= 0.0:
@@ -186,7 +214,7 @@ class MuscleSet:
             else:
                 fv = ECCENTRIC_ASYMPTOTE - (ECCENTRIC_ASYMPTOTE - 1.0) / (
                     1.0 - ECCENTRIC_SLOPE * x / k)
-            torque = t_max * a * math.exp(-((ql[joint] - optimal) / width) ** 2) * fv
+            torque = t_max_a * math.exp(-((ql[joint] - optimal) / width) ** 2) * fv
             for j in range(4):
                 tau[j] += action[j] * torque
         return np.array(tau)

@@ -171,9 +171,7 @@ class Plant:
         self.q = np.array(q, float)
         self.v = np.zeros(4) if v is None else np.array(v, float)
         self.t = 0.0
-        self.muscles.activation[:] = 0.0
-        self.muscles.fitness[:] = 1.0
-        self.muscles.drive[:] = 0.0
+        self.muscles.rest()
         self.spasm = np.zeros(2)
         self.arm_share = self.conditions.arm_share
         self.seat_force = (0.0, 0.0)
@@ -184,12 +182,19 @@ class Plant:
         self._slow_total = np.zeros(4)
         self.ground_tension_count = 0
         self.delivered = (np.zeros(8), np.zeros(8))
+        self._last_stimulation = None
 
     # ------------------------------------------------------------------------ stimulation
     def set_stimulation(self, pulse_width_us: Sequence[float], current_ma: Sequence[float],
                         frequency_hz: Optional[Sequence[float]] = None,
                         pulses_per_period: Optional[Sequence[int]] = None) -> None:
         """Set the delivered pulses of the 8 channels (held until the next call)."""
+        key = (tuple(pulse_width_us), tuple(current_ma),
+               None if frequency_hz is None else tuple(frequency_hz),
+               None if pulses_per_period is None else tuple(pulses_per_period))
+        if key == self._last_stimulation:
+            return
+        self._last_stimulation = key
         pw = np.nan_to_num(np.asarray(pulse_width_us, float), nan=0.0)
         cur = np.nan_to_num(np.asarray(current_ma, float), nan=0.0)
         if pw.shape != (8,) or cur.shape != (8,):
@@ -330,6 +335,9 @@ class Plant:
         st, ct = _u(thigh)
         ls, lt = self._lengths[0], self._lengths[1]
         kx, kz = ls * ss, self.body.ankle_height_m + ls * cs
+        # Both contact points lie within the tissue offset of the knee-hip segment.
+        if min(kz, kz + lt * ct) - SEAT_TISSUE_M > seat_height:
+            return 0.0, 0.0
         kvx, kvz = ls * ws * cs, -ls * ws * ss
         total_x = total_z = 0.0
         for fraction in SEAT_POINTS:

@@ -79,8 +79,8 @@ def test_potential_energy_matches_the_link_table(p3) -> None:
     q = np.array([0.3, 0.9, 0.6, -0.2])
     # The fixed foot belongs to Pinocchio's universe body and carries no potential energy.
     by_hand = sum(m * G * z for _, z, m in com_positions(plant, q))
-    assert pin.computePotentialEnergy(plant.model, plant.data, q) == pytest.approx(by_hand,
-                                                                                  rel=1e-8)
+    potential = pin.computePotentialEnergy(plant.model, plant.data, q)
+    assert potential == pytest.approx(by_hand, rel=1e-8)
 
 
 @pytest.mark.parametrize('q0', [[0.02, 0.03, 0.04, 0.0], [0.0, 1.5708, 1.7, 0.0]])
