@@ -28,6 +28,8 @@ from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
+REPO = pathlib.Path(__file__).resolve().parents[3]
+PATIENT = REPO / 'config' / 'patients' / 'p3_paper000.yaml'
 JOINTS = ['hip_left', 'knee_left', 'ankle_left', 'hip_right', 'knee_right', 'ankle_right']
 # Latched with a deep history: the recorder gets every message whenever it matches.
 DEEP_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
@@ -193,7 +195,8 @@ def test_two_readers_decode_what_was_published(rclpy_context, ros_env, tmp_path)
     insoles_pub = node.create_publisher(Insoles, 'insoles', SENSOR_QOS)
     excluded_pub = node.create_publisher(String, 'excluded/chatter', COMMAND_QOS)
     args = recorder_args(tmp_path, 'readers', '-p', 'exclude_regex:=["/excluded/.*"]',
-                         '-p', 'chunk_interval_s:=0.05')
+                         '-p', 'chunk_interval_s:=0.05',
+                         '-p', f'patient_profile_file:={PATIENT}')
     log = str(tmp_path / 'recorder.log')
     path = tmp_path / 'readers.mcap'
     volatile = {'/joint_states': (joints_pub, make_joint_state(999)),
@@ -247,6 +250,7 @@ def test_two_readers_decode_what_was_published(rclpy_context, ros_env, tmp_path)
     assert metadata['session']['session_name'] == 'readers'
     assert len(metadata['session']['git_revision']) in (40, len('unknown'))
     assert 'use_sim_time: false' in metadata['parameters:/rec_test_publisher']['parameters_yaml']
+    assert metadata['patient']['profile_yaml'] == PATIENT.read_text()
     node.destroy_node()
 
 
@@ -306,3 +310,17 @@ def _first_message_size(path: pathlib.Path, scratch: str) -> int:
     sizes = {len(m.data) for m in bag_reader.iter_raw(scratch)}
     assert len(sizes) == 1
     return sizes.pop()
+
+
+@pytest.mark.graph
+def test_bad_parameters_fail_at_start_with_their_names(ros_env, tmp_path) -> None:
+    for extra, name in ((['-p', f'patient_profile_file:={tmp_path / "none.yaml"}'],
+                         'patient_profile_file'),
+                        (['-p', 'include_regex:=["(unclosed"]'], 'include_regex'),
+                        (['-p', 'compression:=bzip2'], 'compression')):
+        log = tmp_path / f'{name}.log'
+        with NodeProcess('fes_control', 'recorder', ros_env,
+                         recorder_args(tmp_path, name, *extra), log_path=str(log)) as recorder:
+            assert recorder.process.wait(timeout=20.0) != 0
+        assert f"parameter '{name}" in log.read_text(), log.read_text()
+        assert not (tmp_path / f'{name}.mcap').exists()
