@@ -57,6 +57,7 @@ class StimulatorNode(Node):
         self._envelope_clock = EnvelopeClock(self.clock_stall_s)
         self.core: Optional[StimulatorCore] = None
         self._stage = 'unconfigured'
+        self._phase: Optional[int] = None
         self._last_fault = ''
         self._state_pub = self.create_publisher(StimulatorState, 'stim/state', LATCHED_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -171,6 +172,8 @@ class StimulatorNode(Node):
         self.core = StimulatorCore(SafetyEnvelope(self.envelope_config), link,
                                    CommandFilter(self.filter_config), self.frequency_hz,
                                    self.area, self.density_warning)
+        if self._phase is not None:
+            self.core.set_phase(self._now(), self._phase)
         self.core.link.poll(self._now())
         self._stage = 'inactive'
         self.get_logger().info(f'configured: {self.protocol} on {self.port}')
@@ -219,8 +222,10 @@ class StimulatorNode(Node):
     # --- callbacks ----------------------------------------------------------------------------
 
     def _on_phase(self, msg: Phase) -> None:
+        # Kept while unconfigured too: the latched phase arrives once, maybe before configure.
+        self._phase = int(msg.phase)
         if self.core is not None:
-            self.core.set_phase(self._now(), int(msg.phase))
+            self.core.set_phase(self._now(), self._phase)
             self._publish_state()
 
     def _on_command(self, msg: StimulationCommand) -> None:

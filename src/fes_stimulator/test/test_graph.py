@@ -1,0 +1,207 @@
+"""
+Stimulator and emulator nodes over a pseudo-terminal, for both protocols (real executables).
+
+Must-show 2 (delivered pulses equal the commands after the envelope), 4 (each safety row) and a
+shorter fuzz through the nodes.
+"""
+
+import importlib.util
+import math
+import pathlib
+import random
+
+from fes_common.testing import NodeProcess, wait_for
+from fes_msgs.msg import StimulatorState
+import pytest
+
+_SPEC = importlib.util.spec_from_file_location(
+    'graph_rig', pathlib.Path(__file__).with_name('graph_rig.py'))
+graph_rig = importlib.util.module_from_spec(_SPEC)
+_SPEC.loader.exec_module(graph_rig)
+GraphRig = graph_rig.GraphRig
+PROTOCOLS = ['sciencemode1', 'sciencemode2']
+ZERO = [0.0] * 8
+
+
+@pytest.mark.graph
+@pytest.mark.parametrize('protocol', PROTOCOLS)
+def test_delivered_pulses_equal_commands_after_envelope(rclpy_context, ros_env, tmp_path,
+                                                        protocol: str) -> None:
+    with GraphRig(rclpy_context, ros_env, tmp_path, protocol) as rig:
+        client = rig.client
+        client.publish_phase(graph_rig.STANDING)
+        rig.wait_stimulating()
+        steps = [
+            ([100.0, 120.0, 140.0, 160.0, 180.0, 150.0, 120.0, 90.0], [50.0] * 8),
+            ([1000.0] * 8, [1000.0] * 8),                          # every limit
+            ([319.7, 10.5, math.nan, 50.0, -3.0, math.inf, 179.9, 400.0],
+             [109.9, 20.0, 30.0, 40.0, 120.0, 10.0, 60.5, 1.0]),     # hostile values
+            ([250.0, 0.0, 200.0, 0.0, 250.0, 150.0, 0.0, 0.0],
+             [80.0, 0.0, 70.0, 0.0, 90.0, 60.0, 0.0, 0.0]),
+        ]
+        for width, current in steps:
+            expected = rig.settle(width, current)
+            delivered = client.delivered
+            for channel in range(8):
+                assert delivered.pulse_width_us[channel] == expected[0][channel]
+                assert delivered.current_ma[channel] == expected[1][channel]
+                assert delivered.pulses_per_period[channel] == (1 if expected[0][channel] else 0)
+                assert delivered.frequency_hz[channel] == pytest.approx(
+                    20.0 if expected[0][channel] else 0.0)
+        # No delivery ever exceeded a channel's limit.
+        for delivery in client.deliveries:
+            for channel in range(8):
+                assert delivery.pulse_width_us[channel] <= graph_rig.WIDTH_LIMITS[channel]
+                assert delivery.current_ma[channel] <= graph_rig.CURRENT_LIMITS[channel]
+        state = client.state
+        assert state.nonfinite_values > 0 and state.values_clamped > 0
+        assert state.protocol == protocol and state.missing_acks == 0 and state.crc_errors == 0
+
+
+@pytest.mark.graph
+@pytest.mark.slow
+@pytest.mark.parametrize('protocol', PROTOCOLS)
+def test_safety_rows(rclpy_context, ros_env, tmp_path, protocol: str) -> None:
+    """Each row of the safety table over the pty, in one graph (re-armed between rows)."""
+    width, current = [200.0] * 8, [50.0] * 8
+    with GraphRig(rclpy_context, ros_env, tmp_path, protocol) as rig:
+        client = rig.client
+        client.publish_phase(graph_rig.STANDING)
+        rig.wait_stimulating()
+        expected = rig.settle(width, current)
+
+        # Silence of the controller: hold, then ramp down (not a cut) to zero.
+        client.request = None
+        client.wait_state(lambda s: s.envelope_state == StimulatorState.ENVELOPE_HOLDING)
+        client.wait_state(lambda s: s.envelope_state == StimulatorState.ENVELOPE_RAMPING_DOWN
+                          and 0.0 < s.pulse_width_us[0] < expected[0][0])
+        assert wait_for(lambda: list(client.delivered.pulse_width_us) == ZERO, 10.0)
+        ramp = [d.pulse_width_us[0] for d in client.deliveries[-60:]]
+        assert len({w for w in ramp if 0 < w < expected[0][0]}) >= 5  # intermediate steps
+        assert all(a >= b for a, b in zip(ramp, ramp[1:]))            # monotone down
+
+        # Emergency stop: Stop written by the service itself, output zero, latched.
+        rig.settle(width, current)
+        response = client.trigger('emergency_stop')
+        assert response.success and 'Stop written' in response.message
+        assert wait_for(lambda: list(client.delivered.pulse_width_us) == ZERO, 5.0)
+        client.wait_state(lambda s: s.envelope_state == StimulatorState.ENVELOPE_ESTOP
+                          and not s.armed)
+        count = len(client.deliveries)
+        received = client.state.commands_received
+        client.wait_state(lambda s: s.commands_received > received + 20)  # commands go on...
+        assert all(list(d.pulse_width_us) == ZERO for d in client.deliveries[count:])
+        assert client.trigger('stimulator/rearm').success
+        rig.settle(width, current)                                   # ...until re-armed
+
+        # StimulationError (SM2: electrode error packet; SM1: the device refuses updates).
+        assert client.trigger('stimulator_emulator/electrode_error').success
+        state = client.wait_state(lambda s: s.envelope_state == StimulatorState.ENVELOPE_FAULT)
+        assert state.device_state == StimulatorState.DEVICE_FAULT and state.device_errors >= 1
+        if protocol == 'sciencemode2':
+            assert 'StimulationError: electrode error' in state.fault
+        assert wait_for(lambda: list(client.delivered.pulse_width_us) == ZERO, 5.0)
+        assert client.trigger('stimulator/rearm').success
+        rig.settle(width, current)
+
+        # Corrupted acks: counted, then a fault after max_consecutive_errors.
+        client.set_emulator(corrupt_replies=True)
+        state = client.wait_state(lambda s: s.envelope_state == StimulatorState.ENVELOPE_FAULT)
+        assert state.crc_errors >= 3 and list(state.pulse_width_us) == ZERO
+        client.set_emulator(corrupt_replies=False)
+        assert client.trigger('stimulator/rearm').success
+        rig.settle(width, current)
+
+        # Vanished and returning port: fault, reconnection with back-off, re-arm required.
+        assert client.trigger('stimulator_emulator/disconnect').success
+        client.wait_state(lambda s: s.device_state == StimulatorState.DEVICE_DISCONNECTED
+                          and s.envelope_state == StimulatorState.ENVELOPE_FAULT)
+        state = client.wait_state(lambda s: s.reconnects >= 1
+                                  and s.device_state == StimulatorState.DEVICE_FAULT)
+        assert state.envelope_state == StimulatorState.ENVELOPE_FAULT   # not re-armed by itself
+        count = len(client.deliveries)
+        client.wait_state(lambda s: s.commands_received > state.commands_received + 20)
+        assert all(list(d.pulse_width_us) == ZERO for d in client.deliveries[count:])
+        assert client.trigger('stimulator/rearm').success
+        rig.settle(width, current)
+
+
+@pytest.mark.graph
+def test_missing_acks_fault(rclpy_context, ros_env, tmp_path) -> None:
+    with GraphRig(rclpy_context, ros_env, tmp_path, 'sciencemode2') as rig:
+        client = rig.client
+        client.publish_phase(graph_rig.STANDING)
+        rig.wait_stimulating()
+        rig.settle([200.0] * 8, [50.0] * 8)
+        client.set_emulator(ack_delay_s=0.5)   # later than link.ack_timeout_s
+        state = client.wait_state(lambda s: s.envelope_state == StimulatorState.ENVELOPE_FAULT)
+        assert state.missing_acks >= 3
+
+
+@pytest.mark.graph
+def test_lifecycle_without_autostart(rclpy_context, ros_env, tmp_path) -> None:
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+    with GraphRig(rclpy_context, ros_env, tmp_path, 'sciencemode2', autostart=False) as rig:
+        client = rig.client
+        client.publish_phase(graph_rig.STANDING)
+        client.request = ([200.0] * 8, [50.0] * 8)
+        change = client.create_client(ChangeState, 'stimulator/change_state')
+        assert change.wait_for_service(timeout_sec=graph_rig.TIMEOUT_S)
+
+        def transition(transition_id: int) -> bool:
+            future = change.call_async(ChangeState.Request(
+                transition=Transition(id=transition_id)))
+            assert wait_for(future.done, graph_rig.TIMEOUT_S)
+            return future.result().success
+
+        state = client.wait_state(lambda s: True)
+        assert state.device_state == StimulatorState.DEVICE_DISCONNECTED   # unconfigured
+        assert transition(Transition.TRANSITION_CONFIGURE)
+        ready = client.wait_state(lambda s: s.device_state == StimulatorState.DEVICE_READY)
+        # Commands flow while inactive: they are received and none is executed.
+        client.wait_state(lambda s: s.commands_received > ready.commands_received + 20)
+        assert client.delivered is None and not client.state.armed
+        assert transition(Transition.TRANSITION_ACTIVATE)
+        rig.settle([200.0] * 8, [50.0] * 8)
+        assert transition(Transition.TRANSITION_DEACTIVATE)
+        assert wait_for(lambda: list(client.delivered.pulse_width_us) == ZERO, 5.0)
+        assert client.wait_state(lambda s: s.device_state == StimulatorState.DEVICE_READY)
+
+
+@pytest.mark.graph
+def test_bad_parameter_fails_at_start_with_its_name(ros_env, tmp_path) -> None:
+    log = tmp_path / 'stimulator.log'
+    with NodeProcess('fes_stimulator', 'stimulator', ros_env,
+                     ['-p', 'protocol:=sciencemode2', '-p',
+                      'max_pulse_width_us:=[100.0, 100.0, 100.0]'], str(log)) as process:
+        assert wait_for(lambda: process.process.poll() is not None, 20.0)
+    assert process.process.returncode != 0
+    assert 'max_pulse_width_us' in log.read_text()
+
+
+@pytest.mark.graph
+@pytest.mark.slow
+def test_fuzz_through_the_nodes(rclpy_context, ros_env, tmp_path) -> None:
+    """Hostile commands at 100 Hz through the real nodes; every delivery within the limits."""
+    rng = random.Random(11)
+    hostile = [math.nan, math.inf, -math.inf, -1.0, 0.0, 5.0, 1e9, 3.4e38, 499.0, 501.0]
+    with GraphRig(rclpy_context, ros_env, tmp_path, 'sciencemode2') as rig:
+        client = rig.client
+        client.publish_phase(graph_rig.STANDING)
+        rig.wait_stimulating()
+
+        def hostile_command() -> tuple:
+            return ([rng.choice(hostile + [rng.uniform(0, 600)]) for _ in range(8)],
+                    [rng.choice(hostile + [rng.uniform(0, 200)]) for _ in range(8)])
+
+        client.request_source = hostile_command   # a new hostile command every 10 ms
+        state = client.wait_state(lambda s: s.commands_received >= 400, 60.0)
+        client.request_source = None
+        assert len(client.deliveries) >= 100
+        for delivery in client.deliveries:
+            for channel in range(8):
+                assert delivery.pulse_width_us[channel] <= graph_rig.WIDTH_LIMITS[channel]
+                assert delivery.current_ma[channel] <= graph_rig.CURRENT_LIMITS[channel]
+        assert state.nonfinite_values > 0 and state.values_clamped > 0
+        assert state.envelope_state != StimulatorState.ENVELOPE_FAULT, state.fault
