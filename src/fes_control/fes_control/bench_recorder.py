@@ -13,7 +13,7 @@ import argparse
 import pathlib
 import tempfile
 import time
-from typing import Dict, List
+from typing import Dict
 
 from fes_common.domains import DomainLease
 from fes_common.machine import describe_machine
@@ -43,29 +43,14 @@ def joint_state(sequence: int, frame: str = 'bench') -> JointState:
     return msg
 
 
-def count_recorded(path: pathlib.Path) -> Dict[str, int]:
-    """Count the non-probe messages per topic already in the (possibly unfinished) file."""
-    if not path.exists():
-        return {}
-    scratch = str(path) + '.peek'
-    bag_reader.recover(str(path), scratch)
+def count_recorded(path: str, probes: bool = False) -> Dict[str, int]:
+    """Count the bench (or probe) messages per topic in a finished or unfinished file."""
     counts: Dict[str, int] = {}
-    for topic, _, msg in bag_reader.iter_decoded(scratch):
-        if topic.startswith('/bench/') and msg.header.frame_id != PROBE:
-            counts[topic] = counts.get(topic, 0) + 1
-    pathlib.Path(scratch).unlink()
+    with bag_reader.snapshot(path) as copy:
+        for topic, _, msg in bag_reader.iter_decoded(copy) if copy else ():
+            if topic.startswith('/bench/') and (msg.header.frame_id == PROBE) == probes:
+                counts[topic] = counts.get(topic, 0) + 1
     return counts
-
-
-def probes_recorded(path: pathlib.Path, topics: List[str]) -> bool:
-    """Return whether every topic has at least one probe in the file."""
-    if not path.exists():
-        return False
-    scratch = str(path) + '.peek'
-    bag_reader.recover(str(path), scratch)
-    seen = {t for t, _, m in bag_reader.iter_decoded(scratch) if m.header.frame_id == PROBE}
-    pathlib.Path(scratch).unlink()
-    return set(topics) <= seen
 
 
 def publish_at(publisher: object, rate_hz: float, duration_s: float, first: int) -> tuple:
@@ -127,7 +112,8 @@ def main() -> None:
                          '-p', 'include_regex:=["/bench/.*"]', '-p', 'discovery_period_s:=0.05']
         with NodeProcess('fes_control', 'recorder', env, recorder_args) as recorder:
             ready = wait_for(lambda: [p.publish(joint_state(0, PROBE)) for p in publishers]
-                             and probes_recorded(path, topics), 30.0, poll_s=0.2)
+                             and len(count_recorded(str(path), probes=True)) == len(topics),
+                             30.0, poll_s=0.2)
             if not ready:
                 raise RuntimeError('the recorder did not subscribe to every level')
             for topic, publisher, rate in zip(topics, publishers, rates):
@@ -138,17 +124,13 @@ def main() -> None:
 
             def settled() -> bool:
                 nonlocal last
-                now = count_recorded(path)
+                now = count_recorded(str(path))
                 done = now == last
                 last = now
                 return done
             wait_for(settled, 60.0, poll_s=1.0)
             recorder.stop(timeout_s=30.0)
-        counts = bag_reader.iter_decoded(str(path))
-        recorded: Dict[str, int] = {}
-        for topic, _, msg in counts:
-            if topic.startswith('/bench/') and msg.header.frame_id != PROBE:
-                recorded[topic] = recorded.get(topic, 0) + 1
+        recorded = count_recorded(str(path))
         node.destroy_node()
     rclpy.try_shutdown(context=context)
     lease.release()

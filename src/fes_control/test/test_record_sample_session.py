@@ -67,14 +67,9 @@ def joint_state(i: int, stamp_s: float) -> JointState:
 
 def _count(path: pathlib.Path, topic: str, since_ns: int = 0) -> int:
     """Count the messages of ``topic`` stamped at or after ``since_ns`` already in the file."""
-    if not path.exists():
-        return 0
-    scratch = str(path) + '.peek'
-    bag_reader.recover(str(path), scratch)
-    count = sum(1 for t, _, m in bag_reader.iter_decoded(scratch, topics=[topic])
-                if replaying.stamp_ns(m.header.stamp) >= since_ns)
-    pathlib.Path(scratch).unlink()
-    return count
+    with bag_reader.snapshot(str(path)) as copy:
+        return sum(1 for _, _, m in bag_reader.iter_decoded(copy, topics=[topic])
+                   if replaying.stamp_ns(m.header.stamp) >= since_ns) if copy else 0
 
 
 def record_session(context: Context, env: Dict[str, str], output_dir: pathlib.Path,

@@ -9,7 +9,6 @@ complete chunks are recovered, and what is lost is only the chunk that was open.
 
 import array
 import math
-import os
 import pathlib
 import signal
 from typing import Dict, List, Optional
@@ -161,14 +160,10 @@ def assert_published_equal(published: Dict[str, List[object]],
 
 def _recorded_topics(path: pathlib.Path) -> Dict[str, int]:
     """Count the messages per topic already in a file being written."""
-    if not path.exists():
-        return {}
-    scratch = str(path) + '.peek'
-    bag_reader.recover(str(path), scratch)
     counts: Dict[str, int] = {}
-    for message in bag_reader.iter_raw(scratch):
-        counts[message.topic] = counts.get(message.topic, 0) + 1
-    os.remove(scratch)
+    with bag_reader.snapshot(str(path)) as copy:
+        for message in bag_reader.iter_raw(copy) if copy else ():
+            counts[message.topic] = counts.get(message.topic, 0) + 1
     return counts
 
 
@@ -256,11 +251,8 @@ def test_two_readers_decode_what_was_published(rclpy_context, ros_env, tmp_path)
 
 def _metadata_names(path: pathlib.Path) -> List[str]:
     """Names of the metadata records already in a file being written."""
-    scratch = str(path) + '.peek'
-    bag_reader.recover(str(path), scratch)
-    names = list(bag_reader.read_metadata(scratch))
-    os.remove(scratch)
-    return names
+    with bag_reader.snapshot(str(path)) as copy:
+        return list(bag_reader.read_metadata(copy)) if copy else []
 
 
 @pytest.mark.graph
@@ -281,12 +273,12 @@ def test_sigkill_loses_at_most_the_open_chunk(rclpy_context, ros_env, tmp_path) 
             publisher.publish(message)
         # Every message has the same CDR size s, so a chunk closes after M = ceil(2000 / s)
         # messages: 173 messages make K = 173 // M full chunks, and 173 - K*M stay open.
-        size = _first_message_size(path, recovered)
+        size = _first_message_size(path)
         per_chunk = -(-chunk_bytes // size)
         full = (len(sent) // per_chunk) * per_chunk
         assert 0 < len(sent) - full < per_chunk, 'the test needs an open, non-empty chunk'
-        assert wait_for(lambda: bag_reader.recover(str(path), recovered).messages >= full,
-                        10.0, poll_s=0.1)
+        assert wait_for(lambda: sum(_recorded_topics(path).values()) >= full, 10.0,
+                        poll_s=0.1)
         recorder.process.send_signal(signal.SIGKILL)
         recorder.process.wait(timeout=10.0)
         assert recorder.process.returncode == -signal.SIGKILL
@@ -303,11 +295,11 @@ def test_sigkill_loses_at_most_the_open_chunk(rclpy_context, ros_env, tmp_path) 
     node.destroy_node()
 
 
-def _first_message_size(path: pathlib.Path, scratch: str) -> int:
+def _first_message_size(path: pathlib.Path) -> int:
     """Wait for the first chunk to reach the file and return the CDR size of its messages."""
-    assert wait_for(lambda: path.exists() and bag_reader.recover(str(path), scratch).messages,
-                    10.0, poll_s=0.1)
-    sizes = {len(m.data) for m in bag_reader.iter_raw(scratch)}
+    assert wait_for(lambda: _recorded_topics(path), 10.0, poll_s=0.1)
+    with bag_reader.snapshot(str(path)) as copy:
+        sizes = {len(m.data) for m in bag_reader.iter_raw(copy)}
     assert len(sizes) == 1
     return sizes.pop()
 

@@ -6,7 +6,10 @@ A recording cut short (SIGKILL, power loss) has no summary and may end inside a 
 CRCs valid, and writes those records again as a complete, indexed MCAP.
 """
 
+import contextlib
 import dataclasses
+import os
+import tempfile
 from typing import Dict, Iterable, Iterator, List, Optional, Tuple
 
 from fes_control.recording.bag_writer import LIBRARY, PROFILE
@@ -149,3 +152,23 @@ def recover(source: str, destination: str) -> RecoveryReport:
         writer.finish()
     return RecoveryReport(counts['messages'], len(channels), counts['metadata'], complete,
                           stop_reason)
+
+
+@contextlib.contextmanager
+def snapshot(path: str) -> Iterator[Optional[str]]:
+    """
+    Yield a finished copy of a recording in progress (None if it does not exist yet).
+
+    The copy holds what the writer has flushed so far (its complete chunks), read with
+    ``recover()``; it is deleted afterwards. For watching a live recording, and for tests.
+    """
+    if not os.path.exists(path):
+        yield None
+        return
+    handle, copy = tempfile.mkstemp(suffix='.mcap', dir=os.path.dirname(path) or None)
+    os.close(handle)
+    try:
+        recover(path, copy)
+        yield copy
+    finally:
+        os.remove(copy)
