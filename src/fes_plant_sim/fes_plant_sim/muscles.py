@@ -191,21 +191,25 @@ class MuscleSet:
 
     def joint_torques(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Return the generalised torques (ankle, knee, hip, neck) of all muscles, summed."""
-        if not self.activation.any():
-            return np.zeros(4)
-        # Same maths as muscle_torques (tested equal), in plain floats for the hot path.
-        if self._pack is None:
-            self._pack = list(zip(self.angle_joint.tolist(), self.main_sign.tolist(),
-                                  self.max_torque.tolist(), self.optimal.tolist(),
-                                  self.width.tolist(), self.max_velocity.tolist(),
-                                  self.action.T.tolist()))
-        ql, vl = q.tolist(), v.tolist()
+        return np.array(self.joint_torques_list(np.asarray(q).tolist(), np.asarray(v).tolist()))
+
+    def joint_torques_list(self, ql: Sequence[float], vl: Sequence[float]) -> list:
+        """Return joint_torques for plain-float q, v (the same maths, for the hot path)."""
         if self._strength is None:
             self._strength = (self.activation * self.fitness * self.max_torque).tolist()
+            self._any = any(s > 0.0 for s in self._strength)
         tau = [0.0, 0.0, 0.0, 0.0]
+        if not self._any:
+            return tau
+        if self._pack is None:
+            sparse = [[(j, c) for j, c in enumerate(column) if c != 0.0]
+                      for column in self.action.T.tolist()]
+            self._pack = list(zip(self.angle_joint.tolist(), self.main_sign.tolist(),
+                                  self.optimal.tolist(), self.width.tolist(),
+                                  self.max_velocity.tolist(), sparse))
         k = HILL_CURVATURE
-        for i, (joint, sign, _, optimal, width, v_max, action) in enumerate(self._pack):
-            t_max_a = self._strength[i]
+        for t_max_a, (joint, sign, optimal, width, v_max, action) in zip(self._strength,
+                                                                          self._pack):
             if t_max_a <= 0.0:
                 continue
             x = -sign * vl[joint] / v_max
@@ -215,9 +219,9 @@ class MuscleSet:
                 fv = ECCENTRIC_ASYMPTOTE - (ECCENTRIC_ASYMPTOTE - 1.0) / (
                     1.0 - ECCENTRIC_SLOPE * x / k)
             torque = t_max_a * math.exp(-((ql[joint] - optimal) / width) ** 2) * fv
-            for j in range(4):
-                tau[j] += action[j] * torque
-        return np.array(tau)
+            for j, coefficient in action:
+                tau[j] += coefficient * torque
+        return tau
 
     def summary(self) -> Dict[str, float]:
         """Return activation and fitness per muscle name."""

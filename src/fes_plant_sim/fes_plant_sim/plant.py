@@ -48,7 +48,7 @@ ARM_TETHER_DAMPING_N_S_M = 800.0     # chosen: near-critical for the body on the
 SEATED_TRUNK_LEAN_RAD = 0.15    # chosen: the seated trunk leans about 9 deg forward
 STANDING_TRUNK_LEAN_RAD = 0.03  # chosen: reference trunk lean of the arms when standing
 STOP_DAMPING_S_RAD = 1.5        # chosen: Hunt-Crossley factor of the range-end moments
-EXP_FLOOR = -30.0               # e^-30: passive moment negligible, skipped (and its energy)
+EXP_FLOOR = -14.0               # e^-14 (< 1e-6): moment negligible, skipped with its energy
 EXP_KNEE = 4.0                  # passive moments grow linearly past e^4 (bounded stiffness)
 FOOT_COM_FRACTION = 0.25        # foot COM in front of the ankle axis, share of foot length
 # Insole cell positions along the foot from the heel, m (docs/contracts.md).
@@ -178,8 +178,7 @@ class Plant:
         self.arm_force = (0.0, 0.0)
         self.tether_force = (0.0, 0.0)
         self.arm_moment = 0.0
-        self.last_a = np.zeros(4)
-        self._slow_total = np.zeros(4)
+        self._slow_total = [0.0, 0.0, 0.0, 0.0]
         self.ground_tension_count = 0
         self.delivered = (np.zeros(8), np.zeros(8))
         self._last_stimulation = None
@@ -372,8 +371,12 @@ class Plant:
         return tau
 
     # ------------------------------------------------------------------------ integration
-    def _acceleration(self, q: np.ndarray, v: np.ndarray, slow: np.ndarray) -> np.ndarray:
-        ql, vl = q.tolist(), v.tolist()
+    def _acceleration(self, q: np.ndarray, v: np.ndarray, slow: list) -> np.ndarray:
+        """Return the joint accelerations at (q, v) with the held slow torques ``slow``."""
+        return np.array(self._acceleration_list(q.tolist(), v.tolist(), slow))
+
+    def _acceleration_list(self, ql: list, vl: list, slow: list) -> list:
+        # Hot path (four times per step): plain floats, one conversion each way.
         tau = self._passive_torques(ql, vl)
         if self.options.seat:
             self.seat_force = self._seat(ql, vl, tau)
@@ -382,9 +385,12 @@ class Plant:
         if self.options.muscles:
             # Evaluated at every stage: the eccentric torque-velocity slope is a stiff damper
             # on the light shank, unstable if held over a control period.
-            return pin.aba(self.model, self.data, q, v,
-                           slow + tau + self.muscles.joint_torques(q, v))
-        return pin.aba(self.model, self.data, q, v, slow + tau)
+            muscle = self.muscles.joint_torques_list(ql, vl)
+            total = [a + b + c for a, b, c in zip(slow, tau, muscle)]
+        else:
+            total = [a + b for a, b in zip(slow, tau)]
+        return pin.aba(self.model, self.data, np.array(ql), np.array(vl),
+                       np.array(total)).tolist()
 
     def _tether(self, q: Sequence[float], v: Sequence[float], tau: list) -> Tuple[float, float]:
         # Shoulder position and velocity along the chain, and the joint positions on the way.
@@ -412,18 +418,22 @@ class Plant:
             tau[index] += AXIS_SIGN[index] * ((z - jz) * fx - (x - jx) * fz)
         return fx, fz
 
-    def _rk4_step(self, slow: np.ndarray, h: float) -> None:
-        q, v = self.q, self.v
-        a1 = self._acceleration(q, v, slow)
-        v2 = v + 0.5 * h * a1
-        a2 = self._acceleration(q + 0.5 * h * v, v2, slow)
-        v3 = v + 0.5 * h * a2
-        a3 = self._acceleration(q + 0.5 * h * v2, v3, slow)
-        v4 = v + h * a3
-        a4 = self._acceleration(q + h * v3, v4, slow)
-        self.q = q + h / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4)
-        self.v = v + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-        self.last_a = a1
+    def _rk4_step(self, q: list, v: list, slow: list, h: float) -> Tuple[list, list]:
+        # Classical RK4 on (q, v) in plain floats (4-vectors: faster than numpy here).
+        f = self._acceleration_list
+        a1 = f(q, v, slow)
+        v2 = [x + 0.5 * h * y for x, y in zip(v, a1)]
+        a2 = f([x + 0.5 * h * y for x, y in zip(q, v)], v2, slow)
+        v3 = [x + 0.5 * h * y for x, y in zip(v, a2)]
+        a3 = f([x + 0.5 * h * y for x, y in zip(q, v2)], v3, slow)
+        v4 = [x + h * y for x, y in zip(v, a3)]
+        a4 = f([x + h * y for x, y in zip(q, v3)], v4, slow)
+        c = h / 6.0
+        q_next = [x + c * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+                  for x, b1, b2, b3, b4 in zip(q, v, v2, v3, v4)]
+        v_next = [x + c * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+                  for x, b1, b2, b3, b4 in zip(v, a1, a2, a3, a4)]
+        return q_next, v_next
 
     def advance(self, duration_s: float) -> None:
         """Integrate ``duration_s`` with the present stimulation (in control-period chunks)."""
@@ -432,19 +442,20 @@ class Plant:
         while remaining > 1e-12:
             chunk = min(CONTROL_CHUNK_S, remaining)
             self._update_slow(chunk)
-            slow = self._tau_slow + self._arm_generalised()
+            slow = (self._tau_slow + self._arm_generalised()).tolist()
             self._slow_total = slow
             steps = max(1, int(round(chunk / dt)))
             h = chunk / steps
+            q, v = self.q.tolist(), self.v.tolist()
             if self.options.integrator == 'rk4':
                 for _ in range(steps):
-                    self._rk4_step(slow, h)
+                    q, v = self._rk4_step(q, v, slow, h)
             else:
                 for _ in range(steps):
-                    a = self._acceleration(self.q, self.v, slow)
-                    self.v = self.v + h * a
-                    self.q = self.q + h * self.v
-                    self.last_a = a
+                    a = self._acceleration_list(q, v, slow)
+                    v = [x + h * y for x, y in zip(v, a)]
+                    q = [x + h * y for x, y in zip(q, v)]
+            self.q, self.v = np.array(q), np.array(v)
             self.t += chunk
             remaining -= chunk
 

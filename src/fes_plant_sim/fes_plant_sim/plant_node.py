@@ -97,7 +97,7 @@ class PlantNode(Node):
             self.waiting_since = time.monotonic()
             self.last_clock_repeat = 0.0
             self._publish_period()
-            self.timer = self.create_timer(0.0005, self._lockstep_tick, clock=wall)
+            self.timer = self.create_timer(0.005, self._lockstep_tick, clock=wall)
         else:
             self.wall_start = self.get_clock().now().nanoseconds * 1e-9
             self.timer = self.create_timer(self.period, self._realtime_tick, clock=wall)
@@ -125,6 +125,8 @@ class PlantNode(Node):
             self.plant.muscles.settle()
             self.settled = True
         self.last_stamp_s = Time.from_msg(msg.header.stamp).nanoseconds * 1e-9
+        if self.clock_pub is not None and self.last_stamp_s >= self.plant.t - 1e-9:
+            self._lockstep_advance()   # the awaited pulses: step now, not on the next tick
 
     def _realtime_tick(self) -> None:
         self.plant.advance(self.period)
@@ -132,21 +134,23 @@ class PlantNode(Node):
         self._publish_period(self.wall_start)
 
     def _lockstep_tick(self) -> None:
+        # Timeouts only: an awaited stim/delivered steps the plant from its callback.
         start = self.plant.t
-        arrived = self.last_stamp_s >= start - 1e-9
-        if not arrived:
-            waited = time.monotonic() - self.waiting_since
-            if waited < self.wait_timeout:
-                # Repeat /clock (same time, harmless) in case a late joiner missed it.
-                if waited - self.last_clock_repeat >= CLOCK_REPEAT_S:
-                    self.last_clock_repeat = waited
-                    self.clock_pub.publish(ClockMsg(clock=_stamp(start)))
-                return
-            self.lockstep_timeouts += 1
-            self.get_logger().warning(
-                f'lockstep: no stim/delivered for t = {start:.3f} s within '
-                f'{self.wait_timeout} s; integrating with the last pulses '
-                f'({self.lockstep_timeouts} timeouts)', throttle_duration_sec=1.0)
+        waited = time.monotonic() - self.waiting_since
+        if waited < self.wait_timeout:
+            # Repeat /clock (same time, harmless) in case a late joiner missed it.
+            if waited - self.last_clock_repeat >= CLOCK_REPEAT_S:
+                self.last_clock_repeat = waited
+                self.clock_pub.publish(ClockMsg(clock=_stamp(start)))
+            return
+        self.lockstep_timeouts += 1
+        self.get_logger().warning(
+            f'lockstep: no stim/delivered for t = {start:.3f} s within '
+            f'{self.wait_timeout} s; integrating with the last pulses '
+            f'({self.lockstep_timeouts} timeouts)', throttle_duration_sec=1.0)
+        self._lockstep_advance()
+
+    def _lockstep_advance(self) -> None:
         self.plant.advance(self.period)
         self.periods += 1
         self._publish_period()

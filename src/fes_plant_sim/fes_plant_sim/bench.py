@@ -1,0 +1,176 @@
+"""
+``./fes bench plant``: real-time factors of the plant alone, a batch trial, and the node in lockstep.
+
+* plant: ``Plant.advance`` only (P3, standing with the quadriceps on, then sitting down);
+* batch trial: ``batch.run_trial`` of an 8 s sit-down (hold 2 s, open-loop ramp of the
+  quadriceps from 320 us to 0 in 2 s, paper 002 strategy 1) with a pass-through envelope;
+* node in lockstep: the real ``plant`` executable with ``mode:=lockstep``, driven by a
+  responder in this process that answers each ``/clock`` with ``stim/delivered`` (what the
+  emulated stimulator does); simulated seconds per wall second over the run.
+
+Prints the figures and the machine; they are noisy on a shared machine (other work running).
+"""
+
+import argparse
+import os
+import statistics
+import threading
+import time
+from typing import List, Mapping, Tuple
+
+from fes_common.domains import DomainLease
+from fes_common.machine import describe_machine
+from fes_common.processes import NodeProcess
+from fes_common.testing import isolated_ros_environment, wait_for
+from fes_msgs.msg import StimulationPulses
+from fes_plant_sim import batch
+from fes_plant_sim.patient import load_named
+from fes_plant_sim.plant import Plant
+import numpy as np
+import rclpy
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
+
+
+class SitDownRamp:
+    """Hold the quadriceps at 320 us for ``hold_s``, then ramp them to zero in ``ramp_s``."""
+
+    name = 'open_loop_ramp'
+
+    def __init__(self, hold_s: float = 2.0, ramp_s: float = 2.0) -> None:
+        self.hold_s, self.ramp_s = hold_s, ramp_s
+
+    def reset(self) -> None:
+        """Nothing to reset."""
+
+    def step(self, t_s: float, angles: Mapping[str, float],
+             velocities: Mapping[str, float]) -> Tuple[np.ndarray, np.ndarray]:
+        """Return the ramp's pulse widths and a constant 110 mA."""
+        level = 320.0 * min(1.0, max(0.0, 1.0 - (t_s - self.hold_s) / self.ramp_s))
+        return np.array([level, 0, 0, 0, level, 0, 0, 0], float), np.full(8, 110.0)
+
+
+class PassThrough:
+    """An envelope that delivers what it is commanded (to time the envelope calls' path)."""
+
+    def __init__(self) -> None:
+        self.last = (np.zeros(8), np.zeros(8))
+
+    def command(self, t_s: float, pw: np.ndarray, cur: np.ndarray) -> None:
+        """Store the command."""
+        self.last = (pw, cur)
+
+    def output(self, t_s: float) -> Tuple[np.ndarray, np.ndarray]:
+        """Return the last command."""
+        return self.last
+
+
+def bench_plant(seconds: float) -> float:
+    """Return the real-time factor of Plant.advance alone."""
+    plant = Plant(load_named('p3_paper000'))
+    plant.reset('standing')
+    controller = SitDownRamp()
+    start = time.perf_counter()
+    steps = int(seconds / batch.CONTROL_PERIOD_S)
+    for k in range(steps):
+        pw, cur = controller.step(k * batch.CONTROL_PERIOD_S, {}, {})
+        plant.set_stimulation(pw, cur)
+        if k == 0:
+            plant.muscles.settle()
+        plant.advance(batch.CONTROL_PERIOD_S)
+    return seconds / (time.perf_counter() - start)
+
+
+def bench_batch(trials: int) -> List[float]:
+    """Return the real-time factor of each of ``trials`` 8 s sit-down trials."""
+    profile = load_named('p3_paper000')
+    factors = []
+    for _ in range(trials):
+        trace = batch.run_trial(profile, SitDownRamp(), 8.0, envelope=PassThrough())
+        factors.append(trace.real_time_factor())
+    return factors
+
+
+class Responder(Node):
+    """Answer each /clock with stim/delivered stamped at that time (the emulator's role)."""
+
+    def __init__(self, context: Context) -> None:
+        super().__init__('bench_responder', context=context)
+        self.pub = self.create_publisher(StimulationPulses, 'stim/delivered',
+                                         QoSProfile(depth=10,
+                                                    reliability=ReliabilityPolicy.RELIABLE))
+        self.create_subscription(Clock, '/clock', self._on_clock, 10)
+        self.latest = -1.0
+        self.lock = threading.Lock()
+
+    def _on_clock(self, msg: Clock) -> None:
+        pulses = StimulationPulses()
+        pulses.header.stamp = msg.clock
+        pulses.pulse_width_us = [320.0, 0.0, 0.0, 0.0, 320.0, 0.0, 0.0, 0.0]
+        pulses.current_ma = [110.0] * 8
+        pulses.pulses_per_period = [1] * 8
+        pulses.frequency_hz = [25.0] * 8
+        self.pub.publish(pulses)
+        with self.lock:
+            self.latest = Time.from_msg(msg.clock).nanoseconds * 1e-9
+
+
+def bench_node(wall_seconds: float) -> Tuple[float, float]:
+    """Return (real-time factor, simulated seconds) of the plant node in lockstep."""
+    lease = DomainLease()
+    context = Context()
+    try:
+        env = isolated_ros_environment(lease.domain_id)
+        rclpy.init(context=context, domain_id=lease.domain_id)
+        responder = Responder(context)
+        executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        executor.add_node(responder)
+        spinner = threading.Thread(target=executor.spin, daemon=True)
+        spinner.start()
+        params = ['-p', 'mode:=lockstep', '-p', 'initial_posture:=standing',
+                  '-p', 'lockstep.wait_timeout_s:=2.0']
+        with NodeProcess('fes_plant_sim', 'plant', env, params):
+            if not wait_for(lambda: responder.latest > 0.05, 30.0):
+                raise RuntimeError('the plant node did not start stepping')
+            with responder.lock:
+                sim0 = responder.latest
+            wall0 = time.perf_counter()
+            time.sleep(wall_seconds)
+            with responder.lock:
+                sim1 = responder.latest
+            wall1 = time.perf_counter()
+        executor.shutdown(timeout_sec=2.0)
+        spinner.join(timeout=5.0)
+        responder.destroy_node()
+        return (sim1 - sim0) / (wall1 - wall0), sim1 - sim0
+    finally:
+        rclpy.try_shutdown(context=context)
+        lease.release()
+
+
+def main() -> None:
+    """Print the three real-time factors and the machine."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser.add_argument('--trials', type=int, default=5, help='batch trials to time')
+    parser.add_argument('--node-seconds', type=float, default=5.0,
+                        help='wall seconds to run the node in lockstep')
+    args = parser.parse_args()
+    print(f'machine: {describe_machine()}')
+    load = os.getloadavg()
+    print(f'load average at start: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} '
+          f'(figures drop when other work shares the cores)')
+    print(f'plant.advance alone (P3, 20 s simulated): real-time factor {bench_plant(20.0):.0f}x')
+    factors = bench_batch(args.trials)
+    print(f'batch trial (P3, 8 s sit-down, open-loop ramp, envelope): real-time factor median '
+          f'{statistics.median(factors):.0f}x (min {min(factors):.0f}x, max {max(factors):.0f}x,'
+          f' {args.trials} trials)')
+    factor, simulated = bench_node(args.node_seconds)
+    print(f'plant node in lockstep with a responder: real-time factor {factor:.1f}x '
+          f'({simulated:.2f} s simulated in {args.node_seconds:.1f} s wall)')
+
+
+if __name__ == '__main__':
+    main()
