@@ -1,5 +1,5 @@
 """
-``./fes bench plant``: real-time factors of the plant alone, a batch trial, and the node in lockstep.
+``./fes bench plant``: real-time factors of the plant, a batch trial and the node in lockstep.
 
 * plant: ``Plant.advance`` only (P3, standing with the quadriceps on, then sitting down);
 * batch trial: ``batch.run_trial`` of an 8 s sit-down (hold 2 s, open-loop ramp of the

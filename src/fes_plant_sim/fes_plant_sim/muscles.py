@@ -208,8 +208,8 @@ class MuscleSet:
                                   self.optimal.tolist(), self.width.tolist(),
                                   self.max_velocity.tolist(), sparse))
         k = HILL_CURVATURE
-        for t_max_a, (joint, sign, optimal, width, v_max, action) in zip(self._strength,
-                                                                          self._pack):
+        for t_max_a, pack in zip(self._strength, self._pack):
+            joint, sign, optimal, width, v_max, action = pack
             if t_max_a <= 0.0:
                 continue
             x = -sign * vl[joint] / v_max
