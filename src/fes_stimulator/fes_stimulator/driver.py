@@ -217,8 +217,10 @@ class StimulatorLink:
 
     def _make_protocol(self) -> None:
         self.protocol = make_protocol(self.config)
-        self._sm1_pending: Deque[Tuple[int, float]] = collections.deque()
-        self._sm2_pending: Dict[int, Tuple[str, float]] = {}
+        # Pending acks: (Ident or kind, deadline, stale). Stale entries were sent before a fault
+        # or a restart: their answers (a device that already stopped answers -3) are ignored.
+        self._sm1_pending: Deque[Tuple[int, float, bool]] = collections.deque()
+        self._sm2_pending: Dict[int, Tuple[str, float, bool]] = {}
 
     @property
     def connected(self) -> bool:
@@ -227,10 +229,15 @@ class StimulatorLink:
 
     # --- faults -------------------------------------------------------------------------------
 
+    def _forget_pending(self) -> None:
+        self._sm1_pending = collections.deque((i, d, True) for i, d, _ in self._sm1_pending)
+        self._sm2_pending = {n: (k, d, True) for n, (k, d, _) in self._sm2_pending.items()}
+
     def _latch(self, text: str) -> None:
         if not self.faulted:
             self.faulted = True
             self.fault = text
+        self._forget_pending()
         if self.state == LinkState.STIMULATING:
             self._send(self.protocol.stop(), self._now)
             if self.state == LinkState.STIMULATING:
@@ -278,9 +285,9 @@ class StimulatorLink:
             if kind == 'watchdog':
                 continue
             if self.config.protocol == 'sciencemode1':
-                self._sm1_pending.append((_SM1_IDENT[kind], deadline))
+                self._sm1_pending.append((_SM1_IDENT[kind], deadline, False))
             else:
-                self._sm2_pending[packet_number(packet)] = (kind, deadline)
+                self._sm2_pending[packet_number(packet)] = (kind, deadline, False)
         return True
 
     def start(self, width: Sequence[int], current: Sequence[int], now_s: float) -> bool:
@@ -288,6 +295,7 @@ class StimulatorLink:
         self._now = now_s
         if self.state != LinkState.READY or self.faulted:
             return False
+        self._forget_pending()
         if self._send(self.protocol.start(width, current), now_s):
             self.state = LinkState.STIMULATING
             self.last_written = (list(width), list(current))
@@ -383,14 +391,16 @@ class StimulatorLink:
 
     def _check_timeouts(self, now_s: float) -> None:
         while self._sm1_pending and self._sm1_pending[0][1] < now_s:
-            self._sm1_pending.popleft()
-            self.counters.missing_acks += 1
-            self._link_error('missing ack')
-        for number, (kind, deadline) in list(self._sm2_pending.items()):
+            _, _, stale = self._sm1_pending.popleft()
+            if not stale:
+                self.counters.missing_acks += 1
+                self._link_error('missing ack')
+        for number, (kind, deadline, stale) in list(self._sm2_pending.items()):
             if deadline < now_s:
                 del self._sm2_pending[number]
-                self.counters.missing_acks += 1
-                self._link_error(f'missing ack of {kind} (packet {number})')
+                if not stale:
+                    self.counters.missing_acks += 1
+                    self._link_error(f'missing ack of {kind} (packet {number})')
 
     def _sm1_replies(self, data: bytes, now_s: float) -> None:
         parser = self.protocol.parser
@@ -405,7 +415,9 @@ class StimulatorLink:
             if not self._sm1_pending:
                 self._link_error(f'unexpected reply 0x{(reply.ident << 6) | reply.ok:02x}')
                 continue
-            ident, _ = self._sm1_pending.popleft()
+            ident, _, stale = self._sm1_pending.popleft()
+            if stale:
+                continue
             if reply.ident != ident:
                 self._link_error(f'reply for Ident {reply.ident}, expected {ident}')
             elif not reply.ok:
@@ -456,6 +468,8 @@ class StimulatorLink:
         pending = self._sm2_pending.pop(packet.number, None)
         if pending is None or _SM2_ACK_OF.get(pending[0]) != command:
             self._link_error(f'unmatched ack {command} for packet {packet.number}')
+            return
+        if pending[2]:
             return
         result = sm2.to_signed(packet.data[0]) if packet.data else sm2.RESULT_TRANSFER_ERROR
         if result == sm2.RESULT_OK or (pending[0] == 'stop' and result == sm2.RESULT_WRONG_MODE):

@@ -278,3 +278,25 @@ def test_stalled_clock_still_ramps_down() -> None:
         rig.transport.t_s = wall
         rig.core.tick(clock.now(sim, wall))
     assert clock.stalled and rig.delivered() == [0.0] * 8
+
+
+def test_answers_in_flight_at_a_fault_do_not_fault_the_restart() -> None:
+    """Updates sent just before a StimulationError are answered -3 after the re-arm: ignored."""
+    rig = Rig('sciencemode2')
+    rig.start()
+    rig.advance(0.1, [200.0] * 8, [50.0] * 8)
+    # The device stops (error) while an update is in flight: the update is answered -3, and
+    # that answer reaches the host after the error packet and after the re-arm.
+    error = rig.device.stimulation_error(sm2.ERROR_ELECTRODE, rig.t)
+    rig.device.faults.ack_delay_s = 0.05
+    rig.t += DT
+    rig.transport.t_s = rig.t
+    rig.command([201.0] * 8, [50.0] * 8)
+    rig.transport.inject(error)
+    rig.core.tick(rig.t)
+    assert rig.envelope.state == EnvelopeState.FAULT
+    rig.device.faults.ack_delay_s = 0.0
+    assert rig.core.rearm(rig.t)[0]
+    rig.advance(0.3, [200.0] * 8, [50.0] * 8)
+    assert rig.envelope.state == EnvelopeState.TRACKING, rig.link.fault
+    assert rig.delivered()[0] == 200.0
