@@ -135,6 +135,9 @@
         hamstrings_unlock_s: 0.0
         # time of the open-loop gluteal ramp to zero, s (002 gives no value; chosen)
         gluteal_ramp_s: 1.0
+        # knee angle where the controller exits and every channel ramps to zero, deg (002:
+        # point C, 70-90 deg; Fig. 4: 70 deg); at most sit_down.seat_knee_deg
+        exit_knee_deg: 70.0
       right:
         ox_deg: 100.0
         gradient_1_s: -2.0
@@ -144,6 +147,7 @@
         hamstrings_unlock_us: 250.0
         hamstrings_unlock_s: 0.0
         gluteal_ramp_s: 1.0
+        exit_knee_deg: 70.0
     # Sitting down, strategy /3/: ONZOFF (002 Fig. 7 and III.B values).
     onzoff:
       left:

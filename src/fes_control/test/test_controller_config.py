@@ -2,8 +2,9 @@
 
 import pathlib
 
-from fes_control.controllers.factory import load_config, read_parameter_files
-from fes_control.controllers.params import ControllerConfigError
+from fes_control.controllers.factory import GROUPS, load_config, read_parameter_files
+from fes_control.controllers.factory import SCALAR_SPECS
+from fes_control.controllers.params import all_keys, ControllerConfigError
 from fes_control.supervisor.machine import SUPERVISOR_SPECS
 import pytest
 
@@ -22,6 +23,7 @@ def test_controllers_yaml_has_the_example_values_of_002() -> None:
         assert onzoff['gluteal_us'] == 250.0
         onoff = cfg.groups['onoff'][leg]
         assert onoff['ox_deg'] == 100.0 and onoff['gradient_1_s'] == -2.0   # Fig. 4
+        assert onoff['exit_knee_deg'] == 70.0                                # Fig. 4: C
         sit_down = cfg.groups['sit_down'][leg]
         assert (sit_down['unlock_knee_deg'], sit_down['seat_knee_deg']) == (10.0, 80.0)
         for muscle in ('quadriceps', 'hamstrings', 'gluteal'):
@@ -29,6 +31,14 @@ def test_controllers_yaml_has_the_example_values_of_002() -> None:
     assert cfg.sit_down_strategy == 'onzoff' and cfg.standing_strategy == 'pid'
     # Every key of the file is a known parameter (load_config refuses unknown per-leg keys).
     assert all(key.count('.') in (0, 2) for key in values)
+
+
+def test_controllers_yaml_sets_every_parameter_explicitly() -> None:
+    values = read_parameter_files([CONFIG / 'controllers.yaml'])
+    for group, specs in GROUPS.items():
+        missing = set(all_keys(group, specs)) - set(values)
+        assert not missing, missing
+    assert {spec.name for spec in SCALAR_SPECS} <= set(values)
 
 
 def test_supervisor_yaml_declares_only_supervisor_parameters() -> None:

@@ -77,3 +77,21 @@ def test_off_level_above_on_level_is_refused_by_name() -> None:
     with pytest.raises(ControllerConfigError) as error:
         OnOffSitDown(SIT, {**PARAMS, 'quadriceps_off_us': 330.0}, 'right')
     assert error.value.name == 'onoff.right.quadriceps_off_us'
+
+
+def test_exit_at_c_before_the_seat_angle_ramps_down_while_still_in_buckle2() -> None:
+    law = OnOffSitDown({**SIT, 'seat_knee_deg': 80.0}, {**PARAMS, 'exit_knee_deg': 70.0})
+    law.reset({'quadriceps': 300.0, 'hamstrings': 0.0, 'gluteal': 250.0})
+    law.step(0.0, 12.0, 0.0)
+    law.step(2.0, 60.0, 100.0)          # On (line 80 deg/s at 60 deg): quadriceps 320
+    law.step(2.01, 70.0, 10.0)          # C reached: ramp from (320, 0, 0) over 0.4 s
+    assert law.stage == BUCKLE2
+    assert law.step(2.11, 72.0, 10.0)['quadriceps'] == pytest.approx(240.0)
+    assert law.step(2.21, 74.0, 200.0)['quadriceps'] == pytest.approx(160.0)  # no more On
+    assert law.step(2.5, 78.0, 50.0)['quadriceps'] == pytest.approx(0.0)
+
+
+def test_exit_beyond_the_seat_angle_is_refused() -> None:
+    with pytest.raises(ControllerConfigError) as error:
+        OnOffSitDown({**SIT, 'seat_knee_deg': 80.0}, {**PARAMS, 'exit_knee_deg': 85.0}, 'left')
+    assert error.value.name == 'onoff.left.exit_knee_deg'

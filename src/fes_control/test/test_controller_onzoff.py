@@ -162,3 +162,13 @@ def test_sit_down_specs_cover_the_paper_ranges() -> None:
     specs = {spec.name: spec for spec in SIT_DOWN_SPECS}
     assert specs['unlock_knee_deg'].low <= 0.0 and specs['unlock_knee_deg'].high >= 10.0
     assert specs['seat_knee_deg'].low <= 70.0 and specs['seat_knee_deg'].high >= 90.0
+
+
+def test_a_knee_pushed_back_above_the_unlock_angle_is_judged_at_a() -> None:
+    law = in_buckle2(make_law())
+    # At -5 deg the raw curve would be 4 * 120 * 5 * 105 / 12100 = 20.8 deg/s, putting zero
+    # velocity inside the zone (quadriceps on). Judged at A = 10 deg (curve 71.4, zone
+    # [1.4, 71.4] deg/s), zero velocity is OFF.
+    assert law.step(0.1, -5.0, 0.0) == pytest.approx(
+        {'quadriceps': 0.0, 'hamstrings': 250.0, 'gluteal': 250.0})
+    assert law.stage == BUCKLE2

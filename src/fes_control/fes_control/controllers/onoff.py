@@ -15,9 +15,15 @@ there is a need to unlock the knees at the beginning of sitting down by briefly 
 hamstrings"): ``hamstrings_unlock_us`` for ``hamstrings_unlock_s`` (0 s = no unlock pulse). The
 gluteals ramp to zero over ``gluteal_ramp_s`` ("ramped down to zero during the sitting down
 phase ... in open-loop", 002 II.D).
+
+The controller "exits when the knee angles indicate sitting (point 'C', 70 to 90 deg)": from
+``exit_knee_deg`` every channel ramps to zero over ``sit_down.ramp_down_s``. The SitDown phase
+itself starts at the angle all strategies share (``sit_down.seat_knee_deg``, ONZOFF's B), where
+the knee end velocity is measured, so with Fig. 4's C = 70 deg and Fig. 7's B = 80 deg the last
+10 deg of an On/Off descent are unstimulated, as in 002's Figs. 4 and 5.
 """
 
-from typing import Mapping
+from typing import Mapping, Optional, Tuple
 
 from fes_control.controllers.bilateral import LegLevels
 from fes_control.controllers.channels import MAX_PULSE_WIDTH_US
@@ -44,6 +50,9 @@ ONOFF_SPECS = (
               'duration of the optional hamstrings unlock pulse, s (0 = none)'),
     ParamSpec('gluteal_ramp_s', 1.0, 0.0, 10.0,
               'time of the open-loop gluteal ramp to zero, s (002 gives no value; chosen)'),
+    ParamSpec('exit_knee_deg', 70.0, 50.0, 100.0,
+              'knee angle where the controller exits and every channel ramps to zero, deg '
+              '(002: point C, 70-90 deg; Fig. 4: 70 deg); at most sit_down.seat_knee_deg'),
 )
 
 
@@ -61,7 +70,17 @@ class OnOffSitDown(SitDownLaw):
         if params['quadriceps_off_us'] > params['quadriceps_on_us']:
             raise ControllerConfigError(leg_key('onoff', leg, 'quadriceps_off_us'),
                                         'must not exceed quadriceps_on_us')
+        if params['exit_knee_deg'] > sit_down['seat_knee_deg']:
+            raise ControllerConfigError(leg_key('onoff', leg, 'exit_knee_deg'),
+                                        f'must not exceed sit_down.{leg}.seat_knee_deg '
+                                        f"({sit_down['seat_knee_deg']} deg)")
         self.p = dict(params)
+        self._exit: Optional[Tuple[float, LegLevels]] = None
+
+    def reset(self, start: LegLevels) -> None:
+        """Start at Buckle1 from the hand-over levels, not yet exited."""
+        super().reset(start)
+        self._exit = None
 
     def _gluteal(self, elapsed_s: float) -> float:
         return ramp(self.start['gluteal'], 0.0, elapsed_s, self.p['gluteal_ramp_s'])
@@ -79,7 +98,13 @@ class OnOffSitDown(SitDownLaw):
         }
 
     def buckle2(self, elapsed_s: float, knee_deg: float, knee_velocity_deg_s: float) -> LegLevels:
-        """Return On or Off quadriceps from the side of the switching line the state is on."""
+        """Return On or Off quadriceps from the side of the switching line; past C, the ramp."""
+        if self._exit is None and knee_deg >= self.p['exit_knee_deg']:
+            self._exit = (elapsed_s, dict(self.levels))
+        if self._exit is not None:
+            t_exit, levels = self._exit
+            return {muscle: ramp(level, 0.0, elapsed_s - t_exit, self.ramp_down_s)
+                    for muscle, level in levels.items()}
         line = switching_line_deg_s(knee_deg, self.p['ox_deg'], self.p['gradient_1_s'])
         on = knee_velocity_deg_s >= line
         return {

@@ -122,7 +122,11 @@ class OnZoffSitDown(SitDownLaw):
     def buckle2(self, elapsed_s: float, knee_deg: float, knee_velocity_deg_s: float) -> LegLevels:
         """Return ON, ZONE (graded) or OFF levels from the knee state."""
         p = self.p
-        s = zone_position(knee_deg, knee_velocity_deg_s, p)
+        # The controlled region lies between A and B (002 Fig. 7: "operating between 10 and
+        # 80 deg"): a knee pushed back above A (below A in flexion) by the arms is judged by the
+        # curve at A, so a standing knee at rest is OFF and sitting down resumes.
+        theta = min(max(knee_deg, self.stages.unlock_knee_deg), self.stages.seat_knee_deg)
+        s = zone_position(theta, knee_velocity_deg_s, p)
         return {
             'quadriceps': p['quadriceps_min_us'] + s * (p['quadriceps_max_us']
                                                         - p['quadriceps_min_us']),

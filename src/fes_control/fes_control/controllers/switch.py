@@ -30,6 +30,7 @@ class PhaseSwitch:
                            make_fault_hold(channel_map), make_fault_ramp_down(cfg, channel_map)):
             self.controllers[controller.name] = controller
         self.stand_up = self.controllers['stand_up_ramp']
+        self.stand_up_levels = cfg.groups['stand_up']
         self.standing = self.controllers[cfg.standing_strategy]
         self.sit_down = self.controllers[cfg.sit_down_strategy]
         self.active: BilateralController = self.controllers['idle']
@@ -74,6 +75,15 @@ class PhaseSwitch:
         self.active = target
         self.switches += 1
         return True
+
+    def start_standing(self) -> None:
+        """Start STANDING as if standing up had just ended (batch trials that start upright)."""
+        self.reset()
+        self.set_phase(STANDING_UP, SITTING)
+        # The end of the ramp: quadriceps and gluteal at their maxima, hamstrings off.
+        self.active.levels = {(muscle, leg): self.stand_up_levels[leg].get(f'{muscle}_max_us', 0.0)
+                              for muscle, leg in self.active.levels}
+        self.set_phase(STANDING, STANDING_UP)
 
     @property
     def needs_knee(self) -> bool:

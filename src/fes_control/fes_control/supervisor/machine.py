@@ -118,10 +118,16 @@ class Supervisor:
         self.sit_down_ramp_s = max(cfg.sit_down[leg]['ramp_down_s'] for leg in LEGS)
         self.reset()
 
-    def reset(self) -> None:
-        """Start SITTING with no sample seen and the stimulator not yet armed."""
-        self.phase = SITTING
-        self.previous_phase = SITTING
+    def reset(self, phase: int = SITTING) -> None:
+        """
+        Start in ``phase`` with no sample seen and the stimulator not yet armed.
+
+        SITTING normally; STANDING for a batch sit-down trial that starts upright.
+        """
+        if phase not in (SITTING, STANDING):
+            raise ValueError(f'a supervisor starts SITTING or STANDING, not {NAMES.get(phase)}')
+        self.phase = phase
+        self.previous_phase = phase
         self.reason = 'start'
         self.entered_t: Optional[float] = None
         self.faults = _Faults()

@@ -34,7 +34,9 @@ class SessionController:
 
     def __init__(self, controller_cfg: ControllerConfig, supervisor_cfg: SupervisorConfig,
                  script: Sequence[ScriptedRequest] = (),
-                 sit_after_standing_s: Optional[float] = None) -> None:
+                 sit_after_standing_s: Optional[float] = None,
+                 start_standing: bool = False) -> None:
+        self.start_standing = start_standing
         self.supervisor = Supervisor(supervisor_cfg)
         self.switch = PhaseSwitch(controller_cfg)
         self.script = sorted(script, key=lambda item: item.t_s)
@@ -52,10 +54,14 @@ class SessionController:
         return self.switch.active.name
 
     def reset(self) -> None:
-        """Start SITTING, stimulator armed (a batch run has no stimulator node to arm)."""
-        self.supervisor.reset()
+        """Start SITTING (or STANDING), stimulator armed (a batch run has no stimulator node)."""
+        if self.start_standing:
+            self.supervisor.reset(STANDING)
+            self.switch.start_standing()
+        else:
+            self.supervisor.reset()
+            self.switch.reset()
         self.supervisor.on_stimulator_state(0.0, None, False, True)
-        self.switch.reset()
         self._pending = list(self.script)
         self._standing_since: Optional[float] = None
         self._sat = False
