@@ -21,6 +21,7 @@ from typing import Callable, Dict, List, Mapping, Optional, Tuple
 from fes_control.recording import replaying
 from fes_control.recording.parameter_files import node_parameters
 from fes_control.recording.replay_output import write_replay_bag
+import yaml
 
 # The stack's own controller: the phase switch the controller node runs (issue 6).
 DEFAULT_FACTORY = 'fes_control.replay:phase_switch'
@@ -54,9 +55,9 @@ def recorded_controller(metadata: Mapping[str, Mapping[str, str]],
     record = metadata.get('controller')
     if record and record.get('factory'):
         return record['factory'], node_parameters(record.get('parameters_yaml', ''), node_name)
-    for name, data in metadata.items():
-        if name.startswith('parameters:') and name.rsplit('/', 1)[-1] == node_name:
-            return DEFAULT_FACTORY, node_parameters(data['parameters_yaml'], data['node'])
+    parameters = recorded_node_parameters(metadata, node_name)
+    if parameters:
+        return DEFAULT_FACTORY, parameters
     raise LookupError('the recording names no controller (no "controller" metadata and no '
                       f'parameters of a node "{node_name}"): pass --controller and --params')
 
@@ -70,12 +71,47 @@ class ReplayOutcome:
     commands: int
     session_s: float            # recorded time span of the samples stepped
     wall_s: float               # wall time of the controller steps
+    closed_loop: Optional[str] = None   # the closed-loop outcome table, if asked for
+
+
+def load_patient(spec: str, metadata: Mapping[str, Mapping[str, str]]) -> Tuple[str, object]:
+    """
+    Return (label, patient profile) for a closed-loop replay.
+
+    ``spec`` is 'recorded' (the profile recorded with the session), a YAML file, or the name of
+    a profile in config/patients.
+    """
+    from fes_plant_sim import patient
+    if spec == 'recorded':
+        record = metadata.get('patient')
+        if not record or not record.get('profile_yaml'):
+            raise LookupError('the recording has no patient profile: pass --closed-loop NAME')
+        return (record.get('file') or 'the recorded patient',
+                patient.profile_from_dict(yaml.safe_load(record['profile_yaml'])))
+    if pathlib.Path(spec).is_file():
+        return spec, patient.load_profile(spec)
+    return spec, patient.load_named(spec)
+
+
+def recorded_node_parameters(metadata: Mapping[str, Mapping[str, str]],
+                             node_name: str) -> Dict[str, object]:
+    """Return the parameters recorded from the node named ``node_name`` ({} if none)."""
+    for name, data in metadata.items():
+        if name.startswith('parameters:') and name.rsplit('/', 1)[-1] == node_name:
+            return node_parameters(data['parameters_yaml'], data['node'])
+    return {}
 
 
 def run_replay(bag: str, output: Optional[str] = None, factory: Optional[str] = None,
                parameter_files: Optional[List[str]] = None, node_name: str = CONTROLLER_NODE,
-               namespace: str = '', all_samples: bool = False) -> ReplayOutcome:
-    """Replay ``bag``; write ``output`` if given; return the comparison and timings."""
+               namespace: str = '', all_samples: bool = False,
+               closed_loop_patient: Optional[str] = None) -> ReplayOutcome:
+    """
+    Replay ``bag``; write ``output`` if given; return the comparison and timings.
+
+    With ``closed_loop_patient`` (see load_patient), the recorded session's requests are also
+    re-enacted with these parameters on that simulated patient (the stack's controllers only).
+    """
     session = replaying.load_session(bag, namespace)
     parameters: Dict[str, object] = {}
     if parameter_files:
@@ -86,9 +122,9 @@ def run_replay(bag: str, output: Optional[str] = None, factory: Optional[str] = 
             recorded_factory, recorded_parameters = recorded_controller(session.metadata,
                                                                         node_name)
         except LookupError:
-            if factory is None:
+            if factory is None and not parameter_files:
                 raise
-            recorded_factory, recorded_parameters = factory, {}
+            recorded_factory, recorded_parameters = DEFAULT_FACTORY, {}
         factory = factory or recorded_factory
         parameters = parameters or recorded_parameters
     controller = load_factory(factory)(parameters)
@@ -105,7 +141,17 @@ def run_replay(bag: str, output: Optional[str] = None, factory: Optional[str] = 
                          recomputed, {'replay': summary})
     stamps = [c.stamp_ns for c in recomputed]
     span = (max(stamps) - min(stamps)) * 1e-9 if len(stamps) > 1 else 0.0
-    return ReplayOutcome(factory, comparison, len(recomputed), span, wall_s)
+    table = None
+    if closed_loop_patient is not None:
+        from fes_control.recording import closed_loop
+        label, profile = load_patient(closed_loop_patient, session.metadata)
+        supervisor = recorded_node_parameters(session.metadata, 'supervisor')
+        for path in parameter_files or []:
+            supervisor.update(node_parameters(pathlib.Path(path).read_text(), 'supervisor'))
+        simulated = closed_loop.simulate(session, parameters, supervisor, profile)
+        table = closed_loop.format_outcomes(closed_loop.recorded_outcome(session), simulated,
+                                            label)
+    return ReplayOutcome(factory, comparison, len(recomputed), span, wall_s, table)
 
 
 def main(argv: Optional[List[str]] = None) -> int:
@@ -121,10 +167,14 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser.add_argument('--output', help='MCAP to write with the recomputed commands')
     parser.add_argument('--all-samples', action='store_true',
                         help='step every joint_states sample, not only the answered ones')
+    parser.add_argument('--closed-loop', nargs='?', const='recorded', metavar='PATIENT',
+                        help='also re-enact the session on a simulated patient: "recorded" '
+                        '(default), a profile YAML or a config/patients name')
     args = parser.parse_args(argv)
     try:
         outcome = run_replay(args.bag, args.output, args.controller, args.params,
-                             args.node_name, args.namespace, args.all_samples)
+                             args.node_name, args.namespace, args.all_samples,
+                             args.closed_loop)
     except (OSError, LookupError, ValueError, ImportError) as error:
         print(f'replay: {error}', file=sys.stderr)
         return 2
@@ -132,6 +182,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     print(replaying.format_comparison(outcome.comparison))
     if outcome.wall_s > 0.0:
         print(f'replay speed: {outcome.session_s / outcome.wall_s:.1f} x real time')
+    if outcome.closed_loop:
+        print(outcome.closed_loop)
     if args.output:
         print(f'wrote {args.output}')
     return 0 if outcome.comparison.identical else 1
