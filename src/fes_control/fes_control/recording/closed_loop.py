@@ -61,7 +61,7 @@ def recorded_outcome(session: Session) -> Outcome:
     by_stamp = {s.stamp_ns: s for s in session.samples}
     first = min((c.stamp_ns for c in session.commands
                  if c.phase == SIT_DOWN and c.stamp_ns in by_stamp), default=None)
-    velocities: Dict[str, Optional[float]] = {leg: None for leg in LEGS}
+    velocities: Dict[str, Optional[float]] = dict.fromkeys(LEGS)
     if first is not None:
         velocities = {leg: math.degrees(by_stamp[first].velocities[f'knee_{leg}'])
                       for leg in LEGS}
@@ -85,7 +85,7 @@ def simulate(session: Session, controller_parameters: Mapping[str, object],
     for time_s, phase in zip(trace.t, trace.phase):
         entries.setdefault(int(phase), float(time_s))
     index = next((i for i, phase in enumerate(trace.phase) if phase == SIT_DOWN), None)
-    velocities: Dict[str, Optional[float]] = {leg: None for leg in LEGS}
+    velocities: Dict[str, Optional[float]] = dict.fromkeys(LEGS)
     if index is not None:
         velocities = {leg: math.degrees(float(trace.velocities[f'knee_{leg}'][index]))
                       for leg in LEGS}
