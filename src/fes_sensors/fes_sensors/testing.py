@@ -65,10 +65,11 @@ class ScriptedPlant(Node):
 
     def vanish(self) -> None:
         """Stop publishing and destroy the raw publisher, as a plant that exits."""
+        # The timer stays (destroying it while the executor waits on it races); a paused
+        # tick publishes nothing, and ticks hold the lock while they publish.
         with self.lock:
             self.paused = True
-        self.destroy_timer(self.timer)
-        self.destroy_publisher(self.raw_pub)
+            self.destroy_publisher(self.raw_pub)
 
     def _goniometer_counts(self, k: int, t_s: float) -> Sequence[int]:
         angles = joint_trajectory(t_s)['position']
@@ -81,7 +82,9 @@ class ScriptedPlant(Node):
                 return
             self.sequence += 1 + self.skip
             self.skip = 0
-            k = self.sequence
+            self._publish(self.sequence)
+
+    def _publish(self, k: int) -> None:
         # Sample time from the sequence, as a board clocks its samples.
         t_s = k / self.spec.rate_hz
         stamp = self.get_clock().now().to_msg()
@@ -97,8 +100,7 @@ class ScriptedPlant(Node):
             msg.name = list(JOINT_NAMES)
             msg.position = truth['position'].tolist()
             msg.velocity = truth['velocity'].tolist()
-            with self.lock:
-                self.truth.append({'k': k, 'stamp': stamp, **truth})
+            self.truth.append({'k': k, 'stamp': stamp, **truth})
             self.truth_pub.publish(msg)
         self.raw_pub.publish(frame)
 

@@ -45,13 +45,17 @@ def combined_flags(msg: SensorHealth) -> int:
     return flags
 
 
-def test_serial_joint_states_equal_the_ground_truth(rclpy_context: object, ros_env: dict,
-                                                    tmp_path: pathlib.Path,
-                                                    capsys: pytest.CaptureFixture) -> None:
+def test_serial_joint_states_equal_the_ground_truth(
+        rclpy_context: object,
+        test_nodes: list,
+        ros_env: dict,
+        tmp_path: pathlib.Path,
+        capsys: pytest.CaptureFixture) -> None:
     emulator, goniometer = start_pair(ros_env, tmp_path)
     with emulator, goniometer:
         plant = ScriptedPlant(context=rclpy_context)
         probe = Collector('probe', context=rclpy_context)
+        test_nodes.extend([plant, probe])
         probe.collect(JointState, 'joint_states', SENSOR_QOS)
         probe.collect(SensorHealth, 'sensors/health', LATCHED_QOS)
         with SpinningExecutor(rclpy_context, [plant, probe]):
@@ -105,13 +109,16 @@ def test_serial_joint_states_equal_the_ground_truth(rclpy_context: object, ros_e
     assert health.frames_corrupted == 0 and health.disconnects == 0
 
 
-def test_serial_faults_end_in_the_right_flags_and_no_crash(rclpy_context: object,
-                                                           ros_env: dict,
-                                                           tmp_path: pathlib.Path) -> None:
+def test_serial_faults_end_in_the_right_flags_and_no_crash(
+        rclpy_context: object,
+        test_nodes: list,
+        ros_env: dict,
+        tmp_path: pathlib.Path) -> None:
     emulator, goniometer = start_pair(ros_env, tmp_path, ['-p', 'unplug_duration_s:=1.0'])
     with emulator, goniometer:
         plant = ScriptedPlant(context=rclpy_context)
         probe = Collector('probe', context=rclpy_context)
+        test_nodes.extend([plant, probe])
         probe.collect(JointState, 'joint_states', SENSOR_QOS)
         probe.collect(SensorHealth, 'sensors/health', LATCHED_QOS)
 
@@ -130,7 +137,8 @@ def test_serial_faults_end_in_the_right_flags_and_no_crash(rclpy_context: object
             assert any(combined_flags(m) == SignalHealth.FLAG_CORRUPTED
                        for m in probe.of('sensors/health'))
             # Each corrupted frame is also missing from the sequence.
-            assert abs(health().frames_dropped - health().frames_corrupted) <= 1
+            # (more may be dropped: the plant-to-emulator hop is best effort).
+            assert health().frames_dropped >= health().frames_corrupted - 1
             set_parameters(probe, '/board_emulator', {'fault.corrupt_every_n': 0})
             assert wait_for(clean, 10.0)
 

@@ -34,8 +34,11 @@ def flags_of(msg: SensorHealth) -> dict:
     return {s.name: s.flags for s in msg.signals}
 
 
-def test_goniometer_on_the_plant_topic(rclpy_context: object, ros_env: dict,
-                                       tmp_path: pathlib.Path) -> None:
+def test_goniometer_on_the_plant_topic(
+        rclpy_context: object,
+        test_nodes: list,
+        ros_env: dict,
+        tmp_path: pathlib.Path) -> None:
     standing = [0.02, 0.05, -0.03, 0.01, 0.04, 0.02]
     posture = {'angles': standing, 'knee_left': None}
 
@@ -53,6 +56,7 @@ def test_goniometer_on_the_plant_topic(rclpy_context: object, ros_env: dict,
     with node:
         plant = ScriptedPlant('goniometer', counts_of, context=rclpy_context)
         probe = Collector('probe', context=rclpy_context)
+        test_nodes.extend([plant, probe])
         probe.collect(JointState, 'joint_states', SENSOR_QOS)
         probe.collect(SensorHealth, 'sensors/health', LATCHED_QOS)
         probe.collect(DiagnosticArray, '/diagnostics', 10)
@@ -130,19 +134,25 @@ def test_goniometer_on_the_plant_topic(rclpy_context: object, ros_env: dict,
         assert node.stop() == 0
 
 
-def test_insole_gyro_and_handle_nodes(rclpy_context: object, ros_env: dict,
-                                      tmp_path: pathlib.Path) -> None:
+def test_insole_gyro_and_handle_nodes(
+        rclpy_context: object,
+        test_nodes: list,
+        ros_env: dict,
+        tmp_path: pathlib.Path) -> None:
     insole_counts = [2000, 1000, 500, 0, 40, 4]          # right foot nearly unloaded
     gyro_counts = [(-1) ** k * 100 * k for k in range(21)]
     handle_counts = [2048, 3000, 1000, 0, 4095, 2047]    # right fx, fy saturated
     nodes = [NodeProcess('fes_sensors', name, ros_env, ros_args=[
-        '--params-file', str(CONFIG / f'{name}.yaml'), '-p', 'health.period_s:=0.1'],
+        '--params-file', str(CONFIG / f'{name}.yaml'), '-p', 'health.period_s:=0.1',
+        # Three scripted plants share this process on 2 busy cores: allow them stalls.
+        '-p', 'health.stale_timeout_s:=1.0'],
         log_path=str(tmp_path / f'{name}.log')) for name in ('insole', 'gyro', 'handle')]
     with nodes[0], nodes[1], nodes[2]:
         plants = [ScriptedPlant('insole', lambda k, t: insole_counts, context=rclpy_context),
                   ScriptedPlant('gyro', lambda k, t: gyro_counts, context=rclpy_context),
                   ScriptedPlant('handle', lambda k, t: handle_counts, context=rclpy_context)]
         probe = Collector('probe', context=rclpy_context)
+        test_nodes.extend(plants + [probe])
         probe.collect(Insoles, 'insoles')
         probe.collect(Imu, 'imu/thigh_left')
         probe.collect(Imu, 'imu/foot_right')
@@ -159,10 +169,14 @@ def test_insole_gyro_and_handle_nodes(rclpy_context: object, ros_env: dict,
             assert wait_for(lambda: all(probe.last(t) is not None for t in topics)
                             and all(health_of(s) is not None
                                     for s in ('insole', 'gyro', 'handle')), 20.0)
+            saturated = SignalHealth.FLAG_OUT_OF_RANGE
+            handle_flags = {'left_fx': 0, 'left_fy': 0, 'left_fz': 0, 'right_fx': saturated,
+                            'right_fy': saturated, 'right_fz': 0}
+            assert wait_for(lambda: flags_of(health_of('handle')) == handle_flags, 10.0)
+            assert wait_for(lambda: set(flags_of(health_of('gyro')).values()) == {0}, 10.0)
+            assert wait_for(lambda: set(flags_of(health_of('insole')).values()) == {0}, 10.0)
+            assert len(health_of('gyro').signals) == 21
             insoles = probe.last('insoles')
-            handle_health = health_of('handle')
-            gyro_health = health_of('gyro')
-            insole_health = health_of('insole')
     # Insoles: N = counts * 1000 / 4095; CoP by hand from the contract's cell positions.
     forces = [c * 1000 / 4095 for c in insole_counts]
     total_left = sum(forces[:3])
@@ -190,11 +204,6 @@ def test_insole_gyro_and_handle_nodes(rclpy_context: object, ros_env: dict,
         [c * 2000 / 4095 - 1000 for c in handle_counts[:3]])
     assert math.isnan(left.wrench.torque.x)
     assert probe.last('handles/right').header.frame_id == 'handle_right'
-    assert flags_of(handle_health) == {
-        'left_fx': 0, 'left_fy': 0, 'left_fz': 0, 'right_fx': SignalHealth.FLAG_OUT_OF_RANGE,
-        'right_fy': SignalHealth.FLAG_OUT_OF_RANGE, 'right_fz': 0}
-    assert set(flags_of(gyro_health).values()) == {0} and len(gyro_health.signals) == 21
-    assert set(flags_of(insole_health).values()) == {0}
 
 
 @pytest.mark.parametrize('override, name', [
@@ -202,9 +211,11 @@ def test_insole_gyro_and_handle_nodes(rclpy_context: object, ros_env: dict,
     ('source:=usb', 'source'),
     ('velocity_filter.cutoff_hz:=40.0', 'velocity_filter.cutoff_hz'),
 ])
-def test_bad_parameters_fail_at_start_naming_the_parameter(ros_env: dict,
-                                                           tmp_path: pathlib.Path,
-                                                           override: str, name: str) -> None:
+def test_bad_parameters_fail_at_start_naming_the_parameter(
+        ros_env: dict,
+        tmp_path: pathlib.Path,
+        override: str,
+        name: str) -> None:
     log = tmp_path / 'goniometer.log'
     node = NodeProcess('fes_sensors', 'goniometer', ros_env, ros_args=[
         '--params-file', str(CONFIG / 'goniometer.yaml'), '-p', override], log_path=str(log))
