@@ -159,10 +159,14 @@ class RecorderNode(Node):
             publishers = self.get_publishers_info_by_topic(topic)
             if not publishers:
                 continue            # QoS is known only once a publisher exists
-            self._subscribe(topic, types, [p.qos_profile for p in publishers])
+            hashes = {str(p.topic_type_hash) for p in publishers
+                      if p.topic_type_hash.version > 0}
+            self._subscribe(topic, types, [p.qos_profile for p in publishers],
+                            hashes.pop() if len(hashes) == 1 else '')
         self._query_new_nodes()
 
-    def _subscribe(self, topic: str, types: List[str], offered: List[QoSProfile]) -> None:
+    def _subscribe(self, topic: str, types: List[str], offered: List[QoSProfile],
+                   type_hash: str) -> None:
         """Register the channel and create its raw subscription."""
         type_name = types[0]
         if len(types) > 1:
@@ -179,7 +183,7 @@ class RecorderNode(Node):
             schema = None
             self.get_logger().warning(f'{topic}: no ros2msg schema ({error}); recorded schemaless')
         channel_id = self._writer.add_channel(topic, type_name, schema,
-                                              [qos_to_dict(q) for q in offered])
+                                              [qos_to_dict(q) for q in offered], type_hash)
         self._channels[topic] = channel_id
         callback = _ChannelCallback(self, channel_id)
         callback.subscription = self.create_subscription(

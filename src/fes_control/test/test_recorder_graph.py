@@ -241,6 +241,10 @@ def test_two_readers_decode_what_was_published(rclpy_context, ros_env, tmp_path)
         assert offered['reliability'] == qos.reliability.name.lower()
         assert offered['durability'] == qos.durability.name.lower()
         # Discovery does not carry history and depth (rosbag2 records the same 'unknown', 0).
+    # The type hash the publisher announced is kept with the channel (as rosbag2 Jazzy does).
+    (info,) = node.get_publishers_info_by_topic('/stim/command')
+    assert channels['/stim/command'].metadata['topic_type_hash'] == str(info.topic_type_hash)
+    assert str(info.topic_type_hash).startswith('RIHS01_')
     metadata = bag_reader.read_metadata(path)
     assert metadata['session']['session_name'] == 'readers'
     assert len(metadata['session']['git_revision']) in (40, len('unknown'))

@@ -54,12 +54,14 @@ class BagWriter:
         self.closed = False
 
     def add_channel(self, topic: str, type_name: str, schema_text: Optional[str],
-                    qos_profiles: Sequence[Mapping[str, object]]) -> int:
+                    qos_profiles: Sequence[Mapping[str, object]],
+                    type_hash: str = '') -> int:
         """
         Register a topic and return its channel id.
 
         ``type_name`` is ``pkg/msg/Type``; ``schema_text`` its ros2msg definition (None when it
-        could not be found: the channel is then written without a schema, as rosbag2 does).
+        could not be found: the channel is then written without a schema, as rosbag2 does);
+        ``type_hash`` the publishers' type hash (``RIHS01_...``), kept as rosbag2 Jazzy does.
         """
         schema_id = 0
         if schema_text is not None:
@@ -68,9 +70,12 @@ class BagWriter:
                 schema_id = self._writer.register_schema(
                     name=type_name, encoding=SCHEMA_ENCODING, data=schema_text.encode())
                 self._schemas[type_name] = schema_id
+        metadata = {'offered_qos_profiles': profiles_to_yaml(qos_profiles)}
+        if type_hash:
+            metadata['topic_type_hash'] = type_hash
         channel_id = self._writer.register_channel(
             topic=topic, message_encoding=MESSAGE_ENCODING, schema_id=schema_id,
-            metadata={'offered_qos_profiles': profiles_to_yaml(qos_profiles)})
+            metadata=metadata)
         self._sequences[channel_id] = 0
         return channel_id
 

@@ -28,7 +28,8 @@ def write_replay_bag(source: str, destination: str, command_topic: str,
     for topic, info in channels.items():
         name = RECORDED_PREFIX + topic if topic == command_topic else topic
         qos = profiles_from_yaml(info.metadata.get('offered_qos_profiles', ''))
-        ids[topic] = writer.add_channel(name, info.type_name, info.schema_text, qos)
+        ids[topic] = writer.add_channel(name, info.type_name, info.schema_text, qos,
+                                        info.metadata.get('topic_type_hash', ''))
     for name, data in bag_reader.read_metadata(source).items():
         writer.add_metadata(name, data)
     for name, data in metadata.items():
