@@ -45,3 +45,22 @@ def test_a_scripted_session_runs_through_every_phase_with_one_source_per_phase()
     assert sources[SITTING] == {'idle'}
     assert session.phase == SITTING and not session.step(10.0, angles, velocities)[0].any()
     assert peak[0] <= 320.0 and peak[0] > 0.0
+
+
+def test_a_session_can_start_standing_with_the_end_of_the_stand_up_ramp() -> None:
+    cfg = load_config({})
+    session = SessionController(cfg, SupervisorConfig(sit_down=cfg.groups['sit_down']),
+                                sit_after_standing_s=0.5, start_standing=True)
+    upright = {'knee_left': math.radians(5.0), 'knee_right': math.radians(5.0)}
+    still = {'knee_left': 0.0, 'knee_right': 0.0}
+    pulse_width, current = session.step(0.0, upright, still)
+    assert session.phase == STANDING and session.source == 'pid'
+    # The PID starts bumpless from the stand-up ramp's end: quadriceps 320, gluteal 250 us.
+    assert list(pulse_width) == [320.0, 0.0, 250.0, 0.0, 320.0, 0.0, 250.0, 0.0]
+    assert current[0] == 110.0 and current[1] == 0.0
+    session.step(0.49, upright, still)
+    assert session.phase == STANDING
+    session.step(0.5, upright, still)
+    assert session.phase == BUCKLE1
+    session.reset()
+    assert session.phase == STANDING and session.source == 'pid'
