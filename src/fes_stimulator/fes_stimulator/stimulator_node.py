@@ -50,8 +50,8 @@ def check_muscle(name: str, index: int) -> None:
 class StimulatorNode(Node):
     """Lifecycle driver node of the RehaStim with its safety envelope."""
 
-    def __init__(self) -> None:
-        super().__init__('stimulator')
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__('stimulator', **kwargs)
         self._declare_parameters()
         self._steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
         self._envelope_clock = EnvelopeClock(self.clock_stall_s)
