@@ -96,6 +96,8 @@ def main() -> None:
     published_to_written: List[float] = []
 
     class TimedStimulatorNode(StimulatorNode):
+        """The real node, timing each command from callback entry to the write's return."""
+
         def _on_command(self, msg: object) -> None:
             start = time.perf_counter()
             super()._on_command(msg)
