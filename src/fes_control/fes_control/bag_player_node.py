@@ -21,9 +21,10 @@ from fes_control.recording.playback import Playback
 from fes_control.recording.qos_metadata import profiles_from_yaml
 from fes_control.recording.schemas import import_message_class
 from fes_control.recording.topic_filter import TopicFilter
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rosgraph_msgs.msg import Clock
+from rosgraph_msgs.msg import Clock as ClockMessage
 
 CLOCK_TOPIC = '/clock'
 
@@ -89,11 +90,13 @@ class BagPlayerNode(Node):
             qos = replay_qos(profiles_from_yaml(info.metadata.get('offered_qos_profiles', '')),
                              depth)
             self._topic_publishers[topic] = self.create_publisher(message_class, topic, qos)
-        self._clock_publisher = (self.create_publisher(Clock, CLOCK_TOPIC, 10)
+        self._clock_publisher = (self.create_publisher(ClockMessage, CLOCK_TOPIC, 10)
                                  if self._publish_clock else None)
         self._playback = self._new_playback()
         self.clock_ns = 0
-        self._timer = self.create_timer(period_s, self._tick)
+        # Playback runs on wall time whatever use_sim_time says (this node makes the clock).
+        self._timer = self.create_timer(period_s, self._tick,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f'playing {self._bag} ({len(self._topic_publishers)} topics) '
                                f'at {self._rate} x real time')
 
@@ -115,7 +118,7 @@ class BagPlayerNode(Node):
             # sim time still get a clock).
             stamp = Time(sec=self.clock_ns // 1_000_000_000,
                          nanosec=self.clock_ns % 1_000_000_000)
-            self._clock_publisher.publish(Clock(clock=stamp))
+            self._clock_publisher.publish(ClockMessage(clock=stamp))
         for message in ready:
             self._topic_publishers[message.topic].publish(bytes(message.data))
 

@@ -19,6 +19,7 @@ from fes_control.recording.session_info import (
     default_session_name, session_path, software_identity)
 from fes_control.recording.topic_filter import TopicFilter
 from rcl_interfaces.srv import GetParameters, ListParameters
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -144,9 +145,13 @@ class RecorderNode(Node):
         self._skipped: Set[str] = set()
         self._nodes_seen: Set[str] = set()
         self._param_clients: Dict[str, tuple] = {}
-        self._discovery_timer = self.create_timer(self._discovery_period_s, self.discover)
+        # Wall-clock timers: on sim time, discovery and the crash-safety flush must not wait
+        # for /clock (nor stop when the simulation pauses).
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._discovery_timer = self.create_timer(self._discovery_period_s, self.discover,
+                                                  clock=steady)
         self._flush_timer = self.create_timer(min(chunk_interval_s / 2.0, 0.1),
-                                              self._writer.maybe_flush)
+                                              self._writer.maybe_flush, clock=steady)
         self.get_logger().info(f'recording to {self.path}')
         self.discover()
 

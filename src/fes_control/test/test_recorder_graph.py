@@ -13,6 +13,7 @@ import pathlib
 import signal
 from typing import Dict, List, Optional
 
+from builtin_interfaces.msg import Time
 from fes_common.qos import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
 from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
 from fes_control.recording import bag_reader
@@ -24,6 +25,7 @@ import pytest
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.highlevel import AnyReader
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -320,3 +322,31 @@ def test_bad_parameters_fail_at_start_with_their_names(ros_env, tmp_path) -> Non
             assert recorder.process.wait(timeout=20.0) != 0
         assert f"parameter '{name}" in log.read_text(), log.read_text()
         assert not (tmp_path / f'{name}.mcap').exists()
+
+
+@pytest.mark.graph
+def test_on_sim_time_log_times_are_sim_time_and_a_paused_clock_stops_nothing(
+        rclpy_context, ros_env, tmp_path) -> None:
+    node = Node('rec_sim_publisher', context=rclpy_context)
+    clock_pub = node.create_publisher(Clock, '/clock', 10)
+    args = recorder_args(tmp_path, 'sim', '-p', 'use_sim_time:=true',
+                         '-p', 'chunk_interval_s:=0.05', '-p', 'include_regex:=["/sim/.*"]')
+    path = tmp_path / 'sim.mcap'
+    paused_at = Time(sec=1000, nanosec=0)
+    with NodeProcess('fes_control', 'recorder', ros_env, args,
+                     log_path=str(tmp_path / 'recorder.log')):
+        # Sim time stands still at 1000 s; discovery and flushing run on wall time, so a
+        # topic created meanwhile is found and its messages reach the file, stamped 1000 s.
+        late = node.create_publisher(String, 'sim/late', COMMAND_QOS)
+
+        def recorded_at_sim_time() -> bool:
+            clock_pub.publish(Clock(clock=paused_at))
+            late.publish(String(data='while paused'))
+            with bag_reader.snapshot(str(path)) as copy:
+                return copy is not None and any(
+                    m.log_time_ns == 1000 * 10**9 for m in bag_reader.iter_raw(copy))
+        assert wait_for(recorded_at_sim_time, 20.0, poll_s=0.1)
+    # Before its first /clock message the recorder's sim time is 0, as for every ROS node.
+    assert {m.log_time_ns for m in bag_reader.iter_raw(str(path))} <= {0, 1000 * 10**9}
+    assert bag_reader.read_metadata(str(path))['session']['clock'] == 'sim'
+    node.destroy_node()
