@@ -39,7 +39,9 @@ CONTROL_CHUNK_S = 0.01          # slow forces are held at most this long (one co
 SEAT_TISSUE_M = 0.07            # chosen: soft tissue and bone between thigh axis and seat
 SEAT_POINTS = (0.5, 1.0)        # contact points at these fractions of the thigh from the knee
 SEAT_FRICTION = 1.0             # chosen: clothing on an upholstered cushion
-FRICTION_VELOCITY_M_S = 0.02    # regularisation of Coulomb friction
+# Regularisation of Coulomb friction; keeps RK4 well inside its stability bound at 5 ms
+# (mu N / v_eps * h / m < 1 for the seated body).
+FRICTION_VELOCITY_M_S = 0.05
 ARM_REACH_MARGIN_M = 0.05       # voluntary arm force fades over this margin at full reach
 # Straight arms on the handles: paper 000's second branch (handle - forearm - upper arm -
 # shoulder) as a one-sided distance constraint, stiff spring-damper when the arms are taut.
@@ -139,6 +141,7 @@ class Plant:
         self.reach_m = seg.upper_arm_m + seg.forearm_m
         self.seated_hip_z = env.seat_height_m + SEAT_TISSUE_M
         self.standing_hip_z = seg.ankle_height_m + seg.shank_m + seg.thigh_m
+        self.seated_shoulder_x = -seg.thigh_m + seg.trunk_m * math.sin(SEATED_TRUNK_LEAN_RAD)
         damp = 1.0 if options.damping else 0.0
         self._passive_pack = tuple(
             (p.low_rad, p.high_rad, p.k_low_nm, p.k_high_nm, p.slope_per_rad,
@@ -280,8 +283,10 @@ class Plant:
         hz = self.profile.mass_kg * GRAVITY * self.arm_share * reach
         up = min(1.0, max(0.0, (pts['hip'][1] - self.seated_hip_z) /
                           (self.standing_hip_z - self.seated_hip_z)))
-        # The arms keep the shoulders over the ankles (x = 0), sitting or standing.
-        fx = -arm.horizontal_stiffness_n_m * sx - arm.horizontal_damping_n_s_m * vx
+        # Off the seat the arms bring the shoulders over the ankles (x = 0); seated they hold
+        # them where the seated posture puts them, blended by the hip's height.
+        x_ref = (1.0 - up) * self.seated_shoulder_x
+        fx = -arm.horizontal_stiffness_n_m * (sx - x_ref) - arm.horizontal_damping_n_s_m * vx
         fx = reach * max(-arm.horizontal_max_n, min(arm.horizontal_max_n, fx))
         lean_ref = (1.0 - up) * SEATED_TRUNK_LEAN_RAD + up * STANDING_TRUNK_LEAN_RAD
         moment = -arm.trunk_stiffness_nm_rad * (phi[2] - lean_ref) - \

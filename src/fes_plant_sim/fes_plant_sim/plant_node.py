@@ -76,7 +76,8 @@ class PlantNode(Node):
         self.plant.reset(posture)
         self.rng = np.random.default_rng(seed) if noise else None
         lockstep = self.mode == 'lockstep'
-        raw_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE) if lockstep \
+        # Lockstep: reliable and deep enough that a subscriber a second behind loses nothing.
+        raw_qos = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE) if lockstep \
             else SENSOR_QOS
         self.raw_pubs = {b: self.create_publisher(AcquisitionFrame, f'plant/raw/{b}', raw_qos)
                          for b in sensors.BOARDS}

@@ -32,7 +32,7 @@ class Stimulator(Node):
         self.pulse_width = [0.0] * 8
         self.answer = True
         self.nan_next = False
-        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        reliable = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
         self.pub = self.create_publisher(StimulationPulses, 'stim/delivered', reliable)
         self.create_subscription(Clock, '/clock', self._on_clock, 10)
         for board in sensors.BOARDS:
@@ -95,15 +95,21 @@ def test_lockstep_frames_clock_and_stimulation(lockstep: Stimulator, tmp_path) -
     assert wait_for(lambda: probe.sim_time() >= 0.5, TIMEOUT_S)
     with probe.lock:
         clocks = list(probe.clocks)
-    # Each period is integrated only after our answer: clocks step by exactly one period.
+    # Each period is integrated only after our answer: the clock steps by exactly one period
+    # (a clock may be repeated while the plant waits: same time, no step).
     steps = np.diff(clocks)
-    assert np.allclose(steps[1:], 0.01, atol=1e-6), steps
+    assert np.all((np.abs(steps) < 1e-9) | (np.abs(steps - 0.01) < 1e-6)), steps
+    assert np.sum(steps > 0) >= 49
     # Raw frames: goniometer at 100 Hz, gyro at 200 Hz, stamped at the sampling instants.
     with probe.lock:
         gon = list(probe.frames['goniometer'])
         gyro = list(probe.frames['gyro'])
         truth = list(probe.truth)
-    assert len(gyro) >= 2 * len(gon) - 4
+    # Sampling instants: 10 ms apart for the goniometer, 5 ms for the gyro.
+    gon_stamps = np.array(sorted({s for s, _ in gon}))
+    gyro_stamps = np.array(sorted({s for s, _ in gyro}))
+    assert np.allclose(np.diff(gon_stamps[-30:]), 0.01, atol=1e-6)
+    assert np.allclose(np.diff(gyro_stamps[-60:]), 0.005, atol=1e-6)
     assert len(gon[-1][1]) == 6 and len(gyro[-1][1]) == 21
     # Counts decode to the truth within noise (0.1 deg sd) and quantisation (one count).
     truth_by_stamp = {round(s, 6): p for s, p in truth}

@@ -1,0 +1,86 @@
+"""Raw sensor encoding (contract calibration inverse) and the forces behind the insoles."""
+
+import math
+
+from fes_plant_sim import plant as pl
+from fes_plant_sim import sensors
+from fes_plant_sim.patient import load_named
+import numpy as np
+import pytest
+
+G = 9.81
+
+
+@pytest.mark.parametrize('board', sorted(sensors.BOARDS))
+def test_encode_inverts_the_default_calibration(board: str) -> None:
+    spec = sensors.BOARDS[board]
+    low = spec.gain * spec.low + spec.offset
+    high = spec.gain * spec.high + spec.offset
+    values = np.linspace(low, high, 101)
+    counts = sensors.encode(spec, values, None)
+    assert np.all(np.abs(sensors.decode(spec, counts) - values) <= spec.gain / 2 + 1e-9)
+    # Out of range saturates at the ADC limits instead of wrapping.
+    assert sensors.encode(spec, np.array([low - 10 * abs(high), high + 10 * abs(high)]),
+                          None).tolist() == [spec.low, spec.high]
+
+
+def test_contract_counts_at_known_points() -> None:
+    gon = sensors.BOARDS['goniometer']
+    assert sensors.encode(gon, np.array([-math.pi, 0.0, math.pi]), None).tolist() == \
+        [0, 32768, 65535]   # 0 rad is half-way (32767.5 rounds to even)
+    handle = sensors.BOARDS['handle']
+    assert sensors.encode(handle, np.array([-1000.0, 1000.0]), None).tolist() == [0, 4095]
+    gyro = sensors.BOARDS['gyro']
+    assert sensors.encode(gyro, np.array([math.radians(2000.0)]), None).tolist() == [32767]
+
+
+def test_noise_has_the_stated_spread() -> None:
+    spec = sensors.BOARDS['insole']
+    rng = np.random.default_rng(0)
+    counts = sensors.encode(spec, np.full(20000, 500.0), rng)
+    spread = np.std(sensors.decode(spec, counts))
+    assert spread == pytest.approx(math.hypot(spec.noise_sd, spec.gain / math.sqrt(12)),
+                                   rel=0.05)
+
+
+def test_sample_offsets_follow_the_board_rates() -> None:
+    assert sensors.sample_offsets('gyro', 0.01) == (0.0, 0.005)
+    assert sensors.sample_offsets('goniometer', 0.01) == (0.0,)
+
+
+def _settled(posture: str, pw: float, share: float) -> pl.Plant:
+    plant = pl.Plant(load_named('p3_paper000'), conditions=pl.TrialConditions(arm_share=share))
+    plant.reset(posture)
+    plant.set_stimulation([pw, 0, 0, 0, pw, 0, 0, 0], [110.0] * 8)
+    plant.muscles.settle()
+    plant.advance(3.0)
+    return plant
+
+
+@pytest.mark.parametrize('posture, pw', [('standing', 320.0), ('seated', 0.0)])
+def test_feet_seat_and_hands_carry_the_body_weight_at_rest(posture: str, pw: float) -> None:
+    plant = _settled(posture, pw, 0.3)
+    assert np.max(np.abs(plant.v)) < 0.02
+    feet = float(np.sum(plant.insole_forces()))
+    hands = plant.handle_forces()
+    vertical = feet + hands[2] + hands[5] + plant.seat_force[1]
+    assert vertical == pytest.approx(plant.body.total_mass_kg * G, rel=0.01)
+    share = 0.3 * plant.profile.mass_kg * G
+    if posture == 'standing':
+        assert hands[2] + hands[5] == pytest.approx(share, rel=0.05)
+        assert plant.seat_force[1] == 0.0
+        assert feet > 0.5 * plant.body.total_mass_kg * G
+    else:
+        # Seated the shoulders are near the arms' reach: the push fades (never exceeds it).
+        assert 0.0 < hands[2] + hands[5] <= share * 1.001
+        assert plant.seat_force[1] > 0.4 * plant.body.total_mass_kg * G
+
+
+def test_gyro_reads_the_segment_rates() -> None:
+    plant = pl.Plant(load_named('p3_paper000'))
+    plant.reset(q=[0.1, 0.5, 0.6, 0.0], v=[0.2, -0.3, 0.4, 0.0])
+    values = sensors.true_values('gyro', plant).reshape(7, 3)
+    shank, thigh, pelvis = 0.2, 0.2 + 0.3, 0.2 + 0.3 + 0.4   # knee axis is -y
+    assert values[:, 1].tolist() == pytest.approx([pelvis, thigh, shank, 0.0, thigh, shank,
+                                                   0.0])
+    assert np.all(values[:, [0, 2]] == 0.0)
