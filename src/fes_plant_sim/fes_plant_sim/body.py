@@ -22,7 +22,8 @@ left; the ankle axis is at (0, 0, ankle_height).
 """
 
 from dataclasses import dataclass
-from typing import List, Tuple
+import sys
+from typing import List, Optional, Tuple
 
 from fes_plant_sim import anthropometry as an
 from fes_plant_sim.patient import Profile
@@ -127,3 +128,16 @@ def to_urdf(body: Body, name: str = 'patient') -> str:
         parent, offset = link.name, link.length_m
     parts.append('</robot>\n')
     return ''.join(parts)
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """Print the URDF of a profile: ``python -m fes_plant_sim.body [PROFILE]``."""
+    from fes_plant_sim.patient import load_named
+    args = sys.argv[1:] if argv is None else argv
+    profile = load_named(args[0] if args else 'p3_paper000')
+    sys.stdout.write(to_urdf(build_body(profile), profile.name))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -148,3 +148,31 @@ def test_bad_profile_fails_at_start_with_the_parameter_name(ros_env: Dict[str, s
         code = process.stop()
     assert code != 0
     assert "parameter 'profile'" in log.read_text()
+
+
+def test_realtime_mode_streams_frames_with_consecutive_sequences(rclpy_context: Context,
+                                                                 ros_env: Dict[str, str],
+                                                                 tmp_path) -> None:
+    probe = Node('realtime_probe', context=rclpy_context)
+    frames: List[AcquisitionFrame] = []
+    lock = threading.Lock()
+
+    def on_frame(msg: AcquisitionFrame) -> None:
+        with lock:
+            frames.append(msg)
+
+    probe.create_subscription(AcquisitionFrame, 'plant/raw/handle', on_frame, SENSOR_QOS)
+    with SpinningExecutor(rclpy_context, [probe]), \
+            NodeProcess('fes_plant_sim', 'plant', ros_env, ['-p', 'mode:=realtime'],
+                        str(tmp_path / 'plant.log')):
+        assert wait_for(lambda: len(frames) >= 30, TIMEOUT_S)
+    probe.destroy_node()
+    with lock:
+        got = list(frames)
+    sequences = [f.sequence for f in got]
+    stamps = [Stimulator._seconds(f.header.stamp) for f in got]
+    # Best-effort transport may drop a frame; the counter and stamps show the gap exactly.
+    gaps = np.diff(sequences)
+    assert np.all(gaps >= 1) and np.mean(gaps == 1) > 0.8
+    assert np.allclose(np.diff(stamps), 0.01 * gaps, atol=1e-6)
+    assert all(f.board == 'handle' and len(f.counts) == 6 for f in got)
