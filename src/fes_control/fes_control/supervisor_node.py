@@ -125,8 +125,19 @@ class SupervisorNode(Node):
             self.estop_pending = False
             self.get_logger().info(f'e-stop forwarded: {result.message}')
 
+    def clock_started(self) -> bool:
+        """
+        Return False while a sim-time clock has not received /clock yet (it reads zero).
+
+        Samples and ticks before that would be timed at zero, and the first /clock would then
+        look like a long silence of the goniometer.
+        """
+        return self.get_clock().now().nanoseconds > 0
+
     def on_joint_states(self, msg: JointState) -> None:
         """Feed the knee angles of one sample to the machine."""
+        if not self.clock_started():
+            return
         self.machine.on_joint_sample(self.now_s(), dict(zip(msg.name, msg.position)))
         self.publish_phase()
 
@@ -166,6 +177,8 @@ class SupervisorNode(Node):
 
     def on_tick(self) -> None:
         """Check for stale knee signals, end the SitDown ramp, retry the e-stop forwarding."""
+        if not self.clock_started():
+            return
         self.machine.tick(self.now_s())
         self.publish_phase()
         self.forward_estop()

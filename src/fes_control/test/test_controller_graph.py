@@ -232,3 +232,29 @@ def test_bad_parameter_stops_the_controller_with_its_name(ros_env: Dict[str, str
         code = node.stop()
     assert code != 0
     assert 'onzoff.right.zone_width_deg_s' in log.read_text()
+
+
+def test_supervisor_on_sim_time_waits_for_the_clock(rclpy_context: Context,
+                                                    ros_env: Dict[str, str], tmp_path) -> None:
+    """Samples before the first /clock are not timed at zero (no false stale fault later)."""
+    from rosgraph_msgs.msg import Clock
+
+    probe = Probe(rclpy_context)
+    clock = probe.create_publisher(Clock, '/clock', 10)
+    with SpinningExecutor(rclpy_context, [probe]), \
+            NodeProcess('fes_control', 'supervisor', ros_env,
+                        ['-p', 'use_sim_time:=true', '-p', 'sensor_timeout_s:=0.5'],
+                        str(tmp_path / 'supervisor.log')):
+        assert probe.request_client.wait_for_service(timeout_sec=TIMEOUT_S)
+        assert wait_for(lambda: probe.phase() == SITTING, TIMEOUT_S)
+        refused = probe.request(RequestTransition.Request.STAND_UP)
+        assert not refused.accepted and 'no knee sample' in refused.message
+        sim = Clock()
+        sim.clock.sec = 100
+        clock.publish(sim)
+        # Sim time now runs (held at 100 s): samples count, and none is stale at 100 s.
+        assert wait_for(lambda: probe.request(RequestTransition.Request.STAND_UP).accepted,
+                        TIMEOUT_S)
+        assert wait_for(lambda: probe.phase() == STANDING_UP, TIMEOUT_S)
+        probe.publishing = False
+    probe.destroy_node()
