@@ -78,16 +78,19 @@ def load_patient(spec: str, metadata: Mapping[str, Mapping[str, str]]) -> Tuple[
     """
     Return (label, patient profile) for a closed-loop replay.
 
-    ``spec`` is 'recorded' (the profile recorded with the session), a YAML file, or the name of
-    a profile in config/patients.
+    ``spec`` is 'recorded' (the profile recorded with the session: the recorder's ``patient``
+    metadata, else the ``profile`` parameter recorded from the plant node), a YAML file, or the
+    name of a profile in config/patients.
     """
     from fes_plant_sim import patient
     if spec == 'recorded':
         record = metadata.get('patient')
-        if not record or not record.get('profile_yaml'):
+        if record and record.get('profile_yaml'):
+            return (record.get('file') or 'the recorded patient',
+                    patient.profile_from_dict(yaml.safe_load(record['profile_yaml'])))
+        spec = str(recorded_node_parameters(metadata, 'plant').get('profile', ''))
+        if not spec:
             raise LookupError('the recording has no patient profile: pass --closed-loop NAME')
-        return (record.get('file') or 'the recorded patient',
-                patient.profile_from_dict(yaml.safe_load(record['profile_yaml'])))
     if pathlib.Path(spec).is_file():
         return spec, patient.load_profile(spec)
     return spec, patient.load_named(spec)

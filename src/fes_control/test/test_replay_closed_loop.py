@@ -103,3 +103,13 @@ def test_command_line_prints_recorded_and_simulated_figures(tmp_path, capsys) ->
     assert f'{math.degrees(SIT_DOWN_KNEE_RAD_S):8.2f} deg/s' in out
     assert replay.main([str(path), '--params', str(CONTROLLERS), '--closed-loop',
                         'no_such_patient']) == 2
+
+
+def test_recorded_patient_falls_back_to_the_plant_parameters() -> None:
+    plant = {'parameters:/plant': {'node': '/plant', 'parameters_yaml': (
+        '/plant:\n  ros__parameters:\n    profile: p2_paper002_male\n')}}
+    label, profile = replay.load_patient('recorded', plant)
+    assert label == 'p2_paper002_male'
+    assert profile.name == replay.load_patient('p2_paper002_male', {})[1].name
+    with pytest.raises(LookupError):
+        replay.load_patient('recorded', {})
