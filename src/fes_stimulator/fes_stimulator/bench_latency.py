@@ -66,6 +66,7 @@ def main() -> None:
     parser.add_argument('--duration', type=float, default=60.0, help='seconds of commands')
     parser.add_argument('--protocol', default='sciencemode2',
                         choices=['sciencemode1', 'sciencemode2'])
+    parser.add_argument('--emulator-log', default=None, help='file for the emulator output')
     parser.add_argument('--publisher', action='store_true', help=argparse.SUPPRESS)
     args = parser.parse_args()
     default_to_localhost_discovery()
@@ -108,7 +109,8 @@ def main() -> None:
                                             - stamp)
 
     emulator = NodeProcess('fes_stimulator', 'stimulator_emulator', env,
-                           ['-p', f'protocol:={args.protocol}', '-p', f'link:={link}'])
+                           ['-p', f'protocol:={args.protocol}', '-p', f'link:={link}'],
+                           args.emulator_log)
     publisher = None
     rclpy.init()
     try:

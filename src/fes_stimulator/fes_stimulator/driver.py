@@ -12,6 +12,9 @@ ScienceMode2 keep-alive and reconnects with exponential back-off. The protocol s
 import collections
 from dataclasses import dataclass
 import enum
+import os
+import termios
+import time
 from typing import Callable, Deque, Dict, List, Optional, Protocol, Sequence, Tuple
 
 from fes_stimulator import sciencemode1 as sm1
@@ -32,7 +35,19 @@ class Transport(Protocol):
 
 
 class SerialTransport:
-    """A pyserial port with the serial settings of the protocol (docs/sciencemode.md)."""
+    """
+    A pyserial port with the serial settings of the protocol (docs/sciencemode.md).
+
+    pyserial configures the port (baud rate, parity, stop bits, flow control); writes go
+    straight to its non-blocking file descriptor, so a write never waits (a blocking write with
+    RTS/CTS held off would stall the node, e-stop included; pyserial's write timeout also trips
+    when a loaded kernel is slow to report room). Bytes the driver cannot take at once wait in a
+    backlog, flushed at every write and read; a backlog older than ``STALL_S`` means the device
+    stopped reading, and is reported as a lost port.
+    """
+
+    READ_SIZE = 4096
+    STALL_S = 1.0
 
     SETTINGS = {
         # 115200 baud, 8N2, RTS/CTS
@@ -43,17 +58,40 @@ class SerialTransport:
 
     def __init__(self, port: str, protocol: str) -> None:
         import serial  # pyserial: imported here so the pure modules do not need it
-        self._serial = serial.Serial(port, bytesize=8, timeout=0, write_timeout=0.05,
-                                     exclusive=True, **self.SETTINGS[protocol])
+        self._serial = serial.Serial(port, bytesize=8, timeout=0, exclusive=True,
+                                     **self.SETTINGS[protocol])
+        self._backlog = bytearray()
+        self._backlog_since = 0.0
 
     def write(self, data: bytes) -> None:
-        """Write all bytes; a vanished port raises OSError (SerialException)."""
-        self._serial.write(data)
+        """Hand the bytes to the driver now (or queue them); raise OSError if the port is gone."""
+        if not self._backlog:
+            self._backlog_since = time.monotonic()
+        self._backlog += data
+        self._flush()
+
+    def _flush(self) -> None:
+        while self._backlog:
+            try:
+                written = os.write(self._serial.fd, self._backlog)
+            except BlockingIOError:
+                written = 0
+            if written == 0:
+                if time.monotonic() - self._backlog_since > self.STALL_S:
+                    raise OSError(f'serial output stalled for {self.STALL_S} s')
+                return
+            del self._backlog[:written]
+            self._backlog_since = time.monotonic()
 
     def read(self) -> bytes:
-        """Return the bytes waiting in the input buffer."""
-        waiting = self._serial.in_waiting
-        return self._serial.read(waiting) if waiting else b''
+        """
+        Return the bytes waiting in the input buffer (after flushing the output backlog).
+
+        ``read`` (select, then os.read) rather than ``in_waiting`` (an ioctl), because a hung-up
+        port (unplugged adapter, closed pty) shows only as an error of os.read.
+        """
+        self._flush()
+        return self._serial.read(self.READ_SIZE)
 
     def close(self) -> None:
         """Close the port, ignoring errors of an already vanished one."""
@@ -371,7 +409,7 @@ class StimulatorLink:
     def _open(self, now_s: float) -> None:
         try:
             self._transport = self._opener()
-        except (OSError, ValueError) as error:
+        except (OSError, ValueError, termios.error) as error:  # e.g. a pty whose master closed
             self.last_open_error = str(error)
             self._retry_later(now_s)
             return
