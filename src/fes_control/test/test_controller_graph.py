@@ -160,6 +160,13 @@ def test_stand_calibrate_and_estop_with_rearm(graph: Probe) -> None:
     assert command.current_ma[0] == pytest.approx(110.0)
     # The PID took over bumpless from the end of the ramp (320 us) near its set point (5 deg).
     assert 300.0 <= command.pulse_width_us[0] <= 320.0
+    # One sequence per source, incrementing by one per command.
+    pid = [c.sequence for c in graph.commands_since(0) if c.source == 'pid']
+    assert pid == list(range(pid[0], pid[0] + len(pid)))
+    # The phase is latched: a subscriber that joins now gets STANDING at once.
+    late: List[Phase] = []
+    graph.create_subscription(Phase, 'phase', late.append, LATCHED_QOS)
+    assert wait_for(lambda: late and late[-1].phase == STANDING, TIMEOUT_S)
 
     assert graph.trigger_estop().success
     assert wait_for(lambda: graph.phase() == ESTOP, TIMEOUT_S)
