@@ -48,15 +48,17 @@ class Trace:
     phase: List[Any] = field(default_factory=list)
     seated_at_s: Optional[float] = None
     wall_s: float = 0.0
+    cpu_s: float = 0.0
 
     def at_seat_contact(self, name: str, threshold_n: float = 1.0) -> Optional[float]:
         """Return velocity ``name`` (rad/s) at the first period the seat carries weight."""
         index = np.flatnonzero(self.seat_force_n[:, 1] > threshold_n)
         return None if index.size == 0 else float(self.velocities[name][index[0]])
 
-    def real_time_factor(self) -> float:
-        """Return simulated seconds per wall second of this trial."""
-        return float(self.t[-1] + CONTROL_PERIOD_S) / self.wall_s if self.wall_s > 0 else 0.0
+    def real_time_factor(self, cpu: bool = False) -> float:
+        """Return simulated seconds per wall (or this process's CPU) second of this trial."""
+        spent = self.cpu_s if cpu else self.wall_s
+        return float(self.t[-1] + CONTROL_PERIOD_S) / spent if spent > 0 else 0.0
 
 
 def vary_conditions(profile: Profile, rng: np.random.Generator) -> TrialConditions:
@@ -83,7 +85,7 @@ def run_trial(profile: Profile, controller: Any, duration_s: float, envelope: An
               sensor_noise: bool = False, seed: int = 0, stop_when_seated: bool = False,
               options: PlantOptions = PlantOptions()) -> Trace:
     """Run one trial and return its trace (see the module docstring)."""
-    start_wall = time.perf_counter()
+    start_wall, start_cpu = time.perf_counter(), time.process_time()
     plant = Plant(profile, options, conditions)
     plant.reset(posture)
     rng = np.random.default_rng(seed) if sensor_noise else None
@@ -147,7 +149,7 @@ def run_trial(profile: Profile, controller: Any, duration_s: float, envelope: An
                  t[:n], {j: ang[:n, i] for i, j in enumerate(JOINT_NAMES)},
                  {j: vel[:n, i] for i, j in enumerate(JOINT_NAMES)}, cmd[:n], pw_out[:n],
                  cur_out[:n], hands[:n], seat[:n], phases, seated_at,
-                 time.perf_counter() - start_wall)
+                 time.perf_counter() - start_wall, time.process_time() - start_cpu)
 
 
 class Progress:

@@ -13,6 +13,7 @@ Prints the figures and the machine; they are noisy on a shared machine (other wo
 
 import argparse
 import os
+import pathlib
 import statistics
 import threading
 import time
@@ -68,12 +69,12 @@ class PassThrough:
         return self.last
 
 
-def bench_plant(seconds: float) -> float:
-    """Return the real-time factor of Plant.advance alone."""
+def bench_plant(seconds: float) -> Tuple[float, float]:
+    """Return the real-time factors (wall, CPU) of Plant.advance alone."""
     plant = Plant(load_named('p3_paper000'))
     plant.reset('standing')
     controller = SitDownRamp()
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     steps = int(seconds / batch.CONTROL_PERIOD_S)
     for k in range(steps):
         pw, cur = controller.step(k * batch.CONTROL_PERIOD_S, {}, {})
@@ -81,17 +82,24 @@ def bench_plant(seconds: float) -> float:
         if k == 0:
             plant.muscles.settle()
         plant.advance(batch.CONTROL_PERIOD_S)
-    return seconds / (time.perf_counter() - start)
+    return (seconds / (time.perf_counter() - start), seconds / (time.process_time() - cpu))
 
 
-def bench_batch(trials: int) -> List[float]:
-    """Return the real-time factor of each of ``trials`` 8 s sit-down trials."""
+def bench_batch(trials: int) -> Tuple[List[float], List[float]]:
+    """Return the wall and CPU real-time factors of ``trials`` 8 s sit-down trials."""
     profile = load_named('p3_paper000')
-    factors = []
+    wall, cpu = [], []
     for _ in range(trials):
         trace = batch.run_trial(profile, SitDownRamp(), 8.0, envelope=PassThrough())
-        factors.append(trace.real_time_factor())
-    return factors
+        wall.append(trace.real_time_factor())
+        cpu.append(trace.real_time_factor(cpu=True))
+    return wall, cpu
+
+
+def process_cpu_s(pid: int) -> float:
+    """Return the user + system CPU seconds of process ``pid`` (from /proc)."""
+    fields = pathlib.Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
 class Responder(Node):
@@ -118,8 +126,8 @@ class Responder(Node):
             self.latest = Time.from_msg(msg.clock).nanoseconds * 1e-9
 
 
-def bench_node(wall_seconds: float) -> Tuple[float, float]:
-    """Return (real-time factor, simulated seconds) of the plant node in lockstep."""
+def bench_node(wall_seconds: float) -> Tuple[float, float, float]:
+    """Return (wall real-time factor, node-CPU real-time factor, simulated s) in lockstep."""
     lease = DomainLease()
     context = Context()
     try:
@@ -132,20 +140,21 @@ def bench_node(wall_seconds: float) -> Tuple[float, float]:
         spinner.start()
         params = ['-p', 'mode:=lockstep', '-p', 'initial_posture:=standing',
                   '-p', 'lockstep.wait_timeout_s:=2.0']
-        with NodeProcess('fes_plant_sim', 'plant', env, params):
+        with NodeProcess('fes_plant_sim', 'plant', env, params) as node:
             if not wait_for(lambda: responder.latest > 0.05, 30.0):
                 raise RuntimeError('the plant node did not start stepping')
             with responder.lock:
                 sim0 = responder.latest
-            wall0 = time.perf_counter()
+            wall0, cpu0 = time.perf_counter(), process_cpu_s(node.process.pid)
             time.sleep(wall_seconds)
             with responder.lock:
                 sim1 = responder.latest
-            wall1 = time.perf_counter()
+            wall1, cpu1 = time.perf_counter(), process_cpu_s(node.process.pid)
         executor.shutdown(timeout_sec=2.0)
         spinner.join(timeout=5.0)
         responder.destroy_node()
-        return (sim1 - sim0) / (wall1 - wall0), sim1 - sim0
+        simulated = sim1 - sim0
+        return simulated / (wall1 - wall0), simulated / max(cpu1 - cpu0, 1e-9), simulated
     finally:
         rclpy.try_shutdown(context=context)
         lease.release()
@@ -162,14 +171,18 @@ def main() -> None:
     load = os.getloadavg()
     print(f'load average at start: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} '
           f'(figures drop when other work shares the cores)')
-    print(f'plant.advance alone (P3, 20 s simulated): real-time factor {bench_plant(20.0):.0f}x')
-    factors = bench_batch(args.trials)
+    wall, cpu = bench_plant(20.0)
+    print(f'plant.advance alone (P3, 20 s simulated): real-time factor {wall:.0f}x wall, '
+          f'{cpu:.0f}x per CPU second')
+    wall_f, cpu_f = bench_batch(args.trials)
     print(f'batch trial (P3, 8 s sit-down, open-loop ramp, envelope): real-time factor median '
-          f'{statistics.median(factors):.0f}x (min {min(factors):.0f}x, max {max(factors):.0f}x,'
-          f' {args.trials} trials)')
-    factor, simulated = bench_node(args.node_seconds)
-    print(f'plant node in lockstep with a responder: real-time factor {factor:.1f}x '
-          f'({simulated:.2f} s simulated in {args.node_seconds:.1f} s wall)')
+          f'{statistics.median(wall_f):.0f}x wall (min {min(wall_f):.0f}x, max '
+          f'{max(wall_f):.0f}x), {statistics.median(cpu_f):.0f}x per CPU second, '
+          f'{args.trials} trials')
+    factor, per_cpu, simulated = bench_node(args.node_seconds)
+    print(f'plant node in lockstep with a responder: real-time factor {factor:.1f}x wall '
+          f'({simulated:.2f} s simulated in {args.node_seconds:.1f} s), {per_cpu:.1f}x per '
+          f'CPU second of the node')
 
 
 if __name__ == '__main__':

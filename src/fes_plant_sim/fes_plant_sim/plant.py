@@ -151,8 +151,8 @@ class Plant:
         self._stop_damping = damp * STOP_DAMPING_S_RAD
         self._neck_d = damp * profile.neck_damping_nm_s_rad
         hamstrings = [profile.muscles[f'hamstrings_{s}'].max_torque_nm for s in ('left', 'right')]
-        self._spastic_max = np.array(hamstrings) * profile.spasticity.gain * \
-            self.conditions.spasticity_scale
+        self._spastic_max = [h * profile.spasticity.gain * self.conditions.spasticity_scale
+                             for h in hamstrings]
         self.reset('seated')
 
     # ----------------------------------------------------------------- state and postures
@@ -175,7 +175,7 @@ class Plant:
         self.v = np.zeros(4) if v is None else np.array(v, float)
         self.t = 0.0
         self.muscles.rest()
-        self.spasm = np.zeros(2)
+        self.spasm = [0.0, 0.0]
         self.arm_share = self.conditions.arm_share
         self.seat_force = (0.0, 0.0)
         self.arm_force = (0.0, 0.0)
@@ -243,45 +243,49 @@ class Plant:
 
     # --------------------------------------------------------------------- slow forces
     def _update_slow(self, dt: float) -> None:
-        opts = self.options
+        # Once per control period, plain floats: muscle states, spasticity, voluntary arms.
         self.muscles.update(dt)
-        self._tau_slow = np.zeros(4)
-        if opts.spasticity:
+        q, v = self.q.tolist(), self.v.tolist()
+        tau = [0.0, 0.0, 0.0, 0.0]
+        if self.options.spasticity:
             sp = self.profile.spasticity
-            drive = min(1.0, max(0.0, (abs(self.v[1]) - sp.velocity_threshold_rad_s)
+            drive = min(1.0, max(0.0, (abs(v[1]) - sp.velocity_threshold_rad_s)
                                  / sp.velocity_threshold_rad_s))
-            self.spasm += (drive - self.spasm) * (1.0 - math.exp(-dt / sp.time_constant_s))
-            self._tau_slow = self._tau_slow + np.array(
-                [0.0, float(self._spastic_max @ self.spasm), 0.0, 0.0])
-        self._arm_forces(dt)
-
-    def _arm_forces(self, dt: float) -> None:
-        if not self.options.arms:
+            gain = 1.0 - math.exp(-dt / sp.time_constant_s)
+            self.spasm = [s + (drive - s) * gain for s in self.spasm]
+            tau[1] += sum(m * s for m, s in zip(self._spastic_max, self.spasm))
+        if self.options.arms:
+            self._arm_forces(dt, q, v, tau)
+        else:
             self.arm_force, self.arm_moment = (0.0, 0.0), 0.0
-            return
+        self._tau_slow = tau
+
+    def _arm_forces(self, dt: float, q: list, v: list, tau: list) -> None:
         arm = self.profile.arm_effort
-        pts = self.points()
-        sx, sz = pts['shoulder']
-        phi = self.absolute_angles()
-        trunk_rate = AXIS_SIGN[0] * self.v[0] + AXIS_SIGN[1] * self.v[1] + \
-            AXIS_SIGN[2] * self.v[2]
-        # Shoulder velocity from the chain (planar).
-        vx = vz = 0.0
-        rate = 0.0
+        # Chain positions and the shoulder velocity (planar), joint positions on the way.
+        x, z = 0.0, self.body.ankle_height_m
+        vx = vz = phi = rate = 0.0
+        joints = []
         for index in range(3):
-            rate += AXIS_SIGN[index] * self.v[index]
-            s, c = _u(phi[index])
-            vx += self._lengths[index] * rate * c
-            vz -= self._lengths[index] * rate * s
+            joints.append((x, z))
+            phi += AXIS_SIGN[index] * q[index]
+            rate += AXIS_SIGN[index] * v[index]
+            s, c = math.sin(phi), math.cos(phi)
+            length = self._lengths[index]
+            x, z = x + length * s, z + length * c
+            vx, vz = vx + length * rate * c, vz - length * rate * s
+        sx, sz = x, z
+        trunk_angle, trunk_rate = phi, rate
+        hip_z = joints[2][1]
         # Voluntary support: reacts to knee flexion velocity over comfort, after a lag.
-        flexion = max(0.0, self.v[1] - arm.comfort_velocity_rad_s)
+        flexion = max(0.0, v[1] - arm.comfort_velocity_rad_s)
         target = min(arm.share_max, self.conditions.arm_share + arm.reaction_gain_s_rad *
                      self.conditions.arm_reaction_scale * flexion)
         self.arm_share += (target - self.arm_share) * (1.0 - math.exp(-dt / arm.reaction_time_s))
         distance = math.hypot(sx - self.handle[0], sz - self.handle[1])
         reach = min(1.0, max(0.0, (self.reach_m - distance) / ARM_REACH_MARGIN_M + 1.0))
-        hz = self.profile.mass_kg * GRAVITY * self.arm_share * reach
-        up = min(1.0, max(0.0, (pts['hip'][1] - self.seated_hip_z) /
+        fz = self.profile.mass_kg * GRAVITY * self.arm_share * reach
+        up = min(1.0, max(0.0, (hip_z - self.seated_hip_z) /
                           (self.standing_hip_z - self.seated_hip_z)))
         # Off the seat the arms bring the shoulders over the ankles (x = 0); seated they hold
         # them where the seated posture puts them, blended by the hip's height.
@@ -289,10 +293,13 @@ class Plant:
         fx = -arm.horizontal_stiffness_n_m * (sx - x_ref) - arm.horizontal_damping_n_s_m * vx
         fx = reach * max(-arm.horizontal_max_n, min(arm.horizontal_max_n, fx))
         lean_ref = (1.0 - up) * SEATED_TRUNK_LEAN_RAD + up * STANDING_TRUNK_LEAN_RAD
-        moment = -arm.trunk_stiffness_nm_rad * (phi[2] - lean_ref) - \
+        moment = -arm.trunk_stiffness_nm_rad * (trunk_angle - lean_ref) - \
             arm.trunk_damping_nm_s_rad * trunk_rate
         self.arm_moment = reach * max(-arm.trunk_max_nm, min(arm.trunk_max_nm, moment))
-        self.arm_force = (fx, hz)
+        self.arm_force = (fx, fz)
+        # Generalised forces of the shoulder force and trunk moment: s_j ((p - p_j) x F)_y + M.
+        for index, (jx, jz) in enumerate(joints):
+            tau[index] += AXIS_SIGN[index] * ((sz - jz) * fx - (sx - jx) * fz + self.arm_moment)
 
     # --------------------------------------------------------------------- fast forces
     def _passive_torques(self, q: Sequence[float], v: Sequence[float]) -> list:
@@ -362,18 +369,6 @@ class Plant:
             total_x += fx
             total_z += fz
         return total_x, total_z
-
-    def _arm_generalised(self) -> np.ndarray:
-        fx, fz = self.arm_force
-        if fx == 0.0 and fz == 0.0 and self.arm_moment == 0.0:
-            return np.zeros(4)
-        pts = self.points()
-        sx, sz = pts['shoulder']
-        tau = np.zeros(4)
-        for index, joint in enumerate(('ankle', 'knee', 'hip')):
-            jx, jz = pts[joint]
-            tau[index] = AXIS_SIGN[index] * ((sz - jz) * fx - (sx - jx) * fz + self.arm_moment)
-        return tau
 
     # ------------------------------------------------------------------------ integration
     def _acceleration(self, q: np.ndarray, v: np.ndarray, slow: list) -> np.ndarray:
@@ -447,7 +442,7 @@ class Plant:
         while remaining > 1e-12:
             chunk = min(CONTROL_CHUNK_S, remaining)
             self._update_slow(chunk)
-            slow = (self._tau_slow + self._arm_generalised()).tolist()
+            slow = self._tau_slow
             self._slow_total = slow
             steps = max(1, int(round(chunk / dt)))
             h = chunk / steps

@@ -142,3 +142,62 @@ def test_arm_support_alone_does_not_stand_the_patient(p3) -> None:
     plant = _stand_up(p3, 0.0)
     assert plant.q[1] > math.radians(70)
     assert plant.seat_force[1] > 0.0
+
+
+def _point_jacobian(plant: pl.Plant, q: np.ndarray, link_joint: str, along_m: float):
+    """Return Pinocchio's 6 x 4 world-aligned Jacobian of a point ``along_m`` up a link."""
+    model = plant.model.copy()
+    joint = model.getJointId(link_joint)
+    placement = pin.SE3(np.eye(3), np.array([0.0, 0.0, along_m]))
+    frame = model.addFrame(pin.Frame('probe', joint, 0, placement, pin.FrameType.OP_FRAME))
+    data = model.createData()
+    return pin.computeFrameJacobian(model, data, q, frame, pin.LOCAL_WORLD_ALIGNED)
+
+
+def test_arm_and_tether_generalised_forces_equal_the_jacobian_transpose(p3) -> None:
+    options = pl.PlantOptions(muscles=False, passive=False, seat=False, spasticity=False)
+    plant = pl.Plant(p3, options, pl.TrialConditions(arm_share=0.4))
+    q = np.array([0.05, 0.4, 0.5, 0.1])   # shoulders within the arms' reach
+    plant.reset(q=q, v=[0.1, -0.2, 0.3, 0.0])
+    plant._update_slow(0.01)
+    fx, fz = plant.arm_force
+    assert fz > 0.0 and plant.arm_moment != 0.0
+    jac = _point_jacobian(plant, q, 'hip', p3.segments.trunk_m)   # the shoulder
+    expected = jac[:3].T @ np.array([fx, 0.0, fz]) + jac[3:].T @ np.array(
+        [0.0, plant.arm_moment, 0.0])
+    assert plant._tau_slow == pytest.approx(expected.tolist(), abs=1e-9)
+    # The taut-arm (tether) force at the shoulder, pulled far from the handles.
+    q_far = np.array([-0.3, 0.2, -0.2, 0.0])
+    tau = [0.0] * 4
+    force = plant._tether(q_far.tolist(), [0.0] * 4, tau)
+    assert math.hypot(*force) > 0.0
+    jac = _point_jacobian(plant, q_far, 'hip', p3.segments.trunk_m)
+    assert tau == pytest.approx((jac[:3].T @ np.array([force[0], 0.0, force[1]])).tolist())
+
+
+def test_seat_generalised_forces_equal_the_jacobian_transpose(p3) -> None:
+    plant = pl.Plant(p3, NOTHING)
+    q = np.array([0.0, 1.5708, 1.7, 0.0])
+    # Lower the seated body 2 cm into the cushion by raising the seat.
+    env = p3.environment
+    plant._seat_pack = (env.seat_height_m + 0.02, env.seat_front_m, env.seat_stiffness_n_m, 0.0)
+    tau = [0.0] * 4
+    plant._seat(q.tolist(), [0.0] * 4, tau)
+    assert plant.points(q)['hip'][1] < env.seat_height_m + 0.02 + pl.SEAT_TISSUE_M
+    expected = np.zeros(4)
+    link = p3.segments.thigh_m
+    for fraction in pl.SEAT_POINTS:
+        # Each contact point is on the thigh, SEAT_TISSUE_M below its axis: in the thigh
+        # frame at x = -tissue, z = fraction * length; its force is the spring's alone here.
+        model = plant.model.copy()
+        placement = pin.SE3(np.eye(3), np.array([-pl.SEAT_TISSUE_M, 0.0, fraction * link]))
+        frame = model.addFrame(pin.Frame('p', model.getJointId('knee'), 0, placement,
+                                         pin.FrameType.OP_FRAME))
+        data = model.createData()
+        jac = pin.computeFrameJacobian(model, data, q, frame, pin.LOCAL_WORLD_ALIGNED)
+        pin.updateFramePlacements(model, data)
+        depth = env.seat_height_m + 0.02 - data.oMf[frame].translation[2]
+        if depth > 0.0:
+            expected += jac[:3].T @ np.array([0.0, 0.0, env.seat_stiffness_n_m * depth])
+    assert np.any(expected != 0.0)
+    assert tau == pytest.approx(expected.tolist(), rel=1e-9)
