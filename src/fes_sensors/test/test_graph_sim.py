@@ -88,10 +88,13 @@ def test_goniometer_on_the_plant_topic(
             posture['knee_left'] = None
             assert wait_for(lambda: all_flags() == {0}, 10.0)
 
-            # Dropped frames: three sequence numbers skipped.
+            # Dropped frames: 1000 sequence numbers skipped (more than best-effort losses on
+            # this busy machine could add up to).
+            dropped = health().frames_dropped
             with plant.lock:
-                plant.skip = 3
-            assert wait_for(lambda: health().frames_dropped == 3, 10.0)
+                plant.skip = 1000
+            assert wait_for(lambda: health().frames_dropped >= dropped + 1000, 10.0)
+            assert health().frames_dropped < dropped + 1100
             assert any(set(flags_of(m).values()) == {SignalHealth.FLAG_CORRUPTED}
                        for m in probe.of('sensors/health'))
             assert wait_for(lambda: all_flags() == {0}, 10.0)

@@ -1,0 +1,149 @@
+"""
+Must show 2 with the real plant: plant, board emulator, pty, goniometer, against the truth.
+
+The plant (fes_plant_sim, real time, sensor noise off so that quantisation is the only
+measurement error) is driven by a quadriceps stimulation published here in place of the
+stimulator, so the patient stands up and the knees move.
+"""
+
+import pathlib
+
+from fes_common.qos import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
+from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
+from fes_msgs.msg import SensorHealth, StimulationPulses
+from fes_sensors.boards import BOARDS
+from fes_sensors.testing import Collector
+from fes_sensors.velocity_filter import delay_samples, design_lowpass
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+
+CONFIG = pathlib.Path(__file__).resolve().parents[3] / 'config' / 'sensors'
+SPEC = BOARDS['goniometer']
+TAPS = 7
+# Quadriceps (channels 1 and 5) and gluteals (3 and 7) on, as a stand-up would start.
+PULSE_WIDTH_US = [400.0, 0.0, 250.0, 0.0, 400.0, 0.0, 250.0, 0.0]
+CURRENT_MA = [100.0, 0.0, 100.0, 0.0, 100.0, 0.0, 100.0, 0.0]
+
+pytestmark = [pytest.mark.graph, pytest.mark.slow]
+
+
+def stimulation(node: Collector) -> StimulationPulses:
+    """Return the stand-up stimulation, stamped now."""
+    msg = StimulationPulses()
+    msg.header.stamp = node.get_clock().now().to_msg()
+    msg.pulse_width_us = PULSE_WIDTH_US
+    msg.current_ma = CURRENT_MA
+    msg.pulses_per_period = [1 if w > 0 else 0 for w in PULSE_WIDTH_US]
+    msg.frequency_hz = [20.0] * 8
+    return msg
+
+
+def greedy_match(positions: np.ndarray, truth: np.ndarray, tolerance: float) -> list:
+    """
+    Pair each measured sample, in order, with the first later truth sample it equals.
+
+    Equal = every angle within ``tolerance``; returns the truth index of each measured sample
+    (None where no later truth sample matches).
+    """
+    matches, start = [], 0
+    for row in positions:
+        found = None
+        for index in range(start, len(truth)):
+            if np.all(np.abs(truth[index] - row) <= tolerance):
+                found = index
+                break
+        matches.append(found)
+        if found is not None:
+            start = found + 1
+    return matches
+
+
+def test_plant_board_emulator_pty_goniometer(
+        rclpy_context: object,
+        test_nodes: list,
+        ros_env: dict,
+        tmp_path: pathlib.Path,
+        capsys: pytest.CaptureFixture) -> None:
+    link = tmp_path / 'goniometer_board'
+    plant = NodeProcess('fes_plant_sim', 'plant', ros_env, ros_args=[
+        '-p', 'noise:=false', '-p', 'mode:=realtime'], log_path=str(tmp_path / 'plant.log'))
+    emulator = NodeProcess('fes_sensors', 'board_emulator', ros_env, ros_args=[
+        '-p', 'board:=goniometer', '-p', f'link:={link}'],
+        log_path=str(tmp_path / 'emulator.log'))
+    goniometer = NodeProcess('fes_sensors', 'goniometer', ros_env, ros_args=[
+        '--params-file', str(CONFIG / 'goniometer.yaml'), '-p', 'source:=serial',
+        '-p', f'port:={link}', '-p', 'reconnect.initial_s:=0.05'],
+        log_path=str(tmp_path / 'goniometer.log'))
+    with plant, emulator, goniometer:
+        probe = Collector('probe', context=rclpy_context)
+        test_nodes.append(probe)
+        probe.collect(JointState, 'joint_states', SENSOR_QOS)
+        probe.collect(JointState, 'plant/truth/joint_states', SENSOR_QOS)
+        probe.collect(SensorHealth, 'sensors/health', LATCHED_QOS)
+        stim_pub = probe.create_publisher(StimulationPulses, 'stim/delivered', COMMAND_QOS)
+        with SpinningExecutor(rclpy_context, [probe]):
+            assert wait_for(lambda: len(probe.of('joint_states')) > 20, 30.0)
+            # Stimulate and record 3 s of the stand-up.
+            start_truth = len(probe.of('plant/truth/joint_states'))
+            start_measured = len(probe.of('joint_states'))
+
+            # Repeated every 0.1 s (the stimulator would send an update per command).
+            probe.create_timer(0.1, lambda: stim_pub.publish(stimulation(probe)))
+            assert wait_for(lambda: len(probe.of('plant/truth/joint_states')) - start_truth
+                            > 300, 30.0)
+            # Measured first: the truth (published directly) is ahead of the serial path,
+            # which lags by up to a second when this 2-core machine is busy.
+            measured = probe.of('joint_states')[start_measured:]
+            truth = probe.of('plant/truth/joint_states')
+            health = probe.last('sensors/health')
+        assert goniometer.process.poll() is None
+    assert list(truth[0].name) == list(measured[0].name)
+    truth_positions = np.array([t.position for t in truth])
+    truth_velocities = np.array([t.velocity for t in truth])
+    knee = truth_positions[:, 1]
+    assert np.ptp(knee) > 0.3, f'the knee hardly moved ({np.ptp(knee):.3f} rad)'
+    positions = np.array([m.position for m in measured])
+    half_count = SPEC.gain / 2.0
+    matches = greedy_match(positions, truth_positions, half_count + 1e-9)
+    matched = [i for i, m in enumerate(matches) if m is not None]
+    assert len(matched) >= 0.75 * len(measured), f'{len(matched)} of {len(measured)} matched'
+    velocities = np.array([m.velocity for m in measured])
+    stamps = np.array([t.header.stamp.sec * 10 ** 9 + t.header.stamp.nanosec for t in truth])
+    taps = design_lowpass(TAPS, 27.5, SPEC.rate_hz)
+    # Each angle is within half a count of the truth, so each difference within one count per
+    # period, and the filtered velocity within sum|h| counts per period of the same filter
+    # applied to the true angles' differences: "within quantisation and filter delay".
+    noise_bound = np.sum(np.abs(taps)) * SPEC.gain * SPEC.rate_hz
+    delay = delay_samples(TAPS)
+    period_ns = 10 ** 9 / SPEC.rate_hz
+    errors, lag_errors = [], []
+    for i in matched:
+        k = matches[i]
+        if i < TAPS or k < TAPS:
+            continue
+        seen = matches[i - TAPS:i + 1]
+        # The whole filter window reached the node and the probe: no lost frame or truth.
+        if None in seen or np.any(np.diff(seen) != 1) or np.any(
+                np.abs(np.diff(stamps[k - TAPS:k + 1]) - period_ns) > 1e5):
+            continue
+        differences = np.diff(truth_positions[k - TAPS:k + 1], axis=0) * SPEC.rate_hz
+        expected = np.dot(taps[::-1], differences)      # taps[0] on the newest difference
+        errors.append(np.abs(velocities[i] - expected))
+        # For the report: against the true velocity one delay (3.5 samples) earlier.
+        lo = k - int(np.ceil(delay))
+        weight = np.ceil(delay) - delay
+        delayed = (1 - weight) * truth_velocities[lo] + weight * truth_velocities[lo + 1]
+        lag_errors.append(np.abs(velocities[i] - delayed))
+    errors, lag_errors = np.array(errors), np.array(lag_errors)
+    peak = np.max(np.abs(truth_velocities))
+    with capsys.disabled():
+        print(f'\nplant end to end: {len(matched)} of {len(measured)} samples equal the truth '
+              f'within half a count; knee moved {np.degrees(np.ptp(knee)):.1f} deg, peak '
+              f'{np.degrees(peak):.1f} deg/s; velocity vs the filtered true angles: max error '
+              f'{np.max(errors):.4f} rad/s over {len(errors)} samples (bound {noise_bound:.4f});'
+              f' vs the true velocity {delay * 10:.0f} ms earlier: rms '
+              f'{np.sqrt(np.mean(lag_errors ** 2)):.4f}, max {np.max(lag_errors):.4f} rad/s')
+    assert len(errors) >= 0.5 * len(measured)
+    assert np.max(errors) <= noise_bound + 1e-9
+    assert health.frames_corrupted == 0
