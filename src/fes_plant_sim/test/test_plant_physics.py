@@ -201,3 +201,19 @@ def test_seat_generalised_forces_equal_the_jacobian_transpose(p3) -> None:
             expected += jac[:3].T @ np.array([0.0, 0.0, env.seat_stiffness_n_m * depth])
     assert np.any(expected != 0.0)
     assert tau == pytest.approx(expected.tolist(), rel=1e-9)
+
+
+def test_arm_support_reacts_to_fast_knee_flexion(p3) -> None:
+    peaks = {}
+    for scale in (0.0, 1.0):
+        plant = pl.Plant(p3, conditions=pl.TrialConditions(arm_share=0.3,
+                                                           arm_reaction_scale=scale))
+        plant.reset('standing')   # no stimulation: the knees buckle fast
+        shares = []
+        for _ in range(150):
+            plant.advance(0.01)
+            shares.append(plant.arm_share)
+        peaks[scale] = max(shares)
+    assert peaks[0.0] == pytest.approx(0.3)
+    arm = p3.arm_effort
+    assert 0.3 + 0.05 < peaks[1.0] <= arm.share_max
