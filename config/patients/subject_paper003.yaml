@@ -48,8 +48,9 @@ muscle_dynamics:
   reference_frequency_hz: 25.0  # chosen: frequency at which max_torque_nm is given
 passive:
   # Double-exponential elastic moment plus viscous damping (form of Riener and Edrich 1999);
-  # angles in the contract's conventions (docs/contracts.md). Values chosen: about 10 N m a few
-  # degrees past each end of the range, steep beyond.
+  # angles in the contract's conventions (docs/contracts.md). k_*_nm is the moment at the range
+  # end, growing e-fold every 1/slope rad beyond it (knee: every 2.9 deg of hyperextension);
+  # values chosen, not identified.
   knee:  {low_rad: -0.05, high_rad: 2.1, k_low_nm: 10.0, k_high_nm: 4.0, slope_per_rad: 20.0,
           damping_nm_s_rad: 3.0}
   hip:   {low_rad: -0.25, high_rad: 2.0, k_low_nm: 10.0, k_high_nm: 4.0, slope_per_rad: 10.0,
