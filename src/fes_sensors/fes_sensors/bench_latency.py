@@ -16,7 +16,7 @@ import argparse
 import tempfile
 import threading
 import time
-from typing import Dict, List
+from typing import Callable, Dict, List
 
 from diagnostic_msgs.msg import DiagnosticArray
 from fes_common.machine import describe_machine
@@ -39,7 +39,8 @@ PROBE_TOPIC = {'goniometer': (JointState, 'joint_states'), 'gyro': (Imu, 'imu/pe
                'handle': (WrenchStamped, 'handles/left')}
 
 
-def paced(rate_hz: float, seconds: float, stop: threading.Event, send: callable) -> int:
+def paced(rate_hz: float, seconds: float, stop: threading.Event,
+          send: Callable[[int], None]) -> int:
     """Call ``send(k)`` at ``rate_hz`` on absolute deadlines for ``seconds``; return calls."""
     period = 1.0 / rate_hz
     start = time.perf_counter()

@@ -37,7 +37,7 @@ class GoniometerNode(SensorNode):
             self, 'frame_id', '', 'header.frame_id of joint_states', read_only=True)
         taps = parameters.declare_int(
             self, 'velocity_filter.num_taps', 7, 5, 9,
-            'length of the low-pass FIR smoothing the inter-sample difference (odd)',
+            'length of the velocity FIR (odd; above 9 taps its pass band ripples above 1)',
             read_only=True)
         cutoff_hz = parameters.declare_float(
             self, 'velocity_filter.cutoff_hz', 27.5, 25.0, 30.0,

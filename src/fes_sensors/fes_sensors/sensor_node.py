@@ -85,7 +85,11 @@ class SensorNode(Node):
         try:
             calibration = Calibration(gains, offsets, signs)
         except ValueError as error:
-            raise ParameterError('calibration.sign', str(error)) from None
+            text = str(error)
+            name = ('calibration.sign' if 'sign' in text else
+                    'calibration.offset' if 'offset' in text and 'gain' not in text else
+                    'calibration.gain')
+            raise ParameterError(name, text) from None
         try:
             monitor = HealthMonitor(self.channel_names, low, high, stale_s, window_s)
         except ValueError as error:

@@ -212,6 +212,7 @@ def test_insole_gyro_and_handle_nodes(
 @pytest.mark.parametrize('override, name', [
     ('calibration.gain:=[1.0, 2.0]', 'calibration.gain'),
     ('source:=usb', 'source'),
+    ('calibration.sign:=[1.0, 1.0, 0.5, 1.0, 1.0, 1.0]', 'calibration.sign'),
     ('velocity_filter.cutoff_hz:=40.0', 'velocity_filter.cutoff_hz'),
 ])
 def test_bad_parameters_fail_at_start_naming_the_parameter(
