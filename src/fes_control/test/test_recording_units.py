@@ -174,3 +174,14 @@ def test_a_corrupted_chunk_is_not_recovered(tmp_path) -> None:
     report = bag_reader.recover(str(path), str(tmp_path / 'r.mcap'))
     assert report.messages == first.message_end_time - first.message_start_time + 1
     assert report.stop_reason
+
+
+def test_recover_command_line(tmp_path, capsys) -> None:
+    path = tmp_path / 'whole.mcap'
+    write_messages(path, 12).close()
+    cut = tmp_path / 'cut.mcap'
+    cut.write_bytes(path.read_bytes()[:-100])
+    assert bag_reader.main([str(cut), str(tmp_path / 'fixed.mcap')]) == 0
+    assert 'cut (' in capsys.readouterr().out
+    assert bag_reader.is_complete(str(tmp_path / 'fixed.mcap'))
+    assert len(list(bag_reader.iter_raw(str(tmp_path / 'fixed.mcap')))) == 12

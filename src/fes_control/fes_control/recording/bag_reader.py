@@ -172,3 +172,23 @@ def snapshot(path: str) -> Iterator[Optional[str]]:
         yield copy
     finally:
         os.remove(copy)
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """``python -m fes_control.recording.bag_reader SRC DST``: recover a cut recording."""
+    import argparse
+    parser = argparse.ArgumentParser(prog='python -m fes_control.recording.bag_reader',
+                                     description=recover.__doc__)
+    parser.add_argument('source', help='the recording (possibly cut by a crash)')
+    parser.add_argument('destination', help='the finished MCAP to write')
+    args = parser.parse_args(argv)
+    report = recover(args.source, args.destination)
+    state = 'finished cleanly' if report.complete else f'cut ({report.stop_reason})'
+    print(f'{args.source}: {state}; wrote {args.destination}: {report.messages} messages on '
+          f'{report.channels} channels, {report.metadata} metadata records')
+    return 0
+
+
+if __name__ == '__main__':
+    import sys
+    sys.exit(main())
