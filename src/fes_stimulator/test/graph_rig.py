@@ -12,6 +12,7 @@ import threading
 import time
 from typing import Callable, Dict, List, Optional
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from fes_common.qos import COMMAND_QOS, LATCHED_QOS
 from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
 from fes_msgs.msg import Phase, StimulationCommand, StimulationPulses, StimulatorState
@@ -61,11 +62,17 @@ class TestClient(Node):
         self.request_source: Optional[Callable[[], tuple]] = None
         self.sequence = 0
         self.phase = STANDING
-        self.create_timer(0.01, self._publish_command)
+        self.timer = self.create_timer(0.01, self._publish_command)
+        self.diagnostics: List[DiagnosticStatus] = []
+        self.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
 
     def _on_state(self, msg: StimulatorState) -> None:
         with self._lock:
             self.states.append(msg)
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        with self._lock:
+            self.diagnostics += [s for s in msg.status if s.name == 'stimulator']
 
     def _on_delivered(self, msg: StimulationPulses) -> None:
         with self._lock:
@@ -136,6 +143,9 @@ class GraphRig:
             'envelope.max_rise_current_ma_s': 100000.0, 'command_max_age_s': 0.5,
             'timeout.command_timeout_s': 0.2, 'timeout.hold_s': 0.3, 'timeout.ramp_down_s': 1.0,
             'link.reconnect_backoff_max_s': 0.5,
+            # A loaded 2-core CI machine can delay the emulator's answers well past the real
+            # device's 100 ms; the fault tests inject delays beyond this.
+            'link.ack_timeout_s': 1.0,
         }
         parameters.update(overrides)
         params_file = tmp_path / 'stimulator.yaml'
@@ -159,6 +169,7 @@ class GraphRig:
     def __exit__(self, *exc_info: object) -> None:
         self.client.request = None
         self.client.request_source = None
+        self.client.timer.cancel()
         self.executor.__exit__(*exc_info)
         for process in reversed(self.processes):
             process.stop()

@@ -10,6 +10,7 @@ import math
 import pathlib
 import random
 
+from diagnostic_msgs.msg import DiagnosticStatus
 from fes_common.testing import NodeProcess, wait_for
 from fes_msgs.msg import StimulatorState
 import pytest
@@ -100,6 +101,10 @@ def test_safety_rows(rclpy_context, ros_env, tmp_path, protocol: str) -> None:
         assert state.device_state == StimulatorState.DEVICE_FAULT and state.device_errors >= 1
         if protocol == 'sciencemode2':
             assert 'StimulationError: electrode error' in state.fault
+        # ... and on /diagnostics, as an ERROR of the stimulator's hardware id.
+        assert wait_for(lambda: any(d.level == DiagnosticStatus.ERROR and d.message == state.fault
+                                    and d.hardware_id == f'{protocol}:{rig.link}'
+                                    for d in client.diagnostics), 5.0)
         assert wait_for(lambda: list(client.delivered.pulse_width_us) == ZERO, 5.0)
         assert client.trigger('stimulator/rearm').success
         rig.settle(width, current)
@@ -133,7 +138,7 @@ def test_missing_acks_fault(rclpy_context, ros_env, tmp_path) -> None:
         client.publish_phase(graph_rig.STANDING)
         rig.wait_stimulating()
         rig.settle([200.0] * 8, [50.0] * 8)
-        client.set_emulator(ack_delay_s=0.5)   # later than link.ack_timeout_s
+        client.set_emulator(ack_delay_s=3.0)   # later than link.ack_timeout_s
         state = client.wait_state(lambda s: s.envelope_state == StimulatorState.ENVELOPE_FAULT)
         assert state.missing_acks >= 3
 

@@ -300,3 +300,16 @@ def test_answers_in_flight_at_a_fault_do_not_fault_the_restart() -> None:
     rig.advance(0.3, [200.0] * 8, [50.0] * 8)
     assert rig.envelope.state == EnvelopeState.TRACKING, rig.link.fault
     assert rig.delivered()[0] == 200.0
+
+
+def test_current_density_warning() -> None:
+    """Above 2 mA/cm^2 rms a channel is reported; the figure is I sqrt(2 pw f) / area."""
+    rig = Rig('sciencemode2')
+    rig.core.electrode_area_cm2 = [50.0, 1.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0]
+    rig.start()
+    rig.advance(0.1, [250.0] * 8, [100.0] * 8)
+    density = rig.core.current_density()
+    # channel 2: 100 mA x sqrt(2 x 250e-6 s x 20 Hz) = 10 mA rms over 1 cm^2
+    assert density[1] == pytest.approx(10.0)
+    assert density[0] == pytest.approx(10.0 / 50.0)
+    assert rig.core.density_warnings() == [1]
