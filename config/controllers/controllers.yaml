@@ -138,6 +138,9 @@
         # knee angle where the controller exits and every channel ramps to zero, deg (002:
         # point C, 70-90 deg; Fig. 4: 70 deg); at most sit_down.seat_knee_deg
         exit_knee_deg: 70.0
+        # time of the ramp to zero from C, s (0: switched off, 002 III.A: "as sitting is
+        # approached ... the stimulation is switched off")
+        exit_ramp_s: 0.0
       right:
         ox_deg: 100.0
         gradient_1_s: -2.0
@@ -148,6 +151,7 @@
         hamstrings_unlock_s: 0.0
         gluteal_ramp_s: 1.0
         exit_knee_deg: 70.0
+        exit_ramp_s: 0.0
     # Sitting down, strategy /3/: ONZOFF (002 Fig. 7 and III.B values).
     onzoff:
       left:

@@ -64,7 +64,7 @@ def test_no_unlock_pulse_by_default() -> None:
 
 
 def test_exit_at_the_seat_angle_ramps_to_zero() -> None:
-    law = make_law()
+    law = make_law()  # C at the seat angle (70 deg here): the shared SitDown ramp
     law.step(0.0, 12.0, 0.0)
     law.step(2.0, 50.0, 120.0)          # On: line at 50 deg is 100 deg/s
     law.step(2.01, 70.0, 120.0)         # point C: SitDown from quadriceps 320
@@ -79,8 +79,20 @@ def test_off_level_above_on_level_is_refused_by_name() -> None:
     assert error.value.name == 'onoff.right.quadriceps_off_us'
 
 
-def test_exit_at_c_before_the_seat_angle_ramps_down_while_still_in_buckle2() -> None:
+def test_exit_at_c_switches_off_by_default() -> None:
     law = OnOffSitDown({**SIT, 'seat_knee_deg': 80.0}, {**PARAMS, 'exit_knee_deg': 70.0})
+    law.reset({'quadriceps': 300.0, 'hamstrings': 0.0, 'gluteal': 250.0})
+    law.step(0.0, 12.0, 0.0)
+    assert law.step(2.0, 60.0, 100.0)['quadriceps'] == pytest.approx(320.0)   # On
+    off = law.step(2.01, 70.0, 100.0)                                           # C: off at once
+    assert law.stage == BUCKLE2
+    assert off == {'quadriceps': 0.0, 'hamstrings': 0.0, 'gluteal': 0.0}
+    assert law.step(2.02, 72.0, 200.0)['quadriceps'] == 0.0                    # no more On
+
+
+def test_exit_at_c_before_the_seat_angle_ramps_down_while_still_in_buckle2() -> None:
+    law = OnOffSitDown({**SIT, 'seat_knee_deg': 80.0},
+                       {**PARAMS, 'exit_knee_deg': 70.0, 'exit_ramp_s': 0.4})
     law.reset({'quadriceps': 300.0, 'hamstrings': 0.0, 'gluteal': 250.0})
     law.step(0.0, 12.0, 0.0)
     law.step(2.0, 60.0, 100.0)          # On (line 80 deg/s at 60 deg): quadriceps 320

@@ -17,7 +17,8 @@ gluteals ramp to zero over ``gluteal_ramp_s`` ("ramped down to zero during the s
 phase ... in open-loop", 002 II.D).
 
 The controller "exits when the knee angles indicate sitting (point 'C', 70 to 90 deg)": from
-``exit_knee_deg`` every channel ramps to zero over ``sit_down.ramp_down_s``. The SitDown phase
+``exit_knee_deg`` every channel goes to zero over ``exit_ramp_s`` (default 0 s: 002 III.A, "as
+sitting is approached ... the stimulation is switched off"). The SitDown phase
 itself starts at the angle all strategies share (``sit_down.seat_knee_deg``, ONZOFF's B), where
 the knee end velocity is measured, so with Fig. 4's C = 70 deg and Fig. 7's B = 80 deg the last
 10 deg of an On/Off descent are unstimulated, as in 002's Figs. 4 and 5.
@@ -53,6 +54,9 @@ ONOFF_SPECS = (
     ParamSpec('exit_knee_deg', 70.0, 50.0, 100.0,
               'knee angle where the controller exits and every channel ramps to zero, deg '
               '(002: point C, 70-90 deg; Fig. 4: 70 deg); at most sit_down.seat_knee_deg'),
+    ParamSpec('exit_ramp_s', 0.0, 0.0, 5.0,
+              'time of the ramp to zero from C, s (0: switched off, 002 III.A: "as sitting is '
+              'approached ... the stimulation is switched off")'),
 )
 
 
@@ -103,7 +107,7 @@ class OnOffSitDown(SitDownLaw):
             self._exit = (elapsed_s, dict(self.levels))
         if self._exit is not None:
             t_exit, levels = self._exit
-            return {muscle: ramp(level, 0.0, elapsed_s - t_exit, self.ramp_down_s)
+            return {muscle: ramp(level, 0.0, elapsed_s - t_exit, self.p['exit_ramp_s'])
                     for muscle, level in levels.items()}
         line = switching_line_deg_s(knee_deg, self.p['ox_deg'], self.p['gradient_1_s'])
         on = knee_velocity_deg_s >= line
