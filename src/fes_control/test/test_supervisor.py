@@ -180,3 +180,11 @@ def test_sensor_fault_while_sitting_refuses_stand_up_without_a_transition() -> N
     assert not accepted and 'knee_left' in message
     supervisor.on_sensor_health(0.3, 'goniometer', [])
     assert supervisor.request(0.4, REQUEST_STAND_UP)[0]
+
+
+def test_a_supervisor_starts_only_sitting_or_standing() -> None:
+    supervisor = make_supervisor()
+    supervisor.reset(STANDING)
+    assert supervisor.phase == STANDING and supervisor.transitions == []
+    with pytest.raises(ValueError, match='BUCKLE2'):
+        supervisor.reset(BUCKLE2)
