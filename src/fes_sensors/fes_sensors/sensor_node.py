@@ -20,6 +20,7 @@ from fes_sensors.health import FLAG_CORRUPTED, HealthMonitor
 from fes_sensors.latency import LatencyStats
 from fes_sensors.pipeline import BoardPipeline, Sample
 from fes_sensors.serial_link import Backoff, SerialReader
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
@@ -119,7 +120,11 @@ class SensorNode(Node):
             self._reader = SerialReader(self.port, self.baudrate, self._on_serial_data,
                                         self._on_link, backoff, clock=time.perf_counter)
             self._reader.start()
-        self.create_timer(health_period, self._on_health_timer)
+        # Health runs on wall time: with use_sim_time a plant that died stops /clock, and a
+        # timer on the node clock would never notice. Staleness itself is judged on the node
+        # clock (a paused lockstep world has no stale sensors).
+        self.create_timer(health_period, self._on_health_timer,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f'{self.spec.name} board via {self.port if self._reader else self.raw_topic}, '
             f'{count} channels')

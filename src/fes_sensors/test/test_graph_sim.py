@@ -137,6 +137,37 @@ def test_goniometer_on_the_plant_topic(
         assert node.stop() == 0
 
 
+def test_health_runs_on_wall_time_when_sim_time_stops(
+        rclpy_context: object,
+        test_nodes: list,
+        ros_env: dict,
+        tmp_path: pathlib.Path) -> None:
+    # use_sim_time with no /clock at all: the node clock stands still, as when a lockstep plant
+    # dies. The health check must still run and report the plant gone.
+    node = NodeProcess('fes_sensors', 'goniometer', ros_env, ros_args=[
+        '--params-file', str(CONFIG / 'goniometer.yaml'), '-p', 'use_sim_time:=true',
+        '-p', 'health.period_s:=0.1'], log_path=str(tmp_path / 'goniometer.log'))
+    with node:
+        plant = ScriptedPlant('goniometer', lambda k, t: angle_counts([0.1] * 6),
+                              context=rclpy_context)
+        probe = Collector('probe', context=rclpy_context)
+        test_nodes.extend([plant, probe])
+        probe.collect(SensorHealth, 'sensors/health', LATCHED_QOS)
+        probe.collect(JointState, 'joint_states', SENSOR_QOS)
+        with SpinningExecutor(rclpy_context, [plant, probe]):
+            assert wait_for(lambda: len(probe.of('joint_states')) > 5, 20.0)
+            assert wait_for(lambda: probe.last('sensors/health') is not None and not any(
+                s.flags & SignalHealth.FLAG_DISCONNECTED
+                for s in probe.last('sensors/health').signals), 10.0)
+            plant.vanish()
+            assert wait_for(lambda: all(
+                s.flags & SignalHealth.FLAG_DISCONNECTED
+                for s in probe.last('sensors/health').signals), 10.0)
+            stamp = probe.last('sensors/health').header.stamp
+            assert (stamp.sec, stamp.nanosec) == (0, 0)     # the node clock never moved
+        assert node.stop() == 0
+
+
 def test_insole_gyro_and_handle_nodes(
         rclpy_context: object,
         test_nodes: list,
