@@ -6,6 +6,10 @@ from typing import Dict
 
 # name -> (module run as __main__, what it measures)
 BENCHMARKS: Dict[str, tuple] = {
+    'recorder': ('fes_control.bench_recorder', 'recorder throughput (msg/s with zero drops)'),
+    'replay': ('fes_control.bench_replay', 'offline replay speed (x real time)'),
+    'quiet-standing': ('fes_control.controllers.pd_gravity',
+                       'paper 003 section V run: figures and wall time'),
 }
 
 
