@@ -132,6 +132,8 @@ def main() -> None:
         while publisher.poll() is None and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.05)
         state = node.core.envelope.state.name if node.core else 'unconfigured'
+        if node.core is not None and node.core.envelope.state.name == 'FAULT':
+            state += f': {node.core.envelope.reason}'
         node.destroy_node()
     finally:
         if publisher is not None and publisher.poll() is None:

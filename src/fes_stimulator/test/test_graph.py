@@ -132,11 +132,16 @@ def test_safety_rows(rclpy_context, ros_env, tmp_path, protocol: str) -> None:
 
 
 @pytest.mark.graph
-def test_missing_acks_fault(rclpy_context, ros_env, tmp_path) -> None:
+def test_emergency_switch_and_missing_acks_fault(rclpy_context, ros_env, tmp_path) -> None:
     with GraphRig(rclpy_context, ros_env, tmp_path, 'sciencemode2') as rig:
         client = rig.client
         client.publish_phase(graph_rig.STANDING)
         rig.wait_stimulating()
+        rig.settle([200.0] * 8, [50.0] * 8)
+        assert client.trigger('stimulator_emulator/emergency_switch').success
+        state = client.wait_state(lambda s: s.envelope_state == StimulatorState.ENVELOPE_FAULT)
+        assert state.fault == 'StimulationError: emergency switch activated or not connected'
+        assert client.trigger('stimulator/rearm').success
         rig.settle([200.0] * 8, [50.0] * 8)
         client.set_emulator(ack_delay_s=3.0)   # later than link.ack_timeout_s
         state = client.wait_state(lambda s: s.envelope_state == StimulatorState.ENVELOPE_FAULT)

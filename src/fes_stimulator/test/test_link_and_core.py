@@ -313,3 +313,16 @@ def test_current_density_warning() -> None:
     assert density[1] == pytest.approx(10.0)
     assert density[0] == pytest.approx(10.0 / 50.0)
     assert rig.core.density_warnings() == [1]
+
+
+@pytest.mark.parametrize('code, text', [
+    (sm2.ERROR_EMERGENCY_SWITCH, 'emergency switch activated or not connected'),
+    (sm2.ERROR_ELECTRODE, 'electrode error'), (sm2.ERROR_MODULE, 'stimulation module error')])
+def test_sm2_stimulation_error_codes_are_reported(code: int, text: str) -> None:
+    rig = Rig('sciencemode2')
+    rig.start()
+    rig.advance(0.1, [200.0] * 8, [50.0] * 8)
+    rig.transport.inject(rig.device.stimulation_error(code, rig.t))
+    rig.advance(0.05)
+    assert rig.envelope.state == EnvelopeState.FAULT
+    assert rig.envelope.reason == f'StimulationError: {text}'
