@@ -2,8 +2,9 @@
 ``./fes bench plant``: real-time factors of the plant, a batch trial and the node in lockstep.
 
 * plant: ``Plant.advance`` only (P3, standing with the quadriceps on, then sitting down);
-* batch trial: ``batch.run_trial`` of an 8 s sit-down (hold 2 s, open-loop ramp of the
-  quadriceps from 320 us to 0 in 2 s, paper 002 strategy 1) with a pass-through envelope;
+* batch trial: ``batch.run_trial`` of a sit-down (hold 2 s, open-loop ramp of the quadriceps
+  from 320 us to 0 in 2 s, paper 002 strategy 1) with a pass-through envelope, ended 0.5 s
+  after seating as ``sit_down_trials`` does, and run for the full 8 s;
 * node in lockstep: the real ``plant`` executable with ``mode:=lockstep``, driven by a
   responder in this process that answers each ``/clock`` with ``stim/delivered`` (what the
   emulated stimulator does); simulated seconds per wall second over the run.
@@ -85,15 +86,17 @@ def bench_plant(seconds: float) -> Tuple[float, float]:
     return (seconds / (time.perf_counter() - start), seconds / (time.process_time() - cpu))
 
 
-def bench_batch(trials: int) -> Tuple[List[float], List[float]]:
-    """Return the wall and CPU real-time factors of ``trials`` 8 s sit-down trials."""
+def bench_batch(trials: int, stop_when_seated: bool) -> Tuple[List[float], List[float], float]:
+    """Return wall and CPU real-time factors of sit-down trials and their mean length (s)."""
     profile = load_named('p3_paper000')
-    wall, cpu = [], []
+    wall, cpu, length = [], [], []
     for _ in range(trials):
-        trace = batch.run_trial(profile, SitDownRamp(), 8.0, envelope=PassThrough())
+        trace = batch.run_trial(profile, SitDownRamp(), 8.0, envelope=PassThrough(),
+                                stop_when_seated=stop_when_seated)
         wall.append(trace.real_time_factor())
         cpu.append(trace.real_time_factor(cpu=True))
-    return wall, cpu
+        length.append(float(trace.t[-1]) + batch.CONTROL_PERIOD_S)
+    return wall, cpu, statistics.mean(length)
 
 
 def process_cpu_s(pid: int) -> float:
@@ -174,11 +177,13 @@ def main() -> None:
     wall, cpu = bench_plant(20.0)
     print(f'plant.advance alone (P3, 20 s simulated): real-time factor {wall:.0f}x wall, '
           f'{cpu:.0f}x per CPU second')
-    wall_f, cpu_f = bench_batch(args.trials)
-    print(f'batch trial (P3, 8 s sit-down, open-loop ramp, envelope): real-time factor median '
-          f'{statistics.median(wall_f):.0f}x wall (min {min(wall_f):.0f}x, max '
-          f'{max(wall_f):.0f}x), {statistics.median(cpu_f):.0f}x per CPU second, '
-          f'{args.trials} trials')
+    for stop, what in ((True, 'ended 0.5 s after seating, as sit_down_trials runs it'),
+                       (False, 'the full 8 s, 4 of them seated')):
+        wall_f, cpu_f, length = bench_batch(args.trials, stop)
+        print(f'batch sit-down trial (P3, open-loop ramp, envelope; {what}; {length:.1f} s): '
+              f'real-time factor median {statistics.median(wall_f):.0f}x wall (min '
+              f'{min(wall_f):.0f}x, max {max(wall_f):.0f}x), {statistics.median(cpu_f):.0f}x '
+              f'per CPU second, {args.trials} trials')
     factor, per_cpu, simulated = bench_node(args.node_seconds)
     print(f'plant node in lockstep with a responder: real-time factor {factor:.1f}x wall '
           f'({simulated:.2f} s simulated in {args.node_seconds:.1f} s), {per_cpu:.1f}x per '

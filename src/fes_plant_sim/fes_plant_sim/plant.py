@@ -49,6 +49,12 @@ ARM_TETHER_STIFFNESS_N_M = 20000.0   # chosen: both straight arms and the should
 ARM_TETHER_DAMPING_N_S_M = 800.0     # chosen: near-critical for the body on the arms
 SEATED_TRUNK_LEAN_RAD = 0.15    # chosen: the seated trunk leans about 9 deg forward
 STANDING_TRUNK_LEAN_RAD = 0.03  # chosen: reference trunk lean of the arms when standing
+# The fine step is used when a range end is this deep (e^2: ~7 times its end moment) or a
+# seat contact point is within the margin of the cushion (a coarse step moves about 1 cm).
+# Seat and taut-arm springs alone are soft enough for the coarse step (omega h < 0.4); the
+# seat's regularised friction is not.
+STIFF_STOP_X = 2.0
+STIFF_MARGIN_M = 0.03
 STOP_DAMPING_S_RAD = 1.5        # chosen: Hunt-Crossley factor of the range-end moments
 EXP_FLOOR = -14.0               # e^-14 (< 1e-6): moment negligible, skipped with its energy
 EXP_KNEE = 4.0                  # passive moments grow linearly past e^4 (bounded stiffness)
@@ -72,7 +78,8 @@ class PlantOptions:
     arms: bool = True
     spasticity: bool = True
     integrator: str = 'rk4'    # 'rk4' or 'euler' (semi-implicit)
-    dt_s: float = 0.005
+    dt_s: float = 0.005        # step while a stiff element is engaged (seat, deep range end)
+    free_dt_s: float = 0.01    # step otherwise (RK4 is accurate there at 10 ms)
 
 
 @dataclass(frozen=True)
@@ -418,6 +425,26 @@ class Plant:
             tau[index] += AXIS_SIGN[index] * ((z - jz) * fx - (x - jx) * fz)
         return fx, fz
 
+    def _stiff_engaged(self) -> bool:
+        """Return whether the seat (its friction is the stiff part) or a deep range end acts."""
+        q = self.q.tolist()
+        for index, (low, high, _, _, slope, _) in enumerate(self._passive_pack):
+            if slope * (low - q[index]) > STIFF_STOP_X or slope * (q[index] - high) > STIFF_STOP_X:
+                return True
+        if not self.options.seat:
+            return False
+        seat_height, seat_front = self._seat_pack[0], self._seat_pack[1]
+        knee_x, knee_z = self.points()['knee']
+        thigh = self.absolute_angles()[1]
+        st, ct = math.sin(thigh), math.cos(thigh)
+        for fraction in SEAT_POINTS:
+            along = fraction * self._lengths[1]
+            px = knee_x + along * st - SEAT_TISSUE_M * ct
+            pz = knee_z + along * ct + SEAT_TISSUE_M * st
+            if pz < seat_height + STIFF_MARGIN_M and px < seat_front + STIFF_MARGIN_M:
+                return True
+        return False
+
     def _rk4_step(self, q: list, v: list, slow: list, h: float) -> Tuple[list, list]:
         # Classical RK4 on (q, v) in plain floats (4-vectors: faster than numpy here).
         f = self._acceleration_list
@@ -444,7 +471,8 @@ class Plant:
             self._update_slow(chunk)
             slow = self._tau_slow
             self._slow_total = slow
-            steps = max(1, int(round(chunk / dt)))
+            step = dt if self._stiff_engaged() else max(dt, self.options.free_dt_s)
+            steps = max(1, int(round(chunk / step)))
             h = chunk / steps
             q, v = self.q.tolist(), self.v.tolist()
             if self.options.integrator == 'rk4':
