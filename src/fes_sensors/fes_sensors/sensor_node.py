@@ -247,6 +247,7 @@ class SensorNode(Node):
             'latency_p99_s': latency['p99_s'],
             'latency_max_s': latency['max_s'],
             'latency_count': int(latency['count']),
+            'callback_errors': self._reader.callback_errors if self._reader else 0,
             'last_error': self._reader.last_error if self._reader else '',
         }
         status.values = [KeyValue(key=key, value=str(value)) for key, value in values.items()]
