@@ -121,6 +121,7 @@ class MuscleSet:
         self.drive = np.zeros(len(MUSCLES))
         self._gain_dt = -1.0
         self._pack = None
+        self._stim_pack = None
         assert set(groups) == set(GROUPS)
 
     @property
@@ -151,10 +152,24 @@ class MuscleSet:
 
     def set_stimulation(self, pulse_width_us: np.ndarray, current_ma: np.ndarray,
                         frequency_hz: np.ndarray, pulses_per_period: np.ndarray) -> None:
-        """Set the delivered pulses per muscle (arrays in MUSCLES order)."""
-        self.drive = recruitment(pulse_width_us, current_ma, self.threshold, self.saturation,
-                                 self.reference_current_ma) * frequency_factor(
-            frequency_hz, pulses_per_period, self.half_hz, self.reference_hz)
+        """Set the delivered pulses per muscle (sequences in MUSCLES order)."""
+        # The formulas of recruitment() and frequency_factor(), per muscle in plain floats
+        # (once per control period; tested equal to the vectorised functions).
+        if self._stim_pack is None:
+            self._stim_pack = list(zip(self.threshold.tolist(), self.saturation.tolist(),
+                                       self.half_hz.tolist(), self.reference_hz.tolist()))
+        drive = []
+        for pw, cur, freq, per, (low, high, half, ref) in zip(
+                pulse_width_us, current_ma, frequency_hz, pulses_per_period, self._stim_pack):
+            x = (pw * cur / self.reference_current_ma - low) / (high - low)
+            x = 0.0 if not x > 0.0 else (1.0 if x > 1.0 else x)
+            if per <= 0.0 or x == 0.0:
+                drive.append(0.0)
+                continue
+            f = freq * (1.0 + 0.5 * (per - 1.0) if per > 1.0 else 1.0)
+            fused = f * f / (f * f + half * half) / (ref * ref / (ref * ref + half * half))
+            drive.append(x * x * (3.0 - 2.0 * x) * fused)
+        self.drive = np.array(drive)
 
     def settle(self) -> None:
         """Put activation at its steady state for the present drive (start of a trial)."""

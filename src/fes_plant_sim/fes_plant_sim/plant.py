@@ -139,6 +139,7 @@ class Plant:
         self.channel_index = [MUSCLES.index(n) if n != 'none' else -1 for n in channel_muscles]
         self.muscles = MuscleSet(profile.muscles, profile.reference_current_ma,
                                  self.conditions.strength_scale)
+        self._default_hz = float(self.muscles.reference_hz[0])
         self._lengths = [link.length_m for link in self.body.links]
         env = profile.environment
         seg = profile.segments
@@ -198,27 +199,28 @@ class Plant:
                         frequency_hz: Optional[Sequence[float]] = None,
                         pulses_per_period: Optional[Sequence[int]] = None) -> None:
         """Set the delivered pulses of the 8 channels (held until the next call)."""
-        key = (tuple(pulse_width_us), tuple(current_ma),
-               None if frequency_hz is None else tuple(frequency_hz),
-               None if pulses_per_period is None else tuple(pulses_per_period))
+        # Once per period; plain floats. NaN or negative values deliver nothing.
+        pw = [float(x) for x in pulse_width_us]
+        cur = [float(x) for x in current_ma]
+        if len(pw) != 8 or len(cur) != 8:
+            raise ValueError('pulse_width_us and current_ma need 8 values each')
+        freq = [self._default_hz] * 8 if frequency_hz is None else \
+            [float(x) for x in frequency_hz]
+        ppp = [1.0] * 8 if pulses_per_period is None else [float(x) for x in pulses_per_period]
+        pw = [x if x > 0.0 else 0.0 for x in pw]     # also maps NaN to 0
+        cur = [x if x > 0.0 else 0.0 for x in cur]
+        key = (pw, cur, freq, ppp)
         if key == self._last_stimulation:
             return
         self._last_stimulation = key
-        pw = np.nan_to_num(np.asarray(pulse_width_us, float), nan=0.0)
-        cur = np.nan_to_num(np.asarray(current_ma, float), nan=0.0)
-        if pw.shape != (8,) or cur.shape != (8,):
-            raise ValueError('pulse_width_us and current_ma need 8 values each')
-        freq = np.full(8, self.muscles.reference_hz[0]) if frequency_hz is None else \
-            np.asarray(frequency_hz, float)
-        ppp = np.ones(8) if pulses_per_period is None else np.asarray(pulses_per_period, float)
-        m_pw, m_cur, m_f, m_p = (np.zeros(len(MUSCLES)) for _ in range(4))
+        count = len(MUSCLES)
+        m_pw, m_cur, m_f, m_p = [0.0] * count, [0.0] * count, [0.0] * count, [0.0] * count
         for channel, muscle in enumerate(self.channel_index):
             if muscle >= 0 and pw[channel] * cur[channel] > m_pw[muscle] * m_cur[muscle]:
                 m_pw[muscle], m_cur[muscle] = pw[channel], cur[channel]
                 m_f[muscle], m_p[muscle] = freq[channel], ppp[channel]
-        self.delivered = (np.clip(pw, 0.0, None), np.clip(cur, 0.0, None))
-        self.muscles.set_stimulation(np.clip(m_pw, 0.0, None), np.clip(m_cur, 0.0, None),
-                                     m_f, m_p)
+        self.delivered = (np.array(pw), np.array(cur))
+        self.muscles.set_stimulation(m_pw, m_cur, m_f, m_p)
 
     # ------------------------------------------------------------------------- kinematics
     def absolute_angles(self, q: Optional[np.ndarray] = None) -> Tuple[float, ...]:

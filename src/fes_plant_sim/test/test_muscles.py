@@ -134,3 +134,18 @@ def test_curves_command_writes_the_figures(tmp_path) -> None:
     assert [p.name for p in paths] == ['muscle_recruitment.png', 'muscle_torque_factors.png']
     for path in paths:
         assert path.read_bytes()[:4] == b'\x89PNG'
+
+
+def test_set_stimulation_equals_the_vectorised_formulas(p3) -> None:
+    muscles = mu.MuscleSet(p3.muscles, p3.reference_current_ma)
+    rng = np.random.default_rng(2)
+    for _ in range(50):
+        pw = rng.uniform(0.0, 500.0, 6)
+        cur = rng.uniform(0.0, 130.0, 6)
+        freq = rng.uniform(0.0, 50.0, 6)
+        per = rng.integers(0, 4, 6).astype(float)
+        muscles.set_stimulation(pw.tolist(), cur.tolist(), freq.tolist(), per.tolist())
+        expected = mu.recruitment(pw, cur, muscles.threshold, muscles.saturation,
+                                  p3.reference_current_ma) * mu.frequency_factor(
+            freq, per, muscles.half_hz, muscles.reference_hz)
+        assert muscles.drive == pytest.approx(expected, rel=1e-12, abs=1e-15)
