@@ -83,17 +83,19 @@ def test_plant_board_emulator_pty_goniometer(
         probe.collect(SensorHealth, 'sensors/health', LATCHED_QOS)
         stim_pub = probe.create_publisher(StimulationPulses, 'stim/delivered', COMMAND_QOS)
         with SpinningExecutor(rclpy_context, [probe]):
-            assert wait_for(lambda: len(probe.of('joint_states')) > 20, 30.0)
-            # Stimulate and record 3 s of the stand-up.
-            start_truth = len(probe.of('plant/truth/joint_states'))
+            assert wait_for(lambda: len(probe.of('joint_states')) > 20
+                            and len(probe.of('plant/truth/joint_states')) > 20, 30.0)
+            # One more second of measurement, so that what the serial path delivers from now
+            # on (it lags by up to a second on this busy 2-core machine) was sampled after
+            # the truth began arriving here.
+            flowing = len(probe.of('joint_states'))
+            assert wait_for(lambda: len(probe.of('joint_states')) > flowing + 100, 30.0)
             start_measured = len(probe.of('joint_states'))
-
-            # Repeated every 0.1 s (the stimulator would send an update per command).
+            # Stimulate (repeated every 0.1 s, as the stimulator sends an update per
+            # command) and record 3 s of the stand-up.
             probe.create_timer(0.1, lambda: stim_pub.publish(stimulation(probe)))
-            assert wait_for(lambda: len(probe.of('plant/truth/joint_states')) - start_truth
-                            > 300, 30.0)
-            # Measured first: the truth (published directly) is ahead of the serial path,
-            # which lags by up to a second when this 2-core machine is busy.
+            assert wait_for(lambda: len(probe.of('joint_states')) - start_measured > 300,
+                            30.0)
             measured = probe.of('joint_states')[start_measured:]
             truth = probe.of('plant/truth/joint_states')
             health = probe.last('sensors/health')
