@@ -271,20 +271,7 @@ class Plant:
 
     def _arm_forces(self, dt: float, q: list, v: list, tau: list) -> None:
         arm = self.profile.arm_effort
-        # Chain positions and the shoulder velocity (planar), joint positions on the way.
-        x, z = 0.0, self.body.ankle_height_m
-        vx = vz = phi = rate = 0.0
-        joints = []
-        for index in range(3):
-            joints.append((x, z))
-            phi += AXIS_SIGN[index] * q[index]
-            rate += AXIS_SIGN[index] * v[index]
-            s, c = math.sin(phi), math.cos(phi)
-            length = self._lengths[index]
-            x, z = x + length * s, z + length * c
-            vx, vz = vx + length * rate * c, vz - length * rate * s
-        sx, sz = x, z
-        trunk_angle, trunk_rate = phi, rate
+        joints, (sx, sz), (vx, vz), trunk_angle, trunk_rate = self._shoulder_chain(q, v)
         hip_z = joints[2][1]
         # Voluntary support: reacts to knee flexion velocity over comfort, after a lag.
         flexion = max(0.0, v[1] - arm.comfort_velocity_rad_s)
@@ -401,8 +388,8 @@ class Plant:
         return pin.aba(self.model, self.data, np.array(ql), np.array(vl),
                        np.array(total)).tolist()
 
-    def _tether(self, q: Sequence[float], v: Sequence[float], tau: list) -> Tuple[float, float]:
-        # Shoulder position and velocity along the chain, and the joint positions on the way.
+    def _shoulder_chain(self, q: Sequence[float], v: Sequence[float]) -> tuple:
+        """Return ankle/knee/hip positions, shoulder position and velocity, trunk angle, rate."""
         x, z = 0.0, self.body.ankle_height_m
         vx = vz = phi = rate = 0.0
         joints = []
@@ -414,6 +401,10 @@ class Plant:
             length = self._lengths[index]
             x, z = x + length * s, z + length * c
             vx, vz = vx + length * rate * c, vz - length * rate * s
+        return joints, (x, z), (vx, vz), phi, rate
+
+    def _tether(self, q: Sequence[float], v: Sequence[float], tau: list) -> Tuple[float, float]:
+        joints, (x, z), (vx, vz), _, _ = self._shoulder_chain(q, v)
         dx, dz = self.handle[0] - x, self.handle[1] - z
         distance = math.hypot(dx, dz)
         stretch = distance - self.reach_m
