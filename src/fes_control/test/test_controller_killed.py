@@ -17,6 +17,7 @@ from fes_control.controllers.phases import STANDING
 from fes_msgs.msg import Phase, StimulatorState
 from fes_msgs.srv import RequestTransition
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 JOINTS = ['hip_left', 'knee_left', 'ankle_left', 'hip_right', 'knee_right', 'ankle_right']
@@ -34,7 +35,11 @@ class Goniometer(Node):
         self.delivered: List[Tuple[float, float]] = []   # (wall time, channel 1 pulse width)
         self.publisher = self.create_publisher(JointState, 'joint_states', SENSOR_QOS)
         self.create_subscription(Phase, 'phase', self.on_phase, LATCHED_QOS)
-        self.create_subscription(StimulatorState, 'stim/state', self.on_state, LATCHED_QOS)
+        # A deep queue: under load a depth-1 reader would keep only the newest report.
+        deep = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=500,
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_subscription(StimulatorState, 'stim/state', self.on_state, deep)
         self.request_client = self.create_client(RequestTransition, 'supervisor/request')
         self.create_timer(0.01, self.on_timer)
 
@@ -106,4 +111,4 @@ def test_controller_killed_while_standing_ramps_down(rclpy_context: object, ros_
     assert all(b <= a + 1e-3 for a, b in zip(after, after[1:]))   # then only down
     # A ramp, not a cut: many reports between 10 % and 90 % of the standing level.
     between = [w for w in after if 0.1 * standing_level < w < 0.9 * standing_level]
-    assert len(between) >= 10
+    assert len(between) >= 10, [round(w) for w in after]
