@@ -21,11 +21,18 @@ from fes_msgs.srv import RequestTransition
 import pytest
 from rclpy.context import Context
 from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 JOINTS = ['hip_left', 'knee_left', 'ankle_left', 'hip_right', 'knee_right', 'ankle_right']
 TIMEOUT_S = 15.0
+
+
+def deep(qos: QoSProfile) -> QoSProfile:
+    """Return ``qos`` with a keep-last depth of 1000."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=qos.reliability,
+                      durability=qos.durability)
 
 
 class Probe(Node):
@@ -44,8 +51,10 @@ class Probe(Node):
         self.zero_calls = 0
         self.joints = self.create_publisher(JointState, 'joint_states', SENSOR_QOS)
         self.stim_state = self.create_publisher(StimulatorState, 'stim/state', LATCHED_QOS)
-        self.create_subscription(Phase, 'phase', self.on_phase, LATCHED_QOS)
-        self.create_subscription(StimulationCommand, 'stim/command', self.on_command, COMMAND_QOS)
+        # Deep queues: under load a shallow reader would drop phases and commands it must see.
+        self.create_subscription(Phase, 'phase', self.on_phase, deep(LATCHED_QOS))
+        self.create_subscription(StimulationCommand, 'stim/command', self.on_command,
+                                 deep(COMMAND_QOS))
         self.create_service(Trigger, 'emergency_stop', self.on_estop)
         self.create_service(Trigger, 'goniometer/zero', self.on_zero)
         self.request_client = self.create_client(RequestTransition, 'supervisor/request')
