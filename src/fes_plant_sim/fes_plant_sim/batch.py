@@ -92,19 +92,13 @@ def run_trial(profile: Profile, controller: Any, duration_s: float, envelope: An
     board = sensors.BOARDS['goniometer']
     controller.reset()
     steps = int(round(duration_s / CONTROL_PERIOD_S))
-    t = np.zeros(steps)
-    ang = np.zeros((steps, len(JOINT_NAMES)))
-    vel = np.zeros((steps, len(JOINT_NAMES)))
-    cmd = np.zeros((steps, 8))
-    pw_out = np.zeros((steps, 8))
-    cur_out = np.zeros((steps, 8))
-    hands = np.zeros((steps, 6))
-    seat = np.zeros((steps, 2))
+    # Rows are appended as plain lists (cheaper per period) and stacked at the end.
+    names = ('t', 'ang', 'vel', 'cmd', 'pw', 'cur', 'hands', 'seat')
+    rows: Dict[str, list] = {name: [] for name in names}
     phases: List[Any] = []
     previous = None
     seated_at = None
     weight = profile.mass_kg * 9.81
-    n = steps
     for k in range(steps):
         now = k * CONTROL_PERIOD_S
         angles, rates = plant.joint_states()
@@ -119,37 +113,36 @@ def run_trial(profile: Profile, controller: Any, duration_s: float, envelope: An
         else:
             measured, speeds = angles, rates
         pw, cur = controller.step(now, measured, speeds)
-        pw = np.asarray(pw, float)
-        cur = np.asarray(cur, float)
         if envelope is not None:
             envelope.command(now, pw, cur)
             out_pw, out_cur = envelope.output(now)
-            out_pw, out_cur = np.asarray(out_pw, float), np.asarray(out_cur, float)
         else:
             out_pw, out_cur = pw, cur
         plant.set_stimulation(out_pw, out_cur)
         if k == 0 and posture == 'standing':
             plant.muscles.settle()   # standing already, with this stimulation established
-        t[k] = now
-        ang[k] = [angles[j] for j in JOINT_NAMES]
-        vel[k] = [rates[j] for j in JOINT_NAMES]
-        cmd[k], pw_out[k], cur_out[k] = pw, out_pw, out_cur
-        hands[k] = plant.handle_forces()
-        seat[k] = plant.seat_force
+        rows['t'].append(now)
+        rows['ang'].append([angles[j] for j in JOINT_NAMES])
+        rows['vel'].append([rates[j] for j in JOINT_NAMES])
+        rows['cmd'].append(list(pw))
+        rows['pw'].append(list(out_pw))
+        rows['cur'].append(list(out_cur))
+        rows['hands'].append(plant.handle_forces())
+        rows['seat'].append(plant.seat_force)
         phases.append(getattr(controller, 'phase', None))
         plant.advance(CONTROL_PERIOD_S)
         if seated_at is None and plant.seat_force[1] > SEATED_WEIGHT_SHARE * weight and \
                 abs(plant.v[1]) < SEATED_KNEE_SPEED_RAD_S:
             seated_at = plant.t
         if stop_when_seated and seated_at is not None and plant.t >= seated_at + 0.5:
-            n = k + 1
             break
+    arrays = {k: np.array(v, float) for k, v in rows.items()}
     return Trace(profile.name, plant.conditions, str(getattr(controller, 'name',
                                                              type(controller).__name__)),
-                 t[:n], {j: ang[:n, i] for i, j in enumerate(JOINT_NAMES)},
-                 {j: vel[:n, i] for i, j in enumerate(JOINT_NAMES)}, cmd[:n], pw_out[:n],
-                 cur_out[:n], hands[:n], seat[:n], phases, seated_at,
-                 time.perf_counter() - start_wall, time.process_time() - start_cpu)
+                 arrays['t'], {j: arrays['ang'][:, i] for i, j in enumerate(JOINT_NAMES)},
+                 {j: arrays['vel'][:, i] for i, j in enumerate(JOINT_NAMES)}, arrays['cmd'],
+                 arrays['pw'], arrays['cur'], arrays['hands'], arrays['seat'], phases,
+                 seated_at, time.perf_counter() - start_wall, time.process_time() - start_cpu)
 
 
 class Progress:

@@ -427,8 +427,10 @@ class Plant:
         if not self.options.seat:
             return False
         seat_height, seat_front = self._seat_pack[0], self._seat_pack[1]
-        knee_x, knee_z = self.points()['knee']
-        thigh = self.absolute_angles()[1]
+        shank = AXIS_SIGN[0] * q[0]
+        thigh = shank + AXIS_SIGN[1] * q[1]
+        knee_x = self._lengths[0] * math.sin(shank)
+        knee_z = self.body.ankle_height_m + self._lengths[0] * math.cos(shank)
         st, ct = math.sin(thigh), math.cos(thigh)
         for fraction in SEAT_POINTS:
             along = fraction * self._lengths[1]
@@ -535,7 +537,7 @@ class Plant:
         """Return the total force (x, z; N) the handles exert on the patient through the arms."""
         return (self.arm_force[0] + self.tether_force[0], self.arm_force[1] + self.tether_force[1])
 
-    def handle_forces(self) -> np.ndarray:
+    def handle_forces(self) -> list:
         """
         Return the handles' reaction on the patient: left Fx, Fy, Fz, right Fx, Fy, Fz (N).
 
@@ -544,7 +546,7 @@ class Plant:
         """
         fx, fz = self.hand_force()
         left = self.conditions.arm_left_fraction
-        return np.array([left * fx, 0.0, left * fz, (1 - left) * fx, 0.0, (1 - left) * fz])
+        return [left * fx, 0.0, left * fz, (1 - left) * fx, 0.0, (1 - left) * fz]
 
     def segment_rates(self) -> Dict[str, float]:
         """Return the sagittal angular velocity of pelvis, thighs, shanks, feet (rad/s)."""
