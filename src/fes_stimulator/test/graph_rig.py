@@ -15,8 +15,10 @@ from typing import Callable, Dict, List, Optional
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from fes_common.qos import COMMAND_QOS, LATCHED_QOS
 from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
+from builtin_interfaces.msg import Time
 from fes_msgs.msg import Phase, StimulationCommand, StimulationPulses, StimulatorState
 from rclpy.context import Context
+from rosgraph_msgs.msg import Clock
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
@@ -43,6 +45,10 @@ def expected_output(width: List[float], current: List[float]) -> tuple:
     return out_w, out_c
 
 
+def _time_msg(seconds: float) -> Time:
+    return Time(sec=int(seconds), nanosec=int(round((seconds % 1.0) * 1e9)) % 1000000000)
+
+
 class TestClient(Node):
     """Publishes phase and commands (a 100 Hz timer), records state and deliveries."""
 
@@ -62,6 +68,10 @@ class TestClient(Node):
         self.request_source: Optional[Callable[[], tuple]] = None
         self.sequence = 0
         self.phase = STANDING
+        # Lockstep-like sim time: when ``sim_time`` is set, /clock advances 20 ms every 10 ms.
+        self.sim_time: Optional[float] = None
+        self.clock_running = False
+        self.clock_pub = self.create_publisher(Clock, '/clock', 10)
         self.timer = self.create_timer(0.01, self._publish_command)
         self.diagnostics: List[DiagnosticStatus] = []
         self.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
@@ -93,6 +103,9 @@ class TestClient(Node):
         self.phase_pub.publish(Phase(phase=phase, previous_phase=phase, reason='test'))
 
     def _publish_command(self) -> None:
+        if self.sim_time is not None and self.clock_running:
+            self.sim_time += 0.02
+            self.clock_pub.publish(Clock(clock=_time_msg(self.sim_time)))
         if self.request_source is not None:
             self.request = self.request_source()
         if self.request is None:
@@ -100,7 +113,8 @@ class TestClient(Node):
         width, current = self.request
         self.sequence += 1
         msg = StimulationCommand(source='test', phase=self.phase, sequence=self.sequence)
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.stamp = self.get_clock().now().to_msg() if self.sim_time is None \
+            else _time_msg(self.sim_time)
         msg.pulse_width_us = [float(w) for w in width]
         msg.current_ma = [float(c) for c in current]
         self.command_pub.publish(msg)
@@ -133,7 +147,8 @@ class GraphRig:
     """The emulator and stimulator processes and the test client, always stopped."""
 
     def __init__(self, context: Context, env: Dict[str, str], tmp_path: pathlib.Path,
-                 protocol: str, autostart: bool = True, **overrides) -> None:
+                 protocol: str, autostart: bool = True, sim_time: bool = False,
+                 **overrides) -> None:
         self.link = f'/tmp/fes_stim_test_{env["ROS_DOMAIN_ID"]}_{time.monotonic_ns()}'
         self.tmp_path = tmp_path
         parameters = {
@@ -146,6 +161,7 @@ class GraphRig:
             # A loaded 2-core CI machine can delay the emulator's answers well past the real
             # device's 100 ms; the fault tests inject delays beyond this.
             'link.ack_timeout_s': 1.0,
+            'use_sim_time': sim_time,
         }
         parameters.update(overrides)
         params_file = tmp_path / 'stimulator.yaml'
@@ -154,7 +170,8 @@ class GraphRig:
         self.processes.append(NodeProcess(
             'fes_stimulator', 'stimulator_emulator', env,
             ['-p', f'protocol:={protocol}', '-p', f'link:={self.link}',
-             '-p', 'fault.disconnect_s:=1.0'], str(tmp_path / 'emulator.log')))
+             '-p', 'fault.disconnect_s:=1.0', '-p', f'use_sim_time:={str(sim_time).lower()}'],
+            str(tmp_path / 'emulator.log')))
         assert wait_for(lambda: pathlib.Path(self.link).exists(), TIMEOUT_S), 'no pty link'
         self.processes.append(NodeProcess('fes_stimulator', 'stimulator', env,
                                           ['--params-file', str(params_file)],

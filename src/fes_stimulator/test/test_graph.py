@@ -215,3 +215,44 @@ def test_fuzz_through_the_nodes(rclpy_context, ros_env, tmp_path) -> None:
                 assert delivery.current_ma[channel] <= graph_rig.CURRENT_LIMITS[channel]
         assert state.nonfinite_values > 0 and state.values_clamped > 0
         assert state.envelope_state != StimulatorState.ENVELOPE_FAULT, state.fault
+
+
+@pytest.mark.graph
+def test_sim_time_and_a_stalled_clock(rclpy_context, ros_env, tmp_path) -> None:
+    """On /clock the nodes use sim time; if /clock stops while stimulating, it still ramps down."""
+    with GraphRig(rclpy_context, ros_env, tmp_path, 'sciencemode2', sim_time=True) as rig:
+        client = rig.client
+        client.sim_time = 1000.0
+        client.clock_running = True
+        client.publish_phase(graph_rig.STANDING)
+        rig.wait_stimulating()
+        rig.settle([200.0] * 8, [50.0] * 8)
+        stamp = client.delivered.header.stamp.sec
+        assert 1000 <= stamp < 1000 + 1000   # the emulator stamps with its (sim) node clock
+        # /clock stops, and so do the commands: sim time is frozen, the wall-clock guard acts.
+        client.clock_running = False
+        client.request = None
+        client.wait_state(lambda s: s.envelope_state == StimulatorState.ENVELOPE_RAMPING_DOWN)
+        assert wait_for(lambda: list(client.delivered.pulse_width_us) == ZERO, 15.0)
+
+
+@pytest.mark.graph
+def test_example_config_starts(ros_env, tmp_path, rclpy_context) -> None:
+    """config/stimulator/channels.yaml is a valid parameter file of the node."""
+    config = pathlib.Path(__file__).resolve().parents[3] / 'config' / 'stimulator'
+    link = f'/tmp/fes_stim_config_{ros_env["ROS_DOMAIN_ID"]}'
+    with NodeProcess('fes_stimulator', 'stimulator_emulator', ros_env,
+                     ['--params-file', str(config / 'emulator.yaml'), '-p', f'link:={link}'],
+                     str(tmp_path / 'emulator.log')):
+        assert wait_for(lambda: pathlib.Path(link).exists(), graph_rig.TIMEOUT_S)
+        with NodeProcess('fes_stimulator', 'stimulator', ros_env,
+                         ['--params-file', str(config / 'channels.yaml'), '-p', f'port:={link}',
+                          '-p', 'autostart:=true'], str(tmp_path / 'stimulator.log')):
+            client = graph_rig.TestClient(rclpy_context)
+            try:
+                with graph_rig.SpinningExecutor(rclpy_context, [client]):
+                    client.wait_state(
+                        lambda s: s.device_state == StimulatorState.DEVICE_STIMULATING)
+            finally:
+                client.timer.cancel()
+                client.destroy_node()
