@@ -12,16 +12,16 @@ import threading
 import time
 from typing import Callable, Dict, List, Optional
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from fes_common.qos import COMMAND_QOS, LATCHED_QOS
 from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
-from builtin_interfaces.msg import Time
 from fes_msgs.msg import Phase, StimulationCommand, StimulationPulses, StimulatorState
 from rclpy.context import Context
-from rosgraph_msgs.msg import Clock
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
 STANDING = Phase.STANDING
