@@ -60,6 +60,7 @@ class SupervisorNode(Node):
         self.estop_pending = False
         self.estop_future: Optional[Future] = None
         self.published = 0
+        self.initial_published = False
         self.create_subscription(JointState, 'joint_states', self.on_joint_states, SENSOR_QOS)
         self.create_subscription(SensorHealth, 'sensors/health', self.on_health, LATCHED_QOS)
         self.create_subscription(StimulatorState, 'stim/state', self.on_stimulator_state,
@@ -76,7 +77,8 @@ class SupervisorNode(Node):
     def publish_phase(self) -> None:
         """Publish every transition not yet published, in order (the last one stays latched)."""
         transitions = self.machine.transitions[self.published:]
-        if not transitions and self.published == 0:
+        if not self.initial_published:
+            self.initial_published = True
             msg = Phase(phase=self.machine.phase, previous_phase=self.machine.phase,
                         reason=self.machine.reason)
             msg.header.stamp = self.get_clock().now().to_msg()
