@@ -62,9 +62,10 @@ passive:
 spasticity:
   # Knee flexor spasticity, velocity dependent (Lance 1980 definition), per side. Paper 002 III.A
   # blames it, with the varying hand forces, for the irreproducible sit-down.
-  gain: 0.3                     # chosen: share of the hamstrings' max torque at full spasm
-  velocity_threshold_rad_s: 0.8 # chosen
-  time_constant_s: 0.15         # chosen
+  # Chosen: gain = share of that side's hamstrings' max torque at full spasm; velocity
+  # threshold (rad/s) of knee motion above which the spasm builds; its time constant (s).
+  left:  {gain: 0.30, velocity_threshold_rad_s: 0.8, time_constant_s: 0.15}
+  right: {gain: 0.25, velocity_threshold_rad_s: 0.9, time_constant_s: 0.15}
 arm_effort:
   # Share of body weight carried through the handles (paper 002 IV: under 50 % after a few
   # trials, about 50 % while sitting down; paper 000: about 10 % in standing, after Bernhardt

@@ -82,7 +82,7 @@ class PassiveJoint:
 
 @dataclass(frozen=True)
 class Spasticity:
-    """Velocity-dependent knee flexor spasticity."""
+    """Velocity-dependent knee flexor spasticity of one side."""
 
     gain: float
     velocity_threshold_rad_s: float
@@ -123,7 +123,7 @@ class Profile:
     passive: Mapping[str, PassiveJoint]
     neck_stiffness_nm_rad: float
     neck_damping_nm_s_rad: float
-    spasticity: Spasticity
+    spasticity: Mapping[str, Spasticity]   # per side
     arm_effort: ArmEffort
 
     def with_changes(self, **changes: Any) -> 'Profile':
@@ -213,6 +213,19 @@ def _passive(data: Dict[str, Any]) -> Tuple[Dict[str, PassiveJoint], float, floa
     return joints, neck[0], neck[1]
 
 
+def _per_side(cls: type, where: str, data: Any) -> Dict[str, Any]:
+    table = _section(where, data)
+    unknown = sorted(set(table) - set(SIDES))
+    if unknown:
+        raise ProfileError(f'{where}: unknown key(s) {unknown}; expected {list(SIDES)}')
+    result = {}
+    for side in SIDES:
+        if side not in table:
+            raise ProfileError(f'{where}: missing side {side!r}')
+        result[side] = _build(cls, f'{where}.{side}', _section(f'{where}.{side}', table[side]))
+    return result
+
+
 def profile_from_dict(data: Mapping[str, Any]) -> Profile:
     """Validate a parsed profile mapping and build the Profile (ProfileError names the key)."""
     data = _section('profile', data)
@@ -239,8 +252,7 @@ def profile_from_dict(data: Mapping[str, Any]) -> Profile:
                                      stimulation.get('reference_current_ma')),
         muscles=_muscles(data), passive=joints, neck_stiffness_nm_rad=neck_k,
         neck_damping_nm_s_rad=neck_d,
-        spasticity=_build(Spasticity, 'spasticity', _section('spasticity',
-                                                             data.get('spasticity'))),
+        spasticity=_per_side(Spasticity, 'spasticity', data.get('spasticity')),
         arm_effort=_build(ArmEffort, 'arm_effort', _section('arm_effort',
                                                             data.get('arm_effort'))))
 

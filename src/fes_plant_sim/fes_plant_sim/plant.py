@@ -159,8 +159,9 @@ class Plant:
         self._stop_damping = damp * STOP_DAMPING_S_RAD
         self._neck_d = damp * profile.neck_damping_nm_s_rad
         hamstrings = [profile.muscles[f'hamstrings_{s}'].max_torque_nm for s in ('left', 'right')]
-        self._spastic_max = [h * profile.spasticity.gain * self.conditions.spasticity_scale
-                             for h in hamstrings]
+        self._spastic = [profile.spasticity[side] for side in ('left', 'right')]
+        self._spastic_max = [h * sp.gain * self.conditions.spasticity_scale
+                             for h, sp in zip(hamstrings, self._spastic)]
         self.reset('seated')
 
     # ----------------------------------------------------------------- state and postures
@@ -257,12 +258,13 @@ class Plant:
         q, v = self.q.tolist(), self.v.tolist()
         tau = [0.0, 0.0, 0.0, 0.0]
         if self.options.spasticity:
-            sp = self.profile.spasticity
-            drive = min(1.0, max(0.0, (abs(v[1]) - sp.velocity_threshold_rad_s)
-                                 / sp.velocity_threshold_rad_s))
-            gain = 1.0 - math.exp(-dt / sp.time_constant_s)
-            self.spasm = [s + (drive - s) * gain for s in self.spasm]
-            tau[1] += sum(m * s for m, s in zip(self._spastic_max, self.spasm))
+            speed = abs(v[1])
+            for side, sp in enumerate(self._spastic):
+                drive = min(1.0, max(0.0, (speed - sp.velocity_threshold_rad_s)
+                                     / sp.velocity_threshold_rad_s))
+                gain = 1.0 - math.exp(-dt / sp.time_constant_s)
+                self.spasm[side] += (drive - self.spasm[side]) * gain
+                tau[1] += self._spastic_max[side] * self.spasm[side]
         if self.options.arms:
             self._arm_forces(dt, q, v, tau)
         else:

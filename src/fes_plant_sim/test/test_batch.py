@@ -59,17 +59,41 @@ def test_standing_holds_with_the_quadriceps_on(p3) -> None:
     assert len(trace.t) == 300 and trace.delivered_pw_us.shape == (300, 8)
 
 
-def test_a_slow_ramp_sits_down_slower_than_switching_off(p3) -> None:
-    fast = batch.run_trial(p3, RampDown(0.0), 6.0, stop_when_seated=True)
-    slow = batch.run_trial(p3, RampDown(3.0), 8.0, stop_when_seated=True)
-    assert fast.seated_at_s is not None and slow.seated_at_s is not None
-    assert slow.seated_at_s > fast.seated_at_s
-    v_fast = fast.at_seat_contact('knee_left')
-    v_slow = slow.at_seat_contact('knee_left')
-    assert v_fast > 0.0 and v_slow > 0.0
-    assert v_slow < v_fast
+class Unlock:
+    """Stand 0.4 s, hamstrings at 260 us for 0.1 s (002: unlock the knees), then quadriceps."""
+
+    name = 'unlock'
+
+    def __init__(self, quadriceps_us: float) -> None:
+        self.level = quadriceps_us
+
+    def reset(self) -> None:
+        pass
+
+    def step(self, t_s: float, angles: Mapping[str, float],
+             velocities: Mapping[str, float]) -> Tuple[np.ndarray, np.ndarray]:
+        if t_s < 0.4:
+            pw = [QUAD_STANDING_US, 0, 0, 0, QUAD_STANDING_US, 0, 0, 0]
+        elif t_s < 0.5:
+            pw = [0, 260.0, 0, 0, 0, 260.0, 0, 0]
+        else:
+            pw = [self.level, 0, 0, 0, self.level, 0, 0, 0]
+        return np.array(pw, float), np.full(8, 110.0)
+
+
+def test_unlocked_knees_fall_to_the_seat_unless_the_quadriceps_take_over(p3) -> None:
+    fall = batch.run_trial(p3, Unlock(0.0), 4.0, stop_when_seated=True)
+    assert fall.seated_at_s is not None
+    assert fall.at_seat_contact('knee_left') > 0.5      # rad/s: an uncontrolled drop
+    assert fall.angles['knee_left'].max() > math.radians(80)
+    caught = batch.run_trial(p3, Unlock(QUAD_STANDING_US), 4.0)
+    knee = caught.angles['knee_left']
+    assert caught.seated_at_s is None
+    before = knee[np.flatnonzero(caught.t < 0.4)[-1]]
+    assert knee[(caught.t > 0.4) & (caught.t < 0.8)].max() > before + 0.02   # the unlock acts
+    assert knee[-1] < math.radians(10)                                # and the knees re-lock
     # Stopped half a second after seating: the trace is shorter than the duration.
-    assert fast.t[-1] < 5.0
+    assert fall.t[-1] < 3.0
 
 
 def test_envelope_output_is_what_the_plant_gets(p3) -> None:

@@ -121,7 +121,7 @@ def test_channels_drive_their_muscles_only(p3) -> None:
 
 
 def test_knee_flexor_spasticity_needs_velocity_over_threshold(p3) -> None:
-    threshold = p3.spasticity.velocity_threshold_rad_s
+    threshold = min(p3.spasticity[s].velocity_threshold_rad_s for s in ('left', 'right'))
     for speed, spastic in ((0.5 * threshold, False), (3.0 * threshold, True)):
         plant = pl.Plant(p3, pl.PlantOptions(muscles=False, seat=False, arms=False))
         plant.reset(q=[0.0, 0.8, 0.8, 0.0], v=[0.0, speed, 0.0, 0.0])
