@@ -2,10 +2,11 @@
 The sit-stand-sit plant: the Pinocchio model of a profile with contacts, arms and muscles.
 
 State: q, v of the four joints (ankle, knee, hip, neck; body.JOINTS). Each call of
-``advance(duration)`` holds the delivered stimulation, and the slow forces (muscle torques,
-voluntary arm effort, spasticity) over at most one control period (CONTROL_CHUNK_S) and
-integrates the fast ones (compliant seat, passive joint moments, gravity) every ``dt_s`` with
-Pinocchio's articulated-body algorithm and semi-implicit (symplectic) Euler.
+``advance(duration)`` holds the delivered stimulation; per control period (CONTROL_CHUNK_S) it
+updates the slow states (muscle activation and fatigue, spasticity, the voluntary arm effort)
+and then integrates with Pinocchio's articulated-body algorithm and classical RK4: a 5 ms step
+while the seat or a deep range end acts, 10 ms otherwise. Muscle torques, seat, taut arms and
+passive moments are evaluated at every RK4 stage.
 
 Forces and why they are where they are:
 
@@ -15,10 +16,12 @@ Forces and why they are where they are:
 * seat: a horizontal cushion at ``seat_height_m`` behind ``seat_front_m``, a spring-damper
   (force >= 0) with regularised Coulomb friction at two points under the thigh (ischium under
   the hip, and mid-thigh), SEAT_TISSUE_M below the thigh axis.
-* arms: the hands on the handles push the shoulders up by a share of body weight (ArmEffort),
-  and hold the shoulders over a reference (horizontal spring-damper) and the trunk upright (a
-  moment through the shoulder girdle), all bounded and faded out when the shoulder is out of
-  the arms' reach of the handles.
+* arms: paper 000's second branch as a one-sided constraint (straight arms never let the
+  shoulder leave the handle by more than upper arm + forearm); and the voluntary effort: the
+  hands push the shoulders up by a share of body weight (ArmEffort) that rises with knee
+  flexion velocity, and hold the shoulders over a reference (horizontal spring-damper) and the
+  trunk upright (a moment through the shoulder girdle), all bounded and faded out when the
+  shoulder is at the arms' reach of the handles.
 * muscles: fes_plant_sim.muscles; knee flexor spasticity: a velocity-dependent flexion torque.
 * passive joint moments: double exponential at both ends of the range plus viscous damping;
   the neck has a voluntary spring-damper (neck muscles are not paralysed).
