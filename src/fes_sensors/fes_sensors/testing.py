@@ -19,6 +19,7 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 
@@ -51,8 +52,10 @@ class ScriptedPlant(Node):
         super().__init__(f'scripted_plant_{board_name}', context=context)
         self.spec = board(board_name)
         self.counts_of = counts_of or self._goniometer_counts
+        # Reliable (as the plant in lockstep): best-effort and reliable subscribers both match.
         self.raw_pub = self.create_publisher(AcquisitionFrame, f'plant/raw/{board_name}',
-                                             SENSOR_QOS)
+                                             QoSProfile(depth=10,
+                                                        reliability=ReliabilityPolicy.RELIABLE))
         self.truth_pub = self.create_publisher(JointState, 'plant/truth/joint_states',
                                                SENSOR_QOS)
         self.lock = threading.Lock()

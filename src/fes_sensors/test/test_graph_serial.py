@@ -6,6 +6,7 @@ the AcquisitionFrames of a known trajectory with its ground truth instead.
 """
 
 import pathlib
+from typing import Callable
 
 from fes_common.qos import LATCHED_QOS, SENSOR_QOS
 from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
@@ -28,7 +29,9 @@ pytestmark = [pytest.mark.graph, pytest.mark.slow]
 def start_pair(ros_env: dict, tmp_path: pathlib.Path, emulator_args: list = ()) -> tuple:
     link = tmp_path / 'goniometer_board'
     emulator = NodeProcess('fes_sensors', 'board_emulator', ros_env, ros_args=[
-        '-p', 'board:=goniometer', '-p', f'link:={link}', *emulator_args],
+        # Reliable from the scripted plant: frame losses are then only the injected ones.
+        '-p', 'board:=goniometer', '-p', f'link:={link}', '-p', 'sim.reliable:=true',
+        *emulator_args],
         log_path=str(tmp_path / 'emulator.log'))
     goniometer = NodeProcess('fes_sensors', 'goniometer', ros_env, ros_args=[
         '--params-file', str(CONFIG / 'goniometer.yaml'), '-p', 'source:=serial',
@@ -36,6 +39,16 @@ def start_pair(ros_env: dict, tmp_path: pathlib.Path, emulator_args: list = ()) 
         '-p', 'health.corruption_window_s:=0.3', '-p', 'health.period_s:=0.1'],
         log_path=str(tmp_path / 'goniometer.log'))
     return emulator, goniometer
+
+
+def scripted_plant_and_probe(context: object, test_nodes: list) -> tuple:
+    """Return a scripted goniometer plant and a probe of joint_states and sensors/health."""
+    plant = ScriptedPlant(context=context)
+    probe = Collector('probe', context=context)
+    test_nodes.extend([plant, probe])
+    probe.collect(JointState, 'joint_states', SENSOR_QOS)
+    probe.collect(SensorHealth, 'sensors/health', LATCHED_QOS)
+    return plant, probe
 
 
 def combined_flags(msg: SensorHealth) -> int:
@@ -53,11 +66,7 @@ def test_serial_joint_states_equal_the_ground_truth(
         capsys: pytest.CaptureFixture) -> None:
     emulator, goniometer = start_pair(ros_env, tmp_path)
     with emulator, goniometer:
-        plant = ScriptedPlant(context=rclpy_context)
-        probe = Collector('probe', context=rclpy_context)
-        test_nodes.extend([plant, probe])
-        probe.collect(JointState, 'joint_states', SENSOR_QOS)
-        probe.collect(SensorHealth, 'sensors/health', LATCHED_QOS)
+        plant, probe = scripted_plant_and_probe(rclpy_context, test_nodes)
         with SpinningExecutor(rclpy_context, [plant, probe]):
             # Connected and receiving: the health turns clean once frames flow.
             assert wait_for(lambda: probe.last('sensors/health') is not None
@@ -116,11 +125,7 @@ def test_serial_faults_end_in_the_right_flags_and_no_crash(
         tmp_path: pathlib.Path) -> None:
     emulator, goniometer = start_pair(ros_env, tmp_path, ['-p', 'unplug_duration_s:=1.0'])
     with emulator, goniometer:
-        plant = ScriptedPlant(context=rclpy_context)
-        probe = Collector('probe', context=rclpy_context)
-        test_nodes.extend([plant, probe])
-        probe.collect(JointState, 'joint_states', SENSOR_QOS)
-        probe.collect(SensorHealth, 'sensors/health', LATCHED_QOS)
+        plant, probe = scripted_plant_and_probe(rclpy_context, test_nodes)
 
         def health() -> SensorHealth:
             return probe.last('sensors/health')
@@ -131,33 +136,30 @@ def test_serial_faults_end_in_the_right_flags_and_no_crash(
         with SpinningExecutor(rclpy_context, [plant, probe]):
             assert wait_for(clean, 20.0)
 
-            # Corrupted frames: every 10th frame fails its checksum.
-            set_parameters(probe, '/board_emulator', {'fault.corrupt_every_n': 10})
-            assert wait_for(lambda: health().frames_corrupted >= 3, 10.0)
+            def inject(fault: str, every: int, until: Callable[[], bool]) -> None:
+                """Inject a fault into every n-th frame until ``until``, then stop it."""
+                set_parameters(probe, '/board_emulator', {fault: every})
+                assert wait_for(until, 10.0), fault
+                set_parameters(probe, '/board_emulator', {fault: 0})
+                assert wait_for(clean, 10.0), fault
+
+            # Corrupted frames: every 10th frame fails its checksum; each is also missing
+            # from the sequence.
+            inject('fault.corrupt_every_n', 10, lambda: health().frames_corrupted >= 3)
             assert any(combined_flags(m) == SignalHealth.FLAG_CORRUPTED
                        for m in probe.of('sensors/health'))
-            # Each corrupted frame is also missing from the sequence.
-            # (more may be dropped: the plant-to-emulator hop is best effort).
             assert health().frames_dropped >= health().frames_corrupted - 1
-            set_parameters(probe, '/board_emulator', {'fault.corrupt_every_n': 0})
-            assert wait_for(clean, 10.0)
 
             # Noise bytes between frames: counted as corruption, no frame lost.
-            dropped = health().frames_dropped
-            corrupted = health().frames_corrupted
-            set_parameters(probe, '/board_emulator', {'fault.garbage_every_n': 5})
-            assert wait_for(lambda: health().frames_corrupted >= corrupted + 3, 10.0)
-            set_parameters(probe, '/board_emulator', {'fault.garbage_every_n': 0})
-            assert wait_for(clean, 10.0)
+            dropped, corrupted = health().frames_dropped, health().frames_corrupted
+            inject('fault.garbage_every_n', 5,
+                   lambda: health().frames_corrupted >= corrupted + 3)
             assert health().frames_dropped == dropped
-            corrupted_after_garbage = health().frames_corrupted
+            corrupted = health().frames_corrupted
 
             # Frames skipped by the board: dropped (sequence gaps), not corrupted.
-            set_parameters(probe, '/board_emulator', {'fault.drop_every_n': 10})
-            assert wait_for(lambda: health().frames_dropped >= dropped + 3, 10.0)
-            set_parameters(probe, '/board_emulator', {'fault.drop_every_n': 0})
-            assert wait_for(clean, 10.0)
-            assert health().frames_corrupted == corrupted_after_garbage
+            inject('fault.drop_every_n', 10, lambda: health().frames_dropped >= dropped + 3)
+            assert health().frames_corrupted == corrupted
 
             # Unplugged, then plugged back after 1 s on a new pty.
             response = call(probe, Trigger, '/board_emulator/unplug', Trigger.Request())
