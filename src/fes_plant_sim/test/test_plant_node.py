@@ -176,3 +176,36 @@ def test_realtime_mode_streams_frames_with_consecutive_sequences(rclpy_context: 
     assert np.all(gaps >= 1) and np.mean(gaps == 1) > 0.8
     assert np.allclose(np.diff(stamps), 0.01 * gaps, atol=1e-6)
     assert all(f.board == 'handle' and len(f.counts) == 6 for f in got)
+
+
+def test_lockstep_without_pulses_steps_on_timeout_and_says_so(rclpy_context: Context,
+                                                              ros_env: Dict[str, str],
+                                                              tmp_path) -> None:
+    probe = Node('clock_probe', context=rclpy_context)
+    clocks: List[float] = []
+    probe.create_subscription(Clock, '/clock',
+                              lambda m: clocks.append(Stimulator._seconds(m.clock)), 10)
+    log = tmp_path / 'plant.log'
+    with SpinningExecutor(rclpy_context, [probe]), \
+            NodeProcess('fes_plant_sim', 'plant', ros_env,
+                        ['-p', 'mode:=lockstep', '-p', 'lockstep.wait_timeout_s:=0.05'],
+                        str(log)):
+        # Nobody answers: each period is integrated after the 50 ms timeout, with no pulses.
+        assert wait_for(lambda: bool(clocks) and max(clocks) >= 0.1, TIMEOUT_S)
+    probe.destroy_node()
+    assert 'lockstep: no stim/delivered' in log.read_text()
+
+
+def test_bad_channel_map_fails_at_start_with_the_parameter_name(ros_env: Dict[str, str],
+                                                               tmp_path) -> None:
+    log = tmp_path / 'bad.log'
+    channels = '[quadriceps_left, none, none, none, soleus_right, none, none, none]'
+    process = NodeProcess('fes_plant_sim', 'plant', ros_env,
+                          ['-p', f'channel_muscles:={channels}'], str(log))
+    try:
+        process.process.wait(timeout=TIMEOUT_S)
+    finally:
+        code = process.stop()
+    assert code != 0
+    text = log.read_text()
+    assert "parameter 'channel_muscles'" in text and 'soleus_right' in text
