@@ -197,7 +197,7 @@ def test_lockstep_without_pulses_steps_on_timeout_and_says_so(rclpy_context: Con
 
 
 def test_bad_channel_map_fails_at_start_with_the_parameter_name(ros_env: Dict[str, str],
-                                                               tmp_path) -> None:
+                                                                tmp_path) -> None:
     log = tmp_path / 'bad.log'
     channels = '[quadriceps_left, none, none, none, soleus_right, none, none, none]'
     process = NodeProcess('fes_plant_sim', 'plant', ros_env,
