@@ -6,6 +6,8 @@ from typing import Dict
 
 # name -> (module run as __main__, what it measures)
 BENCHMARKS: Dict[str, tuple] = {
+    'plant': ('fes_plant_sim.bench',
+              'real-time factors of the plant, a batch sit-down trial, the plant node in lockstep'),
     'recorder': ('fes_control.bench_recorder', 'recorder throughput (msg/s with zero drops)'),
     'replay': ('fes_control.bench_replay', 'offline replay speed (x real time)'),
     'quiet-standing': ('fes_control.controllers.pd_gravity',
