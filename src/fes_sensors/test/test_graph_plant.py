@@ -10,12 +10,14 @@ import pathlib
 
 from fes_common.qos import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
 from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
-from fes_msgs.msg import SensorHealth, StimulationPulses
+from fes_msgs.msg import SensorHealth, SignalHealth, StimulationPulses
 from fes_sensors.boards import BOARDS
 from fes_sensors.testing import Collector
 from fes_sensors.velocity_filter import delay_samples, design_lowpass
 import numpy as np
 import pytest
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 CONFIG = pathlib.Path(__file__).resolve().parents[3] / 'config' / 'sensors'
@@ -59,6 +61,70 @@ def greedy_match(positions: np.ndarray, truth: np.ndarray, tolerance: float) -> 
     return matches
 
 
+def stamp_ns(msg: object) -> int:
+    """Return a message's header stamp in nanoseconds."""
+    return msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
+
+
+def compare_with_truth(measured: list, truth: list, matches: list, label: str,
+                       capsys: pytest.CaptureFixture) -> None:
+    """
+    Assert that paired joint_states equal the truth within quantisation and filter delay.
+
+    ``matches[i]`` is the index in ``truth`` of measured sample i (None if unpaired). Angles:
+    within half a count. Velocities: each angle within half a count makes each difference
+    within one count per period, so the filtered velocity lies within sum|h| counts per period
+    of the same filter applied to the true angles' differences.
+    """
+    assert list(truth[0].name) == list(measured[0].name)
+    truth_positions = np.array([t.position for t in truth])
+    truth_velocities = np.array([t.velocity for t in truth])
+    knee = truth_positions[:, 1]
+    assert np.ptp(knee) > 0.3, f'the knee hardly moved ({np.ptp(knee):.3f} rad)'
+    matched = [i for i, m in enumerate(matches) if m is not None]
+    assert len(matched) >= 0.75 * len(measured), f'{len(matched)} of {len(measured)} matched'
+    positions = np.array([m.position for m in measured])
+    paired = [matches[i] for i in matched]
+    angle_error = np.max(np.abs(positions[matched] - truth_positions[paired]))
+    assert angle_error <= SPEC.gain / 2.0 + 1e-9
+    velocities = np.array([m.velocity for m in measured])
+    stamps = np.array([stamp_ns(t) for t in truth])
+    taps = design_lowpass(TAPS, 27.5, SPEC.rate_hz)
+    noise_bound = np.sum(np.abs(taps)) * SPEC.gain * SPEC.rate_hz
+    delay = delay_samples(TAPS)
+    period_ns = 10 ** 9 / SPEC.rate_hz
+    errors, lag_errors = [], []
+    for i in matched:
+        k = matches[i]
+        if i < TAPS or k < TAPS:
+            continue
+        seen = matches[i - TAPS:i + 1]
+        # The whole filter window reached the node and the probe: no lost frame or truth.
+        if None in seen or np.any(np.diff(seen) != 1) or np.any(
+                np.abs(np.diff(stamps[k - TAPS:k + 1]) - period_ns) > 1e5):
+            continue
+        differences = np.diff(truth_positions[k - TAPS:k + 1], axis=0) * SPEC.rate_hz
+        expected = np.dot(taps[::-1], differences)      # taps[0] on the newest difference
+        errors.append(np.abs(velocities[i] - expected))
+        # For the report: against the true velocity one delay (3.5 samples) earlier.
+        lo = k - int(np.ceil(delay))
+        weight = np.ceil(delay) - delay
+        delayed = (1 - weight) * truth_velocities[lo] + weight * truth_velocities[lo + 1]
+        lag_errors.append(np.abs(velocities[i] - delayed))
+    errors, lag_errors = np.array(errors), np.array(lag_errors)
+    assert len(errors) >= 0.5 * len(measured)
+    peak = np.max(np.abs(truth_velocities))
+    with capsys.disabled():
+        print(f'\n{label} -> goniometer: {len(matched)} of {len(measured)} samples equal the '
+              f'truth within half a count (max {angle_error:.2e} rad); knee moved '
+              f'{np.degrees(np.ptp(knee)):.1f} deg, peak {np.degrees(peak):.1f} deg/s; '
+              f'velocity vs the filtered true angles: max error {np.max(errors):.4f} rad/s '
+              f'over {len(errors)} samples (bound {noise_bound:.4f}); vs the true velocity '
+              f'{delay * 10:.0f} ms earlier: rms {np.sqrt(np.mean(lag_errors ** 2)):.4f}, '
+              f'max {np.max(lag_errors):.4f} rad/s')
+    assert np.max(errors) <= noise_bound + 1e-9
+
+
 def test_plant_board_emulator_pty_goniometer(
         rclpy_context: object,
         test_nodes: list,
@@ -100,52 +166,55 @@ def test_plant_board_emulator_pty_goniometer(
             truth = probe.of('plant/truth/joint_states')
             health = probe.last('sensors/health')
         assert goniometer.process.poll() is None
-    assert list(truth[0].name) == list(measured[0].name)
-    truth_positions = np.array([t.position for t in truth])
-    truth_velocities = np.array([t.velocity for t in truth])
-    knee = truth_positions[:, 1]
-    assert np.ptp(knee) > 0.3, f'the knee hardly moved ({np.ptp(knee):.3f} rad)'
     positions = np.array([m.position for m in measured])
-    half_count = SPEC.gain / 2.0
-    matches = greedy_match(positions, truth_positions, half_count + 1e-9)
-    matched = [i for i, m in enumerate(matches) if m is not None]
-    assert len(matched) >= 0.75 * len(measured), f'{len(matched)} of {len(measured)} matched'
-    velocities = np.array([m.velocity for m in measured])
-    stamps = np.array([t.header.stamp.sec * 10 ** 9 + t.header.stamp.nanosec for t in truth])
-    taps = design_lowpass(TAPS, 27.5, SPEC.rate_hz)
-    # Each angle is within half a count of the truth, so each difference within one count per
-    # period, and the filtered velocity within sum|h| counts per period of the same filter
-    # applied to the true angles' differences: "within quantisation and filter delay".
-    noise_bound = np.sum(np.abs(taps)) * SPEC.gain * SPEC.rate_hz
-    delay = delay_samples(TAPS)
-    period_ns = 10 ** 9 / SPEC.rate_hz
-    errors, lag_errors = [], []
-    for i in matched:
-        k = matches[i]
-        if i < TAPS or k < TAPS:
-            continue
-        seen = matches[i - TAPS:i + 1]
-        # The whole filter window reached the node and the probe: no lost frame or truth.
-        if None in seen or np.any(np.diff(seen) != 1) or np.any(
-                np.abs(np.diff(stamps[k - TAPS:k + 1]) - period_ns) > 1e5):
-            continue
-        differences = np.diff(truth_positions[k - TAPS:k + 1], axis=0) * SPEC.rate_hz
-        expected = np.dot(taps[::-1], differences)      # taps[0] on the newest difference
-        errors.append(np.abs(velocities[i] - expected))
-        # For the report: against the true velocity one delay (3.5 samples) earlier.
-        lo = k - int(np.ceil(delay))
-        weight = np.ceil(delay) - delay
-        delayed = (1 - weight) * truth_velocities[lo] + weight * truth_velocities[lo + 1]
-        lag_errors.append(np.abs(velocities[i] - delayed))
-    errors, lag_errors = np.array(errors), np.array(lag_errors)
-    peak = np.max(np.abs(truth_velocities))
-    with capsys.disabled():
-        print(f'\nplant end to end: {len(matched)} of {len(measured)} samples equal the truth '
-              f'within half a count; knee moved {np.degrees(np.ptp(knee)):.1f} deg, peak '
-              f'{np.degrees(peak):.1f} deg/s; velocity vs the filtered true angles: max error '
-              f'{np.max(errors):.4f} rad/s over {len(errors)} samples (bound {noise_bound:.4f});'
-              f' vs the true velocity {delay * 10:.0f} ms earlier: rms '
-              f'{np.sqrt(np.mean(lag_errors ** 2)):.4f}, max {np.max(lag_errors):.4f} rad/s')
-    assert len(errors) >= 0.5 * len(measured)
-    assert np.max(errors) <= noise_bound + 1e-9
+    truth_positions = np.array([t.position for t in truth])
+    matches = greedy_match(positions, truth_positions, SPEC.gain / 2.0 + 1e-9)
+    compare_with_truth(measured, truth, matches, 'plant (real time) -> pty', capsys)
     assert health.frames_corrupted == 0
+
+
+def test_plant_in_lockstep_with_the_sim_source(
+        rclpy_context: object,
+        test_nodes: list,
+        ros_env: dict,
+        tmp_path: pathlib.Path,
+        capsys: pytest.CaptureFixture) -> None:
+    # The session's configuration: the plant owns /clock and integrates a period only when
+    # stim/delivered (answered here for every /clock) arrives; the goniometer runs on sim time
+    # and subscribes reliably; its stamps are the frames' sampling instants.
+    plant = NodeProcess('fes_plant_sim', 'plant', ros_env, ros_args=[
+        '-p', 'noise:=false', '-p', 'mode:=lockstep', '-p', 'lockstep.wait_timeout_s:=2.0'],
+        log_path=str(tmp_path / 'plant.log'))
+    goniometer = NodeProcess('fes_sensors', 'goniometer', ros_env, ros_args=[
+        '--params-file', str(CONFIG / 'goniometer.yaml'), '-p', 'use_sim_time:=true',
+        '-p', 'sim.reliable:=true'], log_path=str(tmp_path / 'goniometer.log'))
+    with plant, goniometer:
+        probe = Collector('probe', context=rclpy_context)
+        test_nodes.append(probe)
+        # Lockstep runs faster than real time: a deep queue keeps the probe from losing most.
+        deep = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
+        probe.collect(JointState, 'joint_states', deep)
+        probe.collect(JointState, 'plant/truth/joint_states', deep)
+        probe.collect(SensorHealth, 'sensors/health', LATCHED_QOS)
+        stim_pub = probe.create_publisher(StimulationPulses, 'stim/delivered', COMMAND_QOS)
+        clock = {'t': 0.0}
+
+        def answer(msg: Clock) -> None:
+            pulses = stimulation(probe)
+            pulses.header.stamp = msg.clock
+            clock['t'] = msg.clock.sec + msg.clock.nanosec * 1e-9
+            stim_pub.publish(pulses)
+        probe.create_subscription(Clock, '/clock', answer, 10)
+        with SpinningExecutor(rclpy_context, [probe]):
+            assert wait_for(lambda: clock['t'] >= 3.0, 60.0)
+            measured = probe.of('joint_states')
+            truth = probe.of('plant/truth/joint_states')
+            health = probe.last('sensors/health')
+        assert goniometer.process.poll() is None
+    # Pair by stamp: the goniometer keeps its frame's stamp, the plant stamps frame and truth
+    # of one instant alike.
+    index = {stamp_ns(t): k for k, t in enumerate(truth)}
+    matches = [index.get(stamp_ns(m)) for m in measured]
+    compare_with_truth(measured, truth, matches, 'plant (lockstep) -> sim source', capsys)
+    assert health.frames_dropped == 0 and health.frames_corrupted == 0
+    assert not any(s.flags & SignalHealth.FLAG_STALE for s in health.signals)
