@@ -58,8 +58,12 @@ class SerialTransport:
 
     def __init__(self, port: str, protocol: str) -> None:
         import serial  # pyserial: imported here so the pure modules do not need it
-        self._serial = serial.Serial(port, bytesize=8, timeout=0, exclusive=True,
-                                     **self.SETTINGS[protocol])
+        settings = dict(self.SETTINGS[protocol])
+        if os.path.realpath(port).startswith('/dev/pts/'):
+            # A pseudo-terminal (the emulator) has no parity: Linux drops PARENB, and then
+            # refuses it with EINVAL when the port is opened a second time.
+            settings['parity'] = 'N'
+        self._serial = serial.Serial(port, bytesize=8, timeout=0, exclusive=True, **settings)
         self._backlog = bytearray()
         self._backlog_since = 0.0
 

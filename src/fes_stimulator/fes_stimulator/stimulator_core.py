@@ -11,7 +11,7 @@ envelope a monotone time that follows the node clock and, if that clock stalls (
 
 from dataclasses import dataclass
 import math
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 from fes_stimulator.current_density import current_density_ma_cm2
 from fes_stimulator.driver import LinkState, StimulatorLink
@@ -95,8 +95,14 @@ class StimulatorCore:
 
     def __init__(self, envelope: SafetyEnvelope, link: StimulatorLink, command_filter:
                  CommandFilter, frequency_hz: float, electrode_area_cm2: Sequence[float],
-                 density_warning_ma_cm2: float) -> None:
+                 density_warning_ma_cm2: float,
+                 link_clock: Optional[Callable[[], float]] = None) -> None:
         self.envelope = envelope
+        # The device's timing (ack timeouts, keep-alive, handshake, back-off) is physical: with
+        # ``link_clock`` (the node: a steady clock) the link runs on it, not on the envelope's
+        # time, which may be sim time running faster than real time. Without it (tests on a
+        # simulated time) both share ``t_s``.
+        self.link_clock = link_clock
         self.link = link
         self.filter = command_filter
         self.frequency_hz = frequency_hz
@@ -108,11 +114,14 @@ class StimulatorCore:
         self.last_rejection = ''
         self.last = LastCommand()
 
+    def _link_time(self, t_s: float) -> float:
+        return t_s if self.link_clock is None else self.link_clock()
+
     # --- lifecycle ------------------------------------------------------------------------
 
     def activate(self, t_s: float) -> Tuple[bool, str]:
         """Arm: allowed only with the link up; output starts at zero."""
-        self.link.poll(t_s)
+        self.link.poll(self._link_time(t_s))
         if not self.link.connected:
             return False, f'device link is not up ({self.link.last_open_error or "connecting"})'
         self.active = True
@@ -122,7 +131,7 @@ class StimulatorCore:
         """Stop output (Stop on the wire) and disarm."""
         self.active = False
         self.envelope.disarm('inactive')
-        self.link.stop(t_s)
+        self.link.stop(self._link_time(t_s))
 
     # --- inputs ---------------------------------------------------------------------------
 
@@ -151,7 +160,7 @@ class StimulatorCore:
     def emergency_stop(self, t_s: float, reason: str = 'emergency stop') -> bool:
         """Latch the e-stop and write Stop at once; return whether Stop was written."""
         self.envelope.emergency_stop(reason)
-        return self.link.stop(t_s)
+        return self.link.stop(self._link_time(t_s))
 
     def rearm(self, t_s: float) -> Tuple[bool, str]:
         """Clear e-stop and fault latches if it is safe; restart the channel list at zero."""
@@ -164,7 +173,8 @@ class StimulatorCore:
         self.link.clear_fault()
         self.envelope.rearm()
         zeros = [0] * NUM_CHANNELS
-        if self.link.state == LinkState.READY and not self.link.start(zeros, zeros, t_s):
+        if self.link.state == LinkState.READY and not self.link.start(zeros, zeros,
+                                                                      self._link_time(t_s)):
             self.envelope.fault('could not start the channel list')
             return False, 'could not start the channel list'
         return True, 'armed'
@@ -173,7 +183,7 @@ class StimulatorCore:
 
     def tick(self, t_s: float) -> None:
         """Poll the link, latch its faults, write the output when it changed."""
-        self.link.poll(t_s)
+        self.link.poll(self._link_time(t_s))
         self._latch_link_fault()
         self._write(t_s, always=False)
 
@@ -189,7 +199,7 @@ class StimulatorCore:
             return
         values = ([int(w) for w in width], [int(c) for c in current])
         if always or values != self.link.last_written:
-            self.link.update(values[0], values[1], t_s)
+            self.link.update(values[0], values[1], self._link_time(t_s))
         self._latch_link_fault()
 
     # --- reporting ------------------------------------------------------------------------

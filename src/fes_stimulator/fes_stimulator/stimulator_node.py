@@ -171,10 +171,10 @@ class StimulatorNode(Node):
         link = StimulatorLink(self.link_config, open_serial(self.port, self.protocol))
         self.core = StimulatorCore(SafetyEnvelope(self.envelope_config), link,
                                    CommandFilter(self.filter_config), self.frequency_hz,
-                                   self.area, self.density_warning)
+                                   self.area, self.density_warning, time.monotonic)
         if self._phase is not None:
             self.core.set_phase(self._now(), self._phase)
-        self.core.link.poll(self._now())
+        self.core.link.poll(time.monotonic())
         self._stage = 'inactive'
         self.get_logger().info(f'configured: {self.protocol} on {self.port}')
         return TransitionCallbackReturn.SUCCESS

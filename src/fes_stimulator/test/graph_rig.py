@@ -139,7 +139,7 @@ class TestClient(Node):
 
     def wait_state(self, predicate, timeout_s: float = TIMEOUT_S) -> StimulatorState:
         assert wait_for(lambda: self.state is not None and predicate(self.state), timeout_s), \
-            f'state never matched; last: {self.state}'
+            f'state never matched; last: {self.state}; diagnostics: {self.diagnostics[-1:]}'
         return self.state
 
 

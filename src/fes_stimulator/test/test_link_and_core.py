@@ -326,3 +326,25 @@ def test_sm2_stimulation_error_codes_are_reported(code: int, text: str) -> None:
     rig.advance(0.05)
     assert rig.envelope.state == EnvelopeState.FAULT
     assert rig.envelope.reason == f'StimulationError: {text}'
+
+
+@pytest.mark.parametrize('own_clock', [True, False])
+def test_link_timing_runs_on_its_own_clock(own_clock: bool) -> None:
+    """Sim time 20x faster than real time must not make the device's acks 'missing'."""
+    rig = Rig('sciencemode2', command_timeout_s=5.0)
+    rig.start()
+    wall = [rig.t]
+    if own_clock:
+        rig.core.link_clock = lambda: wall[0]
+    rig.device.faults.ack_delay_s = 0.05        # well inside the 0.2 s ack timeout, in wall time
+    for step in range(200):
+        rig.t += 0.1                             # sim time
+        wall[0] += 0.005                         # wall time
+        rig.transport.t_s = wall[0]              # the device lives in wall time
+        rig.core.tick(rig.t)
+        rig.command([200.0] * 8, [50.0] * 8)
+    if own_clock:
+        assert rig.link.counters.missing_acks == 0 and not rig.link.faulted
+        assert rig.delivered()[0] == 200.0
+    else:   # the same acks, timed on sim time, look 1 s late: what the link clock prevents
+        assert rig.link.counters.missing_acks > 0 and rig.link.faulted

@@ -95,3 +95,11 @@ def _read(fd: int) -> bytes:
         return os.read(fd, 65536)
     except BlockingIOError:
         return b''
+
+
+@pytest.mark.parametrize('protocol', ['sciencemode1', 'sciencemode2'])
+def test_a_pty_can_be_reopened(pty_pair, protocol: str) -> None:
+    """Reconnection reopens the same port: the second open must work too."""
+    master, path = pty_pair
+    for _ in range(3):
+        SerialTransport(path, protocol).close()
