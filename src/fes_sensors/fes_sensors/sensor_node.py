@@ -54,7 +54,7 @@ class SensorNode(Node):
             read_only=True)
         sim_reliable = parameters.declare_bool(
             self, 'sim.reliable', False,
-            'subscribe to plant/raw/<board> reliably (lockstep) instead of best effort',
+            'subscribe to plant/raw/<board> reliably, 1000 deep (lockstep), not best effort',
             read_only=True)
         self.channel_names = parameters.declare_string_list(
             self, 'channels.names', default_names, 'signal name of every board channel, in order',
@@ -113,7 +113,9 @@ class SensorNode(Node):
         if self.source == 'sim':
             qos = SENSOR_QOS
             if sim_reliable:
-                qos = QoSProfile(depth=SENSOR_QOS.depth, reliability=ReliabilityPolicy.RELIABLE)
+                # Lockstep runs faster than real time in bursts: a deep queue (10 s at 100 Hz)
+                # so that a node briefly behind loses nothing.
+                qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
             self.create_subscription(AcquisitionFrame, self.raw_topic, self._on_frame, qos)
         else:
             monitor.connected = False   # until the port opens (not counted as a disconnect)

@@ -7,6 +7,7 @@ stimulator, so the patient stands up and the knees move.
 """
 
 import pathlib
+import threading
 
 from fes_common.qos import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
 from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
@@ -198,14 +199,22 @@ def test_plant_in_lockstep_with_the_sim_source(
         probe.collect(SensorHealth, 'sensors/health', LATCHED_QOS)
         stim_pub = probe.create_publisher(StimulationPulses, 'stim/delivered', COMMAND_QOS)
         clock = {'t': 0.0}
+        ready = threading.Event()
 
         def answer(msg: Clock) -> None:
+            if not ready.is_set():
+                return      # the plant waits (or times out) until everyone has joined
             pulses = stimulation(probe)
             pulses.header.stamp = msg.clock
             clock['t'] = msg.clock.sec + msg.clock.nanosec * 1e-9
             stim_pub.publish(pulses)
         probe.create_subscription(Clock, '/clock', answer, 10)
         with SpinningExecutor(rclpy_context, [probe]):
+            # Start the lockstep once the goniometer listens to the plant and we to both.
+            assert wait_for(lambda: probe.count_subscribers('plant/raw/goniometer') >= 1
+                            and probe.count_publishers('joint_states') >= 1
+                            and probe.count_publishers('plant/truth/joint_states') >= 1, 30.0)
+            ready.set()
             assert wait_for(lambda: clock['t'] >= 3.0, 60.0)
             measured = probe.of('joint_states')
             truth = probe.of('plant/truth/joint_states')
