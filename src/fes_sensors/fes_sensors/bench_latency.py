@@ -13,6 +13,7 @@ frame's stamp with ``sim``, DDS included).
 """
 
 import argparse
+import shutil
 import tempfile
 import threading
 import time
@@ -131,6 +132,7 @@ def run(board_name: str, rate_hz: float, seconds: float, source: str) -> Dict[st
         return result_f
     finally:
         pty_board.unplug()
+        shutil.rmtree(workdir, ignore_errors=True)
         rclpy.try_shutdown(context=context)
         lease.release()
 
