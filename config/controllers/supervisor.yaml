@@ -11,3 +11,6 @@ supervisor:
     knee_min_deg: -20.0
     # highest plausible knee angle, deg
     knee_max_deg: 140.0
+    # time in STANDING before the automatic calibration, s (the knees are straight when STANDING
+    # starts, the hips and trunk still settling; chosen)
+    calibration_delay_s: 1.0

@@ -93,7 +93,8 @@ def run_session(strategy: str, ros_env: Dict[str, str], context: object,
         ('fes_plant_sim', 'plant', ['-p', 'mode:=lockstep', '-p', 'profile:=p1_paper002_female',
                                     '-p', 'seed:=3']),
         ('fes_sensors', 'goniometer', SIM + ['-p', 'source:=sim']),
-        ('fes_control', 'supervisor', SIM),
+        # No re-zeroing, as in the batch experiment: every strategy sees the same angle scale.
+        ('fes_control', 'supervisor', SIM + ['-p', 'calibrate_on_standing:=false']),
         ('fes_control', 'controller', SIM + ['-p', f'sit_down_strategy:={strategy}']),
     ]
     nodes = [NodeProcess(package, executable, ros_env, args,

@@ -51,8 +51,15 @@ def test_standing_up_ends_when_both_knees_are_upright_and_calibrates() -> None:
     assert supervisor.drain_actions() == []
     supervisor.on_joint_sample(1.1, knees(9.0, 10.0))
     assert supervisor.phase == STANDING and supervisor.previous_phase == STANDING_UP
-    assert supervisor.drain_actions() == [ACTION_CALIBRATE]
+    supervisor.on_joint_sample(2.05, knees(5.0, 5.0))
+    supervisor.tick(2.05)                        # 0.95 s into STANDING: not yet
     assert supervisor.drain_actions() == []
+    supervisor.on_joint_sample(2.1, knees(5.0, 5.0))
+    supervisor.tick(2.1)                         # calibration_delay_s = 1 s
+    assert supervisor.drain_actions() == [ACTION_CALIBRATE]
+    supervisor.on_joint_sample(2.2, knees(5.0, 5.0))
+    supervisor.tick(2.2)
+    assert supervisor.drain_actions() == []      # once per STANDING
 
 
 def test_requests_outside_their_phases_are_refused() -> None:

@@ -7,8 +7,8 @@ behaviour of DESIGN.md.
 Transitions (t is the caller's clock, seconds):
 - SITTING --STAND_UP request (knee signals valid, stimulator neither faulted nor e-stopped)-->
   STANDING_UP --both knees at or below ``upright_knee_deg``--> STANDING, with a calibration
-  request (002 II.D: "Once the subject reaches the standing position an automatic calibration is
-  made").
+  request ``calibration_delay_s`` later, once the hips and trunk have settled too (002 II.D:
+  "Once the subject reaches the standing position an automatic calibration is made").
 - STANDING or STANDING_UP --SIT_DOWN request--> BUCKLE1 --each leg at its unlock angle--> BUCKLE2
   --each leg at its seat angle--> SIT_DOWN --after the SitDown ramp time--> SITTING. Each leg
   moves through the stages on its own knee (sit_down.SitDownStages, shared with the controllers);
@@ -55,6 +55,9 @@ SUPERVISOR_SPECS = (
               'lowest plausible knee angle, deg (hyperextension beyond it is a sensor fault)'),
     ParamSpec('knee_max_deg', 140.0, 90.0, 180.0,
               'highest plausible knee angle, deg'),
+    ParamSpec('calibration_delay_s', 1.0, 0.0, 10.0,
+              'time in STANDING before the automatic calibration, s (the knees are straight '
+              'when STANDING starts, the hips and trunk still settling; chosen)'),
 )
 KNEES = tuple(f'knee_{leg}' for leg in LEGS)
 
@@ -68,6 +71,7 @@ class SupervisorConfig:
     sensor_timeout_s: float = 0.1
     knee_min_deg: float = -20.0
     knee_max_deg: float = 140.0
+    calibration_delay_s: float = 1.0
     fallback_ramp_down_s: float = 1.5
     calibrate_on_standing: bool = True
     monitored_signals: Sequence[str] = KNEES
@@ -133,6 +137,7 @@ class Supervisor:
         self.faults = _Faults()
         self.last_sample_t: Optional[float] = None
         self.holding_standing = False
+        self.calibration_due = False
         self.transitions: List[Transition] = []
         self.actions: List[str] = []
         self.alarms: List[str] = []
@@ -167,8 +172,7 @@ class Supervisor:
         if phase == BUCKLE1:
             for stages in self.stages.values():
                 stages.reset()
-        if phase == STANDING and self.cfg.calibrate_on_standing:
-            self.actions.append(ACTION_CALIBRATE)
+        self.calibration_due = phase == STANDING and self.cfg.calibrate_on_standing
 
     # -- inputs ----------------------------------------------------------------------------
     def request(self, t_s: float, kind: int) -> Tuple[bool, int, str]:
@@ -287,6 +291,10 @@ class Supervisor:
             self.faults.sample_problem = \
                 f'knee samples stale ({t_s - self.last_sample_t:.3f} s since the last)'
         self._check_sensor_fault(t_s)
+        if self.calibration_due and self.phase == STANDING and self.entered_t is not None \
+                and t_s - self.entered_t >= self.cfg.calibration_delay_s:
+            self.calibration_due = False
+            self.actions.append(ACTION_CALIBRATE)
         if self.phase == SIT_DOWN and self.entered_t is not None \
                 and t_s - self.entered_t >= self.sit_down_ramp_s:
             self._enter(t_s, SITTING, 'SitDown ramp complete')
