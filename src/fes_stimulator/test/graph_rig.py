@@ -137,6 +137,20 @@ class TestClient(Node):
         assert wait_for(future.done, TIMEOUT_S)
         assert all(r.successful for r in future.result().results)
 
+    def mark(self) -> int:
+        """Return the number of states received so far, for ``wait_seen``."""
+        with self._lock:
+            return len(self.states)
+
+    def wait_seen(self, predicate, since: int, timeout_s: float = TIMEOUT_S) -> StimulatorState:
+        """Wait until any state received after ``since`` matched (transient states)."""
+        def seen() -> Optional[StimulatorState]:
+            with self._lock:
+                return next((s for s in self.states[since:] if predicate(s)), None)
+        assert wait_for(lambda: seen() is not None, timeout_s), \
+            f'no state matched; last: {self.state}'
+        return seen()
+
     def wait_state(self, predicate, timeout_s: float = TIMEOUT_S) -> StimulatorState:
         assert wait_for(lambda: self.state is not None and predicate(self.state), timeout_s), \
             f'state never matched; last: {self.state}; diagnostics: {self.diagnostics[-1:]}'

@@ -72,10 +72,11 @@ def test_safety_rows(rclpy_context, ros_env, tmp_path, protocol: str) -> None:
         expected = rig.settle(width, current)
 
         # Silence of the controller: hold, then ramp down (not a cut) to zero.
+        mark = client.mark()
         client.request = None
-        client.wait_state(lambda s: s.envelope_state == StimulatorState.ENVELOPE_HOLDING)
-        client.wait_state(lambda s: s.envelope_state == StimulatorState.ENVELOPE_RAMPING_DOWN
-                          and 0.0 < s.pulse_width_us[0] < expected[0][0])
+        client.wait_seen(lambda s: s.envelope_state == StimulatorState.ENVELOPE_HOLDING, mark)
+        client.wait_seen(lambda s: s.envelope_state == StimulatorState.ENVELOPE_RAMPING_DOWN
+                         and 0.0 < s.pulse_width_us[0] < expected[0][0], mark)
         assert wait_for(lambda: list(client.delivered.pulse_width_us) == ZERO, 10.0)
         ramp = [d.pulse_width_us[0] for d in client.deliveries[-60:]]
         assert len({w for w in ramp if 0 < w < expected[0][0]}) >= 5  # intermediate steps
@@ -118,9 +119,10 @@ def test_safety_rows(rclpy_context, ros_env, tmp_path, protocol: str) -> None:
         rig.settle(width, current)
 
         # Vanished and returning port: fault, reconnection with back-off, re-arm required.
+        mark = client.mark()
         assert client.trigger('stimulator_emulator/disconnect').success
-        client.wait_state(lambda s: s.device_state == StimulatorState.DEVICE_DISCONNECTED
-                          and s.envelope_state == StimulatorState.ENVELOPE_FAULT)
+        client.wait_seen(lambda s: s.device_state == StimulatorState.DEVICE_DISCONNECTED
+                         and s.envelope_state == StimulatorState.ENVELOPE_FAULT, mark)
         state = client.wait_state(lambda s: s.reconnects >= 1
                                   and s.device_state == StimulatorState.DEVICE_FAULT)
         assert state.envelope_state == StimulatorState.ENVELOPE_FAULT   # not re-armed by itself
@@ -230,9 +232,11 @@ def test_sim_time_and_a_stalled_clock(rclpy_context, ros_env, tmp_path) -> None:
         stamp = client.delivered.header.stamp.sec
         assert 1000 <= stamp < 1000 + 1000   # the emulator stamps with its (sim) node clock
         # /clock stops, and so do the commands: sim time is frozen, the wall-clock guard acts.
+        mark = client.mark()
         client.clock_running = False
         client.request = None
-        client.wait_state(lambda s: s.envelope_state == StimulatorState.ENVELOPE_RAMPING_DOWN)
+        client.wait_seen(lambda s: s.envelope_state == StimulatorState.ENVELOPE_RAMPING_DOWN,
+                         mark)
         assert wait_for(lambda: list(client.delivered.pulse_width_us) == ZERO, 15.0)
 
 
