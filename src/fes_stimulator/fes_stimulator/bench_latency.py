@@ -66,6 +66,9 @@ def main() -> None:
     parser.add_argument('--duration', type=float, default=60.0, help='seconds of commands')
     parser.add_argument('--protocol', default='sciencemode2',
                         choices=['sciencemode1', 'sciencemode2'])
+    parser.add_argument('--ack-timeout', type=float, default=0.2,
+                        help='link.ack_timeout_s (raise it on a loaded machine, where the '
+                        "emulator's acks come late and the link rightly faults)")
     parser.add_argument('--emulator-log', default=None, help='file for the emulator output')
     parser.add_argument('--publisher', action='store_true', help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -119,7 +122,8 @@ def main() -> None:
             time.sleep(0.05)
         node = TimedStimulatorNode(parameter_overrides=[
             Parameter('protocol', value=args.protocol), Parameter('port', value=link),
-            Parameter('autostart', value=True),
+            Parameter('autostart', value=True), Parameter('link.ack_timeout_s',
+                                                          value=args.ack_timeout),
             Parameter('max_pulse_width_us', value=[300.0] * 8),
             Parameter('max_current_ma', value=[100.0] * 8)])
         executor = SingleThreadedExecutor()
@@ -143,7 +147,8 @@ def main() -> None:
         lease.release()
     print(f'machine: {describe_machine()}')
     print(f'stimulator {args.protocol}, commands at 100 Hz for {args.duration:.0f} s, '
-          f'{len(received_to_written)} commands written (envelope {state})')
+          f'ack timeout {args.ack_timeout} s, {len(received_to_written)} commands written '
+          f'(envelope {state})')
     if not received_to_written:
         print('no command was written: is the graph up?')
         sys.exit(1)
