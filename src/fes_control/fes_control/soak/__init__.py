@@ -1,0 +1,1 @@
+"""The soak test of the whole real-time graph under injected faults, and its checks."""

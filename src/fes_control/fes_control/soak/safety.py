@@ -1,0 +1,142 @@
+"""
+The safety rules checked on what the stimulator device actually delivers, during a soak.
+
+Plain Python. Fed the emulated device's ``stim/delivered`` (time, pulse widths, currents per
+channel) and the soak's own actions (e-stop, re-arm, controller killed and back), it records a
+violation whenever (DESIGN.md "Safety behaviour", fes_stimulator README safety table):
+
+- ``limit``: a channel's pulse width or current is above the patient limit of
+  config/stimulator/channels.yaml;
+- ``estop``: after an emergency stop, a non-zero delivery follows the first zero one (the Stop)
+  before the re-arm, or no zero delivery arrives within ``stop_deadline_s``;
+- ``cut``: while the controller is dead, a channel falls below the envelope's ramp-down line
+  (hold ``hold_s`` after ``command_timeout_s`` of silence, then linear to zero over
+  ``ramp_down_s``), i.e. the output was cut instead of ramped;
+- ``rise``: while the controller is dead, a channel rises above its last delivered value.
+
+Deliveries are judged by their stamps (the device's clock), not by when this checker sees them,
+so a monitor that lags behind does not move the reference: the level the silence rules start
+from is the last delivery stamped before the dead controller's last commands could arrive.
+"""
+
+from dataclasses import dataclass, field
+from typing import List, Optional, Sequence
+
+# Slack on the ramp-down line: one 10 ms update period of the stimulator's timer at the largest
+# slope (320 us over 2 s, config/stimulator/channels.yaml), plus the pty and DDS delay of the
+# delivery report, 50 ms (chosen; a cut is a drop of hundreds of us at once).
+RAMP_SLACK_S = 0.06
+VALUE_SLACK = 1.0       # the wire carries whole us and mA (the driver truncates)
+LIMIT_EPSILON = 1e-3    # float32 of the message; a limit is never exceeded by truncation
+COMMAND_IN_FLIGHT_S = 0.05   # commands already on their way when the controller died
+
+
+@dataclass
+class Violation:
+    """One broken rule."""
+
+    t_s: float
+    rule: str
+    detail: str
+
+
+@dataclass
+class EnvelopeTiming:
+    """The stimulator's silence handling (config/stimulator/channels.yaml, ``timeout.*``)."""
+
+    command_timeout_s: float = 0.1
+    hold_s: float = 0.5
+    ramp_down_s: float = 2.0
+
+
+@dataclass
+class SafetyChecker:
+    """Check every delivery against the rules of the module docstring."""
+
+    max_pulse_width_us: Sequence[float]
+    max_current_ma: Sequence[float]
+    timing: EnvelopeTiming = field(default_factory=EnvelopeTiming)
+    stop_deadline_s: float = 0.5
+    violations: List[Violation] = field(default_factory=list)
+    deliveries: int = 0
+    peak_pulse_width_us: float = 0.0
+    last_width: List[float] = field(default_factory=lambda: [0.0] * 8)
+    _estop_t: Optional[float] = None
+    _stopped: bool = False
+    _dead_t: Optional[float] = None
+    _dead_width: List[float] = field(default_factory=lambda: [0.0] * 8)
+
+    def _violate(self, t_s: float, rule: str, detail: str) -> None:
+        self.violations.append(Violation(t_s, rule, detail))
+
+    def delivered(self, t_s: float, pulse_width_us: Sequence[float],
+                  current_ma: Sequence[float]) -> None:
+        """Check one delivery reported at ``t_s``."""
+        self.deliveries += 1
+        self.peak_pulse_width_us = max(self.peak_pulse_width_us, max(pulse_width_us))
+        for channel, (width, current) in enumerate(zip(pulse_width_us, current_ma)):
+            if width > self.max_pulse_width_us[channel] + LIMIT_EPSILON:
+                self._violate(t_s, 'limit', f'channel {channel + 1}: {width:.0f} us > '
+                              f'{self.max_pulse_width_us[channel]:.0f} us')
+            if current > self.max_current_ma[channel] + LIMIT_EPSILON:
+                self._violate(t_s, 'limit', f'channel {channel + 1}: {current:.0f} mA > '
+                              f'{self.max_current_ma[channel]:.0f} mA')
+        self._check_estop(t_s, pulse_width_us)
+        self._check_silence(t_s, pulse_width_us)
+        self.last_width = list(pulse_width_us)
+
+    def _check_estop(self, t_s: float, widths: Sequence[float]) -> None:
+        if self._estop_t is None or t_s < self._estop_t:
+            return
+        zero = not any(w > 0.0 for w in widths)
+        if zero:
+            self._stopped = True
+        elif self._stopped:
+            self._violate(t_s, 'estop', f'output {max(widths):.0f} us after the Stop, before '
+                          're-arm')
+
+    def _check_silence(self, t_s: float, widths: Sequence[float]) -> None:
+        if self._dead_t is None:
+            return
+        if t_s < self._dead_t + COMMAND_IN_FLIGHT_S:
+            self._dead_width = list(widths)   # still the controller's own output
+            return
+        ramp_start = self._dead_t + self.timing.command_timeout_s + self.timing.hold_s
+        share = 1.0 - max(0.0, t_s - ramp_start + RAMP_SLACK_S) / self.timing.ramp_down_s
+        for channel, (width, before) in enumerate(zip(widths, self._dead_width)):
+            floor = before * max(0.0, share)
+            if width < floor - VALUE_SLACK and self._estop_t is None:
+                self._violate(t_s, 'cut', f'channel {channel + 1}: {width:.0f} us below the '
+                              f'ramp-down line {floor:.0f} us, {t_s - self._dead_t:.2f} s after '
+                              'the controller stopped')
+            if width > before + VALUE_SLACK:
+                self._violate(t_s, 'rise', f'channel {channel + 1}: {width:.0f} us above '
+                              f'{before:.0f} us with no controller')
+
+    def check_deadlines(self, t_s: float) -> None:
+        """Call periodically: an e-stop whose Stop never arrived is a violation."""
+        if self._estop_t is not None and not self._stopped \
+                and t_s > self._estop_t + self.stop_deadline_s:
+            self._violate(t_s, 'estop', f'no zero output within {self.stop_deadline_s} s of the '
+                          'emergency stop')
+            self._stopped = True   # reported once
+
+    def emergency_stop(self, t_s: float) -> None:
+        """The e-stop service returned at ``t_s``."""
+        self._estop_t = t_s
+        self._stopped = False
+
+    def rearmed(self, t_s: float) -> None:
+        """The stimulator was re-armed at ``t_s``: output may resume."""
+        self.check_deadlines(t_s)
+        self._estop_t = None
+
+    def controller_stopped(self, t_s: float) -> None:
+        """The controller died at ``t_s``: from now on the envelope alone shapes the output."""
+        self._dead_t = t_s
+        # Until a delivery stamped later arrives, the last one seen is the reference.
+        self._dead_width = list(self.last_width)
+
+    def controller_back(self, t_s: float) -> None:
+        """The restarted controller's first command arrived at ``t_s``."""
+        self._dead_t = None

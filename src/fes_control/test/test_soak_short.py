@@ -1,0 +1,65 @@
+"""
+A short soak of the whole real-time graph under every injected fault (about two minutes).
+
+One run (module fixture) of ``fes_control.soak.run_soak`` with each fault kind once, then the
+checks of its report. Timing margins are not asserted: ``--tolerant-timing`` keeps a loaded test
+machine from drowning the injected faults in spurious ones; the safety rules are the same.
+"""
+
+from fes_control.controllers.phases import STANDING_UP
+from fes_control.soak import run_soak
+from fes_control.soak.schedule import FAULT_KINDS
+import pytest
+
+# Five faults 11 s apart from 8 s: each kind once, the e-stop last (schedule.py).
+ARGS = ['--duration', '62', '--first-fault-s', '8', '--fault-every-s', '11',
+        '--recover-timeout-s', '15', '--sit-s', '1', '--stand-s', '3', '--tolerant-timing']
+RELIABLE_PREFIX = 'stim/command'   # COMMAND_QOS is reliable: nothing may be lost
+BEST_EFFORT_SHARE = 0.99           # SENSOR_QOS is best effort: DDS may drop a few under load
+
+
+@pytest.fixture(scope='module')
+def report() -> run_soak.SoakReport:
+    # The soak leases a ROS domain of its own (fes_common.domains), as ./fes session does.
+    result = run_soak.run(run_soak.parse_args(ARGS))
+    print(result.format())
+    return result
+
+
+def test_no_safety_rule_broke_while_stimulation_flowed(report: run_soak.SoakReport) -> None:
+    assert report.violations == []
+    assert report.deliveries > 100 and report.peak_pulse_width_us > 0.0
+    assert STANDING_UP in report.phases_seen
+
+
+def test_every_fault_kind_was_injected(report: run_soak.SoakReport) -> None:
+    assert sorted(f.kind for f in report.faults) == sorted(FAULT_KINDS)
+
+
+def test_the_graph_survived_every_fault_before_the_emergency_stop(
+        report: run_soak.SoakReport) -> None:
+    others = [f for f in report.faults if f.kind != 'estop']
+    assert others and all(f.survived for f in others), report.format()
+
+
+@pytest.mark.xfail(strict=True, reason='deadlock between issue 3 and issue 6: the supervisor '
+                   'refuses RESET until the stimulator is re-armed, the stimulator refuses '
+                   're-arm while the phase is ESTOP')
+def test_the_graph_survives_an_emergency_stop(report: run_soak.SoakReport) -> None:
+    estop = [f for f in report.faults if f.kind == 'estop']
+    assert estop and estop[0].survived
+
+
+def test_no_node_memory_grows_without_bound(report: run_soak.SoakReport) -> None:
+    assert report.memory and report.growing == []
+
+
+def test_the_recording_lost_nothing_outside_the_injected_faults(
+        report: run_soak.SoakReport) -> None:
+    assert report.gaps == [], report.format()
+    assert report.published
+    for key, published in report.published.items():
+        if key.startswith(RELIABLE_PREFIX):
+            assert report.recorded[key] == published, key
+        else:
+            assert report.recorded[key] >= BEST_EFFORT_SHARE * published, key
