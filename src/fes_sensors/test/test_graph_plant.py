@@ -9,7 +9,7 @@ stimulator, so the patient stands up and the knees move.
 import pathlib
 import threading
 
-from fes_common.qos import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
+from fes_common.qos import COMMAND_QOS, LATCHED_QOS
 from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
 from fes_msgs.msg import SensorHealth, SignalHealth, StimulationPulses
 from fes_sensors.boards import BOARDS
@@ -27,6 +27,8 @@ TAPS = 7
 # Quadriceps (channels 1 and 5) and gluteals (3 and 7) on, as a stand-up would start.
 PULSE_WIDTH_US = [400.0, 0.0, 250.0, 0.0, 400.0, 0.0, 250.0, 0.0]
 CURRENT_MA = [100.0, 0.0, 100.0, 0.0, 100.0, 0.0, 100.0, 0.0]
+
+DEEP_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
@@ -145,8 +147,9 @@ def test_plant_board_emulator_pty_goniometer(
     with plant, emulator, goniometer:
         probe = Collector('probe', context=rclpy_context)
         test_nodes.append(probe)
-        probe.collect(JointState, 'joint_states', SENSOR_QOS)
-        probe.collect(JointState, 'plant/truth/joint_states', SENSOR_QOS)
+        # A deep queue: a busy probe should not lose what it compares.
+        probe.collect(JointState, 'joint_states', DEEP_QOS)
+        probe.collect(JointState, 'plant/truth/joint_states', DEEP_QOS)
         probe.collect(SensorHealth, 'sensors/health', LATCHED_QOS)
         stim_pub = probe.create_publisher(StimulationPulses, 'stim/delivered', COMMAND_QOS)
         with SpinningExecutor(rclpy_context, [probe]):
@@ -193,9 +196,8 @@ def test_plant_in_lockstep_with_the_sim_source(
         probe = Collector('probe', context=rclpy_context)
         test_nodes.append(probe)
         # Lockstep runs faster than real time: a deep queue keeps the probe from losing most.
-        deep = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
-        probe.collect(JointState, 'joint_states', deep)
-        probe.collect(JointState, 'plant/truth/joint_states', deep)
+        probe.collect(JointState, 'joint_states', DEEP_QOS)
+        probe.collect(JointState, 'plant/truth/joint_states', DEEP_QOS)
         probe.collect(SensorHealth, 'sensors/health', LATCHED_QOS)
         stim_pub = probe.create_publisher(StimulationPulses, 'stim/delivered', COMMAND_QOS)
         clock = {'t': 0.0}
