@@ -22,7 +22,7 @@ BEST_EFFORT_SHARE = 0.99           # SENSOR_QOS is best effort: DDS may drop a f
 def report() -> run_soak.SoakReport:
     # The soak leases a ROS domain of its own (fes_common.domains), as ./fes session does.
     result = run_soak.run(run_soak.parse_args(ARGS))
-    print(result.format())
+    print(result.text())
     return result
 
 
@@ -39,7 +39,7 @@ def test_every_fault_kind_was_injected(report: run_soak.SoakReport) -> None:
 def test_the_graph_survived_every_fault_before_the_emergency_stop(
         report: run_soak.SoakReport) -> None:
     others = [f for f in report.faults if f.kind != 'estop']
-    assert others and all(f.survived for f in others), report.format()
+    assert others and all(f.survived for f in others), report.text()
 
 
 @pytest.mark.xfail(strict=True, reason='deadlock between issue 3 and issue 6: the supervisor '
@@ -56,7 +56,7 @@ def test_no_node_memory_grows_without_bound(report: run_soak.SoakReport) -> None
 
 def test_the_recording_lost_nothing_outside_the_injected_faults(
         report: run_soak.SoakReport) -> None:
-    assert report.gaps == [], report.format()
+    assert report.gaps == [], report.text()
     assert report.published
     for key, published in report.published.items():
         if key.startswith(RELIABLE_PREFIX):

@@ -68,7 +68,7 @@ def test_the_pattern_gives_distinct_pulse_widths_by_the_pid_formula() -> None:
         left, right = pattern.knee_deg(k)
         assert widths[k][0] == pytest.approx(base + 4.0 * (left - setpoint), abs=0.05)
         assert widths[k][1] == pytest.approx(base + 4.0 * (right - setpoint), abs=0.05)
-    assert len(set((round(a), round(b)) for a, b in widths)) == cycle
+    assert len({(round(a), round(b)) for a, b in widths}) == cycle
     # Neighbouring teeth are further apart than the matching tolerance, both sides.
     lefts = sorted({round(a) for a, _ in widths})
     assert min(b - a for a, b in zip(lefts, lefts[1:])) > 2 * pattern.MATCH_TOLERANCE_US

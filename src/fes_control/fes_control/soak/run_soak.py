@@ -1,5 +1,5 @@
 """
-``python -m fes_control.soak.run_soak``: the whole graph in real time for a long session, under faults.
+``./fes bench soak``: the whole graph in real time for a long session, under injected faults.
 
 Starts the graph of ``fes_control.graph`` in real-time mode (plant on wall time, the goniometer
 read over a serial pty from the ``board_emulator`` so that the board can be unplugged), plays a
@@ -118,7 +118,7 @@ class SoakReport:
         return (not self.violations and all(f.survived for f in self.faults)
                 and not self.growing and not self.gaps)
 
-    def format(self) -> str:
+    def text(self) -> str:
         """Return the soak report."""
         lines = [f'soak report ({self.duration_s:.0f} s of the real-time graph, {self.bag})',
                  f'  cycles completed (sit-stand-sit): {self.cycles}; phases seen: '
@@ -542,7 +542,7 @@ def parse_args(argv: Optional[List[str]]) -> argparse.Namespace:
                         help='a fault not recovered from within this is not survived')
     parser.add_argument('--tolerant-timing', action='store_true',
                         help='longer staleness and ack timeouts, for a loaded shared machine '
-                        '(TOLERANT_TIMING); default: the config files\' values')
+                        "(TOLERANT_TIMING); default: the config files' values")
     parser.add_argument('--wall-timeout-s', type=float, default=120.0)
     parser.add_argument('--verbose', action='store_true', help='print refused requests')
     return parser.parse_args(argv)
@@ -590,7 +590,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     """Run the soak and print its report."""
     default_to_localhost_discovery()
     report = run(parse_args(argv))
-    print(report.format())
+    print(report.text())
     return 0 if report.ok else 1
 
 

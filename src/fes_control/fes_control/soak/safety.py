@@ -122,21 +122,21 @@ class SafetyChecker:
             self._stopped = True   # reported once
 
     def emergency_stop(self, t_s: float) -> None:
-        """The e-stop service returned at ``t_s``."""
+        """Record the emergency stop requested at ``t_s``."""
         self._estop_t = t_s
         self._stopped = False
 
     def rearmed(self, t_s: float) -> None:
-        """The stimulator was re-armed at ``t_s``: output may resume."""
+        """Record the re-arm at ``t_s``: output may resume."""
         self.check_deadlines(t_s)
         self._estop_t = None
 
     def controller_stopped(self, t_s: float) -> None:
-        """The controller died at ``t_s``: from now on the envelope alone shapes the output."""
+        """Record the controller dying at ``t_s``: the envelope alone shapes the output now."""
         self._dead_t = t_s
         # Until a delivery stamped later arrives, the last one seen is the reference.
         self._dead_width = list(self.last_width)
 
     def controller_back(self, t_s: float) -> None:
-        """The restarted controller's first command arrived at ``t_s``."""
+        """Record the restarted controller's first command, seen at ``t_s``."""
         self._dead_t = None

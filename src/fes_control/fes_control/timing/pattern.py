@@ -3,10 +3,11 @@ The benchmark's sensor samples and the command each must produce, computed offli
 
 Plain Python. The controller runs in STANDING with the knee PID made a pure function of the
 current knee angle (integral and derivative gains 0). The left knee follows a sawtooth of
-``TEETH`` angles ``STEP_DEG`` apart, one tooth per sample, and the right knee one tooth per left
-cycle, so the two quadriceps pulse widths differ for ``TEETH ** 2`` consecutive samples (10 s at
-100 Hz): far more than any latency. The expected pulse widths come from the same pure controller class the
-node runs (``PhaseSwitch``), fed the angles the goniometer decodes from the frames' counts.
+``TEETH`` angles ``STEP_DEG`` apart, one tooth per sample, and the right knee one tooth
+per left cycle, so the two quadriceps pulse widths differ for ``TEETH ** 2`` consecutive samples
+(10 s at 100 Hz): far more than any latency. The expected pulse widths come from the same pure
+controller class the node runs (``PhaseSwitch``), fed the angles the goniometer decodes from the
+frames' counts.
 """
 
 import math
