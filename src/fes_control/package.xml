@@ -31,6 +31,8 @@
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-rosbags</test_depend>
+  <test_depend>fes_sensors</test_depend>
+  <test_depend>fes_stimulator</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -8,6 +8,12 @@ from typing import Dict
 BENCHMARKS: Dict[str, tuple] = {
     'plant': ('fes_plant_sim.bench',
               'real-time factors of the plant, a batch sit-down trial, the plant node in lockstep'),
+    'stim-latency': ('fes_stimulator.bench_latency',
+                     'stimulator: command received -> bytes written at 100 Hz (p50/p99/max)'),
+    'stim-codec': ('fes_stimulator.bench_codec',
+                   'ScienceMode1/2 codec, emulator and envelope throughput'),
+    'paper002-experiment': ('fes_control.experiment',
+                            'paper 002 sit-down experiment: knee end velocity per controller'),
     'recorder': ('fes_control.bench_recorder', 'recorder throughput (msg/s with zero drops)'),
     'replay': ('fes_control.bench_replay', 'offline replay speed (x real time)'),
     'quiet-standing': ('fes_control.controllers.pd_gravity',
