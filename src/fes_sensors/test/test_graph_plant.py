@@ -187,7 +187,7 @@ def test_plant_in_lockstep_with_the_sim_source(
     # stim/delivered (answered here for every /clock) arrives; the goniometer runs on sim time
     # and subscribes reliably; its stamps are the frames' sampling instants.
     plant = NodeProcess('fes_plant_sim', 'plant', ros_env, ros_args=[
-        '-p', 'noise:=false', '-p', 'mode:=lockstep', '-p', 'lockstep.wait_timeout_s:=2.0'],
+        '-p', 'noise:=false', '-p', 'mode:=lockstep', '-p', 'lockstep.wait_timeout_s:=0.5'],
         log_path=str(tmp_path / 'plant.log'))
     goniometer = NodeProcess('fes_sensors', 'goniometer', ros_env, ros_args=[
         '--params-file', str(CONFIG / 'goniometer.yaml'), '-p', 'use_sim_time:=true',
@@ -213,9 +213,9 @@ def test_plant_in_lockstep_with_the_sim_source(
         probe.create_subscription(Clock, '/clock', answer, 10)
         with SpinningExecutor(rclpy_context, [probe]):
             # Start the lockstep once the goniometer listens to the plant and we to both.
-            assert wait_for(lambda: probe.count_subscribers('plant/raw/goniometer') >= 1
-                            and probe.count_publishers('joint_states') >= 1
-                            and probe.count_publishers('plant/truth/joint_states') >= 1, 30.0)
+            # (Until then the plant steps on its wait timeout, so both streams trickle in.)
+            assert wait_for(lambda: len(probe.of('joint_states')) >= 1
+                            and len(probe.of('plant/truth/joint_states')) >= 1, 30.0)
             ready.set()
             assert wait_for(lambda: clock['t'] >= 3.0, 60.0)
             measured = probe.of('joint_states')
@@ -224,6 +224,7 @@ def test_plant_in_lockstep_with_the_sim_source(
         assert goniometer.process.poll() is None
     # Pair by stamp: the goniometer keeps its frame's stamp, the plant stamps frame and truth
     # of one instant alike.
+    assert len(measured) >= 250, f'only {len(measured)} joint_states in 3 s of sim time'
     index = {stamp_ns(t): k for k, t in enumerate(truth)}
     matches = [index.get(stamp_ns(m)) for m in measured]
     compare_with_truth(measured, truth, matches, 'plant (lockstep) -> sim source', capsys)
