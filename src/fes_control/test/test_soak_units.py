@@ -127,3 +127,10 @@ def test_the_reference_level_is_the_last_delivery_stamped_before_the_in_flight_w
     assert safety.violations == []
     safety.delivered(0.9, width(113.5), ZERO)
     assert [v.rule for v in safety.violations] == ['rise', 'rise']
+
+
+def test_the_schedule_can_rotate_through_a_subset_and_refuses_unknown_kinds() -> None:
+    faults = fault_schedule(50.0, 5.0, 10.0, kinds=('drop_acks', 'estop'))
+    assert [f.kind for f in faults] == ['drop_acks', 'estop', 'drop_acks', 'estop', 'drop_acks']
+    with pytest.raises(ValueError):
+        fault_schedule(50.0, 5.0, 10.0, kinds=('unplug_everything',))

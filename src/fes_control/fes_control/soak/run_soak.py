@@ -32,7 +32,7 @@ from fes_control.soak.gaps import find_gaps, Gap, published_from_sequences, sequ
 from fes_control.soak.gaps import unexcused
 from fes_control.soak.memory import MemoryTrace, summary
 from fes_control.soak.safety import EnvelopeTiming, SafetyChecker
-from fes_control.soak.schedule import fault_schedule, ScheduledFault
+from fes_control.soak.schedule import FAULT_KINDS, fault_schedule, ScheduledFault
 from fes_control.timing.proc_stats import rss_bytes
 from fes_msgs.msg import Phase, StimulationCommand, StimulationPulses, StimulatorState
 from fes_msgs.srv import RequestTransition
@@ -242,7 +242,7 @@ class Soak:
         self.set_emulator = node.create_client(SetParameters,
                                                '/stimulator_emulator/set_parameters')
         self.schedule: List[ScheduledFault] = fault_schedule(
-            args.duration, args.first_fault_s, args.fault_every_s)
+            args.duration, args.first_fault_s, args.fault_every_s, args.faults)
         self.faults: List[FaultRecord] = []
         self.active: Optional[FaultRecord] = None
         self.pending: List[Tuple[float, str]] = []     # (at, action) follow-ups of a fault
@@ -534,6 +534,8 @@ def parse_args(argv: Optional[List[str]]) -> argparse.Namespace:
                         help='soak length, s of wall time (default: %(default)s)')
     parser.add_argument('--first-fault-s', type=float, default=20.0)
     parser.add_argument('--fault-every-s', type=float, default=60.0)
+    parser.add_argument('--faults', nargs='+', default=list(FAULT_KINDS), choices=FAULT_KINDS,
+                        help='fault kinds to rotate through (default: all, the e-stop last)')
     parser.add_argument('--sit-s', type=float, default=2.0, help='seated pause per cycle, s')
     parser.add_argument('--stand-s', type=float, default=5.0, help='standing per cycle, s')
     parser.add_argument('--bags-dir', type=pathlib.Path, default=None,

@@ -8,7 +8,7 @@ rotation: its recovery needs both the supervisor and the stimulator.
 """
 
 from dataclasses import dataclass
-from typing import List
+from typing import List, Sequence
 
 FAULT_KINDS = ('corrupt_replies', 'drop_acks', 'sensor_unplug', 'controller_restart', 'estop')
 
@@ -21,15 +21,19 @@ class ScheduledFault:
     kind: str
 
 
-def fault_schedule(duration_s: float, first_s: float, every_s: float) -> List[ScheduledFault]:
-    """Return the faults of a soak of ``duration_s`` seconds."""
+def fault_schedule(duration_s: float, first_s: float, every_s: float,
+                   kinds: Sequence[str] = FAULT_KINDS) -> List[ScheduledFault]:
+    """Return the faults of a soak of ``duration_s`` seconds, rotating through ``kinds``."""
     if every_s <= 0.0:
         raise ValueError(f'every_s must be positive, not {every_s}')
+    unknown = set(kinds) - set(FAULT_KINDS)
+    if unknown or not kinds:
+        raise ValueError(f'fault kinds must be some of {FAULT_KINDS}, not {list(kinds)}')
     faults = []
     at = first_s
     index = 0
     while at < duration_s:
-        faults.append(ScheduledFault(at, FAULT_KINDS[index % len(FAULT_KINDS)]))
+        faults.append(ScheduledFault(at, kinds[index % len(kinds)]))
         index += 1
         at += every_s
     return faults

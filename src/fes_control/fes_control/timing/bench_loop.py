@@ -16,6 +16,7 @@ measured window. Figures are printed with the machine; nothing is asserted.
 
 import argparse
 import dataclasses
+import os
 import pathlib
 import signal
 import subprocess
@@ -55,6 +56,7 @@ class ChainResult:
     latency: LatencyFigures
     cpu_percent: Dict[str, float]
     unmatched_packets: int
+    load_average: float = 0.0    # 1-minute load average of the machine at the end
 
 
 def project_nodes(gonio_link: str, stim_link: str) -> List[NodeSpec]:
@@ -160,7 +162,8 @@ def measure(chain: str, rate_hz: float, seconds: float, matcher: SampleMatcher,
     first, end = window['k']
     with lock:
         figures = matcher.figures(first, end)
-    return ChainResult(chain, rate_hz, figures, shares, matcher.unmatched_packets)
+    return ChainResult(chain, rate_hz, figures, shares, matcher.unmatched_packets,
+                       os.getloadavg()[0])
 
 
 def run_project(rate_hz: float, seconds: float, env: Dict[str, str], context: Context,
@@ -298,9 +301,10 @@ def report(results: List[ChainResult], seconds: float) -> str:
              f'closed loop, sensor frame written -> stimulation packet read, {seconds:.0f} s '
              f'per chain and rate (after {WARMUP_S:.0f} s warm-up)',
              f'{"rate":>6} {"chain":9} {"p50 ms":>8} {"p99 ms":>8} {"max ms":>8} {"misses":>6} '
-             f'{"answered/samples":>13}']
+             f'{"answered/samples":>13} load']
     for result in results:
-        lines.append(f'{result.rate_hz:4.0f}Hz {result.chain:9} {result.latency.row()}')
+        lines.append(f'{result.rate_hz:4.0f}Hz {result.chain:9} {result.latency.row()} '
+                     f'{result.load_average:4.1f}')
     by_key = {(r.chain, r.rate_hz): r for r in results}
     for rate in sorted({r.rate_hz for r in results}):
         project, base = by_key.get(('project', rate)), by_key.get(('baseline', rate))
