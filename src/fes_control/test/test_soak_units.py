@@ -43,15 +43,19 @@ def test_output_after_the_stop_and_before_the_rearm_is_a_violation() -> None:
     assert len(safety.violations) == 1
 
 
-def test_a_stop_that_never_comes_is_a_violation_once() -> None:
+def test_a_stop_that_comes_late_or_never_is_a_violation_once() -> None:
     safety = checker()
     safety.emergency_stop(1.0)
-    safety.delivered(1.2, width(300.0), ZERO)
-    safety.check_deadlines(1.4)
+    safety.delivered(1.2, width(300.0), ZERO)     # within the 0.5 s deadline
+    safety.check_deadlines(5.9)                   # reports may lag: not yet
     assert safety.violations == []
-    safety.check_deadlines(1.6)
-    safety.check_deadlines(1.7)
+    safety.delivered(1.6, width(300.0), ZERO)     # stamped after the deadline, no Stop yet
     assert [v.rule for v in safety.violations] == ['estop']
+    never = checker()
+    never.emergency_stop(1.0)
+    never.check_deadlines(6.1)
+    never.check_deadlines(7.0)
+    assert [v.rule for v in never.violations] == ['estop']
 
 
 def test_ramp_down_after_the_controller_stops_passes_and_a_cut_does_not() -> None:

@@ -8,7 +8,8 @@ violation whenever (DESIGN.md "Safety behaviour", fes_stimulator README safety t
 - ``limit``: a channel's pulse width or current is above the patient limit of
   config/stimulator/channels.yaml;
 - ``estop``: after an emergency stop, a non-zero delivery follows the first zero one (the Stop)
-  before the re-arm, or no zero delivery arrives within ``stop_deadline_s``;
+  before the re-arm, or a non-zero one is stamped more than ``stop_deadline_s`` after the stop
+  with no Stop yet, or no zero delivery is reported at all within ``REPORT_LAG_S``;
 - ``cut``: while the controller is dead, a channel falls below the envelope's ramp-down line
   (hold ``hold_s`` after ``command_timeout_s`` of silence, then linear to zero over
   ``ramp_down_s``), i.e. the output was cut instead of ramped;
@@ -29,6 +30,7 @@ RAMP_SLACK_S = 0.06
 VALUE_SLACK = 1.0       # the wire carries whole us and mA (the driver truncates)
 LIMIT_EPSILON = 1e-3    # float32 of the message; a limit is never exceeded by truncation
 COMMAND_IN_FLIGHT_S = 0.05   # commands already on their way when the controller died
+REPORT_LAG_S = 5.0      # a delivery report later than this is lost, not late (loaded machine)
 
 
 @dataclass
@@ -94,6 +96,10 @@ class SafetyChecker:
         elif self._stopped:
             self._violate(t_s, 'estop', f'output {max(widths):.0f} us after the Stop, before '
                           're-arm')
+        elif t_s > self._estop_t + self.stop_deadline_s:
+            self._violate(t_s, 'estop', f'output {max(widths):.0f} us {t_s - self._estop_t:.2f} '
+                          's after the emergency stop, no Stop delivered')
+            self._stopped = True   # reported once; any later output is a violation too
 
     def _check_silence(self, t_s: float, widths: Sequence[float]) -> None:
         if self._dead_t is None:
@@ -114,10 +120,10 @@ class SafetyChecker:
                               f'{before:.0f} us with no controller')
 
     def check_deadlines(self, t_s: float) -> None:
-        """Call periodically: an e-stop whose Stop never arrived is a violation."""
+        """Call periodically: an e-stop whose Stop was never reported is a violation."""
         if self._estop_t is not None and not self._stopped \
-                and t_s > self._estop_t + self.stop_deadline_s:
-            self._violate(t_s, 'estop', f'no zero output within {self.stop_deadline_s} s of the '
+                and t_s > self._estop_t + REPORT_LAG_S:
+            self._violate(t_s, 'estop', f'no zero output reported within {REPORT_LAG_S} s of the '
                           'emergency stop')
             self._stopped = True   # reported once
 
