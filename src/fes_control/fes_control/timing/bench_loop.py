@@ -1,7 +1,7 @@
 """
 Benchmark: closed-loop latency of the real-time graph, sensor bytes in to stimulation bytes out.
 
-Run: ``./fes bench loop_latency [--seconds 20] [--rates 100 200]`` (or ``python -m
+Run: ``./fes bench loop-latency [--seconds 20] [--rates 100 200]`` (or ``python -m
 fes_control.timing.bench_loop``). Black box, no hooks in the nodes: this process plays the
 goniometer board (frames written to a pty that the real ``goniometer`` node reads with
 ``source: serial``) and the stimulator device (fes_stimulator's emulated RehaStim 2 on the pty the
@@ -321,7 +321,7 @@ def report(results: List[ChainResult], seconds: float) -> str:
 
 def main(argv: Optional[List[str]] = None) -> int:
     """Parse the arguments, run, print the figures with the machine."""
-    parser = argparse.ArgumentParser(prog='./fes bench loop_latency',
+    parser = argparse.ArgumentParser(prog='./fes bench loop-latency',
                                      description=__doc__.split('\n\n')[1])
     parser.add_argument('--seconds', type=float, default=20.0,
                         help='measured seconds per chain and rate (default: %(default)s)')
