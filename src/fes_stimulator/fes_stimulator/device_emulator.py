@@ -273,6 +273,7 @@ class ScienceMode2Device(_Device):
             self.linked = True
             return b''
         if command == sm2.WATCHDOG:
+            self._deliver(self.delivering)   # executed: delivery unchanged (lockstep answer)
             return b''
         if command == sm2.GET_STIMULATION_MODE:
             return sm2.encode_get_stimulation_mode_ack(packet.number, sm2.RESULT_OK, self.mode)

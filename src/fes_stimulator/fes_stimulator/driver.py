@@ -177,6 +177,10 @@ class ScienceMode1Protocol:
         """ScienceMode1 has no watchdog: nothing to send."""
         return []
 
+    def idle(self) -> List[Tuple[bytes, str]]:
+        """Return the packet that answers a command while stopped: Stop (a no-op then)."""
+        return self.stop()
+
 
 class ScienceMode2Protocol:
     """ScienceMode2 specifics: packet numbers, InitAck handshake, Watchdog keep-alive."""
@@ -215,6 +219,10 @@ class ScienceMode2Protocol:
     def keepalive(self) -> List[Tuple[bytes, str]]:
         """Return a Watchdog packet."""
         return [(sm2.encode_watchdog(self._next()), 'watchdog')]
+
+    def idle(self) -> List[Tuple[bytes, str]]:
+        """Return the packet that answers a command while stopped: Watchdog."""
+        return self.keepalive()
 
     def init_ack(self) -> bytes:
         """Return the InitAck answering the device's Init."""
@@ -364,6 +372,19 @@ class StimulatorLink:
             self.state = LinkState.READY
         self.last_written = None
         return written
+
+    def idle(self, now_s: float) -> bool:
+        """
+        Write a packet that changes nothing while the channel list is not running.
+
+        ScienceMode2: Watchdog (it also keeps the device's 1200 ms watchdog fed); ScienceMode1,
+        which has no such packet: Stop, which the stopped device acknowledges and ignores.
+        Nothing while stimulating (use ``update``) or while the port is closed.
+        """
+        self._now = now_s
+        if not self.connected or self.state == LinkState.STIMULATING:
+            return False
+        return self._send(self.protocol.idle(), now_s)
 
     def close(self) -> None:
         """Stop (best effort) and close the port."""

@@ -23,25 +23,40 @@ SEQUENCE_MODULUS = 2 ** 32
 
 
 class EnvelopeClock:
-    """Monotone time: the node clock, or the wall clock once the node clock has stalled."""
+    """
+    Monotone time that advances with the node clock, or with the wall clock while it is stalled.
+
+    The envelope's hold and ramp-down run on this time. It advances by what the node clock
+    advances (sim time in lockstep, so a lockstep graph is deterministic) and, once the node
+    clock has not advanced for ``stall_s`` of wall time (a /clock that stopped), by the wall
+    clock, so a silent controller still ends in a ramp-down. After a stall it goes on from where
+    it is at the node clock's rate: it never jumps back and never freezes.
+    """
 
     def __init__(self, stall_s: float) -> None:
         self.stall_s = stall_s
         self.stalled = False
         self._clock_s: Optional[float] = None
         self._wall_at_clock_s = 0.0
-        self._t_s = -math.inf
+        self._wall_last_s = 0.0
+        self._t_s = 0.0
 
     def now(self, clock_s: float, wall_s: float) -> float:
         """Return the envelope time for a node-clock reading and a steady wall-clock reading."""
-        if self._clock_s is None or clock_s > self._clock_s:
+        if self._clock_s is None:
+            self._clock_s, self._t_s = clock_s, clock_s
+            self._wall_at_clock_s = wall_s
+        elif clock_s > self._clock_s:
+            self._t_s += clock_s - self._clock_s
             self._clock_s = clock_s
             self._wall_at_clock_s = wall_s
             self.stalled = False
-            self._t_s = max(self._t_s, clock_s)
         elif wall_s - self._wall_at_clock_s > self.stall_s:
+            # The whole silence counts once the stall is detected, then each wall step.
+            since = self._wall_at_clock_s if not self.stalled else self._wall_last_s
+            self._t_s += max(0.0, wall_s - since)
             self.stalled = True
-            self._t_s = max(self._t_s, self._clock_s + (wall_s - self._wall_at_clock_s))
+        self._wall_last_s = wall_s
         return self._t_s
 
 
@@ -62,13 +77,18 @@ class CommandFilter:
         self._last: Dict[str, Tuple[int, float]] = {}
 
     def check(self, t_s: float, stamp_s: float, source: str, phase: int,
-              sequence: int) -> str:
-        """Return why the command is rejected, or '' if it passes."""
+              sequence: int, clock_s: Optional[float] = None) -> str:
+        """
+        Return why the command is rejected, or '' if it passes.
+
+        Staleness compares the stamp with ``clock_s``, the node clock the stamps are on (it
+        defaults to ``t_s``): the envelope time may have run ahead of it during a clock stall.
+        """
         if self.phase is None:
             return 'no phase received yet'
         if phase != self.phase:
             return f'phase {phase} is not the current phase {self.phase}'
-        age = t_s - stamp_s
+        age = (t_s if clock_s is None else clock_s) - stamp_s
         if not abs(age) <= self.config.max_age_s:
             return f'stale: stamp is {age:.3f} s from now'
         last = self._last.get(source)
@@ -142,20 +162,31 @@ class StimulatorCore:
             self.emergency_stop(t_s, 'phase ESTOP')
 
     def command(self, t_s: float, stamp_s: float, source: str, phase: int, sequence: int,
-                pulse_width_us: Sequence[float], current_ma: Sequence[float]) -> str:
-        """Take a command; write the resulting output at once. Return the rejection, or ''."""
+                pulse_width_us: Sequence[float], current_ma: Sequence[float],
+                clock_s: Optional[float] = None) -> str:
+        """
+        Take a command and answer it on the wire at once; return the rejection, or ''.
+
+        Every command gets exactly one write: the envelope's output while the channel list
+        runs (accepted or not: a rejected command re-sends what is safe), otherwise a harmless
+        packet (``StimulatorLink.idle``). So the link's traffic follows the controller, and a
+        lockstep plant waiting on the device hears from it every period.
+        """
         self.commands_received += 1
         reason = 'stimulator is not active' if not self.active else \
-            self.filter.check(t_s, stamp_s, source, phase, sequence)
+            self.filter.check(t_s, stamp_s, source, phase, sequence, clock_s)
         if not reason and not self.envelope.command(t_s, pulse_width_us, current_ma):
             reason = f'envelope refused it ({self.envelope.state.name.lower()})'
         if reason:
             self.commands_rejected += 1
             self.last_rejection = reason
-            return reason
-        self.last = LastCommand(source, phase, sequence, t_s)
-        self._write(t_s, always=True)
-        return ''
+        else:
+            self.last = LastCommand(source, phase, sequence, t_s)
+        if self.link.state == LinkState.STIMULATING and not self.link.faulted:
+            self._write(t_s, always=True)
+        else:
+            self.link.idle(self._link_time(t_s))
+        return reason
 
     def emergency_stop(self, t_s: float, reason: str = 'emergency stop') -> bool:
         """Latch the e-stop and write Stop at once; return whether Stop was written."""

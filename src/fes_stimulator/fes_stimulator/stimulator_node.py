@@ -232,8 +232,9 @@ class StimulatorNode(Node):
         if self.core is None:
             return
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        clock_s = self.get_clock().now().nanoseconds * 1e-9
         self.core.command(self._now(), stamp, msg.source, int(msg.phase), int(msg.sequence),
-                          list(msg.pulse_width_us), list(msg.current_ma))
+                          list(msg.pulse_width_us), list(msg.current_ma), clock_s=clock_s)
 
     def _on_emergency_stop(self, request: Trigger.Request,
                            response: Trigger.Response) -> Trigger.Response:

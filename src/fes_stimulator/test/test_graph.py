@@ -78,7 +78,8 @@ def test_safety_rows(rclpy_context, ros_env, tmp_path, protocol: str) -> None:
         client.wait_seen(lambda s: s.envelope_state == StimulatorState.ENVELOPE_RAMPING_DOWN
                          and 0.0 < s.pulse_width_us[0] < expected[0][0], mark)
         assert wait_for(lambda: list(client.delivered.pulse_width_us) == ZERO, 10.0)
-        ramp = [d.pulse_width_us[0] for d in client.deliveries[-60:]]
+        widths = [d.pulse_width_us[0] for d in client.deliveries]
+        ramp = widths[max(i for i, w in enumerate(widths) if w == expected[0][0]):]
         assert len({w for w in ramp if 0 < w < expected[0][0]}) >= 5  # intermediate steps
         assert all(a >= b for a, b in zip(ramp, ramp[1:]))            # monotone down
 
@@ -171,9 +172,11 @@ def test_lifecycle_without_autostart(rclpy_context, ros_env, tmp_path) -> None:
         assert state.device_state == StimulatorState.DEVICE_DISCONNECTED   # unconfigured
         assert transition(Transition.TRANSITION_CONFIGURE)
         ready = client.wait_state(lambda s: s.device_state == StimulatorState.DEVICE_READY)
-        # Commands flow while inactive: they are received and none is executed.
+        # Commands flow while inactive: they are received and none is executed (the device
+        # hears only harmless packets: nothing delivered, or zero).
         client.wait_state(lambda s: s.commands_received > ready.commands_received + 20)
-        assert client.delivered is None and not client.state.armed
+        assert client.delivered is None or list(client.delivered.pulse_width_us) == ZERO
+        assert not client.state.armed
         assert transition(Transition.TRANSITION_ACTIVATE)
         rig.settle([200.0] * 8, [50.0] * 8)
         assert transition(Transition.TRANSITION_DEACTIVATE)

@@ -250,12 +250,17 @@ def test_command_filter_rules() -> None:
 def test_envelope_clock_follows_node_clock_and_guards_a_stall() -> None:
     clock = EnvelopeClock(stall_s=0.5)
     assert clock.now(100.0, 0.0) == 100.0
-    assert clock.now(100.01, 0.01) == 100.01      # follows the node clock (lockstep)
-    assert clock.now(105.0, 0.02) == 105.0        # faster than real time is fine
-    assert clock.now(105.0, 0.4) == 105.0         # not advancing, not yet a stall
+    assert clock.now(100.01, 0.01) == pytest.approx(100.01)   # follows the node clock
+    assert clock.now(105.0, 0.02) == pytest.approx(105.0)     # faster than real time is fine
+    assert clock.now(105.0, 0.4) == pytest.approx(105.0)      # not advancing, not yet a stall
+    # Stalled for 1.0 s of wall time: the whole silence counts, then each wall step.
     assert clock.now(105.0, 1.02) == pytest.approx(106.0) and clock.stalled
-    assert clock.now(105.5, 1.03) == pytest.approx(106.0)   # never goes back
+    assert clock.now(105.0, 1.52) == pytest.approx(106.5)
+    # The node clock resumes: the envelope time goes on at its rate, from where it is.
+    assert clock.now(105.5, 1.53) == pytest.approx(107.0)
     assert not clock.stalled
+    assert clock.now(105.6, 1.54) == pytest.approx(107.1)
+    assert clock.now(105.4, 1.55) == pytest.approx(107.1)     # a clock going back: no change
 
 
 def test_stalled_clock_still_ramps_down() -> None:
@@ -348,3 +353,50 @@ def test_link_timing_runs_on_its_own_clock(own_clock: bool) -> None:
         assert rig.delivered()[0] == 200.0
     else:   # the same acks, timed on sim time, look 1 s late: what the link clock prevents
         assert rig.link.counters.missing_acks > 0 and rig.link.faulted
+
+
+@pytest.mark.parametrize('protocol', PROTOCOLS)
+def test_every_command_gets_exactly_one_write(protocol: str) -> None:
+    """Accepted, rejected, or with no channel list running: one packet per command."""
+    rig = Rig(protocol)
+    rig.advance(1.0)
+    sent = rig.link.counters.packets_sent
+    # Not active yet: rejected, answered with a harmless packet, nothing delivered.
+    assert rig.command([200.0] * 8, [50.0] * 8) == 'stimulator is not active'
+    assert rig.link.counters.packets_sent == sent + 1
+    assert rig.delivered() == [0.0] * 8
+    rig.start()
+    rig.advance(0.2, [150.0] * 8, [50.0] * 8)
+    for width in ([100.0] * 8, [150.0] * 8):
+        sent = rig.link.counters.packets_sent
+        rig.sequence += 1
+        assert rig.core.command(rig.t, rig.t, 'test', STANDING, rig.sequence, width,
+                                [50.0] * 8) == ''
+        assert rig.link.counters.packets_sent == sent + 1
+    # A wrong-phase command while stimulating re-sends the safe output, it does not stop it.
+    sent = rig.link.counters.packets_sent
+    before = list(rig.delivered())
+    assert before[0] > 0.0
+    rig.sequence += 1
+    assert rig.core.command(rig.t, rig.t, 'test', STANDING + 1, rig.sequence, [300.0] * 8,
+                            [50.0] * 8).startswith('phase')
+    assert rig.link.counters.packets_sent == sent + 1
+    assert rig.delivered() == before
+    # After an emergency stop the channel list is stopped: answered, never restarted.
+    rig.core.emergency_stop(rig.t)
+    sent = rig.link.counters.packets_sent
+    rig.sequence += 1
+    assert rig.core.command(rig.t, rig.t, 'test', STANDING, rig.sequence, [300.0] * 8,
+                            [50.0] * 8) != ''
+    assert rig.link.counters.packets_sent == sent + 1
+    rig.advance(0.1)
+    assert rig.delivered() == [0.0] * 8 and rig.link.state == LinkState.READY
+
+
+def test_staleness_is_judged_on_the_node_clock() -> None:
+    """After a stall the envelope time is ahead; a fresh command is not stale for that."""
+    command_filter = CommandFilter(FilterConfig(max_age_s=0.1))
+    command_filter.phase = STANDING
+    # Envelope time 3 s ahead of the node clock after a stall; the stamp is on the node clock.
+    assert command_filter.check(13.0, 10.0, 'a', STANDING, 1, clock_s=10.02) == ''
+    assert command_filter.check(13.01, 10.0, 'a', STANDING, 2, clock_s=10.5).startswith('stale')
