@@ -6,8 +6,8 @@ Subscribes ``stim/delivered`` (fes_msgs/StimulationPulses); publishes ``plant/ra
 ``plant/truth/joint_states`` and ``plant/truth/handles/<side>``. Two modes:
 
 * ``realtime``: a wall timer integrates one control period per tick;
-* ``lockstep``: the node owns ``/clock``. For each period it publishes the period's raw frames,
-  then ``/clock`` at the period's start, and integrates the period once a ``stim/delivered``
+* ``lockstep``: the node owns ``/clock``. For each period it publishes ``/clock`` at the
+  period's start, then the period's raw frames, and integrates the period once a ``stim/delivered``
   stamped at or after that start has arrived, or after ``lockstep.wait_timeout_s`` of wall time
   (it then uses the last delivered pulses and counts a lockstep timeout).
 
@@ -160,8 +160,17 @@ class PlantNode(Node):
 
     # ------------------------------------------------------------------------- publishing
     def _publish_period(self, offset_s: float = 0.0) -> None:
-        """Publish the raw frames of the period starting now, truth, then /clock (lockstep)."""
+        """
+        Publish /clock (lockstep), then the raw frames of the period starting now and truth.
+
+        /clock goes first so that every node's clock reads the period's start before the
+        period's samples reach it: the emulated device then stamps the pulses it delivers for
+        this period at or after the start, which is what the lockstep wait looks for.
+        """
         start = self.plant.t
+        stamp = _stamp(offset_s + start)
+        if self.clock_pub is not None:
+            self.clock_pub.publish(ClockMsg(clock=stamp))
         for board in sensors.BOARDS:
             values = sensors.true_values(board, self.plant)
             for offset in sensors.sample_offsets(board, self.period):
@@ -173,7 +182,6 @@ class PlantNode(Node):
                 frame.counts = sensors.encode(sensors.BOARDS[board], values, self.rng).tolist()
                 self.sequence[board] += 1
                 self.raw_pubs[board].publish(frame)
-        stamp = _stamp(offset_s + start)
         angles, rates = self.plant.joint_states()
         truth = JointState()
         truth.header.stamp = stamp
@@ -189,8 +197,6 @@ class PlantNode(Node):
             wrench.wrench.force.x, wrench.wrench.force.y, wrench.wrench.force.z = (
                 float(f) for f in forces[3 * index:3 * index + 3])
             self.handle_pubs[side].publish(wrench)
-        if self.clock_pub is not None:
-            self.clock_pub.publish(ClockMsg(clock=stamp))
 
 
 def main(args: Optional[List[str]] = None) -> None:
