@@ -33,6 +33,11 @@ PHASE_NAMES = {getattr(Phase, name): name for name in (
     'SITTING', 'STANDING_UP', 'STANDING', 'BUCKLE1', 'BUCKLE2', 'SIT_DOWN', 'FAULT', 'ESTOP')}
 
 
+# Topics the recorder must have joined before the operator asks to stand up.
+RECORDED_BEFORE_START = ['/joint_states', '/phase', '/stim/command', '/stim/state',
+                         '/stim/delivered', '/plant/truth/joint_states']
+
+
 class SessionError(RuntimeError):
     """The session could not complete; the message says at which step."""
 
@@ -81,6 +86,12 @@ class Operator:
         end = self.sim_time_s + seconds
         self.wait(f'{seconds} s of simulated time', lambda: self.sim_time_s >= end, check)
 
+    def recording(self, topics: List[str]) -> bool:
+        """Return whether the recorder node has subscribed to every one of ``topics``."""
+        return all(any(info.node_name == 'recorder'
+                       for info in self.node.get_subscriptions_info_by_topic(topic))
+                   for topic in topics)
+
     def request(self, kind: int, check: Callable[[], None]) -> None:
         """Ask the supervisor for a transition; raise if it refuses."""
         self.wait('the supervisor/request service', lambda: self.client.service_is_ready(),
@@ -124,8 +135,9 @@ class Graph:
 
     def stop(self) -> None:
         """Stop the recorder first (so it finishes its file), then the rest in reverse order."""
-        for process in sorted(self.processes,
-                              key=lambda p: 0 if p.command[0].endswith('/recorder') else 1):
+        recorders = [p for p in self.processes if p.command[0].endswith('/recorder')]
+        others = [p for p in reversed(self.processes) if p not in recorders]
+        for process in recorders + others:
             process.stop(timeout_s=10.0)
 
 
@@ -177,6 +189,9 @@ def run(args: argparse.Namespace) -> pathlib.Path:
                       operator.stimulator.device_state in (StimulatorState.DEVICE_READY,
                                                            StimulatorState.DEVICE_STIMULATING),
                       check)
+        # Sit until the recorder records the loop (it subscribes as it discovers topics), so the
+        # recording holds every sample and command from before the stand-up on.
+        operator.wait('the recorder', lambda: operator.recording(RECORDED_BEFORE_START), check)
         operator.wait_sim(1.0, check)
         operator.request(RequestTransition.Request.STAND_UP, check)
         operator.wait('standing', lambda: operator.phase == Phase.STANDING, check)
