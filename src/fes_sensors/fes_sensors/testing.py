@@ -22,6 +22,9 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+# Best effort (matches sensor-data publishers), deep: a busy probe loses nothing it compares.
+DEEP_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
+
 
 def joint_trajectory(t_s: float) -> Dict[str, np.ndarray]:
     """Return angles and velocities of six joints moving differently (each sample unique)."""
@@ -116,8 +119,15 @@ class Collector(Node):
         self.lock = threading.Lock()
         self.messages: Dict[str, List[object]] = {}
 
-    def collect(self, msg_type: type, topic: str, qos: object = SENSOR_QOS) -> None:
-        """Start keeping the messages of ``topic``."""
+    def collect(self, msg_type: type, topic: str, qos: object = None) -> None:
+        """
+        Start keeping the messages of ``topic``.
+
+        The default QoS is best effort (it matches sensor-data publishers) with a deep queue,
+        so that a busy test process loses none of what it compares.
+        """
+        if qos is None:
+            qos = DEEP_QOS
         self.messages[topic] = []
 
         def store(msg: object) -> None:

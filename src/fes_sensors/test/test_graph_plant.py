@@ -17,7 +17,6 @@ from fes_sensors.testing import Collector
 from fes_sensors.velocity_filter import delay_samples, design_lowpass
 import numpy as np
 import pytest
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -27,8 +26,6 @@ TAPS = 7
 # Quadriceps (channels 1 and 5) and gluteals (3 and 7) on, as a stand-up would start.
 PULSE_WIDTH_US = [400.0, 0.0, 250.0, 0.0, 400.0, 0.0, 250.0, 0.0]
 CURRENT_MA = [100.0, 0.0, 100.0, 0.0, 100.0, 0.0, 100.0, 0.0]
-
-DEEP_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
@@ -147,9 +144,8 @@ def test_plant_board_emulator_pty_goniometer(
     with plant, emulator, goniometer:
         probe = Collector('probe', context=rclpy_context)
         test_nodes.append(probe)
-        # A deep queue: a busy probe should not lose what it compares.
-        probe.collect(JointState, 'joint_states', DEEP_QOS)
-        probe.collect(JointState, 'plant/truth/joint_states', DEEP_QOS)
+        probe.collect(JointState, 'joint_states')
+        probe.collect(JointState, 'plant/truth/joint_states')
         probe.collect(SensorHealth, 'sensors/health', LATCHED_QOS)
         stim_pub = probe.create_publisher(StimulationPulses, 'stim/delivered', COMMAND_QOS)
         with SpinningExecutor(rclpy_context, [probe]):
@@ -195,9 +191,8 @@ def test_plant_in_lockstep_with_the_sim_source(
     with plant, goniometer:
         probe = Collector('probe', context=rclpy_context)
         test_nodes.append(probe)
-        # Lockstep runs faster than real time: a deep queue keeps the probe from losing most.
-        probe.collect(JointState, 'joint_states', DEEP_QOS)
-        probe.collect(JointState, 'plant/truth/joint_states', DEEP_QOS)
+        probe.collect(JointState, 'joint_states')
+        probe.collect(JointState, 'plant/truth/joint_states')
         probe.collect(SensorHealth, 'sensors/health', LATCHED_QOS)
         stim_pub = probe.create_publisher(StimulationPulses, 'stim/delivered', COMMAND_QOS)
         clock = {'t': 0.0}

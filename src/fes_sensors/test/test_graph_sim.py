@@ -9,7 +9,7 @@ import math
 import pathlib
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from fes_common.qos import LATCHED_QOS, SENSOR_QOS
+from fes_common.qos import LATCHED_QOS
 from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
 from fes_msgs.msg import Insoles, SensorHealth, SignalHealth
 from fes_sensors.testing import call, Collector, ScriptedPlant
@@ -57,7 +57,7 @@ def test_goniometer_on_the_plant_topic(
         plant = ScriptedPlant('goniometer', counts_of, context=rclpy_context)
         probe = Collector('probe', context=rclpy_context)
         test_nodes.extend([plant, probe])
-        probe.collect(JointState, 'joint_states', SENSOR_QOS)
+        probe.collect(JointState, 'joint_states')
         probe.collect(SensorHealth, 'sensors/health', LATCHED_QOS)
         probe.collect(DiagnosticArray, '/diagnostics', 10)
 
@@ -153,7 +153,7 @@ def test_health_runs_on_wall_time_when_sim_time_stops(
         probe = Collector('probe', context=rclpy_context)
         test_nodes.extend([plant, probe])
         probe.collect(SensorHealth, 'sensors/health', LATCHED_QOS)
-        probe.collect(JointState, 'joint_states', SENSOR_QOS)
+        probe.collect(JointState, 'joint_states')
         with SpinningExecutor(rclpy_context, [plant, probe]):
             assert wait_for(lambda: len(probe.of('joint_states')) > 5, 20.0)
             assert wait_for(lambda: probe.last('sensors/health') is not None and not any(
