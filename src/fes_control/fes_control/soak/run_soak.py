@@ -49,6 +49,7 @@ LINK_FAULT_S = 0.6            # corrupted replies / dropped acks for this long (
 CONTROLLER_DEAD_S = 1.5       # the stimulator accepts a restarted source after 1 s of silence
 MAX_GAP_S = 0.25              # 25 periods of a 100 Hz stream
 MEMORY_PERIOD_S = 2.0
+STAND_UP_GIVE_UP_S = 15.0     # the operator abandons a stand-up that has not come up by then
 RETRY_S = 0.5                 # the operator's retry period of re-arm and reset
 # Faults that show most while stimulating: the controller dying (hold, then ramp instead of a
 # cut) and the e-stop (output to zero). Injected in these phases if one comes within the wait.
@@ -355,6 +356,8 @@ class Soak:
                 self.last_retry = now
                 self.recover(phase)
             return
+        if phase == Phase.STANDING or phase == Phase.SITTING:
+            self._recovered()   # ready again (SITTING with the stimulator armed, or STANDING)
         if phase == Phase.SITTING:
             if self.stage == 'sitting_down' or self.stage == 'recovering':
                 if self.stage == 'sitting_down':
@@ -375,7 +378,12 @@ class Soak:
         elif phase in (Phase.BUCKLE1, Phase.BUCKLE2, Phase.SIT_DOWN):
             self.stage = 'sitting_down'
         elif phase == Phase.STANDING_UP:
-            self.stage = 'standing_up'
+            if self.stage != 'standing_up':
+                self.stage, self.stage_t = 'standing_up', now
+            elif now - self.stage_t >= STAND_UP_GIVE_UP_S and now - self.last_retry >= RETRY_S:
+                # The operator's call when the patient does not come up: sit down again.
+                self.last_retry = now
+                self.request(RequestTransition.Request.SIT_DOWN, 'sit down (no stand-up)')
 
     def recover(self, phase: Optional[int]) -> None:
         """Re-arm the stimulator, then reset the supervisor (SIT_DOWN first if it asks)."""
@@ -409,8 +417,6 @@ class Soak:
             if now - self.active.at_s > self.args.recover_timeout_s:
                 self.active.effect += '; gave up waiting for recovery'
                 self.active = None
-                # Faults injected into a graph that did not recover would say nothing more.
-                self.schedule.clear()
             return
         if not self.schedule or now < self.schedule[0].at_s \
                 or self.operator.phase in (Phase.FAULT, Phase.ESTOP, None):
