@@ -7,7 +7,7 @@ from typing import Dict
 # name -> (module run as __main__, what it measures)
 BENCHMARKS: Dict[str, tuple] = {
     'plant': ('fes_plant_sim.bench',
-              'real-time factors of the plant, a batch sit-down trial, the plant node in lockstep'),
+              'real-time factors: plant, batch sit-down trial, plant node in lockstep'),
     'stim_latency': ('fes_stimulator.bench_latency',
                      'stimulator: command received -> bytes written at 100 Hz (p50/p99/max)'),
     'stim_codec': ('fes_stimulator.bench_codec',
@@ -21,7 +21,7 @@ BENCHMARKS: Dict[str, tuple] = {
     'recorder': ('fes_control.bench_recorder', 'recorder throughput (msg/s with zero drops)'),
     'replay': ('fes_control.bench_replay', 'offline replay speed (x real time)'),
     'loop-latency': ('fes_control.timing.bench_loop',
-                     'closed loop in real time: sample read -> stimulation bytes, with a baseline'),
+                     'closed loop in real time: sample read -> stimulation bytes, and a baseline'),
     'soak': ('fes_control.soak.run_soak',
              'whole graph in real time with injected faults (default 30 min)'),
     'quiet_standing': ('fes_control.controllers.pd_gravity',

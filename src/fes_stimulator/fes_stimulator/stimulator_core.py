@@ -156,9 +156,11 @@ class StimulatorCore:
     # --- inputs ---------------------------------------------------------------------------
 
     def set_phase(self, t_s: float, phase: int) -> None:
-        """Take the supervisor's phase; ESTOP acts as an emergency stop."""
+        """Take the supervisor's phase; entering ESTOP acts as an emergency stop."""
+        entering = phase == PHASE_ESTOP and self.filter.phase != PHASE_ESTOP
         self.filter.phase = phase
-        if phase == PHASE_ESTOP:
+        if entering:
+            # Only entering ESTOP latches: a repeated ESTOP message must not undo a re-arm.
             self.emergency_stop(t_s, 'phase ESTOP')
 
     def command(self, t_s: float, stamp_s: float, source: str, phase: int, sequence: int,
@@ -173,8 +175,14 @@ class StimulatorCore:
         lockstep plant waiting on the device hears from it every period.
         """
         self.commands_received += 1
-        reason = 'stimulator is not active' if not self.active else \
-            self.filter.check(t_s, stamp_s, source, phase, sequence, clock_s)
+        if not self.active:
+            reason = 'stimulator is not active'
+        elif self.filter.phase == PHASE_ESTOP:
+            # Re-arming is allowed in ESTOP (the supervisor waits for it before its RESET), but
+            # nothing is stimulated until the supervisor has left ESTOP.
+            reason = 'phase is ESTOP: output zero until the supervisor leaves it'
+        else:
+            reason = self.filter.check(t_s, stamp_s, source, phase, sequence, clock_s)
         if not reason and not self.envelope.command(t_s, pulse_width_us, current_ma):
             reason = f'envelope refused it ({self.envelope.state.name.lower()})'
         if reason:
@@ -197,8 +205,6 @@ class StimulatorCore:
         """Clear e-stop and fault latches if it is safe; restart the channel list at zero."""
         if not self.active:
             return False, 'stimulator is not active'
-        if self.filter.phase == PHASE_ESTOP:
-            return False, 'phase is ESTOP: the supervisor must leave it first'
         if not self.link.connected:
             return False, 'device link is not up'
         self.link.clear_fault()

@@ -160,9 +160,24 @@ def test_phase_estop_and_wrong_phase(rig: Rig) -> None:
         .startswith('phase 4 is not')
     rig.core.set_phase(rig.t, 7)
     assert rig.delivered() == [0.0] * 8 and rig.envelope.state == EnvelopeState.ESTOP
-    assert rig.core.rearm(rig.t) == (False, 'phase is ESTOP: the supervisor must leave it first')
-    rig.core.set_phase(rig.t, STANDING)
+    # Re-arm is allowed while the phase is ESTOP (the supervisor's RESET waits for it), but
+    # every command is refused and the output stays zero until the phase leaves ESTOP.
     assert rig.core.rearm(rig.t)[0]
+    rig.sequence += 1
+    assert rig.core.command(rig.t, rig.t, 'test', 7, rig.sequence, [250.0] * 8,
+                            [50.0] * 8).startswith('phase is ESTOP')
+    rig.core.set_phase(rig.t, 7)     # the latched phase again: no new latch, still refused
+    assert rig.envelope.state != EnvelopeState.ESTOP
+    rig.advance(0.2)
+    for _ in range(20):
+        rig.t += DT
+        rig.transport.t_s = rig.t
+        rig.sequence += 1
+        rig.core.command(rig.t, rig.t, 'test', 7, rig.sequence, [250.0] * 8, [50.0] * 8)
+    assert rig.delivered() == [0.0] * 8
+    rig.core.set_phase(rig.t, STANDING)
+    rig.advance(0.1, [200.0] * 8, [50.0] * 8)
+    assert rig.delivered()[0] == 200.0
 
 
 def test_stimulation_error_latches_a_fault(rig: Rig) -> None:
