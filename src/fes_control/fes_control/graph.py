@@ -13,6 +13,8 @@ from typing import Dict, List, Optional, Sequence
 REPO = pathlib.Path(__file__).resolve().parents[3]
 CONFIG = REPO / 'config'
 SENSOR_BOARDS = ('goniometer', 'insole', 'gyro', 'handle')
+# Ack timeout of the stimulator link to the emulated device, s (the device itself: 0.2 s).
+EMULATOR_ACK_TIMEOUT_S = 1.0
 
 
 @dataclasses.dataclass
@@ -91,7 +93,10 @@ def session_graph(options: GraphOptions) -> List[NodeSpec]:
     nodes.append(NodeSpec('fes_stimulator', 'stimulator',
                           params_files=[CONFIG / 'stimulator' / 'channels.yaml'],
                           params={**sim_time, 'protocol': options.protocol,
-                                  'port': options.stimulator_link, 'autostart': True}))
+                                  'port': options.stimulator_link, 'autostart': True,
+                                  # The emulated device is a Python process sharing the
+                                  # machine: it may answer later than a RehaStim's 100 ms.
+                                  'link.ack_timeout_s': EMULATOR_ACK_TIMEOUT_S}))
     if options.record:
         nodes.append(NodeSpec('fes_control', 'recorder',
                               params={**sim_time, 'output_dir': str(options.bags_dir),

@@ -50,6 +50,7 @@ class Operator:
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
         self.phase: Optional[int] = None
+        self.reason = ''
         self.stimulator: Optional[StimulatorState] = None
         self.sim_time_s = 0.0
         self.wall_timeout_s = wall_timeout_s
@@ -64,6 +65,7 @@ class Operator:
             print(f'  t = {self.sim_time_s:6.2f} s  phase {PHASE_NAMES.get(msg.phase, msg.phase)}'
                   f' ({msg.reason})', flush=True)
         self.phase = msg.phase
+        self.reason = msg.reason
 
     def _on_stimulator(self, msg: StimulatorState) -> None:
         self.stimulator = msg
@@ -75,6 +77,9 @@ class Operator:
         """Spin until ``predicate`` holds; ``check`` raises if the graph died."""
         deadline = time.monotonic() + self.wall_timeout_s
         while not predicate():
+            if self.phase in (Phase.FAULT, Phase.ESTOP):
+                raise SessionError(f'the supervisor entered {PHASE_NAMES[self.phase]} while '
+                                   f'waiting for {what}: {self.reason}')
             if time.monotonic() > deadline:
                 raise SessionError(f'timed out ({self.wall_timeout_s:.0f} s wall) waiting for '
                                    f'{what}')
@@ -177,6 +182,8 @@ def run(args: argparse.Namespace) -> pathlib.Path:
           f'{args.standing}, {args.protocol}, ROS domain {lease.domain_id}, logs in {work}',
           flush=True)
     nodes = Graph(graph.session_graph(options), env, work)
+    # The recorder never overwrites: it picks a free name, so look for the file it adds.
+    existing = set(args.bags_dir.glob(f'{name}*.mcap'))
     context = Context()
     rclpy.init(context=context, domain_id=lease.domain_id)
     operator = Operator(context, args.wall_timeout_s)
@@ -205,12 +212,12 @@ def run(args: argparse.Namespace) -> pathlib.Path:
         rclpy.try_shutdown(context=context)
         nodes.stop()
         lease.release()
-    bag = args.bags_dir / f'{name}.mcap'
-    if not bag.exists():
-        candidates = sorted(args.bags_dir.glob(f'{name}*.mcap'))
-        if not candidates:
-            raise SessionError(f'the recorder wrote no {bag}; see {work}/recorder.log')
-        bag = candidates[-1]
+    written = sorted(set(args.bags_dir.glob(f'{name}*.mcap')) - existing,
+                     key=lambda path: path.stat().st_mtime)
+    if not written:
+        raise SessionError(f'the recorder wrote no {name}*.mcap in {args.bags_dir}; see '
+                           f'{work}/recorder.log')
+    bag = written[-1]
     print(f'session done in {wall_s:.1f} s of wall time; recorded {bag}', flush=True)
     return bag
 

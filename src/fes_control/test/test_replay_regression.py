@@ -1,11 +1,11 @@
 """
-Regression fixtures: every recorded session in bags/ replays to its recorded commands exactly.
+Regression fixtures: every sample session in bags/ replays to its recorded commands exactly.
 
-Each bags/*.mcap is replayed offline through the controller and parameters recorded with it
-(the ``controller`` metadata, else the recorded parameters of the controller node). A failure
+Each bags/sample_*.mcap is replayed offline through the controller and parameters recorded with
+it (the ``controller`` metadata, else the recorded parameters of the controller node). A failure
 means the controllers now compute something else from the same recorded inputs: if that change
 is intended, record the fixtures again (the sample session: ``python
-src/fes_control/test/test_record_sample_session.py``; the main job's: ``./fes session``).
+src/fes_control/test/test_record_sample_session.py``; the main job's: ``./fes session --name sample_main_job_onzoff``).
 """
 
 import pathlib
@@ -14,7 +14,7 @@ from fes_control import replay
 from fes_control.recording import bag_reader, replaying
 import pytest
 
-BAGS = sorted((pathlib.Path(__file__).resolve().parents[3] / 'bags').glob('*.mcap'))
+BAGS = sorted((pathlib.Path(__file__).resolve().parents[3] / 'bags').glob('sample_*.mcap'))
 MAX_FIXTURE_BYTES = 5 * 1024 * 1024      # issue 7: sample sessions under 5 MB each
 
 
