@@ -5,7 +5,8 @@ Each bags/sample_*.mcap is replayed offline through the controller and parameter
 it (the ``controller`` metadata, else the recorded parameters of the controller node). A failure
 means the controllers now compute something else from the same recorded inputs: if that change
 is intended, record the fixtures again (the sample session: ``python
-src/fes_control/test/test_record_sample_session.py``; the main job's: ``./fes session --name sample_main_job_onzoff``).
+src/fes_control/test/test_record_sample_session.py``; the main job's: ``./fes session --name
+sample_main_job_onzoff``).
 """
 
 import pathlib
