@@ -36,18 +36,9 @@ def test_every_fault_kind_was_injected(report: run_soak.SoakReport) -> None:
     assert sorted(f.kind for f in report.faults) == sorted(FAULT_KINDS)
 
 
-def test_the_graph_survived_every_fault_before_the_emergency_stop(
+def test_the_graph_survived_every_fault_the_emergency_stop_included(
         report: run_soak.SoakReport) -> None:
-    others = [f for f in report.faults if f.kind != 'estop']
-    assert others and all(f.survived for f in others), report.text()
-
-
-@pytest.mark.xfail(strict=True, reason='deadlock between issue 3 and issue 6: the supervisor '
-                   'refuses RESET until the stimulator is re-armed, the stimulator refuses '
-                   're-arm while the phase is ESTOP')
-def test_the_graph_survives_an_emergency_stop(report: run_soak.SoakReport) -> None:
-    estop = [f for f in report.faults if f.kind == 'estop']
-    assert estop and estop[0].survived
+    assert all(f.survived for f in report.faults), report.text()
 
 
 def test_no_node_memory_grows_without_bound(report: run_soak.SoakReport) -> None:

@@ -46,7 +46,10 @@ import yaml
 
 UNPLUG_S = 1.0                # how long the goniometer board stays unplugged
 LINK_FAULT_S = 0.6            # corrupted replies / dropped acks for this long (3 acks in a row)
-CONTROLLER_DEAD_S = 1.5       # the stimulator accepts a restarted source after 1 s of silence
+# Dead for the envelope's whole silence handling (0.1 s timeout, 0.5 s hold, 2 s ramp-down,
+# config/stimulator/channels.yaml) and more than the 1 s after which the stimulator accepts a
+# restarted source.
+CONTROLLER_DEAD_S = 3.0
 MAX_GAP_S = 0.25              # 25 periods of a 100 Hz stream
 MEMORY_PERIOD_S = 2.0
 STAND_UP_GIVE_UP_S = 15.0     # the operator abandons a stand-up that has not come up by then
@@ -275,7 +278,6 @@ class Soak:
         # The first command once the new process runs (the dead one's are all older).
         if self.controller_dead_since is not None and \
                 not any(action == 'restart controller' for _, action in self.pending):
-            self.safety.controller_back(self.now())
             self.windows.append((self.controller_dead_since, self.now() + 0.5))
             self.controller_dead_since = None
 
@@ -471,6 +473,9 @@ class Soak:
             index = self._controller_index()
             spec = self.nodes.specs[index]
             self.restarts += 1
+            # The silence rules hold until the new process may command (its commands start from
+            # its own levels, which the envelope bounds only when they rise).
+            self.safety.controller_back(self.now())
             log = self.work / f'controller_{self.restarts}.log'
             self.nodes.processes[index] = NodeProcess(spec.package, spec.executable, self.env,
                                                       ros_args=spec.ros_args(),
