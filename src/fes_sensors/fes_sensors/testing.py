@@ -57,7 +57,7 @@ class ScriptedPlant(Node):
         self.counts_of = counts_of or self._goniometer_counts
         # Reliable (as the plant in lockstep): best-effort and reliable subscribers both match.
         self.raw_pub = self.create_publisher(AcquisitionFrame, f'plant/raw/{board_name}',
-                                             QoSProfile(depth=10,
+                                             QoSProfile(depth=1000,
                                                         reliability=ReliabilityPolicy.RELIABLE))
         self.truth_pub = self.create_publisher(JointState, 'plant/truth/joint_states',
                                                SENSOR_QOS)

@@ -71,7 +71,10 @@ def test_serial_joint_states_equal_the_ground_truth(
             # Connected and receiving: the health turns clean once frames flow.
             assert wait_for(lambda: probe.last('sensors/health') is not None
                             and combined_flags(probe.last('sensors/health')) == 0, 20.0)
-            assert wait_for(lambda: len(probe.of('joint_states')) >= 250, 20.0)
+            # The scripted plant's 100 Hz timer runs in this test process and slows down when the
+            # machine is busy: wait for the samples, however long they take to come.
+            assert wait_for(lambda: len(probe.of('joint_states')) >= 250, 90.0), \
+                f"{len(probe.of('joint_states'))} joint_states, {len(plant.truth)} frames sent"
             with plant.lock:
                 plant.paused = True
                 truth = list(plant.truth)
