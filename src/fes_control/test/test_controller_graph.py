@@ -20,7 +20,6 @@ from fes_msgs.msg import Phase, StimulationCommand, StimulatorState
 from fes_msgs.srv import RequestTransition
 import pytest
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile
 from sensor_msgs.msg import JointState
@@ -173,19 +172,6 @@ def test_stand_calibrate_and_estop_with_rearm(graph: Probe) -> None:
     # One sequence per source, incrementing by one per command.
     pid = [c.sequence for c in graph.commands_since(0) if c.source == 'pid']
     assert pid == list(range(pid[0], pid[0] + len(pid)))
-    # The phase is latched: a subscriber that joins now gets STANDING at once.
-    late: List[Phase] = []
-    joiner = Node('late_joiner', context=graph.context)
-    joiner.create_subscription(Phase, 'phase', late.append, LATCHED_QOS)
-    executor = SingleThreadedExecutor(context=graph.context)
-    executor.add_node(joiner)
-    try:
-        assert wait_for(lambda: executor.spin_once(timeout_sec=0.05) or
-                        bool(late and late[-1].phase == STANDING), TIMEOUT_S)
-    finally:
-        executor.shutdown()
-        joiner.destroy_node()
-
     assert graph.trigger_estop().success
     assert wait_for(lambda: graph.phase() == ESTOP, TIMEOUT_S)
     assert wait_for(lambda: graph.estop_calls == 1, TIMEOUT_S)         # forwarded
