@@ -65,6 +65,10 @@ class SpinningExecutor:
         return self
 
     def __exit__(self, *exc_info: object) -> None:
+        self.stop()
+
+    def stop(self) -> None:
+        """Stop spinning and wait for the thread (idempotent): the nodes are then safe to edit."""
         self.executor.shutdown(timeout_sec=2.0)
         self._thread.join(timeout=5.0)
 

@@ -55,7 +55,10 @@ class BoardEmulatorNode(Node):
         path = self.board.plug()
         self.frames_in = 0
         self.frames_ignored = 0
-        self._replug_timer = None
+        # One timer, armed by each unplug and cancelled by its replug: a timer destroyed from
+        # a callback races the executor's wait set.
+        self._replug_timer = self.create_timer(self.unplug_s, self._replug)
+        self._replug_timer.cancel()
         qos = SENSOR_QOS
         if reliable:
             qos = QoSProfile(depth=SENSOR_QOS.depth, reliability=ReliabilityPolicy.RELIABLE)
@@ -99,15 +102,15 @@ class BoardEmulatorNode(Node):
             response.message = 'already unplugged'
             return response
         self.board.unplug()
-        self._replug_timer = self.create_timer(self.unplug_s, self._replug)
+        self._replug_timer.timer_period_ns = int(self.unplug_s * 1e9)
+        self._replug_timer.reset()
         response.success = True
         response.message = f'unplugged for {self.unplug_s} s'
         self.get_logger().warning(response.message)
         return response
 
     def _replug(self) -> None:
-        self.destroy_timer(self._replug_timer)
-        self._replug_timer = None
+        self._replug_timer.cancel()
         path = self.board.plug()
         self.get_logger().info(f'plugged back on {path}')
 

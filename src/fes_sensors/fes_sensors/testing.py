@@ -70,9 +70,13 @@ class ScriptedPlant(Node):
         self.timer = self.create_timer(1.0 / self.spec.rate_hz, self._tick)
 
     def vanish(self) -> None:
-        """Stop publishing and destroy the raw publisher, as a plant that exits."""
-        # The timer stays (destroying it while the executor waits on it races); a paused
-        # tick publishes nothing, and ticks hold the lock while they publish.
+        """
+        Stop publishing and destroy the raw publisher, as a plant that exits.
+
+        Call it only once the plant's executor has stopped: destroying a publisher while an
+        executor builds its wait set kills that executor's thread (rclpy InvalidHandle on the
+        publisher's event handlers).
+        """
         with self.lock:
             self.paused = True
             self.destroy_publisher(self.raw_pub)

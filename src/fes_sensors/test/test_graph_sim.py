@@ -67,7 +67,9 @@ def test_goniometer_on_the_plant_topic(
         def all_flags() -> set:
             return set(flags_of(health()).values()) if health() else {None}
 
-        with SpinningExecutor(rclpy_context, [plant, probe]):
+        # The plant spins alone so that it can stop before it vanishes (see vanish()).
+        plant_spin = SpinningExecutor(rclpy_context, [plant])
+        with SpinningExecutor(rclpy_context, [probe]), plant_spin:
             assert wait_for(lambda: all_flags() == {0} and len(probe.of('joint_states')) > 3,
                             20.0)
             # Angles: exactly the calibration of the counts sent; stamp = the frame's.
@@ -130,6 +132,7 @@ def test_goniometer_on_the_plant_topic(
                                                 atol=1e-12), 10.0)
 
             # The plant goes away: disconnected.
+            plant_spin.stop()
             plant.vanish()
             assert wait_for(lambda: all(f & SignalHealth.FLAG_DISCONNECTED
                                         for f in flags_of(health()).values()), 10.0)
@@ -154,11 +157,13 @@ def test_health_runs_on_wall_time_when_sim_time_stops(
         test_nodes.extend([plant, probe])
         probe.collect(SensorHealth, 'sensors/health', LATCHED_QOS)
         probe.collect(JointState, 'joint_states')
-        with SpinningExecutor(rclpy_context, [plant, probe]):
+        plant_spin = SpinningExecutor(rclpy_context, [plant])
+        with SpinningExecutor(rclpy_context, [probe]), plant_spin:
             assert wait_for(lambda: len(probe.of('joint_states')) > 5, 20.0)
             assert wait_for(lambda: probe.last('sensors/health') is not None and not any(
                 s.flags & SignalHealth.FLAG_DISCONNECTED
                 for s in probe.last('sensors/health').signals), 10.0)
+            plant_spin.stop()
             plant.vanish()
             assert wait_for(lambda: all(
                 s.flags & SignalHealth.FLAG_DISCONNECTED
