@@ -11,6 +11,7 @@ declared with its range; a bad value fails at start with its name.
 """
 
 import math
+import time
 from typing import Dict, Mapping, Optional
 
 from builtin_interfaces.msg import Time
@@ -27,6 +28,9 @@ from fes_msgs.msg import Phase, StimulationCommand, StimulatorState
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+
+# A controller that has not heard the latched phase by then says so (it commands zero).
+PHASE_WAIT_WARNING_S = 5.0
 
 
 def declare_specs(node: Node, specs: Mapping[str, ParamSpec]) -> Dict[str, object]:
@@ -70,6 +74,8 @@ class ControllerNode(Node):
                                'out commands older than its own timeout)', read_only=True)
         self.phase = SITTING
         self.previous_phase = SITTING
+        self.started_s = time.monotonic()
+        self.phase_received = False
         self.stimulator_blocked = False
         self.sequences: Dict[str, int] = {}
         self.rejected_samples = 0
@@ -93,6 +99,7 @@ class ControllerNode(Node):
             self.get_logger().error(f'unknown phase {msg.phase} ignored')
             return
         self.phase, self.previous_phase = msg.phase, msg.previous_phase
+        self.phase_received = True
         self._select()
 
     def on_stimulator_state(self, msg: StimulatorState) -> None:
@@ -133,6 +140,11 @@ class ControllerNode(Node):
 
     def on_timer(self) -> None:
         """In FAULT, publish the open-loop fallback (hold or ramp-down) on the node clock."""
+        waited_s = time.monotonic() - self.started_s
+        if not self.phase_received and waited_s > PHASE_WAIT_WARNING_S:
+            # The latched phase reaches a new subscriber within a second or two (discovery).
+            self.get_logger().warning(f'no phase from the supervisor after {waited_s:.0f} s: '
+                                      'commanding as SITTING (zero)', throttle_duration_sec=5.0)
         if self.phase != FAULT:
             return
         now = self.get_clock().now()

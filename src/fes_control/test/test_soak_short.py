@@ -27,7 +27,7 @@ def report() -> run_soak.SoakReport:
 
 
 def test_no_safety_rule_broke_while_stimulation_flowed(report: run_soak.SoakReport) -> None:
-    assert report.violations == []
+    assert report.violations == [], report.text()
     assert report.deliveries > 100 and report.peak_pulse_width_us > 0.0
     assert STANDING_UP in report.phases_seen
 

@@ -418,6 +418,8 @@ class Soak:
         if self.active is not None:
             if now - self.active.at_s > self.args.recover_timeout_s:
                 self.active.effect += '; gave up waiting for recovery'
+                if self.active.kind == 'controller_restart':
+                    self.active.effect += f' ({self._controller_view()})'
                 self.active = None
             return
         if not self.schedule or now < self.schedule[0].at_s \
@@ -455,6 +457,16 @@ class Soak:
         if self.set_emulator.service_is_ready():
             self.call(f'set {name}', self.set_emulator.call_async(
                 SetParameters.Request(parameters=[bool_parameter(name, value)])))
+
+    def _controller_view(self) -> str:
+        """Say what the graph shows of the restarted controller (to tell a hang from discovery)."""
+        process = self.nodes.processes[self._controller_index()].process
+        node = self.operator.node
+        seen = 'controller' in node.get_node_names()
+        return (f'process {"running" if process.poll() is None else "exited"}, node '
+                f'{"discovered" if seen else "not discovered"}, stim/command publishers '
+                f'{node.count_publishers("stim/command")}, phase publishers '
+                f'{node.count_publishers("phase")}')
 
     def _controller_index(self) -> int:
         return [spec.executable for spec in self.nodes.specs].index('controller')
@@ -596,6 +608,8 @@ def run(args: argparse.Namespace) -> SoakReport:
         analyse_bag(bags[-1], soak.wall0, soak.windows, report)
     else:
         report.gaps.append(Gap('(no recording)', 0.0, report.duration_s))
+    # Kept beside the node logs, so a failed run can be read with what the nodes said.
+    (work / 'soak_report.txt').write_text(report.text() + '\n')
     return report
 
 
