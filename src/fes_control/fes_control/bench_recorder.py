@@ -20,7 +20,7 @@ from fes_common.machine import describe_machine
 from fes_common.processes import NodeProcess
 from fes_common.testing import isolated_ros_environment, wait_for
 from fes_control.recording import bag_reader
-from fes_control.recording.bag_writer import BagWriter
+from fes_control.recording.bag_writer import BagWriter, DEFAULT_CHUNK_SIZE_BYTES
 import rclpy
 from rclpy.context import Context
 from rclpy.node import Node
@@ -102,7 +102,7 @@ def main() -> None:
     results = []
     with tempfile.TemporaryDirectory() as tmp:
         directory = pathlib.Path(tmp)
-        print(f'BagWriter alone (no DDS, zstd chunks of 64 KiB): '
+        print(f'BagWriter alone (no DDS, zstd chunks of {DEFAULT_CHUNK_SIZE_BYTES // 1024} KiB): '
               f'{writer_rate(directory):,.0f} messages/s')
         node = Node('bench_publisher', context=context)
         topics = [f'/bench/level_{i}' for i in range(len(rates))]

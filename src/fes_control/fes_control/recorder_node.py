@@ -13,7 +13,7 @@ from typing import Dict, List, Optional, Set
 from fes_common.node_main import run_node
 from fes_common.parameters import (
     declare_float, declare_int, declare_string, declare_string_list, ParameterError)
-from fes_control.recording.bag_writer import BagWriter, COMPRESSIONS
+from fes_control.recording.bag_writer import BagWriter, COMPRESSIONS, DEFAULT_CHUNK_SIZE_BYTES
 from fes_control.recording.schemas import import_message_class, ros2msg_schema, SchemaError
 from fes_control.recording.session_info import (
     default_session_name, session_path, software_identity)
@@ -102,7 +102,8 @@ class RecorderNode(Node):
         self._discovery_period_s = declare_float(
             self, 'discovery_period_s', 0.2, 0.01, 10.0,
             'How often the graph is polled for new topics, s', read_only=True)
-        chunk_size = declare_int(self, 'chunk_size_bytes', 64 * 1024, 256, 64 * 1024 * 1024,
+        chunk_size = declare_int(self, 'chunk_size_bytes', DEFAULT_CHUNK_SIZE_BYTES, 256,
+                                 64 * 1024 * 1024,
                                  'Message bytes per chunk, the most a crash loses', read_only=True)
         chunk_interval_s = declare_float(
             self, 'chunk_interval_s', 0.5, 0.01, 60.0,

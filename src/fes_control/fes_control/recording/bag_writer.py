@@ -6,6 +6,11 @@ file (flushed to the operating system) as soon as it holds ``chunk_size_bytes`` 
 data, or when ``maybe_flush()`` finds it older than ``chunk_interval_s``. A process killed with
 SIGKILL loses only the open chunk: everything before it is complete records in the file, which
 ``bag_reader.recover()`` turns back into an indexed MCAP.
+
+Memory: the MCAP summary, written at the end, needs one chunk index per chunk (with an offset
+per channel's message index), which the mcap Writer keeps until then: about 2.8 KiB per chunk of
+27 channels (measured), so a recorder's memory grows with the session, by chunk. Message indexes
+stay: readers such as rosbags need them. Fewer, larger chunks are the lever.
 """
 
 import time
@@ -21,6 +26,9 @@ MESSAGE_ENCODING = 'cdr'
 LIBRARY = 'fes_control.recording'
 COMPRESSIONS = {'none': CompressionType.NONE, 'lz4': CompressionType.LZ4,
                 'zstd': CompressionType.ZSTD}
+# 256 KiB: the whole graph records about 600 KB/s, so chunks close by size about every 0.4 s
+# and by age (0.5 s) otherwise; larger chunks mean fewer chunk indexes held (see Memory).
+DEFAULT_CHUNK_SIZE_BYTES = 256 * 1024
 # The mcap Writer must never close a chunk by itself: this writer decides when, and flushes.
 _NEVER = 1 << 62
 
@@ -28,7 +36,7 @@ _NEVER = 1 << 62
 class BagWriter:
     """Write raw CDR messages of ROS 2 topics to an MCAP file, chunk by chunk."""
 
-    def __init__(self, path: str, chunk_size_bytes: int = 64 * 1024,
+    def __init__(self, path: str, chunk_size_bytes: int = DEFAULT_CHUNK_SIZE_BYTES,
                  chunk_interval_s: float = 0.5, compression: str = 'zstd',
                  monotonic: Callable[[], float] = time.monotonic) -> None:
         if compression not in COMPRESSIONS:

@@ -23,7 +23,7 @@ from typing import Dict, List, Optional, Set, Tuple
 
 from fes_common.domains import DomainLease, isolated_ros_environment
 from fes_common.processes import NodeProcess
-from fes_common.qos import COMMAND_QOS
+from fes_common.qos import COMMAND_QOS, LATCHED_QOS
 from fes_common.ros_env import default_to_localhost_discovery
 from fes_control import graph
 from fes_control.recording.bag_reader import iter_decoded
@@ -104,6 +104,7 @@ class SoakReport:
     published: Dict[str, int] = field(default_factory=dict)
     gaps: List[Gap] = field(default_factory=list)
     excused_gaps: int = 0
+    excused_cuts: int = 0
     stalls: List[Gap] = field(default_factory=list)
     bag: str = ''
     phases_seen: Set[int] = field(default_factory=set)
@@ -138,7 +139,8 @@ class SoakReport:
             lines.append(f'    t = {fault.at_s:7.1f} s  {fault.kind:18s} in {fault.phase:11s} '
                          f'{back}{"; " + fault.effect if fault.effect else ""}')
         lines.append(f'  safety violations: {len(self.violations)} (over {self.deliveries} '
-                     'deliveries of the device)')
+                     'deliveries of the device; output stops with no controller excused by a '
+                     f'device fault latched: {self.excused_cuts})')
         for violation in self.violations[:20]:
             lines.append(f'    t = {violation.t_s:.3f} {violation.rule}: {violation.detail}')
         lines.append(f'  memory per node (RSS after {self.warmup_s:.0f} s warm-up -> end):')
@@ -241,6 +243,9 @@ class Soak:
                                  COMMAND_QOS)
         node.create_subscription(StimulationCommand, 'stim/command', self._on_command,
                                  COMMAND_QOS)
+        node.create_subscription(StimulatorState, 'stim/state', self._on_stimulator_state,
+                                 LATCHED_QOS)
+        self.device_latched = False
         self.triggers = {name: node.create_client(Trigger, name) for name in (
             'emergency_stop', 'stimulator/rearm', '/board_emulator/unplug')}
         self.set_emulator = node.create_client(SetParameters,
@@ -273,6 +278,14 @@ class Soak:
     def _on_delivered(self, msg: StimulationPulses) -> None:
         t = self._soak_time(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
         self.safety.delivered(t, list(msg.pulse_width_us), list(msg.current_ma))
+
+    def _on_stimulator_state(self, msg: StimulatorState) -> None:
+        latched = msg.device_state == StimulatorState.DEVICE_FAULT or \
+            msg.envelope_state == StimulatorState.ENVELOPE_FAULT
+        if latched and not self.device_latched:
+            self.safety.stimulator_latched(
+                self._soak_time(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9))
+        self.device_latched = latched
 
     def _on_command(self, msg: StimulationCommand) -> None:
         # The first command once the new process runs (the dead one's are all older).
@@ -591,6 +604,7 @@ def run(args: argparse.Namespace) -> SoakReport:
         nodes.start()
         soak = Soak(args, context, nodes, env, work)
         soak.run()
+        soak.safety.finish()
     finally:
         if soak is not None:
             soak.operator.close()
@@ -601,7 +615,8 @@ def run(args: argparse.Namespace) -> SoakReport:
                         soak.safety.deliveries, soak.memory, warmup_s=min(10.0, args.duration / 4),
                         phases_seen=soak.operator.phases_seen,
                         fault_entries=soak.operator.fault_entries,
-                        peak_pulse_width_us=soak.safety.peak_pulse_width_us)
+                        peak_pulse_width_us=soak.safety.peak_pulse_width_us,
+                        excused_cuts=soak.safety.excused_cuts)
     bags = sorted(bags_dir.glob(f'{name}*.mcap'))
     if bags:
         report.bag = str(bags[-1])
