@@ -26,7 +26,7 @@ from fes_common.processes import NodeProcess
 from fes_common.qos import COMMAND_QOS, LATCHED_QOS
 from fes_common.ros_env import default_to_localhost_discovery
 from fes_control import graph
-from fes_control.recording.bag_reader import iter_decoded
+from fes_control.recording.bag_reader import iter_decoded, read_channels, TopicInfo
 from fes_control.session import Graph, Operator, PHASE_NAMES
 from fes_control.soak.gaps import find_gaps, Gap, published_from_sequences, sequence_gaps
 from fes_control.soak.gaps import unexcused
@@ -52,6 +52,10 @@ LINK_FAULT_S = 0.6            # corrupted replies / dropped acks for this long (
 CONTROLLER_DEAD_S = 3.0
 MAX_GAP_S = 0.25              # 25 periods of a 100 Hz stream
 MEMORY_PERIOD_S = 2.0
+# Sensor-data QoS is best effort: DDS may drop a sample under load, by contract, and a recorder
+# cannot subscribe reliably to a best-effort publisher. Such topics pass when at least this share
+# is recorded; gaps in reliable topics always fail. Chosen (one frame in a thousand).
+BEST_EFFORT_MIN_SHARE = 0.999
 STAND_UP_GIVE_UP_S = 15.0     # the operator abandons a stand-up that has not come up by then
 RETRY_S = 0.5                 # the operator's retry period of re-arm and reset
 # Faults that show most while stimulating: the controller dying (hold, then ramp instead of a
@@ -102,8 +106,10 @@ class SoakReport:
     warmup_s: float
     recorded: Dict[str, int] = field(default_factory=dict)
     published: Dict[str, int] = field(default_factory=dict)
-    gaps: List[Gap] = field(default_factory=list)
+    gaps: List[Gap] = field(default_factory=list)           # in reliable topics
     excused_gaps: int = 0
+    best_effort_topics: Set[str] = field(default_factory=set)
+    best_effort_gaps: List[Gap] = field(default_factory=list)
     excused_cuts: int = 0
     stalls: List[Gap] = field(default_factory=list)
     bag: str = ''
@@ -117,11 +123,22 @@ class SoakReport:
         return [name for name, trace in self.memory.items()
                 if trace.grows_without_bound(self.warmup_s)]
 
+    def recorded_share(self, key: str) -> float:
+        """Return the share of a topic's published messages that were recorded."""
+        return self.recorded.get(key, 0) / self.published[key] if self.published.get(key) \
+            else 1.0
+
+    @property
+    def best_effort_short(self) -> List[str]:
+        """Return the best-effort topics recorded below BEST_EFFORT_MIN_SHARE."""
+        return [key for key in sorted(self.best_effort_topics)
+                if self.recorded_share(key) < BEST_EFFORT_MIN_SHARE]
+
     @property
     def ok(self) -> bool:
         """Return True if every check passed."""
         return (not self.violations and all(f.survived for f in self.faults)
-                and not self.growing and not self.gaps)
+                and not self.growing and not self.gaps and not self.best_effort_short)
 
     def text(self) -> str:
         """Return the soak report."""
@@ -147,11 +164,19 @@ class SoakReport:
         lines += summary(self.memory, self.warmup_s)
         lines.append('  recorded messages against published (from the sequence counters):')
         for key in sorted(self.published):
+            kind = 'best effort' if key in self.best_effort_topics else 'reliable'
             lines.append(f'    {key:34s} {self.recorded.get(key, 0):8d} / '
-                         f'{self.published[key]:8d}')
-        lines.append(f'  recording gaps (published, not recorded): {len(self.gaps)} unexcused, '
-                     f'{self.excused_gaps} inside injected fault windows')
+                         f'{self.published[key]:8d}  {kind}')
+        lines.append(f'  recording gaps (published, not recorded), reliable topics: '
+                     f'{len(self.gaps)} unexcused; all topics: {self.excused_gaps} inside '
+                     'injected fault windows')
         for gap in self.gaps[:20]:
+            lines.append(f'    {gap.topic} {gap.start_s:.2f} .. {gap.end_s:.2f} s')
+        worst = min((self.recorded_share(k) for k in self.best_effort_topics), default=1.0)
+        lines.append(f'  best-effort topics (sensor-data QoS, DDS may drop): '
+                     f'{len(self.best_effort_gaps)} gaps outside fault windows, lowest share '
+                     f'recorded {100 * worst:.3f} % (pass: {100 * BEST_EFFORT_MIN_SHARE:.1f} %)')
+        for gap in self.best_effort_gaps[:8]:
             lines.append(f'    {gap.topic} {gap.start_s:.2f} .. {gap.end_s:.2f} s')
         longest = max((g.length_s for g in self.stalls), default=0.0)
         lines.append(f'  joint_states stalls > {MAX_GAP_S} s (publisher paused, not a recording '
@@ -539,6 +564,15 @@ class Soak:
                 break
 
 
+def best_effort(channels: Dict[str, TopicInfo], key: str) -> bool:
+    """Return True if a recorded topic was offered best effort (its channel's QoS metadata)."""
+    info = channels.get('/' + key.split(' ')[0])
+    if info is None:
+        return False
+    offered = yaml.safe_load(info.metadata.get('offered_qos_profiles', '')) or []
+    return any(profile.get('reliability') == 'best_effort' for profile in offered)
+
+
 def analyse_bag(bag: pathlib.Path, t0_wall_s: float, windows: List[Tuple[float, float]],
                 report: SoakReport) -> None:
     """Count recorded against published messages, find recording gaps and stream stalls."""
@@ -559,8 +593,12 @@ def analyse_bag(bag: pathlib.Path, t0_wall_s: float, windows: List[Tuple[float, 
     missing: List[Gap] = []
     for key, items in sequenced.items():
         missing += sequence_gaps(key, items)
-    report.gaps = unexcused(missing, windows)
-    report.excused_gaps = len(missing) - len(report.gaps)
+    outside = unexcused(missing, windows)
+    report.excused_gaps = len(missing) - len(outside)
+    channels = read_channels(str(bag))
+    report.best_effort_topics = {key for key in sequenced if best_effort(channels, key)}
+    report.gaps = [g for g in outside if g.topic not in report.best_effort_topics]
+    report.best_effort_gaps = [g for g in outside if g.topic in report.best_effort_topics]
     report.stalls = find_gaps('joint_states', [t for t in stamps if t >= 0.0], MAX_GAP_S)
 
 
