@@ -15,15 +15,21 @@ from typing import Dict
 FIRST_DOMAIN = 2
 LAST_DOMAIN = 200
 LOCK_DIR = pathlib.Path(tempfile.gettempdir()) / 'fes_ros_domains'
+# Successive leases of one process (a test session) start after the last one, so each graph gets
+# a domain no earlier graph of the process used: a process killed with SIGKILL leaves Fast DDS
+# shared-memory ports behind (named by domain and participant index), and a later participant
+# opening a stale port can lose or stall its traffic (eProsima/Fast-DDS issues 5053, 5469).
+_leases_taken = 0
 
 
 class DomainLease:
     """An exclusive claim on one ROS domain ID, held through an flock'ed file."""
 
     def __init__(self) -> None:
+        global _leases_taken
         LOCK_DIR.mkdir(exist_ok=True)
-        start = FIRST_DOMAIN + (os.getpid() % (LAST_DOMAIN - FIRST_DOMAIN))
         span = LAST_DOMAIN - FIRST_DOMAIN + 1
+        start = FIRST_DOMAIN + (os.getpid() + _leases_taken) % span
         for offset in range(span):
             domain = FIRST_DOMAIN + (start - FIRST_DOMAIN + offset) % span
             handle = open(LOCK_DIR / f'{domain}.lock', 'w')
@@ -34,6 +40,7 @@ class DomainLease:
                 continue
             self.domain_id = domain
             self._handle = handle
+            _leases_taken += offset + 1
             return
         raise RuntimeError('no free ROS domain ID left to lease')
 

@@ -17,6 +17,15 @@ def test_leases_are_distinct_within_a_process() -> None:
             lease.release()
 
 
+def test_successive_leases_of_a_process_do_not_reuse_a_released_domain() -> None:
+    used = []
+    for _ in range(20):
+        lease = DomainLease()
+        used.append(lease.domain_id)
+        lease.release()
+    assert len(set(used)) == 20, used
+
+
 def test_a_leased_domain_is_refused_to_another_process() -> None:
     lease = DomainLease()
     try:
