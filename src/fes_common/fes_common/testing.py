@@ -13,7 +13,6 @@ import time
 from typing import Callable, Dict, Iterator, List
 
 from fes_common.domains import DomainLease, isolated_ros_environment, LOCK_DIR  # noqa: F401
-from fes_common.fastdds_shm import remove_stale_files
 from fes_common.processes import node_executable, NodeProcess  # noqa: F401 (re-exported)
 import pytest
 import rclpy
@@ -25,7 +24,6 @@ from rclpy.node import Node
 @pytest.fixture
 def ros_domain_id(monkeypatch: pytest.MonkeyPatch) -> Iterator[int]:
     """Lease a domain ID of this test's own and set it, with LOCALHOST discovery, in os.environ."""
-    remove_stale_files()   # what SIGKILLed nodes of earlier tests left in /dev/shm
     lease = DomainLease()
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     monkeypatch.setenv('ROS_DOMAIN_ID', str(lease.domain_id))
