@@ -184,8 +184,6 @@ class SensorNode(Node):
     # --- health out ---------------------------------------------------------------------
 
     def _on_health_timer(self) -> None:
-        if not self.context.ok():
-            return   # shutting down (Ctrl-C): publishing now would raise and exit non-zero
         with self._lock:
             if self._reader is None:
                 # The plant stands in for the board: no publisher means nothing is connected.
