@@ -17,7 +17,7 @@ from fes_common.processes import node_executable, NodeProcess  # noqa: F401 (re-
 import pytest
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 
@@ -52,10 +52,17 @@ def rclpy_context(ros_domain_id: int) -> Iterator[Context]:
 
 
 class SpinningExecutor:
-    """A multi-threaded executor spinning the given nodes in a background thread."""
+    """
+    A single-threaded executor spinning the given nodes in a background thread.
+
+    Single-threaded: rclpy's MultiThreadedExecutor spends most of a core re-polling entities
+    whose callbacks are in flight, which starved the nodes under test on a 2-core machine
+    (a lockstep graph ran 4 times slower than real time). Tests call services and wait on
+    futures from their own thread, so one spinning thread is enough.
+    """
 
     def __init__(self, context: Context, nodes: List[Node]) -> None:
-        self.executor = MultiThreadedExecutor(num_threads=2, context=context)
+        self.executor = SingleThreadedExecutor(context=context)
         for node in nodes:
             self.executor.add_node(node)
         self._thread = threading.Thread(target=self.executor.spin, daemon=True)

@@ -7,6 +7,7 @@ work (schemas, QoS metadata, chunks flushed for crash safety) is in fes_control.
 """
 
 from array import array
+from dataclasses import dataclass
 import time
 from typing import Dict, List, Optional, Set
 
@@ -19,6 +20,7 @@ from fes_control.recording.session_info import (
     default_session_name, session_path, software_identity)
 from fes_control.recording.topic_filter import TopicFilter
 from rcl_interfaces.srv import GetParameters, ListParameters
+from rclpy.client import Client
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
@@ -55,6 +57,22 @@ def matching_qos(offered: List[QoSProfile], depth: int) -> QoSProfile:
         depth=max([depth] + [q.depth for q in offered]),
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+# A node whose parameter services do not answer within this is recorded without parameters.
+PARAMETER_QUERY_TIMEOUT_S = 5.0
+
+
+@dataclass
+class ParameterQuery:
+    """The parameter clients of the one node being asked for its parameters."""
+
+    node: str
+    lister: Client
+    getter: Client
+    started_s: float
+    asked: bool = False
+    done: bool = False
 
 
 class _ChannelCallback:
@@ -145,7 +163,8 @@ class RecorderNode(Node):
         self._subscriptions_by_topic: Dict[str, object] = {}
         self._skipped: Set[str] = set()
         self._nodes_seen: Set[str] = set()
-        self._param_clients: Dict[str, tuple] = {}
+        self._nodes_to_query: List[str] = []
+        self._query: Optional[ParameterQuery] = None
         # Wall-clock timers: on sim time, discovery and the crash-safety flush must not wait
         # for /clock (nor stop when the simulation pauses).
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -208,37 +227,53 @@ class RecorderNode(Node):
         self._writer.write(channel_id, log_ns, data, info.get('source_timestamp'))
 
     def _query_new_nodes(self) -> None:
-        """Ask each node seen for the first time for all its parameters (asynchronously)."""
+        """
+        Record each new node's parameters, asking one node at a time (asynchronously).
+
+        One at a time: every client is a DDS writer and reader that all participants must
+        discover; creating the clients of a dozen nodes at once (a graph starting) stalled the
+        graph's publishers long enough to lose messages.
+        """
         for name, namespace in self.get_node_names_and_namespaces():
             fqn = namespace.rstrip('/') + '/' + name
-            if fqn == self.get_fully_qualified_name() or fqn in self._nodes_seen:
-                continue
-            clients = self._param_clients.get(fqn)
-            if clients is None:
-                clients = (self.create_client(ListParameters, f'{fqn}/list_parameters'),
-                           self.create_client(GetParameters, f'{fqn}/get_parameters'))
-                self._param_clients[fqn] = clients
-            if not all(c.service_is_ready() for c in clients):
-                continue            # try again at the next discovery tick
-            self._nodes_seen.add(fqn)
-            future = clients[0].call_async(ListParameters.Request())
-            future.add_done_callback(lambda f, n=fqn: self._on_parameter_names(n, f))
+            if fqn != self.get_fully_qualified_name() and fqn not in self._nodes_seen:
+                self._nodes_seen.add(fqn)
+                self._nodes_to_query.append(fqn)
+        if self._query is None:
+            if not self._nodes_to_query:
+                return
+            fqn = self._nodes_to_query.pop(0)
+            self._query = ParameterQuery(
+                fqn, self.create_client(ListParameters, f'{fqn}/list_parameters'),
+                self.create_client(GetParameters, f'{fqn}/get_parameters'), time.monotonic())
+        query = self._query
+        if time.monotonic() - query.started_s > PARAMETER_QUERY_TIMEOUT_S:
+            self.get_logger().warning(
+                f'parameters of {query.node} not recorded: its parameter services did not '
+                f'answer within {PARAMETER_QUERY_TIMEOUT_S:.0f} s')
+            self._end_query()
+        elif not query.asked and query.lister.service_is_ready() and \
+                query.getter.service_is_ready():
+            query.asked = True
+            future = query.lister.call_async(ListParameters.Request())
+            future.add_done_callback(lambda f, q=query: self._on_parameter_names(q, f))
 
-    def _on_parameter_names(self, fqn: str, future: Future) -> None:
+    def _on_parameter_names(self, query: 'ParameterQuery', future: Future) -> None:
         """Request the values of the listed parameters."""
         result = future.result()
-        if result is None:
-            self._drop_parameter_clients(fqn)
+        if result is None or query is not self._query:
+            self._end_query(query)
             return
         names = list(result.result.names)
-        request = GetParameters.Request(names=names)
-        future = self._param_clients[fqn][1].call_async(request)
-        future.add_done_callback(lambda f, n=fqn, ns=names: self._on_parameter_values(n, ns, f))
+        future = query.getter.call_async(GetParameters.Request(names=names))
+        future.add_done_callback(
+            lambda f, q=query, ns=names: self._on_parameter_values(q, ns, f))
 
-    def _on_parameter_values(self, fqn: str, names: List[str], future: Future) -> None:
+    def _on_parameter_values(self, query: 'ParameterQuery', names: List[str],
+                             future: Future) -> None:
         """Record a node's parameters as a ros__parameters YAML metadata record."""
         result = future.result()
-        self._drop_parameter_clients(fqn)
+        self._end_query(query)
         if result is None or self._writer.closed:
             return
         values = {}
@@ -247,13 +282,20 @@ class RecorderNode(Node):
             # Array parameters come back as array.array or lists; YAML wants lists.
             is_array = isinstance(python_value, (array, list, tuple))
             values[name] = list(python_value) if is_array else python_value
-        text = yaml.safe_dump({fqn: {'ros__parameters': values}}, sort_keys=True)
-        self._writer.add_metadata(f'parameters:{fqn}', {'node': fqn, 'parameters_yaml': text})
+        text = yaml.safe_dump({query.node: {'ros__parameters': values}}, sort_keys=True)
+        self._writer.add_metadata(f'parameters:{query.node}',
+                                  {'node': query.node, 'parameters_yaml': text})
 
-    def _drop_parameter_clients(self, fqn: str) -> None:
-        """Destroy a node's parameter clients once done (each one costs every executor wait)."""
-        for client in self._param_clients.pop(fqn, ()):
-            self.destroy_client(client)
+    def _end_query(self, query: Optional['ParameterQuery'] = None) -> None:
+        """Destroy the query's clients (each one costs every executor wait); allow the next."""
+        query = query or self._query
+        if query is None or query.done:
+            return
+        query.done = True
+        self.destroy_client(query.lister)
+        self.destroy_client(query.getter)
+        if query is self._query:
+            self._query = None
 
     def destroy_node(self) -> None:
         """Finish the file (last chunk, summary, footer) before the node goes away."""

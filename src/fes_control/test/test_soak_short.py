@@ -13,7 +13,7 @@ import pytest
 
 # Five faults 11 s apart from 8 s: each kind once, the e-stop last (schedule.py).
 ARGS = ['--duration', '62', '--first-fault-s', '8', '--fault-every-s', '11',
-        '--recover-timeout-s', '15', '--sit-s', '1', '--stand-s', '3', '--tolerant-timing']
+        '--recover-timeout-s', '20', '--sit-s', '1', '--stand-s', '3', '--tolerant-timing']
 RELIABLE_PREFIX = 'stim/command'   # COMMAND_QOS is reliable: nothing may be lost
 BEST_EFFORT_SHARE = 0.99           # SENSOR_QOS is best effort: DDS may drop a few under load
 

@@ -56,7 +56,7 @@ MEMORY_PERIOD_S = 2.0
 # cannot subscribe reliably to a best-effort publisher. Such topics pass when at least this share
 # is recorded; gaps in reliable topics always fail. Chosen (one frame in a thousand).
 BEST_EFFORT_MIN_SHARE = 0.999
-STAND_UP_GIVE_UP_S = 15.0     # the operator abandons a stand-up that has not come up by then
+STAND_UP_GIVE_UP_S = 10.0     # the operator abandons a stand-up that has not come up by then
 RETRY_S = 0.5                 # the operator's retry period of re-arm and reset
 # Faults that show most while stimulating: the controller dying (hold, then ramp instead of a
 # cut) and the e-stop (output to zero). Injected in these phases if one comes within the wait.
