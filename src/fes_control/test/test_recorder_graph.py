@@ -23,6 +23,7 @@ from fes_msgs.msg import StimulationCommand
 import numpy
 import pytest
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.highlevel import AnyReader
 from rosgraph_msgs.msg import Clock
@@ -180,6 +181,12 @@ def _probe(volatile: Dict[str, tuple], path: pathlib.Path) -> bool:
 @pytest.mark.graph
 def test_two_readers_decode_what_was_published(rclpy_context, ros_env, tmp_path) -> None:
     node = Node('rec_test_publisher', context=rclpy_context)
+    # Parameters are asked for one node at a time; a node without parameter services is given
+    # up on (after PARAMETER_QUERY_TIMEOUT_S) and does not hold up the others.
+    second = Node('rec_test_second', context=rclpy_context,
+                  parameter_overrides=[Parameter('gain', value=2.5)],
+                  automatically_declare_parameters_from_overrides=True)
+    mute = Node('rec_test_mute', context=rclpy_context, start_parameter_services=False)
     phase_pub = node.create_publisher(Phase, 'phase', LATCHED_QOS)
     health_pub = node.create_publisher(SensorHealth, 'sensors/health', LATCHED_QOS)
     # Latched state published before the recorder exists must still be recorded.
@@ -199,7 +206,7 @@ def test_two_readers_decode_what_was_published(rclpy_context, ros_env, tmp_path)
     volatile = {'/joint_states': (joints_pub, make_joint_state(999)),
                 '/stim/command': (command_pub, make_command(999, source='probe')),
                 '/insoles': (insoles_pub, make_insoles(999))}
-    with SpinningExecutor(rclpy_context, [node]), \
+    with SpinningExecutor(rclpy_context, [node, second, mute]), \
             NodeProcess('fes_control', 'recorder', ros_env, args, log_path=log) as recorder:
         # A volatile reader takes only what is published after it has matched the writer, and
         # only the reader knows when: publish probes until each topic has one in the file.
@@ -224,8 +231,10 @@ def test_two_readers_decode_what_was_published(rclpy_context, ros_env, tmp_path)
         assert wait_for(lambda: _recorded_topics(path).get('/late/topic', 0) == 2, 20.0,
                         poll_s=0.05)
         # The recorder asks every node for its parameters and records them as metadata.
-        assert wait_for(lambda: 'parameters:/rec_test_publisher' in _metadata_names(path),
-                        10.0, poll_s=0.1)
+        wanted = {'parameters:/rec_test_publisher', 'parameters:/rec_test_second'}
+        assert wait_for(lambda: wanted <= set(_metadata_names(path)), 20.0, poll_s=0.1)
+        assert wait_for(lambda: 'parameters of /rec_test_mute not recorded' in
+                        pathlib.Path(log).read_text(), 20.0, poll_s=0.1)
         recorder.process.send_signal(signal.SIGTERM)
         assert recorder.process.wait(timeout=10.0) == 0
     path = str(path)
@@ -251,8 +260,11 @@ def test_two_readers_decode_what_was_published(rclpy_context, ros_env, tmp_path)
     assert metadata['session']['session_name'] == 'readers'
     assert len(metadata['session']['git_revision']) in (40, len('unknown'))
     assert 'use_sim_time: false' in metadata['parameters:/rec_test_publisher']['parameters_yaml']
+    assert 'gain: 2.5' in metadata['parameters:/rec_test_second']['parameters_yaml']
+    assert 'parameters:/rec_test_mute' not in metadata
     assert metadata['patient']['profile_yaml'] == PATIENT.read_text()
-    node.destroy_node()
+    for each in (node, second, mute):
+        each.destroy_node()
 
 
 def _metadata_names(path: pathlib.Path) -> List[str]:
