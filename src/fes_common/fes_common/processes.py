@@ -3,7 +3,7 @@
 import pathlib
 import signal
 import subprocess
-from typing import Dict, List, Optional
+from typing import Dict, Iterable, List, Optional
 
 
 def node_executable(package: str, executable: str) -> str:
@@ -27,6 +27,7 @@ class NodeProcess:
         self._log = open(log_path, 'w') if log_path else subprocess.DEVNULL
         self.process = subprocess.Popen(command, env=env, stdout=self._log,
                                         stderr=subprocess.STDOUT)
+        self._stop_requested = False
 
     def __enter__(self) -> 'NodeProcess':
         return self
@@ -34,15 +35,33 @@ class NodeProcess:
     def __exit__(self, *exc_info: object) -> None:
         self.stop()
 
+    def request_stop(self) -> None:
+        """Send SIGINT once (the node's Ctrl-C path); ``stop`` then waits for the exit."""
+        if self.process.poll() is None and not self._stop_requested:
+            self._stop_requested = True
+            self.process.send_signal(signal.SIGINT)
+
     def stop(self, timeout_s: float = 5.0) -> Optional[int]:
         """SIGINT, then SIGKILL after ``timeout_s``; return the exit code."""
-        if self.process.poll() is None:
-            self.process.send_signal(signal.SIGINT)
-            try:
-                self.process.wait(timeout=timeout_s)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
+        self.request_stop()
+        try:
+            self.process.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()
         if self._log is not subprocess.DEVNULL:
             self._log.close()
         return self.process.returncode
+
+
+def stop_all(processes: Iterable[NodeProcess], timeout_s: float = 5.0) -> List[Optional[int]]:
+    """
+    Stop several node processes at once and return their exit codes.
+
+    SIGINT goes to all of them first, so their shutdowns (about 0.3 s each, mostly DDS) overlap
+    instead of adding up; each then gets ``timeout_s`` before SIGKILL.
+    """
+    processes = list(processes)
+    for process in processes:
+        process.request_stop()
+    return [process.stop(timeout_s) for process in processes]

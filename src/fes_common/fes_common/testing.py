@@ -13,7 +13,7 @@ import time
 from typing import Callable, Dict, Iterator, List
 
 from fes_common.domains import DomainLease, isolated_ros_environment, LOCK_DIR  # noqa: F401
-from fes_common.processes import node_executable, NodeProcess  # noqa: F401 (re-exported)
+from fes_common.processes import node_executable, NodeProcess, stop_all  # noqa: F401 (re-exported)
 import pytest
 import rclpy
 from rclpy.context import Context

@@ -16,7 +16,7 @@ import time
 from typing import Callable, Dict, List, Optional
 
 from fes_common.domains import DomainLease, isolated_ros_environment
-from fes_common.processes import NodeProcess
+from fes_common.processes import NodeProcess, stop_all
 from fes_common.qos import LATCHED_QOS
 from fes_common.ros_env import default_to_localhost_discovery
 from fes_control import graph, session_report
@@ -139,11 +139,11 @@ class Graph:
                                    f'{self.log_dir / (spec.executable + ".log")}')
 
     def stop(self) -> None:
-        """Stop the recorder first (so it finishes its file), then the rest in reverse order."""
+        """Stop the recorder first (it records to the end and finishes its file), then the rest."""
         recorders = [p for p in self.processes if p.command[0].endswith('/recorder')]
-        others = [p for p in reversed(self.processes) if p not in recorders]
-        for process in recorders + others:
+        for process in recorders:
             process.stop(timeout_s=10.0)
+        stop_all([p for p in reversed(self.processes) if p not in recorders], timeout_s=10.0)
 
 
 def parse_args(argv: Optional[List[str]]) -> argparse.Namespace:

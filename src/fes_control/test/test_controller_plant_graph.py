@@ -18,7 +18,7 @@ import threading
 from typing import Dict, List, Tuple
 
 from fes_common.qos import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
-from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
+from fes_common.testing import NodeProcess, SpinningExecutor, stop_all, wait_for
 from fes_control.controllers.phases import BUCKLE1, BUCKLE2, SIT_DOWN, SITTING, STANDING
 from fes_control.controllers.phases import STANDING_UP
 from fes_msgs.msg import Phase, StimulationCommand, StimulationPulses
@@ -118,8 +118,7 @@ def run_session(strategy: str, ros_env: Dict[str, str], context: object,
                 entered = next(t for t, phase in observer.phases if phase == SIT_DOWN)
             return phases, observer.knee_velocity_at(entered)
     finally:
-        for node in reversed(nodes):
-            node.stop()
+        stop_all(reversed(nodes))
         observer.destroy_node()
 
 

@@ -11,6 +11,8 @@ from fes_control.soak import run_soak
 from fes_control.soak.schedule import FAULT_KINDS
 import pytest
 
+pytestmark = pytest.mark.graph   # the soak leases a ROS domain and starts the graph itself
+
 # Five faults 11 s apart from 8 s: each kind once, the e-stop last (schedule.py).
 ARGS = ['--duration', '62', '--first-fault-s', '8', '--fault-every-s', '11',
         '--recover-timeout-s', '20', '--sit-s', '1', '--stand-s', '3', '--tolerant-timing']

@@ -3,6 +3,9 @@
 import math
 
 from fes_control.timing import bench_loop
+import pytest
+
+pytestmark = pytest.mark.graph   # starts node processes on a ROS domain it leases itself
 
 
 def test_the_benchmark_pairs_most_samples_of_both_chains_and_reads_cpu_shares() -> None:

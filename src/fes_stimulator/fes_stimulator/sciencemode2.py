@@ -94,6 +94,9 @@ def crc8(data: bytes) -> int:
 
 def stuff(data: bytes) -> bytes:
     """Escape F0, 0F and 81 as 81 followed by the byte XOR 55."""
+    data = bytes(data)
+    if all(data.find(special) < 0 for special in _SPECIAL):
+        return data                 # the common case, scanned in C
     out = bytearray()
     for byte in data:
         if byte in _SPECIAL:
@@ -105,18 +108,13 @@ def stuff(data: bytes) -> bytes:
 
 def unstuff(data: bytes) -> bytes:
     """Undo ``stuff``; raise ScienceMode2Error on a dangling or invalid escape."""
-    out = bytearray()
-    index = 0
-    while index < len(data):
-        byte = data[index]
-        if byte == STUFF:
-            if index + 1 >= len(data) or data[index + 1] not in _STUFFED_SPECIAL:
-                raise ScienceMode2Error('invalid stuffing escape')
-            out.append(data[index + 1] ^ STUFF_KEY)
-            index += 2
-        else:
-            out.append(byte)
-            index += 1
+    pieces = bytes(data).split(bytes((STUFF,)))
+    out = bytearray(pieces[0])
+    for piece in pieces[1:]:        # each piece follows an escape byte
+        if not piece or piece[0] not in _STUFFED_SPECIAL:
+            raise ScienceMode2Error('invalid stuffing escape')
+        out.append(piece[0] ^ STUFF_KEY)
+        out += piece[1:]
     return bytes(out)
 
 
@@ -347,6 +345,16 @@ class PacketParser:
             return 'restart', 1
         if len(buffer) > 3 and buffer[3] != STUFF:
             return 'restart', 1
+        # Fast path, scanned in C: no escape before the first stop or start byte, so every
+        # byte up to it is plain (the loop below gives the same answer, a byte at a time).
+        ends = [i for i in (buffer.find(STOP, 5), buffer.find(START, 5)) if i >= 0]
+        end = min(ends) if ends else len(buffer)
+        if buffer.find(STUFF, 5, end) < 0:
+            if max(end, 5) > MAX_FRAME + (0 if ends else 1):
+                return 'restart', 1
+            if not ends:
+                return 'partial', 0
+            return ('stop' if buffer[end] == STOP else 'restart'), end
         index = 5
         while index < len(buffer):
             byte = buffer[index]

@@ -15,7 +15,7 @@ from typing import Callable, Dict, List, Optional
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from fes_common.qos import COMMAND_QOS, LATCHED_QOS
-from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
+from fes_common.testing import NodeProcess, SpinningExecutor, stop_all, wait_for
 from fes_msgs.msg import Phase, StimulationCommand, StimulationPulses, StimulatorState
 from rclpy.context import Context
 from rclpy.node import Node
@@ -202,8 +202,7 @@ class GraphRig:
         self.client.request_source = None
         self.client.timer.cancel()
         self.executor.__exit__(*exc_info)
-        for process in reversed(self.processes):
-            process.stop()
+        stop_all(reversed(self.processes))
         self.client.destroy_node()
 
     def logs(self) -> str:

@@ -28,7 +28,7 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 from fes_common.domains import DomainLease, isolated_ros_environment
 from fes_common.machine import describe_machine
-from fes_common.processes import NodeProcess
+from fes_common.processes import NodeProcess, stop_all
 from fes_common.qos import LATCHED_QOS
 from fes_control.graph import CONFIG, NodeSpec
 from fes_control.timing import baseline_nodes, pattern
@@ -218,8 +218,7 @@ def run_project(rate_hz: float, seconds: float, env: Dict[str, str], context: Co
                        lambda k: gonio.write(gonio.encode(k, pattern.sample_counts(k))),
                        lambda k: widths[k % cycle], pids, check)
     finally:
-        for _, process in processes:
-            process.stop()
+        stop_all(process for _, process in processes)
         executor.shutdown()
         node.destroy_node()
         device.stop()
