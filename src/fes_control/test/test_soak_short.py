@@ -13,8 +13,9 @@ import pytest
 
 pytestmark = pytest.mark.graph   # the soak leases a ROS domain and starts the graph itself
 
-# Five faults 11 s apart from 8 s: each kind once, the e-stop last (schedule.py).
-ARGS = ['--duration', '62', '--first-fault-s', '8', '--fault-every-s', '11',
+# Five faults 9 s apart from 6 s: each kind once, the e-stop last (schedule.py); the soak goes
+# on past the duration until the last one is injected and recovered from.
+ARGS = ['--duration', '43', '--first-fault-s', '6', '--fault-every-s', '9',
         '--recover-timeout-s', '20', '--sit-s', '1', '--stand-s', '3', '--tolerant-timing']
 RELIABLE_PREFIX = 'stim/command'   # COMMAND_QOS is reliable: nothing may be lost
 BEST_EFFORT_SHARE = 0.99           # SENSOR_QOS is best effort: DDS may drop a few under load

@@ -1,6 +1,9 @@
 """
 Fuzz: 100,000 hostile commands per protocol, and not one value on the wire above its limit.
 
+Each protocol is fuzzed in two independent runs of 50,000 commands (two seeds), so that the
+suite's two workers share the work.
+
 In-process (fast): the command filter, the envelope, the encoder and the emulated device, with
 the host's bytes decoded again by an independent parser. test_graph.py runs a shorter fuzz
 through the real nodes and a pty.
@@ -19,7 +22,7 @@ from fes_stimulator.loopback import LoopbackTransport
 from fes_stimulator.stimulator_core import CommandFilter, FilterConfig, StimulatorCore
 import pytest
 
-COMMANDS = 100_000
+COMMANDS = 50_000         # per run; two runs (seeds) per protocol
 ACTIVE = [0, 1, 2, 4, 5, 6]
 WIDTH_LIMITS = [320.0, 250.0, 250.0, 0.0, 300.0, 200.0, 180.0, 0.0]
 CURRENT_LIMITS = [110.0, 100.0, 90.0, 0.0, 126.0, 80.0, 60.0, 0.0]
@@ -69,9 +72,10 @@ def decode_wire(protocol: str, wire: bytes) -> List[List[Tuple[int, int, int]]]:
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize('seed', [2026, 2027])
 @pytest.mark.parametrize('protocol', ['sciencemode1', 'sciencemode2'])
-def test_hostile_commands_never_exceed_limits(protocol: str) -> None:
-    rng = random.Random(2026)
+def test_hostile_commands_never_exceed_limits(protocol: str, seed: int) -> None:
+    rng = random.Random(seed)
     device = make_device(protocol)
     transport = LoopbackTransport(device)
     link = StimulatorLink(LinkConfig(protocol, ACTIVE), lambda: transport)

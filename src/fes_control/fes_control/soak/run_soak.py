@@ -551,7 +551,8 @@ class Soak:
         self.t0 = self.operator.t0 = time.monotonic()
         self.wall0 = time.time()
         self.stage_t = 0.0
-        while self.now() < self.args.duration or self.active is not None:
+        # Every scheduled fault is injected, even one a recovery has pushed past the duration.
+        while self.now() < self.args.duration or self.active is not None or self.schedule:
             self.operator.executor.spin_once(timeout_sec=0.01)
             self.check_nodes()
             self.sample_memory()
