@@ -1,5 +1,5 @@
 """
-A short soak of the whole real-time graph under every injected fault (about two minutes).
+A short soak of the whole real-time graph under every injected fault (about a minute).
 
 One run (module fixture) of ``fes_control.soak.run_soak`` with each fault kind once, then the
 checks of its report. Timing margins are not asserted: ``--tolerant-timing`` keeps a loaded test
