@@ -57,9 +57,10 @@ def test_a_bad_node_construction_propagates_and_shuts_down(ros_domain_id: int) -
 class SignalledMidCallback(Node):
     """A timer callback that receives SIGINT part-way through its work, as Ctrl-C may land."""
 
+    completed = False   # set by the callback once its work is done
+
     def __init__(self) -> None:
         super().__init__('signalled_mid_callback')
-        self.completed = False
         self.timer = self.create_timer(0.01, self.on_timer)
 
     def on_timer(self) -> None:

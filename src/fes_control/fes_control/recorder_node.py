@@ -251,17 +251,17 @@ class RecorderNode(Node):
             self.get_logger().warning(
                 f'parameters of {query.node} not recorded: its parameter services did not '
                 f'answer within {PARAMETER_QUERY_TIMEOUT_S:.0f} s')
-            self._end_query()
+            self._end_query(query)
         elif not query.asked and query.lister.service_is_ready() and \
                 query.getter.service_is_ready():
             query.asked = True
             future = query.lister.call_async(ListParameters.Request())
             future.add_done_callback(lambda f, q=query: self._on_parameter_names(q, f))
 
-    def _on_parameter_names(self, query: 'ParameterQuery', future: Future) -> None:
+    def _on_parameter_names(self, query: ParameterQuery, future: Future) -> None:
         """Request the values of the listed parameters."""
         result = future.result()
-        if result is None or query is not self._query:
+        if result is None or query.done:
             self._end_query(query)
             return
         names = list(result.result.names)
@@ -269,7 +269,7 @@ class RecorderNode(Node):
         future.add_done_callback(
             lambda f, q=query, ns=names: self._on_parameter_values(q, ns, f))
 
-    def _on_parameter_values(self, query: 'ParameterQuery', names: List[str],
+    def _on_parameter_values(self, query: ParameterQuery, names: List[str],
                              future: Future) -> None:
         """Record a node's parameters as a ros__parameters YAML metadata record."""
         result = future.result()
@@ -286,16 +286,14 @@ class RecorderNode(Node):
         self._writer.add_metadata(f'parameters:{query.node}',
                                   {'node': query.node, 'parameters_yaml': text})
 
-    def _end_query(self, query: Optional['ParameterQuery'] = None) -> None:
+    def _end_query(self, query: ParameterQuery) -> None:
         """Destroy the query's clients (each one costs every executor wait); allow the next."""
-        query = query or self._query
-        if query is None or query.done:
-            return
+        if query.done:
+            return              # already ended (timed out before its answer came)
         query.done = True
         self.destroy_client(query.lister)
         self.destroy_client(query.getter)
-        if query is self._query:
-            self._query = None
+        self._query = None      # only the current query is ever not done
 
     def destroy_node(self) -> None:
         """Finish the file (last chunk, summary, footer) before the node goes away."""

@@ -346,15 +346,20 @@ class PacketParser:
         if len(buffer) > 3 and buffer[3] != STUFF:
             return 'restart', 1
         # Fast path, scanned in C: no escape before the first stop or start byte, so every
-        # byte up to it is plain (the loop below gives the same answer, a byte at a time).
+        # byte up to it is plain (_scan_bytewise gives the same answer, a byte at a time).
         ends = [i for i in (buffer.find(STOP, 5), buffer.find(START, 5)) if i >= 0]
         end = min(ends) if ends else len(buffer)
-        if buffer.find(STUFF, 5, end) < 0:
-            if max(end, 5) > MAX_FRAME + (0 if ends else 1):
-                return 'restart', 1
-            if not ends:
-                return 'partial', 0
-            return ('stop' if buffer[end] == STOP else 'restart'), end
+        if buffer.find(STUFF, 5, end) >= 0:
+            return self._scan_bytewise()
+        if max(end, 5) > MAX_FRAME + (0 if ends else 1):
+            return 'restart', 1
+        if not ends:
+            return 'partial', 0
+        return ('stop' if buffer[end] == STOP else 'restart'), end
+
+    def _scan_bytewise(self) -> Tuple[str, int]:
+        """``_scan`` after its header checks, one byte at a time (frames with escapes)."""
+        buffer = self._buffer
         index = 5
         while index < len(buffer):
             byte = buffer[index]

@@ -178,3 +178,22 @@ def test_parameter_errors(call, message: str) -> None:
 def test_timing_codes() -> None:
     assert sm2.t2_ms(13) == 8.0 and sm2.t1_ms(38) == 20.0
     assert sm2.t1_code_for_period(50.0) == 98
+
+
+def test_fast_frame_scan_agrees_with_the_bytewise_scan() -> None:
+    # Frames cut anywhere, around the longest frame, with stray start, stop and escape bytes:
+    # the C-speed path of _scan and the byte loop must give the same answer every time.
+    rng = random.Random(7)
+    special = [sm2.START, sm2.STOP, sm2.STUFF, 0xA5, 0x5A, 0xD4, 0x00]
+    plain = 0
+    for _ in range(20000):
+        length = rng.choice([rng.randrange(0, 40),
+                             rng.randrange(sm2.MAX_FRAME - 8, sm2.MAX_FRAME + 4)])
+        body = bytes(rng.choice(special) if rng.random() < 0.02 else rng.randrange(256)
+                     for _ in range(length))
+        parser = sm2.PacketParser()
+        parser._buffer = bytearray([sm2.START, sm2.STUFF, rng.randrange(256), sm2.STUFF,
+                                    rng.randrange(256)]) + body
+        assert parser._scan() == parser._scan_bytewise(), parser._buffer.hex()
+        plain += sm2.STUFF not in body
+    assert 2000 < plain < 18000   # both paths were exercised
