@@ -1,6 +1,7 @@
 """
-Shared rclpy helpers of the FES stack.
+What every package of the FES stack shares.
 
-Loopback-only discovery default, QoS profiles, parameter declaration with ranges, the node main
-loop, and pytest fixtures for rclpy tests. Algorithm code never imports this package.
+``contract``: the constants of docs/contracts.md (no rclpy; algorithm code imports it). The rest
+are rclpy helpers for the nodes: loopback-only discovery default, QoS profiles, parameter
+declaration with ranges, the node main loop, node processes, and pytest fixtures.
 """
