@@ -1,11 +1,11 @@
-# The state of the stimulator node and device, and what it actually delivers after the safety
-# envelope (published on `stim/state`, latched, at every update period and on every change).
+# The state of the stimulator node and device, and what the device confirmed it delivers after the
+# safety envelope (published on `stim/state`, latched, at every update period and on every change).
 
 # device_state: the serial link and the device
 uint8 DEVICE_DISCONNECTED = 0   # no serial port open (lifecycle unconfigured, or the port vanished)
 uint8 DEVICE_CONNECTING = 1     # port open, handshake/initialisation in progress
 uint8 DEVICE_READY = 2          # link up, device initialised, no output (lifecycle inactive or disarmed)
-uint8 DEVICE_STIMULATING = 3    # output allowed and channel list running
+uint8 DEVICE_STIMULATING = 3    # channel list running (or its Stop not yet confirmed by the device)
 uint8 DEVICE_FAULT = 4          # device error, missing acks or CRC errors; re-arm required
 
 # envelope_state: the software safety envelope
@@ -22,8 +22,8 @@ string port                     # serial device path
 uint8 device_state              # DEVICE_* above
 uint8 envelope_state            # ENVELOPE_* above
 bool armed                      # true once re-armed after start, e-stop or fault
-float32[8] pulse_width_us       # delivered pulse width per channel after the envelope, microseconds
-float32[8] current_ma           # delivered current per channel after the envelope, milliamperes
+float32[8] pulse_width_us       # pulse width per channel the device confirmed it delivers, microseconds
+float32[8] current_ma           # current per channel the device confirmed it delivers, milliamperes
 float32[8] current_density_ma_cm2 # rms current over electrode area per channel, mA/cm^2
 string last_command_source      # source of the last accepted command
 uint8 last_command_phase        # phase of the last accepted command
@@ -39,3 +39,12 @@ uint32 missing_acks             # commands that got no ack in time
 uint32 device_errors            # StimulationError packets and negative acks
 uint32 reconnects               # successful reconnections to the port
 uint32 packets_sent             # packets written to the serial port
+# What the device confirmed (added after the fields above; old recordings lack them).
+bool output_confirmed           # true: pulse_width_us/current_ma are what the device delivers (every packet
+                                # that changes its output was answered); false while such a packet is
+                                # unanswered or went missing: the device then delivers either these values
+                                # or those of that packet (docs/contracts.md, "What the device confirmed")
+uint32 unanswered_packets       # packets that change the output and still wait for the device's answer
+bool io_limited                 # the device I/O process lowers the output on its own: this node is behind
+                                # wall time (silence bound), stopped or gone
+uint32 resends                  # packets written again because the device did not confirm them

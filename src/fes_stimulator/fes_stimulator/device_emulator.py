@@ -5,17 +5,20 @@ Pure classes, no ROS, no I/O: ``receive(data, now_s)`` takes the bytes the host 
 the device's immediate replies, ``poll(now_s)`` returns what the device sends on its own (Init
 every 500 ms, the watchdog reset, late acks), and ``pop_deliveries()`` returns a ``Delivery`` for
 every packet that changed what the device delivers (start, update, stop, error, reset). Device
-behaviour is that of docs/sciencemode.md. Faults are injected through ``faults`` (dropped, late
-or corrupted replies) and ``stimulation_error`` (electrode, emergency switch, module).
+behaviour is that of docs/sciencemode.md. Faults are injected through ``faults``, in both
+directions: on the device's replies (dropped, late or corrupted) and on the host's commands
+before the device reads them (the next commands of a kind lost, corrupted on the line, or
+refused), and through ``stimulation_error`` (electrode, emergency switch, module).
 """
 
 from dataclasses import dataclass
 from typing import List, Optional, Sequence, Tuple
 
+from fes_common.contract import NUM_CHANNELS, SCIENCEMODE1, SCIENCEMODE2
 from fes_stimulator import sciencemode1 as sm1
 from fes_stimulator import sciencemode2 as sm2
 
-NUM_CHANNELS = 8
+COMMAND_KINDS = ('any', 'stop', 'update', 'zero_update', 'watchdog', 'init')
 SM2_INIT_PERIOD_S = 0.5       # device Init every 500 ms until InitAck
 SM2_WATCHDOG_S = 1.2          # no valid packet for 1200 ms: stop, reset, Init again
 
@@ -38,11 +41,33 @@ class Delivery:
 
 @dataclass
 class Faults:
-    """Faults to inject into the device's replies (changeable at any time)."""
+    """Faults to inject (changeable at any time)."""
 
+    # device -> host
     drop_acks: bool = False       # answer nothing
     ack_delay_s: float = 0.0      # answer late
     corrupt_replies: bool = False  # flip a bit in every reply
+    # host -> device: the next commands of ``command_kind`` (see COMMAND_KINDS; 'update' covers
+    # zero updates too) are lost on the line, corrupted on it (a checksum or CRC error, answered
+    # as the device answers one), or refused (not executed, answered negatively: ScienceMode2
+    # result -8 busy, ScienceMode1 error ack). Each count goes down as commands are hit.
+    command_kind: str = 'any'
+    drop_commands: int = 0
+    corrupt_commands: int = 0
+    refuse_commands: int = 0
+
+    def take(self, kind: str) -> str:
+        """Return the fault for a host command of ``kind`` ('drop', 'corrupt', 'refuse', '')."""
+        wanted = self.command_kind
+        if not (wanted == 'any' or wanted == kind
+                or (wanted == 'update' and kind == 'zero_update')):
+            return ''
+        for name in ('drop', 'corrupt', 'refuse'):
+            count = getattr(self, f'{name}_commands')
+            if count > 0:
+                setattr(self, f'{name}_commands', count - 1)
+                return name
+        return ''
 
 
 def channel_list_delivery(active: Sequence[int], pulses: Sequence[Tuple[int, int, int]],
@@ -77,7 +102,19 @@ class _Device:
         self.commands_received = 0
         self.bad_commands = 0
         self.replies_dropped = 0
+        self.watchdog_resets = 0      # ScienceMode2 only (ScienceMode1 has no watchdog)
+        self.commands_dropped = 0
+        self.commands_corrupted = 0
+        self.commands_refused = 0
         self._late: List[_Pending] = []
+
+    def _host_fault(self, kind: str) -> str:
+        """Apply the injected host-side fault to a command of ``kind``; count it."""
+        fault = self.faults.take(kind)
+        if fault:
+            name = {'drop': 'dropped', 'corrupt': 'corrupted', 'refuse': 'refused'}[fault]
+            setattr(self, f'commands_{name}', getattr(self, f'commands_{name}') + 1)
+        return fault
 
     def pop_deliveries(self) -> List[Delivery]:
         """Return and forget the deliveries since the last call."""
@@ -118,7 +155,7 @@ class ScienceMode1Device(_Device):
     stops the output and answers every Update with an error ack until the next Init.
     """
 
-    protocol = 'sciencemode1'
+    protocol = SCIENCEMODE1
 
     def __init__(self, now_s: float = 0.0) -> None:
         super().__init__()
@@ -137,12 +174,26 @@ class ScienceMode1Device(_Device):
         """Execute the host's bytes; return the immediate replies."""
         out = bytearray()
         for command in self.parser.iter_feed(data):
+            fault = self._host_fault(self._kind(command))
+            if fault == 'drop':
+                continue
             self.commands_received += 1
-            ok = command.checksum_ok and self._execute(command)
+            ok = not fault and command.checksum_ok and self._execute(command)
             if not ok:
                 self.bad_commands += 1
             out += self._reply(sm1.encode_ack(command.ident, ok), now_s)
         return bytes(out)
+
+    @staticmethod
+    def _kind(command: sm1.Command) -> str:
+        if command.ident == sm1.IDENT_STOP:
+            return 'stop'
+        if command.ident == sm1.IDENT_INIT:
+            return 'init'
+        if command.ident == sm1.IDENT_UPDATE:
+            zero = all(width == 0 for _, width, _ in command.fields)
+            return 'zero_update' if zero else 'update'
+        return 'single_pulse'
 
     def poll(self, now_s: float) -> bytes:
         """Return the late replies now due."""
@@ -198,7 +249,7 @@ class ScienceMode1Device(_Device):
 class ScienceMode2Device(_Device):
     """An emulated RehaStim 2: Init until InitAck, 1200 ms watchdog, modes, acks, errors."""
 
-    protocol = 'sciencemode2'
+    protocol = SCIENCEMODE2
     _ACKS = {sm2.GET_STIMULATION_MODE: sm2.GET_STIMULATION_MODE_ACK,
              sm2.INIT_CHANNEL_LIST_MODE: sm2.INIT_CHANNEL_LIST_MODE_ACK,
              sm2.START_CHANNEL_LIST_MODE: sm2.START_CHANNEL_LIST_MODE_ACK,
@@ -210,7 +261,6 @@ class ScienceMode2Device(_Device):
         self.parser = sm2.PacketParser()
         self.mode = sm2.MODE_START
         self.linked = False
-        self.watchdog_resets = 0
         self.single_pulses = 0
         self._number = 0
         self._last_init_s: Optional[float] = None
@@ -254,18 +304,43 @@ class ScienceMode2Device(_Device):
         """Execute the host's packets; return the immediate replies."""
         out = bytearray()
         for packet in self.parser.feed(data):
+            fault = self._host_fault(self._kind(packet))
+            if fault == 'drop':
+                continue
             self.commands_received += 1
-            if packet.error:
+            if packet.error or fault == 'corrupt':
                 self.bad_commands += 1
                 if packet.command in self._ACKS:
                     out += self._reply(sm2.encode_ack(packet.number, self._ACKS[packet.command],
                                                       sm2.RESULT_TRANSFER_ERROR), now_s)
                 continue
             self._last_valid_s = now_s
+            if fault == 'refuse':
+                self.bad_commands += 1
+                if packet.command in self._ACKS:
+                    out += self._reply(sm2.encode_ack(packet.number, self._ACKS[packet.command],
+                                                      sm2.RESULT_BUSY), now_s)
+                continue
             reply = self._execute(packet)
             if reply:
                 out += self._reply(reply, now_s)
         return bytes(out)
+
+    @staticmethod
+    def _kind(packet: sm2.Packet) -> str:
+        command = packet.command
+        if command == sm2.STOP_CHANNEL_LIST_MODE:
+            return 'stop'
+        if command == sm2.WATCHDOG:
+            return 'watchdog'
+        if command == sm2.INIT_CHANNEL_LIST_MODE:
+            return 'init'
+        if command == sm2.START_CHANNEL_LIST_MODE:
+            zero = len(packet.data) % 4 == 0 and all(
+                packet.data[i + 1] == 0 and packet.data[i + 2] == 0
+                for i in range(0, len(packet.data), 4))
+            return 'zero_update' if zero else 'update'
+        return 'other'
 
     def _execute(self, packet: sm2.Packet) -> bytes:
         command = packet.command
@@ -354,7 +429,7 @@ class ScienceMode2Device(_Device):
                                              bytes([sm2.signed_byte(code)])), now_s)
 
 
-DEVICES = {'sciencemode1': ScienceMode1Device, 'sciencemode2': ScienceMode2Device}
+DEVICES = {SCIENCEMODE1: ScienceMode1Device, SCIENCEMODE2: ScienceMode2Device}
 
 
 def make_device(protocol: str, now_s: float = 0.0) -> _Device:

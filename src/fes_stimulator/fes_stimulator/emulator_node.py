@@ -3,12 +3,15 @@ The ``stimulator_emulator`` node: a RehaStim on a pseudo-terminal, for tests and
 
 It opens a pty, points a symlink (parameter ``link``) at its slave side so the stimulator's
 ``port`` can name it, answers as the device (``device_emulator``), and publishes
-``stim/delivered`` for every packet it executes, stamped with its node clock. A reader thread
-serves the pty (low latency without a busy timer). Faults on demand: parameters
-``fault.drop_acks``, ``fault.ack_delay_s``, ``fault.corrupt_replies`` (changeable at run time)
-and the services ``~/electrode_error``, ``~/emergency_switch`` (StimulationError) and
-``~/disconnect`` (close the pty and remove the link for ``fault.disconnect_s``, then come back as
-a freshly powered-up device).
+``stim/delivered`` for every packet it executes, stamped with its node clock, and its counters
+(watchdog resets, commands received, bad, dropped, corrupted, refused) on ``/diagnostics``. A
+reader thread serves the pty (low latency without a busy timer). Faults on demand, at run time:
+on the device's replies the parameters ``fault.drop_acks``, ``fault.ack_delay_s``,
+``fault.corrupt_replies``; on the host's commands ``fault.drop_commands``,
+``fault.corrupt_commands`` and ``fault.refuse_commands`` (setting one to N hits the next N
+commands of kind ``fault.command_kind``); and the services ``~/electrode_error``,
+``~/emergency_switch`` (StimulationError) and ``~/disconnect`` (close the pty and remove the
+link for ``fault.disconnect_s``, then come back as a freshly powered-up device).
 """
 
 import os
@@ -18,20 +21,25 @@ import time
 import tty
 from typing import List, Optional
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from fes_common import parameters as p
+from fes_common.contract import PROTOCOLS, SCIENCEMODE2
 from fes_common.node_main import run_node
 from fes_common.qos import COMMAND_QOS
 from fes_msgs.msg import StimulationPulses
 from fes_stimulator import sciencemode2
-from fes_stimulator.device_emulator import Delivery, make_device
+from fes_stimulator.device_emulator import COMMAND_KINDS, Delivery, make_device
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
-PROTOCOLS = ('sciencemode1', 'sciencemode2')
 READ_SIZE = 4096
 SELECT_TIMEOUT_S = 0.005   # device's own timing (Init every 500 ms, watchdog) at 5 ms steps
+WRITE_GIVE_UP_S = 1.0      # a host that reads nothing for this long loses the device's output
+COUNTERS = ('watchdog_resets', 'commands_received', 'bad_commands', 'commands_dropped',
+            'commands_corrupted', 'commands_refused', 'replies_dropped')
+HOST_FAULTS = ('drop_commands', 'corrupt_commands', 'refuse_commands')
 
 
 class PseudoTerminal:
@@ -50,9 +58,10 @@ class PseudoTerminal:
         os.replace(temporary, link)
 
     def write(self, data: bytes) -> None:
-        """Write all bytes to the host side."""
+        """Write all bytes to the host side (what a host not reading for 1 s misses is lost)."""
         view = memoryview(data)
-        while view:
+        give_up = time.monotonic() + WRITE_GIVE_UP_S
+        while view and time.monotonic() < give_up:
             try:
                 view = view[os.write(self.master, view):]
             except BlockingIOError:
@@ -71,7 +80,7 @@ class EmulatorNode(Node):
 
     def __init__(self) -> None:
         super().__init__('stimulator_emulator')
-        self.protocol = p.declare_string(self, 'protocol', 'sciencemode2',
+        self.protocol = p.declare_string(self, 'protocol', SCIENCEMODE2,
                                          'protocol the emulated device speaks', PROTOCOLS, True)
         self.link = p.declare_string(self, 'link', '/tmp/fes_stim_emulator',
                                      'symlink created to the pty slave (the stimulator port)',
@@ -83,29 +92,55 @@ class EmulatorNode(Node):
                                        'flip a bit in every reply')
         self._disconnect_s = p.declare_float(self, 'fault.disconnect_s', 1.0, 0.0, 60.0,
                                              'how long ~/disconnect keeps the port away, s')
+        self._command_kind = p.declare_string(
+            self, 'fault.command_kind', 'any', 'kind of host command the host-side faults hit',
+            COMMAND_KINDS)
+        self._host_faults = {name: p.declare_int(
+            self, f'fault.{name}', 0, 0, 1000000,
+            f'set to N: the next N host commands of fault.command_kind are {verb}')
+            for name, verb in zip(HOST_FAULTS, ('lost on the line', 'corrupted on the line',
+                                                'refused (answered negatively)'))}
         self._lock = threading.Lock()
         self._publisher = self.create_publisher(StimulationPulses, 'stim/delivered', COMMAND_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._pty: Optional[PseudoTerminal] = None
         self._reconnect_at = 0.0
+        self._totals = {name: 0 for name in COUNTERS}   # of the devices before this power-up
+        self.device = None
         self._power_up()
         self.add_on_set_parameters_callback(self._on_parameters)
+        self.create_timer(0.5, self._publish_diagnostics)
         self.create_service(Trigger, '~/electrode_error', self._on_electrode_error)
         self.create_service(Trigger, '~/emergency_switch', self._on_emergency_switch)
         self.create_service(Trigger, '~/disconnect', self._on_disconnect)
         self._running = True
+        self._outbox: List[tuple] = []
+        self._outbox_ready = threading.Condition()
+        self._publisher_thread = threading.Thread(target=self._publish_deliveries, daemon=True)
+        self._publisher_thread.start()
         self._thread = threading.Thread(target=self._serve, daemon=True)
         self._thread.start()
         self.get_logger().info(f'{self.protocol} device on {self.link}')
 
     def _power_up(self) -> None:
+        if self.device is not None:
+            for name in COUNTERS:
+                self._totals[name] += getattr(self.device, name)
         self.device = make_device(self.protocol, time.monotonic())
         self._apply_faults()
         self._pty = PseudoTerminal(self.link)
 
     def _apply_faults(self) -> None:
-        self.device.faults.drop_acks = self._drop
-        self.device.faults.ack_delay_s = self._delay
-        self.device.faults.corrupt_replies = self._corrupt
+        faults = self.device.faults
+        faults.drop_acks = self._drop
+        faults.ack_delay_s = self._delay
+        faults.corrupt_replies = self._corrupt
+        faults.command_kind = self._command_kind
+
+    def counters(self) -> dict:
+        """Return the device's counters since the node started (over every power-up)."""
+        return {name: total + getattr(self.device, name)
+                for name, total in self._totals.items()}
 
     def _on_parameters(self, params: List[Parameter]) -> SetParametersResult:
         with self._lock:
@@ -118,8 +153,31 @@ class EmulatorNode(Node):
                     self._corrupt = bool(param.value)
                 elif param.name == 'fault.disconnect_s':
                     self._disconnect_s = float(param.value)
+                elif param.name == 'fault.command_kind':
+                    if param.value not in COMMAND_KINDS:
+                        return SetParametersResult(
+                            successful=False,
+                            reason=f'fault.command_kind must be one of {list(COMMAND_KINDS)}')
+                    self._command_kind = str(param.value)
+                elif param.name[len('fault.'):] in HOST_FAULTS:
+                    # Arms the next N commands of the kind (the device counts them down).
+                    setattr(self.device.faults, param.name[len('fault.'):], int(param.value))
             self._apply_faults()
         return SetParametersResult(successful=True)
+
+    def _publish_diagnostics(self) -> None:
+        with self._lock:
+            values = self.counters()
+            faults = self.device.faults
+            values.update({f'armed_{name}': getattr(faults, name) for name in HOST_FAULTS})
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name='stimulator_emulator',
+                                  message=f'{self.protocol} device on {self.link}',
+                                  hardware_id=self.link,
+                                  values=[KeyValue(key=k, value=str(v))
+                                          for k, v in values.items()])
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(array)
 
     # --- the device's serial line -------------------------------------------------------------
 
@@ -141,6 +199,7 @@ class EmulatorNode(Node):
             with self._lock:
                 if self._pty is not pty:
                     continue
+                resets = self.device.watchdog_resets
                 now = time.monotonic()
                 out = b''
                 if ready:
@@ -153,17 +212,42 @@ class EmulatorNode(Node):
                 out += self.device.poll(now)
                 if out:
                     pty.write(out)
-                self._publish(self.device.pop_deliveries())
+                self._queue(self.device.pop_deliveries())
+                if self.device.watchdog_resets != resets:
+                    self.get_logger().warning('watchdog reset: no valid packet for 1.2 s, '
+                                              'stimulation stopped')
 
-    def _publish(self, deliveries: List[Delivery]) -> None:
-        for delivery in deliveries:
-            msg = StimulationPulses()
-            msg.header.stamp = self.get_clock().now().to_msg()
-            msg.pulse_width_us = delivery.pulse_width_us
-            msg.current_ma = delivery.current_ma
-            msg.pulses_per_period = delivery.pulses_per_period
-            msg.frequency_hz = delivery.frequency_hz
-            self._publisher.publish(msg)
+    def _queue(self, deliveries: List[Delivery]) -> None:
+        """Stamp the deliveries now and hand them to the publishing thread."""
+        if not deliveries:
+            return
+        stamp = self.get_clock().now().to_msg()
+        with self._outbox_ready:
+            self._outbox += [(stamp, delivery) for delivery in deliveries]
+            self._outbox_ready.notify()
+
+    def _publish_deliveries(self) -> None:
+        """
+        Publish what the device delivered, in a thread of its own.
+
+        A publish can block (Fast DDS, a subscriber killed); the device's answers must not wait
+        for it, as a real device's never would.
+        """
+        while True:
+            with self._outbox_ready:
+                while not self._outbox and self._running:
+                    self._outbox_ready.wait(0.1)
+                if not self._outbox and not self._running:
+                    return
+                batch, self._outbox = self._outbox, []
+            for stamp, delivery in batch:
+                msg = StimulationPulses()
+                msg.header.stamp = stamp
+                msg.pulse_width_us = delivery.pulse_width_us
+                msg.current_ma = delivery.current_ma
+                msg.pulses_per_period = delivery.pulses_per_period
+                msg.frequency_hz = delivery.frequency_hz
+                self._publisher.publish(msg)
 
     # --- fault injection services -------------------------------------------------------------
 
@@ -174,7 +258,7 @@ class EmulatorNode(Node):
                 response.success, response.message = False, 'disconnected'
                 return response
             self._pty.write(self.device.stimulation_error(code, time.monotonic()))
-            self._publish(self.device.pop_deliveries())
+            self._queue(self.device.pop_deliveries())
         response.success, response.message = True, f'StimulationError: {what}'
         self.get_logger().warning(response.message)
         return response
@@ -194,7 +278,7 @@ class EmulatorNode(Node):
             if self._pty is not None:
                 self._pty.close()
                 self._pty = None
-                self._publish([Delivery.off()])
+                self._queue([Delivery.off()])
             self._reconnect_at = time.monotonic() + self._disconnect_s
         response.success = True
         response.message = f'disconnected for {self._disconnect_s} s'
@@ -205,6 +289,7 @@ class EmulatorNode(Node):
         """Stop the reader thread and remove the pty and its link."""
         self._running = False
         self._thread.join(timeout=2.0)
+        self._publisher_thread.join(timeout=2.0)
         with self._lock:
             if self._pty is not None:
                 self._pty.close()

@@ -16,26 +16,7 @@ import enum
 import math
 from typing import List, Optional, Sequence, Tuple
 
-from fes_stimulator import sciencemode1, sciencemode2
-
-NUM_CHANNELS = 8
-
-
-@dataclass(frozen=True)
-class DeviceLimits:
-    """The device's absolute limits (docs/sciencemode.md)."""
-
-    max_pulse_width_us: float
-    min_pulse_width_us: float   # smallest non-zero pulse width
-    max_current_ma: float
-
-
-DEVICE_LIMITS = {
-    'sciencemode1': DeviceLimits(sciencemode1.MAX_PULSE_WIDTH_US,
-                                 sciencemode1.MIN_PULSE_WIDTH_US, sciencemode1.MAX_CURRENT_MA),
-    'sciencemode2': DeviceLimits(sciencemode2.MAX_PULSE_WIDTH_US, 0,
-                                 sciencemode2.MAX_CURRENT_MA),
-}
+from fes_common.contract import DeviceLimits, NUM_CHANNELS
 
 
 class EnvelopeState(enum.IntEnum):
@@ -203,17 +184,7 @@ class SafetyEnvelope:
         return self._quantised()
 
     def _quantised(self) -> Tuple[List[float], List[float]]:
-        minimum = self.config.device.min_pulse_width_us
-        width = []
-        current = []
-        for w, c in zip(self._width, self._current):
-            w = float(math.floor(w))
-            c = float(math.floor(c))
-            if w < minimum or c == 0.0:
-                w = 0.0
-            width.append(w)
-            current.append(c if w > 0.0 else 0.0)
-        return width, current
+        return quantise(self._width, self._current, self.config.device.min_pulse_width_us)
 
     def emergency_stop(self, reason: str = 'emergency stop') -> None:
         """Latch the emergency stop: output zero at once until ``rearm``."""
@@ -240,6 +211,24 @@ class SafetyEnvelope:
             self._zero()
             self.state = EnvelopeState.TRACKING
             self.reason = ''
+
+
+def quantise(width: Sequence[float], current: Sequence[float],
+             min_pulse_width_us: float) -> Tuple[List[float], List[float]]:
+    """
+    Return what goes on the wire for these levels: whole us and mA, floored (never above a limit).
+
+    A pulse width below the device's minimum, or a channel without current, is off (both zero).
+    """
+    out_width, out_current = [], []
+    for w, c in zip(width, current):
+        w = float(math.floor(w))
+        c = float(math.floor(c))
+        if w < min_pulse_width_us or c == 0.0:
+            w = 0.0
+        out_width.append(w)
+        out_current.append(c if w > 0.0 else 0.0)
+    return out_width, out_current
 
 
 def _rise(level: List[float], target: List[float], max_step: float) -> List[float]:

@@ -10,7 +10,7 @@ byte: bits 7..6 = the Ident of the acknowledged command, bit 0 = 1 OK / 0 error.
 from dataclasses import dataclass
 from typing import Iterable, Iterator, List, Optional, Sequence, Tuple
 
-NUM_CHANNELS = 8
+from fes_common.contract import DEVICE_LIMITS, NUM_CHANNELS, SCIENCEMODE1
 
 IDENT_INIT = 0
 IDENT_UPDATE = 1
@@ -22,10 +22,8 @@ INIT_LENGTH = 6             # bytes of an Init (42 bits in 7-bit groups)
 SINGLE_PULSE_LENGTH = 4     # bytes of a Single pulse (28 bits)
 UPDATE_CHANNEL_LENGTH = 3   # bytes per channel field of an Update (21 bits)
 
-MAX_PULSE_WIDTH_US = 500    # pulse width 0 or 10..500 us
-MIN_PULSE_WIDTH_US = 10
-MAX_CURRENT_FIELD_MA = 127  # 7-bit current field
-MAX_CURRENT_MA = 126        # device resolution 2 mA, max 126
+_LIMITS = DEVICE_LIMITS[SCIENCEMODE1]   # pulse width 0 or 10..500 us
+MAX_CURRENT_FIELD_MA = 127  # 7-bit current field (the device itself stops at 126 mA)
 MAX_MODE = 2                # 0 single, 1 doublet, 2 triplet
 MAX_N_FACTOR = 7            # 3-bit low-frequency factor
 MAX_GROUP_TIME = 31         # 5-bit code
@@ -101,10 +99,11 @@ def unpack_fields(data: bytes, widths: Sequence[int]) -> List[int]:
 
 def check_pulse(pulse_width_us: int, current_ma: int, mode: int = 0) -> None:
     """Raise ScienceMode1Error unless the pulse fits the protocol's ranges."""
-    if not (pulse_width_us == 0 or MIN_PULSE_WIDTH_US <= pulse_width_us <= MAX_PULSE_WIDTH_US):
+    if not (pulse_width_us == 0
+            or _LIMITS.min_pulse_width_us <= pulse_width_us <= _LIMITS.max_pulse_width_us):
         raise ScienceMode1Error(
-            f'pulse width {pulse_width_us} us is not 0 or {MIN_PULSE_WIDTH_US}..'
-            f'{MAX_PULSE_WIDTH_US} us')
+            f'pulse width {pulse_width_us} us is not 0 or {_LIMITS.min_pulse_width_us:.0f}..'
+            f'{_LIMITS.max_pulse_width_us:.0f} us')
     if not 0 <= current_ma <= MAX_CURRENT_FIELD_MA:
         raise ScienceMode1Error(f'current {current_ma} mA is outside 0..{MAX_CURRENT_FIELD_MA}')
     if not 0 <= mode <= MAX_MODE:

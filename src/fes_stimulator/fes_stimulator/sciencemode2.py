@@ -11,7 +11,7 @@ MSB first. The same parser serves both ends of the link (host replies, device co
 from dataclasses import dataclass
 from typing import List, Sequence, Tuple
 
-NUM_CHANNELS = 8
+from fes_common.contract import DEVICE_LIMITS, NUM_CHANNELS, SCIENCEMODE2
 
 START = 0xF0
 STOP = 0x0F
@@ -58,8 +58,7 @@ MODE_INITIALIZED = 1
 MODE_STARTED = 2
 
 PROTOCOL_VERSION = 1
-MAX_PULSE_WIDTH_US = 500
-MAX_CURRENT_MA = 130
+_LIMITS = DEVICE_LIMITS[SCIENCEMODE2]   # pulse width 0..500 us, current 0..130 mA
 MAX_PULSE_MODE = 2          # 0 single, 1 doublet, 2 triplet
 MAX_LF_FACTOR = 7
 MIN_T2_CODE = 13            # firmware minimum t2 = 8 ms = 13 * 0.5 ms + 1.5 ms
@@ -145,10 +144,12 @@ def check_pulse(mode: int, pulse_width_us: int, current_ma: int) -> None:
     """Raise ScienceMode2Error unless the pulse parameters are in the protocol's ranges."""
     if not 0 <= mode <= MAX_PULSE_MODE:
         raise ScienceMode2Error(f'mode {mode} is not 0 (single), 1 (doublet) or 2 (triplet)')
-    if not 0 <= pulse_width_us <= MAX_PULSE_WIDTH_US:
-        raise ScienceMode2Error(f'pulse width {pulse_width_us} us is outside 0..500')
-    if not 0 <= current_ma <= MAX_CURRENT_MA:
-        raise ScienceMode2Error(f'current {current_ma} mA is outside 0..130')
+    if not 0 <= pulse_width_us <= _LIMITS.max_pulse_width_us:
+        raise ScienceMode2Error(f'pulse width {pulse_width_us} us is outside '
+                                f'0..{_LIMITS.max_pulse_width_us:.0f}')
+    if not 0 <= current_ma <= _LIMITS.max_current_ma:
+        raise ScienceMode2Error(f'current {current_ma} mA is outside '
+                                f'0..{_LIMITS.max_current_ma:.0f}')
 
 
 def t1_ms(code: int) -> float:

@@ -1,25 +1,42 @@
 """
-What the stimulator node does, without ROS: filter commands, apply the envelope, drive the link.
+What the stimulator node does, without ROS: filter commands, apply the envelope, talk to the I/O.
 
-``StimulatorCore`` ties a ``CommandFilter`` (phase, staleness, order), the ``SafetyEnvelope`` and
-the ``StimulatorLink`` together. Every accepted command is written to the link at once; ``tick``
-(the node's timer) polls the link, latches its faults into the envelope and writes whenever the
-envelope's output changes (rate bound, timeout hold and ramp-down). ``EnvelopeClock`` gives the
-envelope a monotone time that follows the node clock and, if that clock stalls (a lockstep
-/clock that stopped), the steady wall clock, so a ramp-down still happens.
+``StimulatorCore`` ties a ``CommandFilter`` (phase, staleness, order) and the ``SafetyEnvelope``
+to the device I/O ``port``: the guardian process (``guardian_client.GuardianProcess``) in the
+node, or the same logic in-process (``guardian.LocalPort``) in tests. Every command is answered
+at once with one ``output`` message (the guardian writes one packet for it); ``tick`` (the node's
+timer) latches the guardian's faults into the envelope and sends the envelope's output whenever
+it changes (rate bound, timeout hold and ramp-down). What it reports as delivered is what the
+device confirmed, from the guardian's status. ``EnvelopeClock`` gives the envelope a monotone
+time that follows the node clock and, if that clock stalls (a lockstep /clock that stopped),
+the steady wall clock, so a ramp-down still happens.
 """
 
 from dataclasses import dataclass
 import math
-from typing import Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Dict, List, Optional, Protocol, Sequence, Tuple
 
+from fes_common.contract import NUM_CHANNELS, PHASE
 from fes_stimulator.current_density import current_density_ma_cm2
-from fes_stimulator.driver import LinkState, StimulatorLink
-from fes_stimulator.envelope import EnvelopeState, SafetyEnvelope
+from fes_stimulator.envelope import EnvelopeState, LATCHED, SafetyEnvelope
+from fes_stimulator.guardian import IoStatus
+from fes_stimulator.link import LinkState
 
-NUM_CHANNELS = 8
-PHASE_ESTOP = 7       # fes_msgs/Phase.ESTOP
+PHASE_ESTOP = PHASE['ESTOP']
 SEQUENCE_MODULUS = 2 ** 32
+
+
+class DevicePort(Protocol):
+    """The device I/O as the core sees it: messages out, status in."""
+
+    def send(self, message: Dict) -> bool:
+        """Send one message to the device I/O."""
+
+    def status(self) -> IoStatus:
+        """Return its latest status."""
+
+    def alive(self) -> bool:
+        """Whether it runs."""
 
 
 class EnvelopeClock:
@@ -113,17 +130,11 @@ class LastCommand:
 class StimulatorCore:
     """The stimulator's logic: lifecycle activity, commands, e-stop, re-arm, periodic tick."""
 
-    def __init__(self, envelope: SafetyEnvelope, link: StimulatorLink, command_filter:
-                 CommandFilter, frequency_hz: float, electrode_area_cm2: Sequence[float],
-                 density_warning_ma_cm2: float,
-                 link_clock: Optional[Callable[[], float]] = None) -> None:
+    def __init__(self, envelope: SafetyEnvelope, port: DevicePort,
+                 command_filter: CommandFilter, frequency_hz: float,
+                 electrode_area_cm2: Sequence[float], density_warning_ma_cm2: float) -> None:
         self.envelope = envelope
-        # The device's timing (ack timeouts, keep-alive, handshake, back-off) is physical: with
-        # ``link_clock`` (the node: a steady clock) the link runs on it, not on the envelope's
-        # time, which may be sim time running faster than real time. Without it (tests on a
-        # simulated time) both share ``t_s``.
-        self.link_clock = link_clock
-        self.link = link
+        self.port = port
         self.filter = command_filter
         self.frequency_hz = frequency_hz
         self.electrode_area_cm2 = list(electrode_area_cm2)
@@ -133,17 +144,20 @@ class StimulatorCore:
         self.commands_rejected = 0
         self.last_rejection = ''
         self.last = LastCommand()
+        self._arm_id = 0
+        self._sent_output: Optional[Tuple[List[int], List[int]]] = None
 
-    def _link_time(self, t_s: float) -> float:
-        return t_s if self.link_clock is None else self.link_clock()
+    @property
+    def io(self) -> IoStatus:
+        """The device I/O's latest status."""
+        return self.port.status()
 
     # --- lifecycle ------------------------------------------------------------------------
 
     def activate(self, t_s: float) -> Tuple[bool, str]:
         """Arm: allowed only with the link up; output starts at zero."""
-        self.link.poll(self._link_time(t_s))
-        if not self.link.connected:
-            return False, f'device link is not up ({self.link.last_open_error or "connecting"})'
+        if not self.port.alive() or not self.io.connected:
+            return False, f'device link is not up ({self.io.last_open_error or "connecting"})'
         self.active = True
         return self.rearm(t_s)
 
@@ -151,7 +165,7 @@ class StimulatorCore:
         """Stop output (Stop on the wire) and disarm."""
         self.active = False
         self.envelope.disarm('inactive')
-        self.link.stop(self._link_time(t_s))
+        self.port.send({'op': 'stop'})
 
     # --- inputs ---------------------------------------------------------------------------
 
@@ -167,12 +181,14 @@ class StimulatorCore:
                 pulse_width_us: Sequence[float], current_ma: Sequence[float],
                 clock_s: Optional[float] = None) -> str:
         """
-        Take a command and answer it on the wire at once; return the rejection, or ''.
+        Take a command and answer it at once; return the rejection, or ''.
 
-        Every command gets exactly one write: the envelope's output while the channel list
-        runs (accepted or not: a rejected command re-sends what is safe), otherwise a harmless
-        packet (``StimulatorLink.idle``). So the link's traffic follows the controller, and a
-        lockstep plant waiting on the device hears from it every period.
+        Every command gets exactly one ``output`` message with ``answer`` set, which the device
+        I/O answers with exactly one packet: the envelope's output while the channel list runs
+        (accepted or not: a rejected command re-sends what is safe), otherwise a harmless one.
+        So the link's traffic follows the controller, and a lockstep plant waiting on the device
+        hears from it every period. Only an accepted command is ``fresh`` (it restarts the
+        wall-clock silence bound of the device I/O).
         """
         self.commands_received += 1
         if not self.active:
@@ -190,63 +206,63 @@ class StimulatorCore:
             self.last_rejection = reason
         else:
             self.last = LastCommand(source, phase, sequence, t_s)
-        if self.link.state == LinkState.STIMULATING and not self.link.faulted:
-            self._write(t_s, always=True)
-        else:
-            self.link.idle(self._link_time(t_s))
+        self._send_output(t_s, fresh=not reason, answer=True)
         return reason
 
     def emergency_stop(self, t_s: float, reason: str = 'emergency stop') -> bool:
-        """Latch the e-stop and write Stop at once; return whether Stop was written."""
+        """Latch the e-stop and send Stop at once; return whether it reached the device I/O."""
         self.envelope.emergency_stop(reason)
-        return self.link.stop(self._link_time(t_s))
+        return self.port.send({'op': 'stop'})
 
     def rearm(self, t_s: float) -> Tuple[bool, str]:
         """Clear e-stop and fault latches if it is safe; restart the channel list at zero."""
         if not self.active:
             return False, 'stimulator is not active'
-        if not self.link.connected:
+        if not self.port.alive() or not self.io.connected:
             return False, 'device link is not up'
-        self.link.clear_fault()
         self.envelope.rearm()
-        zeros = [0] * NUM_CHANNELS
-        if self.link.state == LinkState.READY and not self.link.start(zeros, zeros,
-                                                                      self._link_time(t_s)):
-            self.envelope.fault('could not start the channel list')
-            return False, 'could not start the channel list'
+        self._arm_id += 1
+        self._sent_output = None
+        if not self.port.send({'op': 'arm', 'id': self._arm_id}):
+            self.envelope.fault('could not reach the device I/O process')
+            return False, 'could not reach the device I/O process'
         return True, 'armed'
 
     # --- periodic -------------------------------------------------------------------------
 
     def tick(self, t_s: float) -> None:
-        """Poll the link, latch its faults, write the output when it changed."""
-        self.link.poll(self._link_time(t_s))
-        self._latch_link_fault()
-        self._write(t_s, always=False)
+        """Latch the device I/O's faults, send the output when it changed."""
+        self._latch_io_fault()
+        self._send_output(t_s, fresh=False, answer=False)
 
-    def _latch_link_fault(self) -> None:
-        if (self.link.faulted or self.link.state == LinkState.DISCONNECTED) and \
-                self.envelope.state not in (EnvelopeState.FAULT, EnvelopeState.ESTOP,
-                                            EnvelopeState.DISARMED):
-            self.envelope.fault(self.link.fault or 'serial port lost')
-
-    def _write(self, t_s: float, always: bool) -> None:
-        width, current = self.envelope.output(t_s)
-        if self.link.state != LinkState.STIMULATING:
+    def _latch_io_fault(self) -> None:
+        if self.envelope.state in LATCHED:
             return
+        if not self.port.alive():
+            self.envelope.fault('the device I/O process died')
+            return
+        io = self.io
+        if io.arm_id < self._arm_id:
+            return          # a status from before the last re-arm
+        if io.faulted or io.link_state == LinkState.DISCONNECTED:
+            self.envelope.fault(io.fault or 'serial port lost')
+
+    def _send_output(self, t_s: float, fresh: bool, answer: bool) -> None:
+        width, current = self.envelope.output(t_s)
         values = ([int(w) for w in width], [int(c) for c in current])
-        if always or values != self.link.last_written:
-            self.link.update(values[0], values[1], self._link_time(t_s))
-        self._latch_link_fault()
+        if answer or values != self._sent_output:
+            self.port.send({'op': 'output', 'w': values[0], 'c': values[1], 'fresh': fresh,
+                            'answer': answer})
+            self._sent_output = values
 
     # --- reporting ------------------------------------------------------------------------
 
     def delivered(self) -> Tuple[List[float], List[float]]:
-        """Return what is on the wire now (zero unless the channel list runs)."""
-        if self.link.state == LinkState.STIMULATING and self.link.last_written is not None:
-            return ([float(w) for w in self.link.last_written[0]],
-                    [float(c) for c in self.link.last_written[1]])
-        return [0.0] * NUM_CHANNELS, [0.0] * NUM_CHANNELS
+        """Return what the device confirmed it delivers (zero unless its channel list runs)."""
+        io = self.io
+        if not io.running:
+            return [0.0] * NUM_CHANNELS, [0.0] * NUM_CHANNELS
+        return [float(w) for w in io.width], [float(c) for c in io.current]
 
     def current_density(self) -> List[float]:
         """Return the rms current density of what is delivered, per channel (mA/cm^2)."""
@@ -261,11 +277,14 @@ class StimulatorCore:
 
     def device_state(self) -> int:
         """Return the DEVICE_* state of fes_msgs/StimulatorState."""
-        if self.link.state == LinkState.DISCONNECTED:
-            return 0
-        if self.link.faulted:
+        io = self.io
+        if not self.port.alive() or io.link_state == LinkState.DISCONNECTED:
+            return int(LinkState.DISCONNECTED)
+        if io.faulted:
             return 4
-        return int(self.link.state)
+        if io.link_state == LinkState.CONNECTING:
+            return int(LinkState.CONNECTING)
+        return int(LinkState.STIMULATING if io.delivering else LinkState.READY)
 
     def command_age_s(self, t_s: float) -> float:
         """Return the time since the last accepted command (inf if none)."""

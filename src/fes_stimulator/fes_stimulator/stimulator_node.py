@@ -1,15 +1,17 @@
 """
 The ``stimulator`` lifecycle node: the last software guard between the controllers and a RehaStim.
 
-Unconfigured: port closed. Inactive: link up, state published, no output. Active: output
-allowed. Activation arms the envelope; after an emergency stop or a fault only
-``stimulator/rearm`` resumes stimulation. With ``autostart`` the node configures itself at start
-and activates as soon as the device link is up (there is no lifecycle manager in this stack).
-The logic is in ``StimulatorCore``; this class only declares parameters, moves messages and runs
-the timers. The envelope's time is the node clock (so a lockstep graph on /clock is
-deterministic), guarded by the steady wall clock: the timers run on the steady clock, and if the
-node clock stops advancing while stimulating, ``EnvelopeClock`` advances on wall time so the
-command timeout still ramps the output down.
+Unconfigured: no device I/O. Inactive: the device I/O process runs, link up, state published, no
+output. Active: output allowed. Activation arms the envelope; after an emergency stop or a fault
+only ``stimulator/rearm`` resumes stimulation. With ``autostart`` the node configures itself at
+start and activates as soon as the device link is up (there is no lifecycle manager in this
+stack). The logic is in ``StimulatorCore``; the serial port, the acks, the keep-alive and the
+wall-clock guards are in the guardian process (``fes_stimulator.guardian``), which no ROS call
+can stall. This class only declares parameters, moves messages and runs the timers. The
+envelope's time is the node clock (so a lockstep graph on /clock is deterministic), guarded by
+the steady wall clock: the timers run on the steady clock, and if the node clock stops advancing
+while stimulating, ``EnvelopeClock`` advances on wall time so the command timeout still ramps the
+output down.
 """
 
 import time
@@ -17,33 +19,34 @@ from typing import List, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from fes_common import parameters as p
+from fes_common.contract import (DEFAULT_CHANNEL_MUSCLES, DEVICE_LIMITS, MUSCLE_GROUPS,
+                                 NO_MUSCLE, NUM_CHANNELS, PROTOCOLS, SCIENCEMODE2, SIDES)
 from fes_common.node_main import run_node
 from fes_common.qos import COMMAND_QOS, LATCHED_QOS
 from fes_msgs.msg import Phase, StimulationCommand, StimulatorState
 from fes_stimulator import sciencemode1, sciencemode2
-from fes_stimulator.driver import LinkConfig, make_protocol, open_serial, StimulatorLink
-from fes_stimulator.envelope import DEVICE_LIMITS, EnvelopeConfig, SafetyEnvelope
+from fes_stimulator.envelope import EnvelopeConfig, SafetyEnvelope
+from fes_stimulator.guardian import GuardianConfig
+from fes_stimulator.guardian_client import GuardianProcess
+from fes_stimulator.link import LinkConfig
+from fes_stimulator.protocols import make_protocol
 from fes_stimulator.stimulator_core import (CommandFilter, EnvelopeClock, FilterConfig,
                                             StimulatorCore)
+from lifecycle_msgs.srv import ChangeState
 import rclpy.clock
+from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.lifecycle import Node, State, TransitionCallbackReturn
 from std_srvs.srv import Trigger
 
-NUM_CHANNELS = 8
-PROTOCOLS = ('sciencemode1', 'sciencemode2')
-# Example channel map of docs/contracts.md (module A left leg, module B right leg).
-DEFAULT_MUSCLES = ['quadriceps_left', 'hamstrings_left', 'gluteal_left', 'none',
-                   'quadriceps_right', 'hamstrings_right', 'gluteal_right', 'none']
-MUSCLE_GROUPS = ('quadriceps', 'hamstrings', 'gluteal')
-SIDES = ('left', 'right')
 DIAGNOSTIC_LEVELS = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}
 
 
 def check_muscle(name: str, index: int) -> None:
     """Raise ParameterError unless ``name`` is 'none' or <group>_<side>."""
     group, _, side = name.rpartition('_')
-    if name != 'none' and (group not in MUSCLE_GROUPS or side not in SIDES):
-        raise p.ParameterError('channel_muscles', f"element {index} '{name}' is not 'none' or "
+    if name != NO_MUSCLE and (group not in MUSCLE_GROUPS or side not in SIDES):
+        raise p.ParameterError('channel_muscles', f"element {index} '{name}' is not "
+                               f"'{NO_MUSCLE}' or "
                                f'<{"|".join(MUSCLE_GROUPS)}>_<{"|".join(SIDES)}>')
 
 
@@ -56,9 +59,10 @@ class StimulatorNode(Node):
         self._steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
         self._envelope_clock = EnvelopeClock(self.clock_stall_s)
         self.core: Optional[StimulatorCore] = None
-        self._stage = 'unconfigured'
+        self.io: Optional[GuardianProcess] = None
         self._phase: Optional[int] = None
         self._last_fault = ''
+        self._guard_change_state()
         self._state_pub = self.create_publisher(StimulatorState, 'stim/state', LATCHED_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(StimulationCommand, 'stim/command', self._on_command,
@@ -75,7 +79,7 @@ class StimulatorNode(Node):
     # --- parameters ---------------------------------------------------------------------------
 
     def _declare_parameters(self) -> None:
-        self.protocol = p.declare_string(self, 'protocol', 'sciencemode2',
+        self.protocol = p.declare_string(self, 'protocol', SCIENCEMODE2,
                                          'serial protocol of the device', PROTOCOLS, True)
         self.port = p.declare_string(self, 'port', '/dev/ttyUSB0',
                                      'serial device path (or an emulator pty link)',
@@ -83,12 +87,13 @@ class StimulatorNode(Node):
         self.autostart = p.declare_bool(self, 'autostart', False,
                                         'configure at start, activate once the link is up',
                                         read_only=True)
-        self.muscles = p.declare_string_list(self, 'channel_muscles', DEFAULT_MUSCLES,
+        self.muscles = p.declare_string_list(self, 'channel_muscles',
+                                             list(DEFAULT_CHANNEL_MUSCLES),
                                              'muscle_side driven by channels 1..8, or none',
                                              NUM_CHANNELS, True)
         for index, name in enumerate(self.muscles):
             check_muscle(name, index)
-        if all(m == 'none' for m in self.muscles):
+        if all(m == NO_MUSCLE for m in self.muscles):
             raise p.ParameterError('channel_muscles', 'no channel drives a muscle')
         device = DEVICE_LIMITS[self.protocol]
         self.max_width = p.declare_float_list(
@@ -106,13 +111,13 @@ class StimulatorNode(Node):
                                             'stimulation (channel list) frequency, Hz',
                                             read_only=True)
         self.update_period_s = p.declare_float(self, 'update_period_s', 0.01, 0.002, 0.5,
-                                               'envelope and link update period, s', True)
+                                               'envelope update and state period, s', True)
         self.diagnostics_period_s = p.declare_float(self, 'diagnostics_period_s', 1.0, 0.1,
                                                     10.0, '/diagnostics period, s', True)
         self.envelope_config = EnvelopeConfig(
-            max_pulse_width_us=[w if m != 'none' else 0.0
+            max_pulse_width_us=[w if m != NO_MUSCLE else 0.0
                                 for w, m in zip(self.max_width, self.muscles)],
-            max_current_ma=[c if m != 'none' else 0.0
+            max_current_ma=[c if m != NO_MUSCLE else 0.0
                             for c, m in zip(self.max_current, self.muscles)],
             device=device,
             rise_pulse_width_us_s=p.declare_float(
@@ -141,24 +146,40 @@ class StimulatorNode(Node):
             'warn above this rms current density (issue 3: 2 mA/cm^2)', read_only=True)
         self.link_config = LinkConfig(
             protocol=self.protocol,
-            active_channels=[c for c, m in enumerate(self.muscles) if m != 'none'],
+            active_channels=[c for c, m in enumerate(self.muscles) if m != NO_MUSCLE],
             frequency_hz=self.frequency_hz,
             ack_timeout_s=p.declare_float(self, 'link.ack_timeout_s', 0.2, 0.01, 5.0,
                                           'an ack later than this is missing, s', True),
             max_consecutive_errors=p.declare_int(
                 self, 'link.max_consecutive_errors', 3, 1, 100,
-                'missing/corrupt acks in a row that make a fault', True),
+                'missing/refused/corrupt answers in a row that make a fault', True),
             keepalive_s=p.declare_float(self, 'link.keepalive_s', 0.3, 0.05, 1.0,
                                         'ScienceMode2 Watchdog period when idle (< 1.2 s), s',
                                         True),
+            stop_retry_s=p.declare_float(self, 'link.stop_retry_s', 0.1, 0.01, 1.0,
+                                         'an unconfirmed Stop is written again this often, s',
+                                         True),
             backoff_initial_s=p.declare_float(self, 'link.reconnect_backoff_initial_s', 0.25,
                                               0.01, 10.0, 'first reconnect delay, s', True),
             backoff_max_s=p.declare_float(self, 'link.reconnect_backoff_max_s', 4.0, 0.01, 60.0,
                                           'longest reconnect delay (doubling), s', True))
         try:
-            make_protocol(self.link_config)   # checks t1/t2 of the frequency and channels
+            make_protocol(self.protocol, self.link_config.active_channels,
+                          self.frequency_hz)   # checks t1/t2 of the frequency and channels
         except (sciencemode1.ScienceMode1Error, sciencemode2.ScienceMode2Error) as error:
             raise p.ParameterError('frequency_hz', str(error)) from error
+        envelope = self.envelope_config
+        self.guardian_config = GuardianConfig(
+            link=self.link_config, port=self.port,
+            command_timeout_s=envelope.command_timeout_s, hold_s=envelope.hold_s,
+            ramp_down_s=envelope.ramp_down_s, min_pulse_width_us=device.min_pulse_width_us,
+            heartbeat_timeout_s=p.declare_float(
+                self, 'guardian.heartbeat_timeout_s', 0.25, 0.1, 1.0,
+                'silence of this node after which the device I/O process checks whether it is '
+                'stopped, s', True),
+            orphan_ramp_s=p.declare_float(
+                self, 'guardian.orphan_ramp_s', 0.5, 0.0, 2.0,
+                'ramp to zero, then Stop, when this node is stopped or gone, s', True))
 
     # --- lifecycle ----------------------------------------------------------------------------
 
@@ -166,17 +187,52 @@ class StimulatorNode(Node):
         return self._envelope_clock.now(self.get_clock().now().nanoseconds * 1e-9,
                                         time.monotonic())
 
+    def _guard_change_state(self) -> None:
+        """
+        Refuse a lifecycle transition that is not valid in the current state, and keep running.
+
+        rclpy's change_state service raises (and the node exits) for a transition id the current
+        state does not have, e.g. ``configure`` while active.
+        """
+        service = self._service_change_state   # created by rclpy's lifecycle node
+        change_state = service.callback
+
+        def guarded(request: ChangeState.Request,
+                    response: ChangeState.Response) -> ChangeState.Response:
+            state_id, state = self._state_machine.current_state
+            transition = request.transition
+            valid = {t[0]: t[1] for t in self._state_machine.available_transitions}
+            if not transition.label and transition.id not in valid:
+                self.get_logger().warning(
+                    f'lifecycle transition {transition.id} refused: not valid in state '
+                    f"'{state}' (valid: {', '.join(f'{i} {n}' for i, n in valid.items())})")
+                response.success = False
+                return response
+            try:
+                return change_state(request, response)
+            except rclpy_implementation.RCLError as error:
+                self.get_logger().error(f'lifecycle transition {transition.id or ""}'
+                                        f'{transition.label} in state {state} failed: {error}')
+                response.success = False
+                return response
+
+        service.callback = guarded
+
+    def _lifecycle_state(self) -> str:
+        return self._state_machine.current_state[1]
+
     def on_configure(self, state: State) -> TransitionCallbackReturn:
-        """Build the envelope and the link; the port is opened (and reopened) by the link."""
-        link = StimulatorLink(self.link_config, open_serial(self.port, self.protocol))
-        self.core = StimulatorCore(SafetyEnvelope(self.envelope_config), link,
+        """Start the device I/O process (it opens, and reopens, the port) and the envelope."""
+        self.io = GuardianProcess(self.guardian_config, self.link_config.backoff_initial_s,
+                                  self.link_config.backoff_max_s, self.get_logger().error)
+        self.io.start()
+        self.core = StimulatorCore(SafetyEnvelope(self.envelope_config), self.io,
                                    CommandFilter(self.filter_config), self.frequency_hz,
-                                   self.area, self.density_warning, time.monotonic)
+                                   self.area, self.density_warning)
         if self._phase is not None:
             self.core.set_phase(self._now(), self._phase)
-        self.core.link.poll(time.monotonic())
-        self._stage = 'inactive'
-        self.get_logger().info(f'configured: {self.protocol} on {self.port}')
+        self.get_logger().info(f'configured: {self.protocol} on {self.port} '
+                               f'(device I/O process {self.io.process.pid})')
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: State) -> TransitionCallbackReturn:
@@ -185,37 +241,34 @@ class StimulatorNode(Node):
         if not ok:
             self.get_logger().warning(f'activation refused: {message}')
             return TransitionCallbackReturn.FAILURE
-        self._stage = 'active'
         self.get_logger().info('active: stimulation armed')
         return super().on_activate(state)
 
     def on_deactivate(self, state: State) -> TransitionCallbackReturn:
         """Stop output and disarm."""
         self.core.deactivate(self._now())
-        self._stage = 'inactive'
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: State) -> TransitionCallbackReturn:
-        """Close the port."""
+        """Stop the device I/O process (Stop, port closed)."""
         self._close()
-        self._stage = 'unconfigured'
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state: State) -> TransitionCallbackReturn:
-        """Stop output and close the port."""
+        """Stop output and the device I/O process."""
         self._close()
-        self._stage = 'finalized'
         return TransitionCallbackReturn.SUCCESS
 
     def _close(self) -> None:
         if self.core is not None:
-            now = self._now()
-            self.core.deactivate(now)
-            self.core.link.close()
+            self.core.deactivate(self._now())
             self.core = None
+        if self.io is not None:
+            self.io.close()
+            self.io = None
 
     def destroy_node(self) -> None:
-        """Stop output and close the port before the node goes."""
+        """Stop output and the device I/O process before the node goes."""
         self._close()
         super().destroy_node()
 
@@ -242,9 +295,11 @@ class StimulatorNode(Node):
             response.success = True
             response.message = 'not configured: nothing to stop'
             return response
-        written = self.core.emergency_stop(self._now(), 'emergency_stop service')
+        sent = self.core.emergency_stop(self._now(), 'emergency_stop service')
         response.success = True
-        response.message = 'emergency stop latched' + (', Stop written' if written else '')
+        response.message = 'emergency stop latched' + (
+            ', Stop sent (written again until the device confirms it)' if sent
+            else ', the device I/O process is down (restarted with a Stop)')
         self.get_logger().warning(response.message)
         self._publish_state()
         return response
@@ -259,11 +314,15 @@ class StimulatorNode(Node):
         return response
 
     def _on_tick(self) -> None:
+        if self.io is not None and self.io.restart_if_dead(time.monotonic()):
+            self.get_logger().warning('device I/O process restarted (its first act is a Stop)')
         if self.core is None:
             self._publish_state()
             return
         self.core.tick(self._now())
-        if self.autostart and self._stage == 'inactive' and self.core.link.connected:
+        if self.core.io.connected:
+            self.io.reset_backoff()
+        if self.autostart and self._lifecycle_state() == 'inactive' and self.core.io.connected:
             self.autostart = False
             self.trigger_activate()
         fault = self.core.envelope.reason if self.core.envelope.state >= 4 else ''
@@ -286,7 +345,7 @@ class StimulatorNode(Node):
             msg.command_age_s = float('inf')
             self._state_pub.publish(msg)
             return
-        envelope, link = core.envelope, core.link
+        envelope, io = core.envelope, core.io
         now = self._now()
         msg.device_state = core.device_state()
         msg.envelope_state = int(envelope.state)
@@ -294,6 +353,9 @@ class StimulatorNode(Node):
         width, current = core.delivered()
         msg.pulse_width_us = width
         msg.current_ma = current
+        msg.output_confirmed = io.confirmed
+        msg.unanswered_packets = io.unanswered
+        msg.io_limited = io.limited
         msg.current_density_ma_cm2 = core.current_density()
         msg.last_command_source = core.last.source
         msg.last_command_phase = core.last.phase
@@ -304,12 +366,13 @@ class StimulatorNode(Node):
         msg.commands_rejected = core.commands_rejected
         msg.values_clamped = envelope.values_clamped
         msg.nonfinite_values = envelope.nonfinite_values
-        counters = link.counters
-        msg.crc_errors = counters.crc_errors
-        msg.missing_acks = counters.missing_acks
-        msg.device_errors = counters.device_errors
-        msg.reconnects = counters.reconnects
-        msg.packets_sent = counters.packets_sent
+        counters = io.counters
+        msg.crc_errors = counters.get('crc_errors', 0)
+        msg.missing_acks = counters.get('missing_acks', 0)
+        msg.device_errors = counters.get('device_errors', 0)
+        msg.reconnects = counters.get('reconnects', 0)
+        msg.packets_sent = counters.get('packets_sent', 0)
+        msg.resends = counters.get('resends', 0)
         self._state_pub.publish(msg)
 
     def _diagnostic_level(self) -> tuple:
@@ -318,8 +381,8 @@ class StimulatorNode(Node):
             return 1, 'unconfigured'
         if core.envelope.state >= 4:
             return 2, core.envelope.reason
-        if not core.link.connected:
-            return 2, f'device link down: {core.link.last_open_error or "connecting"}'
+        if not core.io.connected:
+            return 2, f'device link down: {core.io.last_open_error or "connecting"}'
         warnings: List[int] = core.density_warnings()
         if warnings:
             channels = ', '.join(str(c + 1) for c in warnings)
@@ -327,6 +390,8 @@ class StimulatorNode(Node):
                 f'rms current density above {self.density_warning} mA/cm^2 on channel(s) '
                 f'{channels}', throttle_duration_sec=5.0)
             return 1, f'current density above {self.density_warning} mA/cm^2 on {channels}'
+        if core.io.limited:
+            return 1, 'the device I/O process limits the output (this node is behind wall time)'
         if self._envelope_clock.stalled:
             return 1, 'node clock stalled: envelope on wall time'
         return 0, core.envelope.state.name.lower()
@@ -336,16 +401,20 @@ class StimulatorNode(Node):
         status = DiagnosticStatus(level=DIAGNOSTIC_LEVELS[level], name='stimulator',
                                   message=message, hardware_id=f'{self.protocol}:{self.port}')
         if self.core is not None:
-            core, counters = self.core, self.core.link.counters
-            values = {'lifecycle': self._stage, 'device_state': core.device_state(),
+            core, io = self.core, self.core.io
+            values = {'lifecycle': self._lifecycle_state(),
+                      'device_state': core.device_state(),
                       'envelope_state': core.envelope.state.name,
+                      'output_confirmed': io.confirmed, 'unanswered_packets': io.unanswered,
+                      'io_limited': io.limited, 'io_orphaned': io.orphaned,
+                      'io_process_starts': self.io.starts if self.io else 0,
                       'commands_received': core.commands_received,
                       'commands_rejected': core.commands_rejected,
                       'last_rejection': core.last_rejection,
                       'values_clamped': core.envelope.values_clamped,
                       'nonfinite_values': core.envelope.nonfinite_values,
                       'max_current_density_ma_cm2': f'{max(core.current_density()):.3f}'}
-            values.update(vars(counters))
+            values.update(io.counters)
             status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()

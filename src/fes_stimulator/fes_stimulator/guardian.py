@@ -1,0 +1,386 @@
+"""
+The stimulator's device I/O process: it owns the serial port, and nothing in ROS can stall it.
+
+``python -m fes_stimulator.guardian --fd N --node-pid P --config JSON`` is started by the
+stimulator node (``guardian_client.GuardianProcess``), in a session of its own, without rclpy.
+Over the socket ``N`` it takes line-delimited JSON messages from the node (``output``, ``arm``,
+``stop``, ``hb``, ``close``) and answers with its status (``IoStatus``) on every change and at
+least every ``STATUS_PERIOD_S``. It does, on the wall clock, every device-facing thing: serial
+reads and writes, acks and their repair, the ScienceMode2 keep-alive (``link.StimulatorLink``),
+and three guards that hold whatever the node does:
+
+- the silence bound (``SilenceBound``): without a fresh command the output is held, then ramped
+  to zero, within ``command_timeout_s + hold_s + ramp_down_s`` of wall time;
+- the node stopped (SIGSTOP, a debugger: no message for ``heartbeat_timeout_s`` and the kernel
+  says the process is stopped): the output ramps to zero over ``orphan_ramp_s``, then Stop and a
+  FAULT until the node re-arms. A node that is merely late (a blocked executor, a DDS stall
+  that holds the Python interpreter lock) is left to the silence bound;
+- the node gone (its end of the socket closed: it exited or died): the same ramp, then Stop,
+  then the port is closed once the device confirmed the Stop (or after ``linger_s``).
+
+``Guardian`` is the logic, plain and clock-driven, so tests run it in-process on a simulated
+time; ``serve`` is the loop around it.
+"""
+
+import argparse
+from dataclasses import asdict, dataclass, field
+import json
+import os
+import select
+import signal
+import socket
+import sys
+import time
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
+
+from fes_common.contract import NUM_CHANNELS
+from fes_stimulator.envelope import quantise
+from fes_stimulator.link import LinkConfig, LinkState, StimulatorLink
+from fes_stimulator.protocols import STOPPED
+from fes_stimulator.silence_bound import SilenceBound
+from fes_stimulator.transport import open_serial
+
+STATUS_PERIOD_S = 0.05     # the guardian's own heartbeat to the node
+LOOP_PERIOD_S = 0.005      # the longest wait of the loop (ramps are written at this step)
+STOPPED_CHECK_S = 0.05     # how often a quiet node's process state is read
+
+
+@dataclass(frozen=True)
+class GuardianConfig:
+    """Everything the guardian needs, sent by the node as JSON."""
+
+    link: LinkConfig
+    port: str
+    command_timeout_s: float
+    hold_s: float
+    ramp_down_s: float
+    min_pulse_width_us: float
+    heartbeat_timeout_s: float = 0.25
+    orphan_ramp_s: float = 0.5
+    linger_s: float = 5.0
+
+    def to_json(self) -> str:
+        """Return the configuration as JSON."""
+        values = asdict(self)
+        values['link']['active_channels'] = list(self.link.active_channels)
+        return json.dumps(values)
+
+    @staticmethod
+    def from_json(text: str) -> 'GuardianConfig':
+        """Parse ``to_json``'s output."""
+        values = json.loads(text)
+        values['link'] = LinkConfig(**values['link'])
+        return GuardianConfig(**values)
+
+
+@dataclass
+class IoStatus:
+    """What the guardian reports to the node (and the node on stim/state)."""
+
+    link_state: int = int(LinkState.DISCONNECTED)
+    faulted: bool = False
+    fault: str = ''
+    last_open_error: str = ''
+    known: bool = False          # the device answered something since the port opened
+    running: bool = False        # the device confirmed a running channel list
+    width: List[int] = field(default_factory=lambda: [0] * NUM_CHANNELS)
+    current: List[int] = field(default_factory=lambda: [0] * NUM_CHANNELS)
+    confirmed: bool = False      # width/current are what the device delivers (nothing pending)
+    unanswered: int = 0          # packets changing the output that wait for their answer
+    limited: bool = False        # the wall-clock guards lower what the node asked for
+    orphaned: str = ''           # why the guardian acts without the node, if it does
+    arm_id: int = 0              # the last ``arm`` request taken
+    counters: Dict[str, int] = field(default_factory=dict)
+
+    @property
+    def connected(self) -> bool:
+        """Whether the device link is up."""
+        return self.link_state in (LinkState.READY, LinkState.STIMULATING)
+
+    @property
+    def delivering(self) -> bool:
+        """Whether the device may be stimulating (unless it confirmed it is stopped)."""
+        return not (self.known and self.confirmed and not self.running)
+
+
+def process_stopped(pid: int) -> bool:
+    """Return whether process ``pid`` is stopped by a signal or a tracer (Linux /proc)."""
+    try:
+        with open(f'/proc/{pid}/stat') as stat:
+            text = stat.read()
+    except OSError:
+        return False
+    state = text[text.rfind(')') + 2:text.rfind(')') + 3]
+    return state in ('T', 't')
+
+
+class Guardian:
+    """The device-facing logic of the guardian process (see the module docstring)."""
+
+    def __init__(self, config: GuardianConfig, link: StimulatorLink,
+                 node_stopped: Callable[[], bool] = lambda: False,
+                 log: Callable[[str], None] = lambda text: None) -> None:
+        self.config = config
+        self.link = link
+        self.bound = SilenceBound(config.command_timeout_s, config.hold_s, config.ramp_down_s,
+                                  config.min_pulse_width_us)
+        self._node_stopped = node_stopped
+        self._log = log
+        self._requested: Tuple[List[float], List[float]] = ([0.0] * NUM_CHANNELS,
+                                                            [0.0] * NUM_CHANNELS)
+        self._last_message_s: Optional[float] = None
+        self._next_check_s = 0.0
+        self.orphaned = ''
+        self._orphan_s = 0.0
+        self._orphan_from: List[int] = [0] * NUM_CHANNELS
+        self._orphan_current: List[int] = [0] * NUM_CHANNELS
+        self.node_gone = False
+        self.finished = False
+        self.limited = False
+        self.arm_id = 0
+        self._closing_until: Optional[float] = None
+        self._last_fault = ''
+
+    # --- the node's messages ----------------------------------------------------------------
+
+    def message(self, message: Dict, now_s: float) -> None:
+        """Take one message of the node."""
+        self._last_message_s = now_s
+        op = message.get('op')
+        if op == 'output':
+            self._requested = (list(message['w']), list(message['c']))
+            if message.get('fresh'):
+                self.bound.fresh(now_s)
+            self._apply(now_s, bool(message.get('answer')))
+        elif op == 'arm':
+            self._arm(int(message.get('id', 0)), now_s)
+        elif op == 'stop':
+            self._requested = ([0.0] * NUM_CHANNELS, [0.0] * NUM_CHANNELS)
+            self.link.stop(now_s)
+        elif op == 'close':
+            self.close(now_s)
+        elif op != 'hb':
+            self._log(f'unknown message {message!r} ignored')
+
+    def _arm(self, arm_id: int, now_s: float) -> None:
+        self.arm_id = arm_id
+        if self.orphaned:
+            self._log(f're-armed by the node after: {self.orphaned}')
+        self.orphaned = ''
+        self._requested = ([0.0] * NUM_CHANNELS, [0.0] * NUM_CHANNELS)
+        self.bound.reset(now_s)
+        if self.link.clear_fault() and self.link.state == LinkState.READY:
+            self.link.start([0] * NUM_CHANNELS, [0] * NUM_CHANNELS, now_s)
+
+    def _apply(self, now_s: float, answer: bool) -> None:
+        """Write the node's output within the silence bound (one packet if ``answer``)."""
+        if self.orphaned:
+            return
+        if self.link.state == LinkState.STIMULATING and not self.link.faulted:
+            width, current = self.bound.limit(now_s, *self._requested)
+            self.limited = (width, current) != quantise(*self._requested,
+                                                       self.config.min_pulse_width_us)
+            self.link.update([int(w) for w in width], [int(c) for c in current], now_s, answer)
+        else:
+            self.limited = False
+            if answer:
+                self.link.idle(now_s)
+
+    def close(self, now_s: float) -> None:
+        """Stop, and finish once the device confirmed it (or after 1 s)."""
+        if self._closing_until is None:
+            self.link.stop(now_s)
+            self._closing_until = now_s + 1.0
+
+    def node_lost(self, now_s: float) -> None:
+        """The node's end of the socket closed: it exited or died."""
+        self.node_gone = True
+        if not self.orphaned and self._closing_until is None:
+            self._orphan('the stimulator node is gone (its connection closed)', now_s)
+
+    # --- the clock ----------------------------------------------------------------------------
+
+    def tick(self, now_s: float) -> None:
+        """Poll the device, apply the wall-clock guards, end when asked to or orphaned."""
+        self.link.poll(now_s)
+        if self.orphaned:
+            self._orphan_ramp(now_s)
+        else:
+            self._check_node(now_s)
+            self._apply(now_s, answer=False)
+        if self.link.fault != self._last_fault and self.link.fault:
+            self._log(f'fault: {self.link.fault}')
+        self._last_fault = self.link.fault
+        stopped = self.link.device.confirmed and not self.link.device.output.running
+        done_s = self._closing_until if self._closing_until is not None else (
+            self._orphan_s + self.config.linger_s if self.node_gone else None)
+        if done_s is not None and (stopped or not self.link.connected or now_s >= done_s):
+            if not stopped and self.link.connected:
+                self._log('closing without a confirmed Stop')
+            self.link.close()
+            self.finished = True
+
+    def _check_node(self, now_s: float) -> None:
+        if self._last_message_s is None or now_s < self._next_check_s or \
+                now_s - self._last_message_s <= self.config.heartbeat_timeout_s:
+            return
+        self._next_check_s = now_s + STOPPED_CHECK_S
+        if self._node_stopped():
+            self._orphan('the stimulator node process is stopped (SIGSTOP or a debugger)',
+                         now_s)
+
+    def _orphan(self, reason: str, now_s: float) -> None:
+        self.orphaned = reason
+        self._orphan_s = now_s
+        desired = self.link.desired
+        running = desired is not None and desired.running
+        self._orphan_from = list(desired.width) if running else [0] * NUM_CHANNELS
+        self._orphan_current = list(desired.current) if running else [0] * NUM_CHANNELS
+        self._log(f'{reason}: ramping down over {self.config.orphan_ramp_s} s, then Stop')
+        self._orphan_ramp(now_s)
+
+    def _orphan_ramp(self, now_s: float) -> None:
+        if self.link.state != LinkState.STIMULATING or self.link.faulted:
+            return
+        elapsed = now_s - self._orphan_s
+        fraction = 1.0 - elapsed / self.config.orphan_ramp_s if self.config.orphan_ramp_s > 0 \
+            else 0.0
+        if fraction <= 0.0:
+            self.link.latch_fault(self.orphaned)
+            return
+        width, current = quantise([w * fraction for w in self._orphan_from],
+                                  self._orphan_current, self.config.min_pulse_width_us)
+        self.limited = True
+        self.link.update([int(w) for w in width], [int(c) for c in current], now_s, False)
+
+    # --- reporting ----------------------------------------------------------------------------
+
+    def status(self) -> IoStatus:
+        """Return the status for the node."""
+        link = self.link
+        view = link.device
+        return IoStatus(
+            link_state=int(link.state), faulted=link.faulted, fault=link.fault,
+            last_open_error=link.last_open_error, known=view.known,
+            running=view.output.running, width=list(view.output.width),
+            current=list(view.output.current), confirmed=view.confirmed,
+            unanswered=view.unanswered, limited=self.limited, orphaned=self.orphaned,
+            arm_id=self.arm_id, counters=dict(vars(link.counters)))
+
+
+class LocalPort:
+    """The guardian's logic in this process, on the caller's clock (tests, batch runs)."""
+
+    def __init__(self, guardian: Guardian, clock: Callable[[], float]) -> None:
+        self.guardian = guardian
+        self.clock = clock
+
+    def send(self, message: Dict) -> bool:
+        """Hand a message to the guardian at once (after reading the device, as ``serve``)."""
+        now = self.clock()
+        self.guardian.tick(now)
+        self.guardian.message(message, now)
+        return True
+
+    def status(self) -> IoStatus:
+        """Return the guardian's status."""
+        return self.guardian.status()
+
+    def alive(self) -> bool:
+        """Whether the guardian still runs."""
+        return not self.guardian.finished
+
+    def tick(self, now_s: float) -> None:
+        """Run the guardian's clock to ``now_s``."""
+        self.guardian.tick(now_s)
+
+
+def serve(sock: socket.socket, guardian: Guardian, clock: Callable[[], float] = time.monotonic,
+          stop_requested: Callable[[], bool] = lambda: False) -> None:
+    """Run the guardian: wait on the node's socket and the port, tick, report, until finished."""
+    sock.setblocking(False)
+    inbox = bytearray()
+    outbox = bytearray()
+    last_report: Optional[IoStatus] = None
+    last_report_s = float('-inf')
+    while not guardian.finished:
+        readable = [] if guardian.node_gone else [sock]
+        serial = guardian.link.fileno()
+        if serial is not None:
+            readable.append(serial)
+        writable = [sock] if outbox and not guardian.node_gone else []
+        ready, _, _ = select.select(readable, writable, [], LOOP_PERIOD_S)
+        now = clock()
+        guardian.tick(now)
+        if sock in ready:
+            try:
+                data = sock.recv(65536)
+            except (BlockingIOError, InterruptedError):
+                data = None
+            except OSError:
+                data = b''
+            if data == b'':
+                guardian.node_lost(now)
+            elif data:
+                inbox += data
+                *lines, rest = inbox.split(b'\n')
+                inbox = bytearray(rest)
+                for line in lines:
+                    _take(guardian, line, now)
+        if stop_requested():
+            guardian.close(now)
+        if guardian.node_gone:
+            continue
+        status = guardian.status()
+        if not outbox and (status != last_report or now - last_report_s >= STATUS_PERIOD_S):
+            outbox += (json.dumps(asdict(status)) + '\n').encode()
+            last_report, last_report_s = status, now
+        if outbox:
+            try:
+                del outbox[:sock.send(outbox)]
+            except (BlockingIOError, InterruptedError):
+                pass          # the node is not reading (stalled): report again later
+            except OSError:
+                guardian.node_lost(now)
+
+
+def _take(guardian: Guardian, line: bytes, now_s: float) -> None:
+    try:
+        message = json.loads(line)
+    except ValueError:
+        guardian._log(f'malformed message ignored: {line[:80]!r}')
+        return
+    if isinstance(message, dict):
+        guardian.message(message, now_s)
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Run the guardian process (started by the stimulator node)."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--fd', type=int, required=True, help='socket to the node')
+    parser.add_argument('--node-pid', type=int, required=True)
+    parser.add_argument('--config', required=True, help='GuardianConfig as JSON')
+    args = parser.parse_args(argv)
+    config = GuardianConfig.from_json(args.config)
+    terminate = []
+    signal.signal(signal.SIGTERM, lambda signum, frame: terminate.append(signum))
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # the node shuts it down, not the terminal
+
+    def log(text: str) -> None:
+        print(f'[stimulator guardian {os.getpid()}] {text}', file=sys.stderr, flush=True)
+
+    link = StimulatorLink(config.link, open_serial(config.port, config.link.protocol))
+    guardian = Guardian(config, link, lambda: process_stopped(args.node_pid), log)
+    log(f'{config.link.protocol} on {config.port} for node {args.node_pid}')
+    try:
+        serve(socket.socket(fileno=args.fd), guardian, stop_requested=lambda: bool(terminate))
+    except BaseException:
+        # A bug must not leave the device stimulating: one last Stop, then fail loudly.
+        link.close()
+        raise
+    log('stopped')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

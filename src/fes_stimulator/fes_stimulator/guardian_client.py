@@ -1,0 +1,178 @@
+"""
+The stimulator node's handle on its guardian process (``fes_stimulator.guardian``).
+
+Plain Python (threads, a socket pair, a child process; no rclpy). ``GuardianProcess`` starts the
+guardian in a session of its own (so a Ctrl-C or Ctrl-Z meant for the node does not reach it),
+sends it the node's messages, keeps its latest status, and sends the node's heartbeat from a
+thread of its own, so a blocked executor does not look like a stopped node. If the guardian dies
+the node sees its end of the socket close; ``restart_if_dead`` starts a new one with back-off,
+whose first act is a Stop.
+"""
+
+import json
+import os
+import pathlib
+import socket
+import subprocess
+import sys
+import threading
+import time
+from typing import Callable, Dict, Optional
+
+from fes_stimulator.guardian import GuardianConfig, IoStatus
+
+HEARTBEAT_S = 0.05
+SEND_TIMEOUT_S = 0.5
+
+
+def _child_environment() -> Dict[str, str]:
+    """Return os.environ with this package (and fes_common) importable by a plain python."""
+    import fes_common
+    import fes_stimulator
+    paths = [str(pathlib.Path(module.__file__).resolve().parents[1])
+             for module in (fes_stimulator, fes_common)]
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join(paths + [p for p in [env.get('PYTHONPATH')] if p])
+    return env
+
+
+class GuardianProcess:
+    """Start, talk to, watch and restart the guardian process of a stimulator node."""
+
+    def __init__(self, config: GuardianConfig, backoff_initial_s: float = 0.25,
+                 backoff_max_s: float = 4.0, log: Callable[[str], None] = print) -> None:
+        self.config = config
+        self._log = log
+        self._backoff_initial_s = backoff_initial_s
+        self._backoff_max_s = backoff_max_s
+        self._backoff_s = backoff_initial_s
+        self._next_start_s = 0.0
+        self._send_lock = threading.Lock()
+        self._status = IoStatus()
+        self._sock: Optional[socket.socket] = None
+        self.process: Optional[subprocess.Popen] = None
+        self._alive = False
+        self._closing = False
+        self.starts = 0
+        self.exit_code: Optional[int] = None
+
+    def start(self) -> None:
+        """Start a guardian process and the threads that read it and send the heartbeat."""
+        ours, theirs = socket.socketpair()
+        command = [sys.executable, '-m', 'fes_stimulator.guardian', '--fd', str(theirs.fileno()),
+                   '--node-pid', str(os.getpid()), '--config', self.config.to_json()]
+        try:
+            self.process = subprocess.Popen(command, pass_fds=(theirs.fileno(),),
+                                            start_new_session=True, env=_child_environment())
+        finally:
+            theirs.close()
+        ours.settimeout(SEND_TIMEOUT_S)
+        self._sock = ours
+        self._status = IoStatus()
+        self._alive = True
+        self.exit_code = None
+        self.starts += 1
+        threading.Thread(target=self._read, args=(ours,), daemon=True,
+                         name='guardian reader').start()
+        threading.Thread(target=self._beat, args=(ours,), daemon=True,
+                         name='guardian heartbeat').start()
+
+    # --- talking to it --------------------------------------------------------------------------
+
+    def send(self, message: Dict) -> bool:
+        """Send one message; False (and the guardian counted as dead) if it cannot take it."""
+        sock = self._sock
+        if sock is None or not self._alive:
+            return False
+        line = (json.dumps(message) + '\n').encode()
+        try:
+            with self._send_lock:
+                sock.sendall(line)
+        except OSError as error:
+            self._died(sock, f'could not send to it: {error}')
+            return False
+        return True
+
+    def status(self) -> IoStatus:
+        """Return the latest status (a disconnected one before the first)."""
+        return self._status
+
+    def alive(self) -> bool:
+        """Whether the guardian process is running and connected."""
+        return self._alive
+
+    def _read(self, sock: socket.socket) -> None:
+        buffer = bytearray()
+        while True:
+            try:
+                data = sock.recv(65536)
+            except socket.timeout:
+                continue
+            except OSError:
+                data = b''
+            if not data:
+                self._died(sock, 'its connection closed')
+                return
+            buffer += data
+            *lines, rest = buffer.split(b'\n')
+            buffer = bytearray(rest)
+            if lines:
+                try:
+                    self._status = IoStatus(**json.loads(lines[-1]))
+                except (TypeError, ValueError) as error:
+                    self._log(f'unreadable guardian status ignored: {error}')
+
+    def _beat(self, sock: socket.socket) -> None:
+        while self._alive and self._sock is sock:
+            if not self.send({'op': 'hb'}):
+                return
+            time.sleep(HEARTBEAT_S)
+
+    def _died(self, sock: socket.socket, why: str) -> None:
+        if sock is not self._sock or not self._alive:
+            return
+        self._alive = False
+        process = self.process
+        if process is not None:
+            try:
+                self.exit_code = process.wait(timeout=1.0)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                self.exit_code = process.wait()
+        if not self._closing:
+            self._log(f'the device I/O process died ({why}, exit code {self.exit_code})')
+
+    # --- lifetime -------------------------------------------------------------------------------
+
+    def restart_if_dead(self, now_s: float) -> bool:
+        """Start a new guardian if this one died and the back-off allows; True if started."""
+        if self._alive or self._closing or now_s < self._next_start_s:
+            return False
+        self._next_start_s = now_s + self._backoff_s
+        self._backoff_s = min(2.0 * self._backoff_s, self._backoff_max_s)
+        self.start()
+        return True
+
+    def reset_backoff(self) -> None:
+        """The link came up: the next restart may be immediate again."""
+        self._backoff_s = self._backoff_initial_s
+
+    def close(self, timeout_s: float = 2.0) -> None:
+        """Ask the guardian to Stop and exit; wait for it (then terminate, then kill)."""
+        self._closing = True
+        process, sock = self.process, self._sock
+        if process is None:
+            return
+        self.send({'op': 'close'})
+        for wait_s, action in ((timeout_s, process.terminate), (1.0, process.kill)):
+            try:
+                process.wait(timeout=wait_s)
+                break
+            except subprocess.TimeoutExpired:
+                action()
+        self.exit_code = process.wait()
+        self._alive = False
+        if sock is not None:
+            sock.close()
+        self._sock = None
+        self.process = None
