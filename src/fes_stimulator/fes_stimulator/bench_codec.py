@@ -10,11 +10,12 @@ import argparse
 import time
 from typing import Callable
 
+from fes_common.contract import DEVICE_LIMITS
 from fes_common.machine import describe_machine
 from fes_stimulator import sciencemode1 as sm1
 from fes_stimulator import sciencemode2 as sm2
 from fes_stimulator.device_emulator import ScienceMode1Device, ScienceMode2Device
-from fes_stimulator.envelope import DEVICE_LIMITS, EnvelopeConfig, SafetyEnvelope
+from fes_stimulator.envelope import EnvelopeConfig, SafetyEnvelope
 
 PULSES = [(0, 300, 40), (0, 240, 15), (0, 250, 60), (0, 320, 110), (0, 200, 30), (0, 10, 2)]
 REPEAT = 1000   # operations per timed batch

@@ -105,7 +105,7 @@ class EmulatorNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._pty: Optional[PseudoTerminal] = None
         self._reconnect_at = 0.0
-        self._totals = {name: 0 for name in COUNTERS}   # of the devices before this power-up
+        self._totals = dict.fromkeys(COUNTERS, 0)   # of the devices before this power-up
         self.device = None
         self._power_up()
         self.add_on_set_parameters_callback(self._on_parameters)

@@ -36,7 +36,6 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple
 from fes_common.contract import NUM_CHANNELS
 from fes_stimulator.envelope import quantise
 from fes_stimulator.link import LinkConfig, LinkState, StimulatorLink
-from fes_stimulator.protocols import STOPPED
 from fes_stimulator.silence_bound import SilenceBound
 from fes_stimulator.transport import open_serial
 
@@ -55,8 +54,8 @@ class GuardianConfig:
     hold_s: float
     ramp_down_s: float
     min_pulse_width_us: float
-    heartbeat_timeout_s: float = 0.25
-    orphan_ramp_s: float = 0.5
+    heartbeat_timeout_s: float = 0.2
+    orphan_ramp_s: float = 0.4
     linger_s: float = 5.0
 
     def to_json(self) -> str:
@@ -90,17 +89,13 @@ class IoStatus:
     limited: bool = False        # the wall-clock guards lower what the node asked for
     orphaned: str = ''           # why the guardian acts without the node, if it does
     arm_id: int = 0              # the last ``arm`` request taken
+    node_seq: int = 0            # the last node message taken that may change the output
     counters: Dict[str, int] = field(default_factory=dict)
 
     @property
     def connected(self) -> bool:
         """Whether the device link is up."""
         return self.link_state in (LinkState.READY, LinkState.STIMULATING)
-
-    @property
-    def delivering(self) -> bool:
-        """Whether the device may be stimulating (unless it confirmed it is stopped)."""
-        return not (self.known and self.confirmed and not self.running)
 
 
 def process_stopped(pid: int) -> bool:
@@ -138,6 +133,7 @@ class Guardian:
         self.finished = False
         self.limited = False
         self.arm_id = 0
+        self.node_seq = 0
         self._closing_until: Optional[float] = None
         self._last_fault = ''
 
@@ -147,6 +143,8 @@ class Guardian:
         """Take one message of the node."""
         self._last_message_s = now_s
         op = message.get('op')
+        if 'seq' in message:
+            self.node_seq = int(message['seq'])
         if op == 'output':
             self._requested = (list(message['w']), list(message['c']))
             if message.get('fresh'):
@@ -178,8 +176,8 @@ class Guardian:
             return
         if self.link.state == LinkState.STIMULATING and not self.link.faulted:
             width, current = self.bound.limit(now_s, *self._requested)
-            self.limited = (width, current) != quantise(*self._requested,
-                                                       self.config.min_pulse_width_us)
+            requested = quantise(*self._requested, self.config.min_pulse_width_us)
+            self.limited = (width, current) != requested
             self.link.update([int(w) for w in width], [int(c) for c in current], now_s, answer)
         else:
             self.limited = False
@@ -193,7 +191,7 @@ class Guardian:
             self._closing_until = now_s + 1.0
 
     def node_lost(self, now_s: float) -> None:
-        """The node's end of the socket closed: it exited or died."""
+        """Take the news that the node's end of the socket closed: it exited or died."""
         self.node_gone = True
         if not self.orphaned and self._closing_until is None:
             self._orphan('the stimulator node is gone (its connection closed)', now_s)
@@ -265,7 +263,7 @@ class Guardian:
             running=view.output.running, width=list(view.output.width),
             current=list(view.output.current), confirmed=view.confirmed,
             unanswered=view.unanswered, limited=self.limited, orphaned=self.orphaned,
-            arm_id=self.arm_id, counters=dict(vars(link.counters)))
+            arm_id=self.arm_id, node_seq=self.node_seq, counters=dict(vars(link.counters)))
 
 
 class LocalPort:

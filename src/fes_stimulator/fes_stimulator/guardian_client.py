@@ -94,7 +94,7 @@ class GuardianProcess:
         return True
 
     def status(self) -> IoStatus:
-        """Return the latest status (a disconnected one before the first)."""
+        """Return the guardian's latest report (a disconnected link before the first)."""
         return self._status
 
     def alive(self) -> bool:
@@ -154,7 +154,7 @@ class GuardianProcess:
         return True
 
     def reset_backoff(self) -> None:
-        """The link came up: the next restart may be immediate again."""
+        """Let the next restart come without delay again (the link came up)."""
         self._backoff_s = self._backoff_initial_s
 
     def close(self, timeout_s: float = 2.0) -> None:

@@ -152,7 +152,7 @@ class StimulatorLink:
             self._stop_failures = 0
 
     def _device_stopped_itself(self) -> None:
-        """The device stopped on its own (reset, StimulationError): everything written is moot."""
+        """Record that the device stopped on its own (reset, StimulationError)."""
         self._confirmed_output = STOPPED
         self._confirmed_seq = self._seq
         self._known = True
@@ -187,7 +187,7 @@ class StimulatorLink:
             self._latch(f'{self._consecutive_errors} link errors in a row, last: {text}')
 
     def _stop_failed(self, text: str) -> None:
-        """A Stop went unanswered or was refused: it is written again; too many is a FAULT."""
+        """Count a Stop unanswered or refused (it is written again); too many latch a FAULT."""
         if self.state == LinkState.CONNECTING:
             return
         self._stop_failures += 1
@@ -464,5 +464,5 @@ class StimulatorLink:
 
     @property
     def waiting(self) -> List[Sent]:
-        """The packets waiting for their answer (for tests and reports)."""
+        """Return the packets waiting for their answer (for tests and reports)."""
         return list(self.protocol.waiting)

@@ -176,7 +176,7 @@ class ScienceMode1Protocol(_Protocol):
         return None
 
     def idle_kind(self) -> str:
-        """The packet that changes nothing while stopped: Stop (acknowledged, a no-op)."""
+        """Return the packet that changes nothing while stopped: Stop (answered, a no-op)."""
         return 'stop'
 
     def feed(self, data: bytes, now_s: float) -> List[Event]:
@@ -265,7 +265,7 @@ class ScienceMode2Protocol(_Protocol):
         return sm2.encode_init_ack(self._next(), sm2.RESULT_OK)
 
     def idle_kind(self) -> str:
-        """The packet that changes nothing while stopped: Watchdog."""
+        """Return the packet that changes nothing while stopped: Watchdog."""
         return 'watchdog'
 
     def feed(self, data: bytes, now_s: float) -> List[Event]:

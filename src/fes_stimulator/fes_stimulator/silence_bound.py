@@ -31,7 +31,7 @@ class SilenceBound:
         self.state = 'silent'
 
     def fresh(self, now_s: float) -> None:
-        """A fresh command's output arrived at ``now_s``."""
+        """Take a fresh command's output, arrived at ``now_s``."""
         self._fresh_s = now_s
         self._held = None
 

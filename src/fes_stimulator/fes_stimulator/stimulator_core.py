@@ -18,7 +18,7 @@ from typing import Dict, List, Optional, Protocol, Sequence, Tuple
 
 from fes_common.contract import NUM_CHANNELS, PHASE
 from fes_stimulator.current_density import current_density_ma_cm2
-from fes_stimulator.envelope import EnvelopeState, LATCHED, SafetyEnvelope
+from fes_stimulator.envelope import LATCHED, SafetyEnvelope
 from fes_stimulator.guardian import IoStatus
 from fes_stimulator.link import LinkState
 
@@ -145,12 +145,33 @@ class StimulatorCore:
         self.last_rejection = ''
         self.last = LastCommand()
         self._arm_id = 0
+        self._seq = 0          # of the messages sent that may change the output
         self._sent_output: Optional[Tuple[List[int], List[int]]] = None
 
     @property
     def io(self) -> IoStatus:
-        """The device I/O's latest status."""
+        """Return the device I/O's latest status."""
         return self.port.status()
+
+    def _send(self, message: Dict) -> bool:
+        """Send a message that may change the output, numbered so its status can be matched."""
+        self._seq += 1
+        message['seq'] = self._seq
+        return self.port.send(message)
+
+    def output_confirmed(self) -> bool:
+        """
+        Return whether ``delivered`` is what the device delivers.
+
+        The device confirmed it, in a status that reflects every message this core sent (a
+        status from before the latest output message cannot speak for it).
+        """
+        io = self.io
+        return io.confirmed and io.node_seq >= self._seq
+
+    def device_may_deliver(self) -> bool:
+        """Return whether the device may be stimulating (unless it confirmed it stopped)."""
+        return not (self.output_confirmed() and not self.io.running)
 
     # --- lifecycle ------------------------------------------------------------------------
 
@@ -165,7 +186,7 @@ class StimulatorCore:
         """Stop output (Stop on the wire) and disarm."""
         self.active = False
         self.envelope.disarm('inactive')
-        self.port.send({'op': 'stop'})
+        self._send({'op': 'stop'})
 
     # --- inputs ---------------------------------------------------------------------------
 
@@ -212,7 +233,7 @@ class StimulatorCore:
     def emergency_stop(self, t_s: float, reason: str = 'emergency stop') -> bool:
         """Latch the e-stop and send Stop at once; return whether it reached the device I/O."""
         self.envelope.emergency_stop(reason)
-        return self.port.send({'op': 'stop'})
+        return self._send({'op': 'stop'})
 
     def rearm(self, t_s: float) -> Tuple[bool, str]:
         """Clear e-stop and fault latches if it is safe; restart the channel list at zero."""
@@ -223,7 +244,7 @@ class StimulatorCore:
         self.envelope.rearm()
         self._arm_id += 1
         self._sent_output = None
-        if not self.port.send({'op': 'arm', 'id': self._arm_id}):
+        if not self._send({'op': 'arm', 'id': self._arm_id}):
             self.envelope.fault('could not reach the device I/O process')
             return False, 'could not reach the device I/O process'
         return True, 'armed'
@@ -251,8 +272,8 @@ class StimulatorCore:
         width, current = self.envelope.output(t_s)
         values = ([int(w) for w in width], [int(c) for c in current])
         if answer or values != self._sent_output:
-            self.port.send({'op': 'output', 'w': values[0], 'c': values[1], 'fresh': fresh,
-                            'answer': answer})
+            self._send({'op': 'output', 'w': values[0], 'c': values[1], 'fresh': fresh,
+                        'answer': answer})
             self._sent_output = values
 
     # --- reporting ------------------------------------------------------------------------
@@ -284,7 +305,7 @@ class StimulatorCore:
             return 4
         if io.link_state == LinkState.CONNECTING:
             return int(LinkState.CONNECTING)
-        return int(LinkState.STIMULATING if io.delivering else LinkState.READY)
+        return int(LinkState.STIMULATING if self.device_may_deliver() else LinkState.READY)
 
     def command_age_s(self, t_s: float) -> float:
         """Return the time since the last accepted command (inf if none)."""

@@ -39,6 +39,7 @@ from rclpy.lifecycle import Node, State, TransitionCallbackReturn
 from std_srvs.srv import Trigger
 
 DIAGNOSTIC_LEVELS = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}
+ESTOP_CONFIRM_WAIT_S = 0.2    # the emergency_stop service waits this long for the device's answer
 
 
 def check_muscle(name: str, index: int) -> None:
@@ -174,11 +175,11 @@ class StimulatorNode(Node):
             command_timeout_s=envelope.command_timeout_s, hold_s=envelope.hold_s,
             ramp_down_s=envelope.ramp_down_s, min_pulse_width_us=device.min_pulse_width_us,
             heartbeat_timeout_s=p.declare_float(
-                self, 'guardian.heartbeat_timeout_s', 0.25, 0.1, 1.0,
+                self, 'guardian.heartbeat_timeout_s', 0.2, 0.1, 1.0,
                 'silence of this node after which the device I/O process checks whether it is '
                 'stopped, s', True),
             orphan_ramp_s=p.declare_float(
-                self, 'guardian.orphan_ramp_s', 0.5, 0.0, 2.0,
+                self, 'guardian.orphan_ramp_s', 0.4, 0.0, 2.0,
                 'ramp to zero, then Stop, when this node is stopped or gone, s', True))
 
     # --- lifecycle ----------------------------------------------------------------------------
@@ -295,11 +296,22 @@ class StimulatorNode(Node):
             response.success = True
             response.message = 'not configured: nothing to stop'
             return response
+        start = time.monotonic()
         sent = self.core.emergency_stop(self._now(), 'emergency_stop service')
+        # The guardian writes the Stop at once; wait a little for the device's confirmation
+        # (the device I/O does not wait for this executor, so waiting here costs it nothing).
+        while sent and time.monotonic() - start < ESTOP_CONFIRM_WAIT_S and \
+                self.core.device_may_deliver():
+            time.sleep(0.002)
         response.success = True
-        response.message = 'emergency stop latched' + (
-            ', Stop sent (written again until the device confirms it)' if sent
-            else ', the device I/O process is down (restarted with a Stop)')
+        if not sent:
+            detail = 'the device I/O process is down (restarted with a Stop)'
+        elif self.core.device_may_deliver():
+            detail = (f'Stop sent, not confirmed by the device within '
+                      f'{ESTOP_CONFIRM_WAIT_S * 1e3:.0f} ms: written again until it is')
+        else:
+            detail = f'Stop confirmed by the device in {(time.monotonic() - start) * 1e3:.0f} ms'
+        response.message = f'emergency stop latched, {detail}'
         self.get_logger().warning(response.message)
         self._publish_state()
         return response
@@ -353,7 +365,7 @@ class StimulatorNode(Node):
         width, current = core.delivered()
         msg.pulse_width_us = width
         msg.current_ma = current
-        msg.output_confirmed = io.confirmed
+        msg.output_confirmed = core.output_confirmed()
         msg.unanswered_packets = io.unanswered
         msg.io_limited = io.limited
         msg.current_density_ma_cm2 = core.current_density()
@@ -405,7 +417,8 @@ class StimulatorNode(Node):
             values = {'lifecycle': self._lifecycle_state(),
                       'device_state': core.device_state(),
                       'envelope_state': core.envelope.state.name,
-                      'output_confirmed': io.confirmed, 'unanswered_packets': io.unanswered,
+                      'output_confirmed': core.output_confirmed(),
+                      'unanswered_packets': io.unanswered,
                       'io_limited': io.limited, 'io_orphaned': io.orphaned,
                       'io_process_starts': self.io.starts if self.io else 0,
                       'commands_received': core.commands_received,

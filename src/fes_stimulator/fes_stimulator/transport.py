@@ -1,6 +1,8 @@
 """
-Byte links to the device: a pyserial port (a RehaStim, or the emulator's pseudo-terminal) and an
-in-process loopback to an emulated device (tests, fuzzing, benchmarks).
+Byte links to the device: a pyserial port, and an in-process loopback to an emulated device.
+
+The serial port is a RehaStim's, or the emulator's pseudo-terminal; the loopback serves tests,
+fuzzing and benchmarks.
 
 A transport is anything with ``write(bytes)``, ``read() -> bytes`` (non-blocking) and
 ``close()``; the serial one also has ``fileno()`` so the device I/O loop can wait on it.

@@ -5,6 +5,7 @@ Not a test module (no test_ prefix): test_graph.py loads it by path (pytest runs
 mode, where test directories are not on sys.path).
 """
 
+import bisect
 import json
 import math
 import pathlib
@@ -74,6 +75,7 @@ class TestClient(Node):
         self.clock_pub = self.create_publisher(Clock, '/clock', 10)
         self.timer = self.create_timer(0.01, self._publish_command)
         self.diagnostics: List[DiagnosticStatus] = []
+        self.emulator_diagnostics: List[DiagnosticStatus] = []
         self.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
 
     def _on_state(self, msg: StimulatorState) -> None:
@@ -83,6 +85,14 @@ class TestClient(Node):
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         with self._lock:
             self.diagnostics += [s for s in msg.status if s.name == 'stimulator']
+            self.emulator_diagnostics += [s for s in msg.status
+                                          if s.name == 'stimulator_emulator']
+
+    def emulator_counter(self, name: str) -> int:
+        """Return a counter of the emulated device from its latest /diagnostics."""
+        with self._lock:
+            status = self.emulator_diagnostics[-1]
+        return int(next(v.value for v in status.values if v.key == name))
 
     def _on_delivered(self, msg: StimulationPulses) -> None:
         with self._lock:
@@ -97,6 +107,17 @@ class TestClient(Node):
     def delivered(self) -> Optional[StimulationPulses]:
         with self._lock:
             return self.deliveries[-1] if self.deliveries else None
+
+    def publish_once(self, width: List[float], current: List[float]) -> None:
+        """Stop the periodic commands and publish one last command (then silence)."""
+        self.request = None
+        self.request_source = None
+        self.sequence += 1
+        msg = StimulationCommand(source='test', phase=self.phase, sequence=self.sequence)
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.pulse_width_us = [float(w) for w in width]
+        msg.current_ma = [float(c) for c in current]
+        self.command_pub.publish(msg)
 
     def publish_phase(self, phase: int) -> None:
         self.phase = phase
@@ -224,3 +245,32 @@ class GraphRig:
                              list(client.delivered.current_ma)) == expected, TIMEOUT_S), \
             f'expected {expected}; state {client.state}; delivered {client.delivered}'
         return expected
+
+
+def stamp_s(msg: object) -> float:
+    """Return a message's header stamp in seconds."""
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def false_zero_claims(states: List[StimulatorState],
+                      deliveries: List[StimulationPulses]) -> List[str]:
+    """
+    Return every stim/state that claimed a confirmed zero while the device still delivered.
+
+    The device's output at a state's stamp is that of its last delivery stamped before it (both
+    stamped on the same system clock, the delivery when the device executed the packet).
+    """
+    ordered = sorted(deliveries, key=stamp_s)
+    times = [stamp_s(d) for d in ordered]
+    claims = []
+    for state in states:
+        if not state.output_confirmed or any(state.pulse_width_us):
+            continue
+        index = bisect.bisect_right(times, stamp_s(state)) - 1
+        if index >= 0 and any(ordered[index].pulse_width_us):
+            around = ', '.join(f'{times[i]:.3f}:{max(ordered[i].pulse_width_us):.0f}'
+                               for i in range(max(0, index - 3), min(len(times), index + 4)))
+            claims.append(f'state at {stamp_s(state):.3f} claims zero; device delivers '
+                          f'{max(ordered[index].pulse_width_us):.0f} us since {times[index]:.3f} '
+                          f'(deliveries {around})')
+    return claims

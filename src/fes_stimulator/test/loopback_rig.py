@@ -101,17 +101,17 @@ class Rig:
         self.advance(0.05)
 
     def delivered(self) -> List[float]:
-        """What the emulated device delivers now (pulse widths)."""
+        """Return what the emulated device delivers now (pulse widths)."""
         return self.device.delivering.pulse_width_us
 
     def check_claims(self) -> None:
         """
-        What stim/state reports as confirmed is never below what the device delivers.
+        Check that what stim/state reports as confirmed is never below the device's output.
 
         (Above it only for a device that stopped on its own and has not said so yet.)
         """
         io = self.core.io
         reported = self.core.delivered()[0]
-        if io.confirmed:
+        if self.core.output_confirmed():
             assert all(r >= d for r, d in zip(reported, self.delivered())), \
                 (reported, self.delivered(), io)

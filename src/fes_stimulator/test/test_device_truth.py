@@ -1,8 +1,9 @@
 """
-What the stimulator reports as delivered is what the device confirmed, and what it did not
-confirm is repaired: the logic, with faults injected on the host's commands (before the emulated
-device reads them) and on the device's answers. In-process, no ROS; the same scenarios run
-through the real nodes over a pty in test_graph_device_truth.py.
+Device truth: what the stimulator reports is what the device confirmed; the rest is repaired.
+
+The logic, with faults injected on the host's commands (before the emulated device reads them)
+and on the device's answers. In-process, no ROS; the same scenarios run through the real nodes
+over a pty in test_graph_device_truth.py.
 
 At every step ``check_claims`` asserts that what stim/state would report as confirmed is never
 below what the device delivers.
@@ -48,8 +49,8 @@ def time_until(rig: Rig, predicate, limit_s: float, **advance) -> float:
 @pytest.mark.parametrize('protocol', PROTOCOLS)
 @pytest.mark.parametrize('fault', ['drop', 'corrupt'])
 @pytest.mark.parametrize('commands', [True, False], ids=['commands', 'silence'])
-def test_a_lost_first_stop_after_the_emergency_stop_is_sent_again(protocol: str, fault: str,
-                                                                   commands: bool) -> None:
+def test_a_lost_first_stop_after_the_emergency_stop_is_sent_again(
+        protocol: str, fault: str, commands: bool) -> None:
     rig = stimulating(protocol)
     faults = rig.device.faults
     faults.command_kind = 'stop'
@@ -60,14 +61,14 @@ def test_a_lost_first_stop_after_the_emergency_stop_is_sent_again(protocol: str,
     assert rig.core.delivered()[0] == ON          # no zero claimed: still on, and so reported
     # Dropped: unanswered, so unconfirmed. Corrupted: answered as not executed (SM2 -1, SM1 an
     # error ack), so the device is known to go on: confirmed, on.
-    assert rig.core.io.confirmed == (fault == 'corrupt')
+    assert rig.core.output_confirmed() == (fault == 'corrupt')
     command = {'width': WIDTH, 'current': CURRENT} if commands else {}
     # Written again with the next command's answer, or by the repair every stop_retry_s.
     took = time_until(rig, lambda: rig.delivered() == ZERO, 0.15, **command)
     assert took <= rig.link.config.stop_retry_s + loopback_rig.DT
     rig.advance(0.1, check=rig.check_claims, **command)
     rig.step(0.0)                         # the answer to the last command's packet read
-    assert rig.core.delivered()[0] == ZERO and rig.core.io.confirmed
+    assert rig.core.delivered()[0] == ZERO and rig.core.output_confirmed()
     assert rig.envelope.state == EnvelopeState.ESTOP and not rig.link.faulted
     assert getattr(rig.device, {'drop': 'commands_dropped',
                                 'corrupt': 'commands_corrupted'}[fault]) == 1
@@ -93,7 +94,7 @@ def test_a_stop_that_never_gets_through_latches_a_fault_and_is_never_claimed(
         rig.advance(0.5, check=rig.check_claims)
         assert rig.device.watchdog_resets == 1 and rig.delivered() == ZERO
         rig.advance(1.0, check=rig.check_claims)     # its Init after the reset: stopped
-        assert rig.core.delivered()[0] == ZERO and rig.core.io.confirmed
+        assert rig.core.delivered()[0] == ZERO and rig.core.output_confirmed()
     else:
         # No watchdog on a RehaStim 1: it goes on, and stim/state says so (unconfirmed).
         assert rig.delivered() == ON and rig.core.delivered()[0] == ON
@@ -115,7 +116,7 @@ def test_a_lost_or_refused_lowering_update_then_silence(protocol: str, fault: st
     took = time_until(rig, lambda: rig.delivered() == lower or rig.delivered() == ZERO, 0.5)
     assert took <= rig.link.config.ack_timeout_s + 2 * loopback_rig.DT
     rig.advance(0.05, check=rig.check_claims)
-    assert rig.core.io.confirmed and rig.core.delivered()[0] == rig.delivered()
+    assert rig.core.output_confirmed() and rig.core.delivered()[0] == rig.delivered()
     if fault == 'refuse' and protocol == 'sciencemode1':
         # A RehaStim 1 refusal is an error ack: a device fault, so the channel list stops.
         assert rig.envelope.state == EnvelopeState.FAULT and rig.delivered() == ZERO
@@ -158,5 +159,5 @@ def test_random_faults_both_ways_never_a_false_claim(protocol: str, seed: int) -
     rig.advance(config.command_timeout_s + config.hold_s + config.ramp_down_s + 0.3,
                 check=rig.check_claims)
     assert rig.delivered() == ZERO
-    assert rig.core.io.confirmed and rig.core.delivered()[0] == ZERO
+    assert rig.core.output_confirmed() and rig.core.delivered()[0] == ZERO
     assert rig.device.commands_dropped + rig.device.commands_corrupted > 0

@@ -2,8 +2,8 @@
 
 import math
 
-from fes_stimulator.envelope import (DEVICE_LIMITS, EnvelopeConfig, EnvelopeState,
-                                     SafetyEnvelope)
+from fes_common.contract import DEVICE_LIMITS
+from fes_stimulator.envelope import EnvelopeConfig, EnvelopeState, SafetyEnvelope
 import pytest
 
 WIDTH_LIMITS = [320.0, 250.0, 250.0, 0.0, 300.0, 200.0, 180.0, 0.0]

@@ -9,22 +9,25 @@ the host's bytes decoded again by an independent parser. test_graph.py runs a sh
 through the real nodes and a pty.
 """
 
+import importlib.util
 import math
+import pathlib
 import random
 from typing import List, Tuple
 
+from fes_common.contract import DEVICE_LIMITS
 from fes_stimulator import sciencemode1 as sm1
 from fes_stimulator import sciencemode2 as sm2
-from fes_stimulator.device_emulator import make_device
-from fes_stimulator.driver import LinkConfig, StimulatorLink
-from fes_stimulator.envelope import DEVICE_LIMITS, EnvelopeConfig, SafetyEnvelope
-from fes_stimulator.loopback import LoopbackTransport
-from fes_stimulator.stimulator_core import CommandFilter, FilterConfig, StimulatorCore
 import pytest
 
+_SPEC = importlib.util.spec_from_file_location(
+    'loopback_rig', pathlib.Path(__file__).with_name('loopback_rig.py'))
+loopback_rig = importlib.util.module_from_spec(_SPEC)
+_SPEC.loader.exec_module(loopback_rig)
+
 COMMANDS = 50_000         # per run; two runs (seeds) per protocol
-ACTIVE = [0, 1, 2, 4, 5, 6]
-WIDTH_LIMITS = [320.0, 250.0, 250.0, 0.0, 300.0, 200.0, 180.0, 0.0]
+ACTIVE = loopback_rig.ACTIVE
+WIDTH_LIMITS = loopback_rig.WIDTH_LIMITS
 CURRENT_LIMITS = [110.0, 100.0, 90.0, 0.0, 126.0, 80.0, 60.0, 0.0]
 HOSTILE = [math.nan, math.inf, -math.inf, -1e30, -1.0, -1e-300, 0.0, 1e-300, 5.0, 9.999,
            10.0, 180.5, 250.0000001, 320.5, 499.9, 500.0, 501.0, 1e4, 3.4e38, 1e308, 2.0 ** 31]
@@ -76,19 +79,21 @@ def decode_wire(protocol: str, wire: bytes) -> List[List[Tuple[int, int, int]]]:
 @pytest.mark.parametrize('protocol', ['sciencemode1', 'sciencemode2'])
 def test_hostile_commands_never_exceed_limits(protocol: str, seed: int) -> None:
     rng = random.Random(seed)
-    device = make_device(protocol)
-    transport = LoopbackTransport(device)
-    link = StimulatorLink(LinkConfig(protocol, ACTIVE), lambda: transport)
-    envelope = SafetyEnvelope(EnvelopeConfig(WIDTH_LIMITS, CURRENT_LIMITS,
-                                             DEVICE_LIMITS[protocol],
-                                             rise_pulse_width_us_s=5000.0,
-                                             rise_current_ma_s=2000.0))
-    core = StimulatorCore(envelope, link, CommandFilter(FilterConfig()), 20.0, [50.0] * 8, 2.0)
+    rig = loopback_rig.Rig(protocol, max_current_ma=CURRENT_LIMITS,
+                           rise_pulse_width_us_s=5000.0, rise_current_ma_s=2000.0,
+                           command_timeout_s=0.1, hold_s=0.5, ramp_down_s=2.0)
+    rig.transport.record = True
+    device, transport, link, envelope, core = (rig.device, rig.transport, rig.link,
+                                               rig.envelope, rig.core)
     t = 0.0
+
+    def tick() -> None:
+        rig.t = rig.wall = transport.t_s = t
+        rig.port.tick(t)
+        core.tick(t)
     for _ in range(200):
         t += 0.01
-        transport.t_s = t
-        core.tick(t)
+        tick()
     assert core.activate(t)[0]
     core.set_phase(t, 2)
     sequence = 0
@@ -102,9 +107,8 @@ def test_hostile_commands_never_exceed_limits(protocol: str, seed: int) -> None:
         else:                                      # silences: hold and ramp-down
             for _ in range(rng.choice([15, 70, 200])):
                 t += 0.01                          # the node's timer goes on meanwhile
-                transport.t_s = t
-                core.tick(t)
-        transport.t_s = t
+                tick()
+        rig.t = rig.wall = transport.t_s = t
         # In order, with gaps, or one-off repeated, old and far-away (half a wrap) sequences.
         roll = rng.random()
         if roll < 0.85:
@@ -117,7 +121,7 @@ def test_hostile_commands_never_exceed_limits(protocol: str, seed: int) -> None:
         core.command(t, stamp, 'fuzz', phase, sent, hostile_values(rng, width_limit),
                      hostile_values(rng, current_limit))
         if index % 4 == 0:
-            core.tick(t)
+            tick()
         if index % 5000 == 4999:
             core.emergency_stop(t)
             core.rearm(t)

@@ -83,10 +83,10 @@ def test_safety_rows(rclpy_context, ros_env, tmp_path, protocol: str) -> None:
         assert len({w for w in ramp if 0 < w < expected[0][0]}) >= 5  # intermediate steps
         assert all(a >= b for a, b in zip(ramp, ramp[1:]))            # monotone down
 
-        # Emergency stop: Stop written by the service itself, output zero, latched.
+        # Emergency stop: Stop sent by the service itself and confirmed, output zero, latched.
         rig.settle(width, current)
         response = client.trigger('emergency_stop')
-        assert response.success and 'Stop written' in response.message
+        assert response.success and 'Stop confirmed by the device' in response.message
         assert wait_for(lambda: list(client.delivered.pulse_width_us) == ZERO, 5.0)
         client.wait_state(lambda s: s.envelope_state == StimulatorState.ENVELOPE_ESTOP
                           and not s.armed)

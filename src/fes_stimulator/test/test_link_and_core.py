@@ -7,7 +7,6 @@ test_graph.py.
 
 import importlib.util
 import pathlib
-from typing import List
 
 from fes_stimulator import sciencemode1 as sm1
 from fes_stimulator import sciencemode2 as sm2
@@ -42,9 +41,9 @@ def test_handshake_and_tracking(rig: Rig) -> None:
     assert rig.device.delivering.pulse_width_us == WIDTH_LIMITS
     assert rig.device.delivering.current_ma == [min(100.0, c) if w else 0.0
                                                 for w, c in zip(WIDTH_LIMITS, CURRENT_LIMITS)]
-    assert not rig.core.io.confirmed        # the last command's packet: its answer not yet read
+    assert not rig.core.output_confirmed()    # the last command's packet: answer not yet read
     rig.step(0.0)
-    assert rig.core.delivered()[0] == WIDTH_LIMITS and rig.core.io.confirmed
+    assert rig.core.delivered()[0] == WIDTH_LIMITS and rig.core.output_confirmed()
     assert rig.link.counters.missing_acks == 0 and rig.link.counters.crc_errors == 0
 
 
@@ -90,7 +89,7 @@ def test_emergency_stop_writes_stop_at_once_and_latches(rig: Rig) -> None:
     assert rig.core.emergency_stop(rig.t)
     stop = bytes(rig.transport.wire[before:])
     assert rig.core.delivered()[0] == [min(200.0, w) for w in WIDTH_LIMITS]  # not yet confirmed
-    assert not rig.core.io.confirmed
+    assert not rig.core.output_confirmed()
     if rig.link.config.protocol == 'sciencemode1':
         assert stop == sm1.encode_stop()
     else:
@@ -98,7 +97,7 @@ def test_emergency_stop_writes_stop_at_once_and_latches(rig: Rig) -> None:
         assert packet.command == sm2.STOP_CHANNEL_LIST_MODE
     assert rig.delivered() == [0.0] * 8  # the device executed Stop before any tick
     rig.step()
-    assert rig.core.delivered()[0] == [0.0] * 8 and rig.core.io.confirmed   # its answer read
+    assert rig.core.delivered()[0] == [0.0] * 8 and rig.core.output_confirmed()   # its answer read
     rig.advance(0.2, [200.0] * 8, [50.0] * 8)
     assert rig.delivered() == [0.0] * 8 and rig.envelope.state == EnvelopeState.ESTOP
     ok, _ = rig.core.rearm(rig.t)
@@ -144,7 +143,7 @@ def test_stimulation_error_latches_a_fault(rig: Rig) -> None:
     assert rig.delivered() == [0.0] * 8
     assert rig.core.device_state() == 4 and rig.link.counters.device_errors >= 1
     rig.step(0.0)
-    assert rig.core.delivered()[0] == [0.0] * 8 and rig.core.io.confirmed
+    assert rig.core.delivered()[0] == [0.0] * 8 and rig.core.output_confirmed()
     assert rig.core.rearm(rig.t)[0]
     rig.advance(0.1, [200.0] * 8, [50.0] * 8)
     assert rig.delivered()[0] == 200.0 and not rig.link.faulted

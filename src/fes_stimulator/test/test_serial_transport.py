@@ -5,7 +5,7 @@ import tty
 
 from fes_common.testing import wait_for
 from fes_stimulator import sciencemode2 as sm2
-from fes_stimulator.driver import SerialTransport
+from fes_stimulator.transport import SerialTransport
 import pytest
 
 

@@ -1,0 +1,272 @@
+"""
+The device I/O guardian: its guards, its loop over a socket, and the real process on a pty.
+
+The wall-clock guards on the logic, the loop with a socket pair, and the real process against an
+emulated device on a pty; no ROS.
+
+The node falling behind (no messages: a blocked executor, a DDS stall), the node stopped
+(SIGSTOP), the node gone (its socket closed), each judged on what the device delivers.
+"""
+
+import importlib.util
+import json
+import os
+import pathlib
+import select
+import socket
+import threading
+import time
+import tty
+from typing import List, Tuple
+
+from fes_common.contract import DEVICE_LIMITS
+from fes_common.testing import wait_for
+from fes_stimulator.device_emulator import make_device
+from fes_stimulator.envelope import EnvelopeState
+from fes_stimulator.guardian import (Guardian, GuardianConfig, IoStatus, process_stopped,
+                                     serve)
+from fes_stimulator.guardian_client import GuardianProcess
+from fes_stimulator.link import LinkConfig, LinkState, StimulatorLink
+from fes_stimulator.silence_bound import SilenceBound
+from fes_stimulator.transport import LoopbackTransport
+import pytest
+
+_SPEC = importlib.util.spec_from_file_location(
+    'loopback_rig', pathlib.Path(__file__).with_name('loopback_rig.py'))
+loopback_rig = importlib.util.module_from_spec(_SPEC)
+_SPEC.loader.exec_module(loopback_rig)
+Rig = loopback_rig.Rig
+PROTOCOLS = loopback_rig.PROTOCOLS
+DT = loopback_rig.DT
+WIDTH = [200.0] * 8
+CURRENT = [50.0] * 8
+ZERO = [0.0] * 8
+
+
+def test_silence_bound_holds_then_ramps_and_never_rises() -> None:
+    bound = SilenceBound(command_timeout_s=0.125, hold_s=0.5, ramp_down_s=1.0,
+                         min_pulse_width_us=10.0)   # binary fractions: exact ramp times
+    assert bound.limit(0.0, [200.0], [50.0]) == ([0.0], [0.0])   # nothing before a command
+    bound.fresh(1.0)
+    assert bound.limit(1.05, [300.0], [50.0]) == ([300.0], [50.0])   # tracking
+    assert bound.limit(1.2, [300.0], [50.0]) == ([300.0], [50.0])    # held at this level...
+    assert bound.limit(1.3, [400.0], [60.0]) == ([300.0], [50.0])    # ...and never above it
+    assert bound.state == 'holding'
+    assert bound.limit(1.625 + 0.25, [300.0], [50.0]) == ([225.0], [50.0])   # a quarter down
+    assert bound.limit(1.625 + 0.25, [100.0], [50.0]) == ([100.0], [50.0])   # lower passes
+    assert bound.limit(1.625 + 0.99, [300.0], [50.0]) == ([0.0], [0.0])      # under 10 us: off
+    assert bound.limit(1.625 + 1.0, [300.0], [50.0]) == ([0.0], [0.0]) and bound.state == 'silent'
+    bound.fresh(3.0)
+    assert bound.limit(3.0, [300.0], [50.0]) == ([300.0], [50.0])
+
+
+def ramp_line(t_s: float, last_fresh_s: float, level: float, rig: Rig) -> float:
+    """Return the envelope's silence line: hold until timeout + hold, then linear to zero."""
+    config = rig.envelope.config
+    ramp = t_s - last_fresh_s - config.command_timeout_s - config.hold_s
+    return level if ramp <= 0 else level * max(0.0, 1.0 - ramp / config.ramp_down_s)
+
+
+@pytest.mark.parametrize('protocol', PROTOCOLS)
+def test_a_node_that_falls_silent_is_held_then_ramped_down_on_the_wall_clock(
+        protocol: str) -> None:
+    """No message for 3 s (a blocked executor): on the wire, hold, then the ramp; no cut."""
+    rig = Rig(protocol)
+    rig.start()
+    rig.advance(0.3, WIDTH, CURRENT)
+    last_fresh = rig.wall
+    trace: List[Tuple[float, float]] = []
+    rig.advance(3.0, node=False,
+                check=lambda: trace.append((rig.wall, rig.delivered()[0])))
+    for t_s, width in trace:
+        line = ramp_line(t_s, last_fresh, 200.0, rig)
+        assert line - 10.0 - 2.0 * DT * 200.0 <= width <= line + 1.0, (t_s - last_fresh, width)
+    assert trace[-1][1] == 0.0 and rig.guardian.limited is False or trace[-1][1] == 0.0
+    assert not rig.link.faulted and rig.device.watchdog_resets == 0
+    assert len({w for _, w in trace if 0 < w < 200}) >= 20        # a ramp, not a cut
+    # The node comes back: its envelope has timed out as well; commands resume from zero.
+    rig.advance(0.3, WIDTH, CURRENT)
+    assert rig.delivered()[0] == 200.0 and rig.envelope.state == EnvelopeState.TRACKING
+
+
+@pytest.mark.parametrize('protocol', PROTOCOLS)
+def test_a_node_that_is_gone_is_ramped_down_and_stopped_within_a_second(protocol: str) -> None:
+    rig = Rig(protocol)
+    rig.start()
+    rig.advance(0.3, WIDTH, CURRENT)
+    gone = rig.wall
+    rig.guardian.node_lost(rig.wall)
+    widths = []
+    while not rig.guardian.finished:
+        assert rig.wall - gone < 1.0
+        rig.step(node=False)
+        widths.append(rig.delivered()[0])
+    assert rig.delivered() == ZERO and not rig.device.delivering.frequency_hz[0]
+    assert len({w for w in widths if 0 < w < 200}) >= 10    # ramped over orphan_ramp_s
+    stopped_at = gone + DT * next(i for i, w in enumerate(widths) if w == 0)
+    assert stopped_at - gone <= rig.guardian.config.orphan_ramp_s + 2 * DT
+    assert rig.link.state == LinkState.DISCONNECTED          # the port released
+
+
+@pytest.mark.parametrize('protocol', PROTOCOLS)
+def test_a_stopped_node_is_ramped_down_and_a_fault_latched_until_re_armed(
+        protocol: str) -> None:
+    rig = Rig(protocol)
+    rig.start()
+    rig.advance(0.3, WIDTH, CURRENT)
+    rig.node_stopped = True            # SIGSTOP: no message, and the kernel says 'T'
+    stopped = rig.wall
+    rig.advance(1.0, node=False)
+    assert rig.delivered() == ZERO
+    status = rig.core.io
+    assert status.faulted and 'stopped' in status.fault and status.orphaned
+    assert not rig.guardian.finished   # it may come back: the guardian waits for it
+    # SIGCONT: the node sees the fault, and only a re-arm resumes stimulation.
+    rig.node_stopped = False
+    rig.advance(0.2, WIDTH, CURRENT)
+    assert rig.envelope.state == EnvelopeState.FAULT and rig.delivered() == ZERO
+    assert rig.core.rearm(rig.t)[0]
+    rig.advance(0.3, WIDTH, CURRENT)
+    assert rig.delivered()[0] == 200.0 and not rig.core.io.orphaned
+    assert stopped < rig.wall
+
+
+@pytest.mark.parametrize('protocol', PROTOCOLS)
+def test_a_quiet_node_that_is_not_stopped_is_left_to_the_silence_bound(protocol: str) -> None:
+    """A DDS stall holds the interpreter lock: no heartbeat, but the process is not stopped."""
+    rig = Rig(protocol)
+    rig.start()
+    rig.advance(0.3, WIDTH, CURRENT)
+    rig.advance(0.5, node=False)      # past the heartbeat timeout, still inside the hold
+    assert rig.delivered()[0] == 200.0 and not rig.core.io.orphaned
+
+
+def test_lockstep_faster_than_real_time_is_never_limited_by_the_wall_clock_bound() -> None:
+    """Sim time 5x wall time: the envelope ramps first, so every packet is the node's own."""
+    rig = Rig('sciencemode2')
+    rig.start()
+    for phase_s, width in ((0.5, WIDTH), (2.0, None), (0.5, WIDTH)):
+        steps = int(phase_s / (5 * DT))
+        for _ in range(steps):
+            rig.t += 5 * DT                 # sim
+            rig.wall += DT                  # wall
+            rig.transport.t_s = rig.wall
+            rig.port.tick(rig.wall)
+            rig.core.tick(rig.t)
+            if width is not None:
+                rig.command(width, CURRENT)
+            assert not rig.guardian.limited
+    assert rig.delivered()[0] == 200.0
+
+
+def test_serve_takes_messages_reports_status_and_ends_when_the_node_goes() -> None:
+    """The guardian's loop over a socket pair, with the device in-process."""
+    device = make_device('sciencemode2')
+    transport = LoopbackTransport(device)
+    config = GuardianConfig(LinkConfig('sciencemode2', [0, 1]), 'loopback', 0.1, 0.5, 1.0,
+                            DEVICE_LIMITS['sciencemode2'].min_pulse_width_us)
+    link = StimulatorLink(config.link, lambda: transport)
+    guardian = Guardian(config, link)
+
+    def clock() -> float:
+        transport.t_s = time.monotonic()
+        return transport.t_s
+    transport.t_s = time.monotonic()
+    device.__init__(transport.t_s)
+    node, theirs = socket.socketpair()
+    thread = threading.Thread(target=serve, args=(theirs, guardian, clock), daemon=True)
+    thread.start()
+    reader = node.makefile('rb')
+
+    def status() -> IoStatus:
+        while True:
+            line = reader.readline()
+            assert line, 'the guardian closed the socket'
+            current = IoStatus(**json.loads(line))
+            if select.select([node], [], [], 0)[0] == []:
+                return current
+
+    def send(message: dict) -> None:
+        node.sendall((json.dumps(message) + '\n').encode())
+    assert wait_for(lambda: status().connected, 5.0)
+    send({'op': 'arm', 'id': 1})
+    send({'op': 'output', 'w': [150, 120] + [0] * 6, 'c': [40, 40] + [0] * 6, 'fresh': True,
+          'answer': True})
+    assert wait_for(lambda: status().width[:2] == [150, 120] and status().confirmed, 5.0)
+    assert device.delivering.pulse_width_us[:2] == [150.0, 120.0]
+    node.sendall(b'not json\n')                 # ignored, not fatal
+    send({'op': 'hb'})
+    reader.close()
+    node.close()                                # the node dies
+    thread.join(5.0)
+    assert not thread.is_alive() and guardian.finished
+    assert device.delivering.pulse_width_us == ZERO
+
+
+def test_process_stopped_reads_the_kernel_state() -> None:
+    assert not process_stopped(os.getpid())
+    assert not process_stopped(2 ** 22 + 12345)      # no such process
+
+
+class PtyDevice:
+    """An emulated device on a pty, served by a thread (no ROS)."""
+
+    def __init__(self, protocol: str, link: str) -> None:
+        self.master, self._slave = os.openpty()
+        tty.setraw(self._slave)
+        tty.setraw(self.master)
+        os.symlink(os.ttyname(self._slave), link)
+        self.link = link
+        self.device = make_device(protocol, time.monotonic())
+        self.lock = threading.Lock()
+        self._running = True
+        self._thread = threading.Thread(target=self._serve, daemon=True)
+        self._thread.start()
+
+    def _serve(self) -> None:
+        while self._running:
+            ready, _, _ = select.select([self.master], [], [], 0.005)
+            with self.lock:
+                now = time.monotonic()
+                out = self.device.receive(os.read(self.master, 4096), now) if ready else b''
+                out += self.device.poll(now)
+                if out:
+                    os.write(self.master, out)
+
+    def close(self) -> None:
+        self._running = False
+        self._thread.join(2.0)
+        os.remove(self.link)
+        os.close(self.master)
+        os.close(self._slave)
+
+
+@pytest.mark.parametrize('protocol', PROTOCOLS)
+def test_the_guardian_process_stops_the_device_when_its_node_goes(
+        protocol: str, tmp_path) -> None:
+    """The real process on a pty: its node's socket closes (as at SIGKILL): Stop within 1 s."""
+    pty = PtyDevice(protocol, str(tmp_path / 'device'))
+    config = GuardianConfig(LinkConfig(protocol, [0, 1]), pty.link, 0.1, 0.5, 2.0,
+                            DEVICE_LIMITS[protocol].min_pulse_width_us)
+    logs: List[str] = []
+    io = GuardianProcess(config, log=logs.append)
+    try:
+        io.start()
+        assert wait_for(lambda: io.status().connected, 10.0), io.status()
+        io.send({'op': 'arm', 'id': 1})
+        width = [200] * 2 + [0] * 6
+        for _ in range(20):
+            io.send({'op': 'output', 'w': width, 'c': [50] * 2 + [0] * 6, 'fresh': True,
+                     'answer': True})
+            time.sleep(0.01)
+        assert wait_for(lambda: pty.device.delivering.pulse_width_us[:2] == [200.0] * 2, 5.0)
+        assert wait_for(lambda: io.status().confirmed and io.status().width == width, 5.0)
+        gone = time.monotonic()
+        io._sock.close()                   # what the kernel does to a SIGKILLed node's socket
+        assert wait_for(lambda: pty.device.delivering.pulse_width_us == ZERO, 2.0)
+        assert time.monotonic() - gone < 1.0
+        assert io.process.wait(timeout=10.0) == 0   # and it exits, the port released
+    finally:
+        if io.process is not None and io.process.poll() is None:
+            io.process.kill()
+        pty.close()
