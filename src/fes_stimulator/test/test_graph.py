@@ -111,11 +111,15 @@ def test_safety_rows(rclpy_context, ros_env, tmp_path, protocol: str) -> None:
         assert client.trigger('stimulator/rearm').success
         rig.settle(width, current)
 
-        # Corrupted acks: counted, then a fault after max_consecutive_errors.
+        # Corrupted acks: counted, then a fault after max_consecutive_errors, and a Stop. The
+        # device stops, but its answers are corrupt too: stim/state says unconfirmed, never zero.
         client.set_emulator(corrupt_replies=True)
         state = client.wait_state(lambda s: s.envelope_state == StimulatorState.ENVELOPE_FAULT)
-        assert state.crc_errors >= 3 and list(state.pulse_width_us) == ZERO
+        assert state.crc_errors >= 1 and 'link errors in a row' in state.fault
+        assert wait_for(lambda: list(client.delivered.pulse_width_us) == ZERO, 5.0)
+        assert not client.state.output_confirmed and any(client.state.pulse_width_us)
         client.set_emulator(corrupt_replies=False)
+        client.wait_state(lambda s: s.output_confirmed and not any(s.pulse_width_us))
         assert client.trigger('stimulator/rearm').success
         rig.settle(width, current)
 
