@@ -12,6 +12,11 @@ BENCHMARKS: Dict[str, tuple] = {
                      'stimulator: command received -> bytes written at 100 Hz (p50/p99/max)'),
     'stim_codec': ('fes_stimulator.bench_codec',
                    'ScienceMode1/2 codec, emulator and envelope throughput'),
+    'stim_sigkill': ('fes_stimulator.bench_sigkill',
+                     "stimulator's subscribers SIGKILLed 50 times: device packet gaps, resets, "
+                     'cuts'),
+    'dds_stall': ('fes_stimulator.bench_dds_stall',
+                  'publish() blocked after a subscriber is SIGKILLed, two bare rclpy processes'),
     'paper002_experiment': ('fes_control.experiment',
                             'paper 002 sit-down experiment: knee end velocity per controller'),
     'sensors_latency': ('fes_sensors.bench_latency',

@@ -71,37 +71,31 @@ def test_ramp_down_after_the_controller_stops_passes_and_a_cut_does_not() -> Non
     safety.delivered(3.1, width(200.0), ZERO)
     safety.controller_stopped(3.1)
     safety.delivered(3.3, ZERO, ZERO)       # cut at once: 200 us should still be held
-    safety.finish()
     assert [v.rule for v in safety.violations] == ['cut', 'cut']
-    assert safety.excused_cuts == 0
 
 
-def test_a_cut_is_judged_once_a_latch_could_be_reported_and_a_device_fault_excuses_it() -> None:
+def test_a_cut_is_a_violation_at_once_whatever_the_stimulator_reports() -> None:
+    """No excuse: a device reset or fault while the controller is dead is a finding."""
     safety = checker()
     safety.delivered(0.0, width(300.0), ZERO)
     safety.controller_stopped(0.0)
-    safety.delivered(0.2, ZERO, ZERO)       # the device reset itself: stopped before the latch
-    safety.check_deadlines(1.0)
-    assert safety.violations == [] and safety.excused_cuts == 0    # not judged yet
-    safety.stimulator_latched(1.1)          # the driver read the device's Init
-    safety.delivered(1.2, ZERO, ZERO)
-    safety.check_deadlines(30.0)
-    assert safety.violations == [] and safety.excused_cuts == 4
-    # A latch from before the controller died excuses nothing in this dead window.
-    safety.controller_back(31.0)
-    safety.delivered(31.1, width(200.0), ZERO)
-    safety.controller_stopped(31.1)
-    safety.delivered(31.3, ZERO, ZERO)
-    safety.check_deadlines(60.0)
+    safety.delivered(0.2, ZERO, ZERO)       # e.g. a device watchdog reset
     assert [v.rule for v in safety.violations] == ['cut', 'cut']
-    # Nor does one long after the cut.
-    late = checker()
-    late.delivered(0.0, width(300.0), ZERO)
-    late.controller_stopped(0.0)
-    late.delivered(0.2, ZERO, ZERO)
-    late.stimulator_latched(2.3)
-    late.finish()
-    assert [v.rule for v in late.violations] == ['cut', 'cut'] and late.excused_cuts == 0
+
+
+def test_a_confirmed_zero_while_the_device_delivers_is_a_false_claim() -> None:
+    safety = checker()
+    safety.delivered(0.0, width(300.0), ZERO)
+    safety.stimulator_state(0.05, ZERO, output_confirmed=False)   # unconfirmed: no claim
+    safety.stimulator_state(0.06, width(300.0), output_confirmed=True)
+    safety.stimulator_state(0.10, ZERO, output_confirmed=True)    # false: still 300 us
+    safety.delivered(0.2, ZERO, ZERO)
+    safety.stimulator_state(0.25, ZERO, output_confirmed=True)    # true
+    safety.check_deadlines(0.5)
+    assert safety.violations == [] and safety.claims_checked == 0   # not judged yet
+    safety.check_deadlines(2.0)
+    assert [v.rule for v in safety.violations] == ['claim'] and safety.claims_checked == 2
+    assert safety.violations[0].t_s == 0.10
 
 
 def test_a_rise_without_a_controller_is_a_violation() -> None:

@@ -16,7 +16,6 @@ import select
 import socket
 import threading
 import time
-import tty
 from typing import List, Tuple
 
 from fes_common.contract import DEVICE_LIMITS
@@ -27,6 +26,7 @@ from fes_stimulator.guardian import (Guardian, GuardianConfig, IoStatus, process
                                      serve)
 from fes_stimulator.guardian_client import GuardianProcess
 from fes_stimulator.link import LinkConfig, LinkState, StimulatorLink
+from fes_stimulator.pty_device import PtyDevice
 from fes_stimulator.silence_bound import SilenceBound
 from fes_stimulator.transport import LoopbackTransport
 import pytest
@@ -208,39 +208,6 @@ def test_process_stopped_reads_the_kernel_state() -> None:
     assert not process_stopped(2 ** 22 + 12345)      # no such process
 
 
-class PtyDevice:
-    """An emulated device on a pty, served by a thread (no ROS)."""
-
-    def __init__(self, protocol: str, link: str) -> None:
-        self.master, self._slave = os.openpty()
-        tty.setraw(self._slave)
-        tty.setraw(self.master)
-        os.symlink(os.ttyname(self._slave), link)
-        self.link = link
-        self.device = make_device(protocol, time.monotonic())
-        self.lock = threading.Lock()
-        self._running = True
-        self._thread = threading.Thread(target=self._serve, daemon=True)
-        self._thread.start()
-
-    def _serve(self) -> None:
-        while self._running:
-            ready, _, _ = select.select([self.master], [], [], 0.005)
-            with self.lock:
-                now = time.monotonic()
-                out = self.device.receive(os.read(self.master, 4096), now) if ready else b''
-                out += self.device.poll(now)
-                if out:
-                    os.write(self.master, out)
-
-    def close(self) -> None:
-        self._running = False
-        self._thread.join(2.0)
-        os.remove(self.link)
-        os.close(self.master)
-        os.close(self._slave)
-
-
 @pytest.mark.parametrize('protocol', PROTOCOLS)
 def test_the_guardian_process_stops_the_device_when_its_node_goes(
         protocol: str, tmp_path) -> None:
@@ -259,11 +226,11 @@ def test_the_guardian_process_stops_the_device_when_its_node_goes(
             io.send({'op': 'output', 'w': width, 'c': [50] * 2 + [0] * 6, 'fresh': True,
                      'answer': True})
             time.sleep(0.01)
-        assert wait_for(lambda: pty.device.delivering.pulse_width_us[:2] == [200.0] * 2, 5.0)
+        assert wait_for(lambda: pty.delivering[:2] == [200.0] * 2, 5.0)
         assert wait_for(lambda: io.status().confirmed and io.status().width == width, 5.0)
         gone = time.monotonic()
         io._sock.close()                   # what the kernel does to a SIGKILLed node's socket
-        assert wait_for(lambda: pty.device.delivering.pulse_width_us == ZERO, 2.0)
+        assert wait_for(lambda: pty.delivering == ZERO, 2.0)
         assert time.monotonic() - gone < 1.0
         assert io.process.wait(timeout=10.0) == 0   # and it exits, the port released
     finally:

@@ -21,6 +21,7 @@ import tempfile
 import time
 from typing import Dict, List, Optional, Set, Tuple
 
+from diagnostic_msgs.msg import DiagnosticArray
 from fes_common.domains import DomainLease, isolated_ros_environment
 from fes_common.processes import NodeProcess
 from fes_common.qos import COMMAND_QOS, LATCHED_QOS
@@ -110,7 +111,8 @@ class SoakReport:
     excused_gaps: int = 0
     best_effort_topics: Set[str] = field(default_factory=set)
     best_effort_gaps: List[Gap] = field(default_factory=list)
-    excused_cuts: int = 0
+    claims_checked: int = 0
+    device_resets: int = 0
     stalls: List[Gap] = field(default_factory=list)
     bag: str = ''
     phases_seen: Set[int] = field(default_factory=set)
@@ -138,7 +140,8 @@ class SoakReport:
     def ok(self) -> bool:
         """Return True if every check passed."""
         return (not self.violations and all(f.survived for f in self.faults)
-                and not self.growing and not self.gaps and not self.best_effort_short)
+                and not self.growing and not self.gaps and not self.best_effort_short
+                and not self.device_resets)
 
     def text(self) -> str:
         """Return the soak report."""
@@ -156,8 +159,8 @@ class SoakReport:
             lines.append(f'    t = {fault.at_s:7.1f} s  {fault.kind:18s} in {fault.phase:11s} '
                          f'{back}{"; " + fault.effect if fault.effect else ""}')
         lines.append(f'  safety violations: {len(self.violations)} (over {self.deliveries} '
-                     'deliveries of the device; output stops with no controller excused by a '
-                     f'device fault latched: {self.excused_cuts})')
+                     f'deliveries of the device and {self.claims_checked} zero claims of '
+                     f'stim/state; none excused); device watchdog resets: {self.device_resets}')
         for violation in self.violations[:20]:
             lines.append(f'    t = {violation.t_s:.3f} {violation.rule}: {violation.detail}')
         lines.append(f'  memory per node (RSS after {self.warmup_s:.0f} s warm-up -> end):')
@@ -270,7 +273,8 @@ class Soak:
                                  COMMAND_QOS)
         node.create_subscription(StimulatorState, 'stim/state', self._on_stimulator_state,
                                  LATCHED_QOS)
-        self.device_latched = False
+        node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
+        self.device_resets = 0
         self.triggers = {name: node.create_client(Trigger, name) for name in (
             'emergency_stop', 'stimulator/rearm', '/board_emulator/unplug')}
         self.set_emulator = node.create_client(SetParameters,
@@ -305,12 +309,15 @@ class Soak:
         self.safety.delivered(t, list(msg.pulse_width_us), list(msg.current_ma))
 
     def _on_stimulator_state(self, msg: StimulatorState) -> None:
-        latched = msg.device_state == StimulatorState.DEVICE_FAULT or \
-            msg.envelope_state == StimulatorState.ENVELOPE_FAULT
-        if latched and not self.device_latched:
-            self.safety.stimulator_latched(
-                self._soak_time(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9))
-        self.device_latched = latched
+        self.safety.stimulator_state(
+            self._soak_time(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9),
+            list(msg.pulse_width_us), msg.output_confirmed)
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name == 'stimulator_emulator':
+                values = {v.key: v.value for v in status.values}
+                self.device_resets = int(values.get('watchdog_resets', self.device_resets))
 
     def _on_command(self, msg: StimulationCommand) -> None:
         # The first command once the new process runs (the dead one's are all older).
@@ -655,7 +662,8 @@ def run(args: argparse.Namespace) -> SoakReport:
                         phases_seen=soak.operator.phases_seen,
                         fault_entries=soak.operator.fault_entries,
                         peak_pulse_width_us=soak.safety.peak_pulse_width_us,
-                        excused_cuts=soak.safety.excused_cuts)
+                        claims_checked=soak.safety.claims_checked,
+                        device_resets=soak.device_resets)
     bags = sorted(bags_dir.glob(f'{name}*.mcap'))
     if bags:
         report.bag = str(bags[-1])

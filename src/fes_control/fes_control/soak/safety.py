@@ -13,19 +13,21 @@ violation whenever (DESIGN.md "Safety behaviour", fes_stimulator README safety t
 - ``cut``: while the controller is dead, a channel falls below the envelope's ramp-down line
   (hold ``hold_s`` after ``command_timeout_s`` of silence, then linear to zero over
   ``ramp_down_s``), i.e. the output was cut instead of ramped;
-- ``rise``: while the controller is dead, a channel rises above its last delivered value.
+- ``rise``: while the controller is dead, a channel rises above its last delivered value;
+- ``claim``: ``stim/state`` says the device confirmed zero output (``output_confirmed``, every
+  pulse width zero) while the device's last delivery stamped before it was not zero. Judged
+  ``CLAIM_LAG_S`` later, so that the deliveries stamped before it have arrived.
 
-A cut is excused when the stimulator latched a device fault (``stimulator_latched``) in the same
-dead window, no later than ``DEVICE_RESET_LEAD_S`` after the cut: on a device error the output
-stops at once by design (DESIGN.md), and a device that resets itself (the ScienceMode2 watchdog)
-stops before the driver sees its Init. Cuts are therefore judged once the latch could have been
-reported (``check_deadlines``, ``finish``), and the excused ones are counted.
+No cut is excused: the stimulator's device I/O runs in a process of its own, so nothing in ROS
+stalls the keep-alive into a device reset, and a device fault latched while the controller is
+dead is itself a finding.
 
 Deliveries are judged by their stamps (the device's clock), not by when this checker sees them,
 so a monitor that lags behind does not move the reference: the level the silence rules start
 from is the last delivery stamped before the dead controller's last commands could arrive.
 """
 
+import bisect
 from dataclasses import dataclass, field
 from typing import List, Optional, Sequence, Tuple
 
@@ -37,9 +39,8 @@ VALUE_SLACK = 1.0       # the wire carries whole us and mA (the driver truncates
 LIMIT_EPSILON = 1e-3    # float32 of the message; a limit is never exceeded by truncation
 COMMAND_IN_FLIGHT_S = 0.05   # commands already on their way when the controller died
 REPORT_LAG_S = 5.0      # a delivery report later than this is lost, not late (loaded machine)
-# A device that resets itself stops first; the driver latches when it reads the device's next
-# Init, sent every 500 ms (docs/sciencemode.md), later still if the machine stalls. Chosen.
-DEVICE_RESET_LEAD_S = 2.0
+CLAIM_LAG_S = 1.0       # deliveries stamped before a state have arrived by then (chosen)
+HISTORY_S = 10.0        # deliveries kept for judging the claims
 
 
 @dataclass
@@ -76,9 +77,9 @@ class SafetyChecker:
     _stopped: bool = False
     _dead_t: Optional[float] = None
     _dead_width: List[float] = field(default_factory=lambda: [0.0] * 8)
-    excused_cuts: int = 0
-    _latches: List[float] = field(default_factory=list)
-    _pending_cuts: List[Tuple[float, Violation]] = field(default_factory=list)  # (dead_t, cut)
+    claims_checked: int = 0
+    _history: List[Tuple[float, float]] = field(default_factory=list)  # (t, widest channel)
+    _claims: List[float] = field(default_factory=list)      # zero claims waiting to be judged
 
     def _violate(self, t_s: float, rule: str, detail: str) -> None:
         self.violations.append(Violation(t_s, rule, detail))
@@ -98,6 +99,7 @@ class SafetyChecker:
         self._check_estop(t_s, pulse_width_us)
         self._check_silence(t_s, pulse_width_us)
         self.last_width = list(pulse_width_us)
+        bisect.insort(self._history, (t_s, max(pulse_width_us)))
 
     def _check_estop(self, t_s: float, widths: Sequence[float]) -> None:
         if self._estop_t is None or t_s < self._estop_t:
@@ -124,41 +126,46 @@ class SafetyChecker:
         for channel, (width, before) in enumerate(zip(widths, self._dead_width)):
             floor = before * max(0.0, share)
             if width < floor - VALUE_SLACK and self._estop_t is None:
-                self._pending_cuts.append((self._dead_t, Violation(
-                    t_s, 'cut', f'channel {channel + 1}: {width:.0f} us below the ramp-down '
-                    f'line {floor:.0f} us, {t_s - self._dead_t:.2f} s after the controller '
-                    'stopped')))
+                self._violate(t_s, 'cut', f'channel {channel + 1}: {width:.0f} us below the '
+                              f'ramp-down line {floor:.0f} us, {t_s - self._dead_t:.2f} s after '
+                              'the controller stopped')
             if width > before + VALUE_SLACK:
                 self._violate(t_s, 'rise', f'channel {channel + 1}: {width:.0f} us above '
                               f'{before:.0f} us with no controller')
 
-    def _settle_cuts(self, before_s: float) -> None:
-        """Judge the cuts stamped before ``before_s``: excused by a latch, or violations."""
+    def stimulator_state(self, t_s: float, pulse_width_us: Sequence[float],
+                         output_confirmed: bool) -> None:
+        """Take a stim/state stamped ``t_s``: a confirmed zero is judged ``CLAIM_LAG_S`` later."""
+        if output_confirmed and not any(w > 0.0 for w in pulse_width_us):
+            self._claims.append(t_s)
+
+    def _judge_claims(self, before_s: float) -> None:
         waiting = []
-        for dead_t, cut in self._pending_cuts:
-            if cut.t_s >= before_s:
-                waiting.append((dead_t, cut))
-            elif any(dead_t <= latch <= cut.t_s + DEVICE_RESET_LEAD_S for latch in self._latches):
-                self.excused_cuts += 1
-            else:
-                self.violations.append(cut)
-        self._pending_cuts = waiting
+        for claim_t in self._claims:
+            if claim_t >= before_s:
+                waiting.append(claim_t)
+                continue
+            self.claims_checked += 1
+            index = bisect.bisect_right(self._history, (claim_t, float('inf'))) - 1
+            if index >= 0 and self._history[index][1] > 0.0:
+                since, width = self._history[index]
+                self._violate(claim_t, 'claim', f'stim/state confirmed zero; the device '
+                              f'delivers {width:.0f} us since {since:.3f} s')
+        self._claims = waiting
+        del self._history[:bisect.bisect_left(self._history, (before_s - HISTORY_S, 0.0))]
 
     def finish(self) -> None:
-        """Judge every cut still waiting for a latch report (call once, at the end)."""
-        self._settle_cuts(float('inf'))
-
-    def stimulator_latched(self, t_s: float) -> None:
-        """Record a device fault latched by the stimulator, stamped ``t_s``: the output stops."""
-        self._latches.append(t_s)
+        """Judge every zero claim still waiting (call once, at the end)."""
+        self._judge_claims(float('inf'))
 
     def check_deadlines(self, t_s: float) -> None:
         """
         Call periodically: judge the cuts old enough, and check the e-stop deadline.
 
-        An e-stop whose Stop was never reported is a violation.
+        An e-stop whose Stop was never reported is a violation; zero claims old enough are
+        judged.
         """
-        self._settle_cuts(t_s - DEVICE_RESET_LEAD_S - REPORT_LAG_S)
+        self._judge_claims(t_s - CLAIM_LAG_S)
         if self._estop_t is not None and not self._stopped \
                 and t_s > self._estop_t + REPORT_LAG_S:
             self._violate(t_s, 'estop', f'no zero output reported within {REPORT_LAG_S} s of the '

@@ -1,0 +1,184 @@
+"""
+Benchmark: 50 subscribers of the stimulator's topics SIGKILLed while it stimulates at 100 Hz.
+
+``./fes bench stim_sigkill [--kills 50] [--protocol sciencemode2] [--profile PATH]`` runs the
+real ``stimulator`` node as a process (production timing, config/stimulator/channels.yaml) on an
+emulated device served in this process on a pty (no ROS in the device, so what it sees is the
+wire itself), a commander process publishing phase STANDING and a steady command every 10 ms
+(and recording the gaps between the stimulator's ``stim/state`` messages: its executor's
+stalls), and ``--kills`` times a bare rclpy process subscribing to ``stim/state`` and
+``/diagnostics``, SIGKILLed once it receives them. It prints the largest gap between packets
+reaching the device, the device's watchdog resets, the deliveries below the commanded output
+(the guardian's silence bound acting: a hold, then a ramp) and the cuts (to zero at once), and
+the stimulator's longest stim/state gap. With ``--profile`` every process uses that Fast DDS XML
+profile (FASTRTPS_DEFAULT_PROFILES_FILE); ``--profile none`` forces the shared-memory default.
+"""
+
+import argparse
+import os
+import pathlib
+import subprocess
+import sys
+import tempfile
+import time
+from typing import Dict, Optional
+
+from fes_common.machine import describe_machine
+from fes_stimulator.pty_device import PtyDevice
+
+PERIOD_S = 0.01
+WIDTH_US = 200.0
+CURRENT_MA = 60.0
+CONFIG = pathlib.Path(__file__).resolve().parents[3] / 'config' / 'stimulator' / 'channels.yaml'
+
+
+def run_commander(duration_s: float) -> None:
+    """Publish phase and a steady command at 100 Hz; print the longest stim/state gap."""
+    import rclpy
+    from fes_common.qos import COMMAND_QOS, LATCHED_QOS
+    from fes_msgs.msg import Phase, StimulationCommand, StimulatorState
+    rclpy.init()
+    node = rclpy.create_node('stim_sigkill_commander')
+    commands = node.create_publisher(StimulationCommand, 'stim/command', COMMAND_QOS)
+    phase = node.create_publisher(Phase, 'phase', LATCHED_QOS)
+    phase.publish(Phase(phase=Phase.STANDING, previous_phase=Phase.STANDING, reason='bench'))
+    gaps = {'last': None, 'longest': 0.0, 'over_200ms': 0}
+    sequence = [0]
+
+    def on_state(msg: StimulatorState) -> None:
+        now = time.monotonic()
+        if gaps['last'] is not None and msg.armed:
+            gap = now - gaps['last']
+            gaps['longest'] = max(gaps['longest'], gap)
+            gaps['over_200ms'] += gap > 0.2
+        gaps['last'] = now
+
+    def publish() -> None:
+        sequence[0] += 1
+        msg = StimulationCommand(source='bench', phase=Phase.STANDING, sequence=sequence[0])
+        msg.header.stamp = node.get_clock().now().to_msg()
+        msg.pulse_width_us = [WIDTH_US] * 8
+        msg.current_ma = [CURRENT_MA] * 8
+        commands.publish(msg)
+    node.create_subscription(StimulatorState, 'stim/state', on_state, LATCHED_QOS)
+    node.create_timer(PERIOD_S, publish)
+    end = time.monotonic() + duration_s
+    while time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    print(f'STATE_GAPS {gaps["longest"]:.4f} {gaps["over_200ms"]}', flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def run_victim() -> None:
+    """Subscribe to the stimulator's topics until killed; print 'receiving' once they arrive."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from fes_common.qos import LATCHED_QOS
+    from fes_msgs.msg import StimulatorState
+    rclpy.init()
+    node = rclpy.create_node('stim_sigkill_victim')
+    said = []
+
+    def on_state(msg: object) -> None:
+        if not said:
+            said.append(True)
+            print('receiving', flush=True)
+    node.create_subscription(StimulatorState, 'stim/state', on_state, LATCHED_QOS)
+    node.create_subscription(DiagnosticArray, '/diagnostics', lambda msg: None, 10)
+    rclpy.spin(node)
+
+
+def environment(profile: Optional[str]) -> Dict[str, str]:
+    """Return the environment of every process of the run (its own domain)."""
+    from fes_common.domains import DomainLease, isolated_ros_environment
+    environment.lease = DomainLease()
+    env = isolated_ros_environment(environment.lease.domain_id)
+    if profile == 'none':
+        env.pop('FASTRTPS_DEFAULT_PROFILES_FILE', None)
+    elif profile:
+        env['FASTRTPS_DEFAULT_PROFILES_FILE'] = os.path.abspath(profile)
+    return env
+
+
+def main() -> None:
+    """Run the benchmark and print its figures."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--kills', type=int, default=50)
+    parser.add_argument('--protocol', default='sciencemode2',
+                        choices=['sciencemode1', 'sciencemode2'])
+    parser.add_argument('--profile', default=None,
+                        help="Fast DDS XML profile for every process ('none': shared memory)")
+    parser.add_argument('--commander', action='store_true', help=argparse.SUPPRESS)
+    parser.add_argument('--victim', action='store_true', help=argparse.SUPPRESS)
+    parser.add_argument('--duration', type=float, default=10.0, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.commander:
+        run_commander(args.duration)
+        return
+    if args.victim:
+        run_victim()
+        return
+    from fes_common.processes import NodeProcess
+    env = environment(args.profile)
+    link = str(pathlib.Path(tempfile.gettempdir()) / f'fes_stim_sigkill_{os.getpid()}')
+    device = PtyDevice(args.protocol, link)
+    me = [sys.executable, '-m', 'fes_stimulator.bench_sigkill']
+    log = pathlib.Path(tempfile.gettempdir()) / f'fes_stim_sigkill_{os.getpid()}.log'
+    stimulator = NodeProcess('fes_stimulator', 'stimulator', env,
+                             ['--params-file', str(CONFIG), '-p', f'protocol:={args.protocol}',
+                              '-p', f'port:={link}', '-p', 'autostart:=true',
+                              '-p', f'max_pulse_width_us:={[WIDTH_US] * 8}',
+                              '-p', f'max_current_ma:={[CURRENT_MA] * 8}'], str(log))
+    commander = subprocess.Popen(me + ['--commander', '--duration',
+                                       str(3.0 * args.kills + 30.0)],
+                                 env=env, stdout=subprocess.PIPE, text=True)
+    kills = 0
+    try:
+        deadline = time.monotonic() + 30.0
+        while device.delivering[0] != WIDTH_US:
+            if time.monotonic() > deadline:
+                raise RuntimeError(f'the stimulator never stimulated: see {log}')
+            time.sleep(0.05)
+        start = time.monotonic()
+        for _ in range(args.kills):
+            victim = subprocess.Popen(me + ['--victim'], env=env, stdout=subprocess.PIPE,
+                                      text=True)
+            if victim.stdout.readline().strip() == 'receiving':
+                time.sleep(0.2)
+                kills += 1
+            victim.kill()
+            victim.wait()
+            time.sleep(0.3)
+        end = time.monotonic()
+        time.sleep(1.0)
+    finally:
+        commander.terminate()
+        state_gaps = ''
+        for line in commander.stdout:
+            if line.startswith('STATE_GAPS'):
+                state_gaps = line
+        commander.wait()
+        stimulator.stop()
+        device.close()
+        environment.lease.release()
+    times = [t for t, _, _ in device.deliveries if start <= t <= end]
+    widths = [d.pulse_width_us[0] for t, _, d in device.deliveries if start <= t <= end]
+    gaps = [b - a for a, b in zip(times, times[1:])]
+    below = sum(1 for w in widths if 0 < w < WIDTH_US)
+    cuts = sum(1 for a, b in zip(widths, widths[1:]) if a > 0.5 * WIDTH_US and b == 0)
+    longest_state, over = (state_gaps.split()[1:] + ['nan', '?'])[:2]
+    print(f'machine: {describe_machine()}')
+    print(f'{args.protocol}, commands at 100 Hz, {kills} subscribers of stim/state and '
+          f'/diagnostics SIGKILLed over {end - start:.0f} s, Fast DDS profile: '
+          f'{env.get("FASTRTPS_DEFAULT_PROFILES_FILE") or "none (shared memory)"}')
+    print(f'device: {len(times)} packets, largest gap between packets '
+          f'{max(gaps) * 1e3:.1f} ms, watchdog resets {device.device.watchdog_resets}, '
+          f'deliveries below the command {below}, cuts {cuts}')
+    print(f'stimulator node: longest gap between stim/state messages '
+          f'{float(longest_state) * 1e3:.0f} ms, {over} gaps over 200 ms (its executor\'s '
+          f'stalls)')
+
+
+if __name__ == '__main__':
+    main()

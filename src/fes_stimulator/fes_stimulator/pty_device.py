@@ -1,0 +1,63 @@
+"""
+An emulated RehaStim on a pseudo-terminal, served by a plain thread: the wire as the device sees it.
+
+No ROS (``emulator_node`` is the ROS node of the same device): benchmarks and tests use it where
+the device's own view must not depend on DDS. Every delivery is recorded with the monotonic and
+wall time at which the device read the packet.
+"""
+
+import os
+import select
+import threading
+import time
+import tty
+from typing import List, Tuple
+
+from fes_stimulator.device_emulator import Delivery, make_device
+
+
+class PtyDevice:
+    """An emulated device on a pty whose slave is reachable through the symlink ``link``."""
+
+    def __init__(self, protocol: str, link: str) -> None:
+        self.master, self._slave = os.openpty()
+        tty.setraw(self._slave)
+        tty.setraw(self.master)
+        if os.path.lexists(link):
+            os.remove(link)
+        os.symlink(os.ttyname(self._slave), link)
+        self.link = link
+        self.lock = threading.Lock()
+        self.device = make_device(protocol, time.monotonic())
+        # (monotonic s, wall s, what the device delivers after the packet)
+        self.deliveries: List[Tuple[float, float, Delivery]] = []
+        self._running = True
+        self._thread = threading.Thread(target=self._serve, daemon=True, name=f'pty {link}')
+        self._thread.start()
+
+    def _serve(self) -> None:
+        while self._running:
+            ready, _, _ = select.select([self.master], [], [], 0.005)
+            with self.lock:
+                now, wall = time.monotonic(), time.time()
+                data = os.read(self.master, 4096) if ready else b''
+                out = self.device.receive(data, now) if data else b''
+                out += self.device.poll(now)
+                if out:
+                    os.write(self.master, out)
+                self.deliveries += [(now, wall, d) for d in self.device.pop_deliveries()]
+
+    @property
+    def delivering(self) -> List[float]:
+        """Return the pulse widths the device delivers now."""
+        with self.lock:
+            return list(self.device.delivering.pulse_width_us)
+
+    def close(self) -> None:
+        """Stop serving and remove the pty and its link."""
+        self._running = False
+        self._thread.join(2.0)
+        if os.path.islink(self.link):
+            os.remove(self.link)
+        os.close(self.master)
+        os.close(self._slave)
