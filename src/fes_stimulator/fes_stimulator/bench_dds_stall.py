@@ -13,6 +13,7 @@ machine load. Prints the machine.
 
 import argparse
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -22,6 +23,7 @@ from typing import Dict, List, Optional
 from fes_common.machine import describe_machine
 
 BLOCKED_S = 0.05
+STALL_S = 0.5          # the Fast DDS stall: 1 or 2 s (a loaded machine gives tens of ms)
 
 
 def _qos():
@@ -33,8 +35,11 @@ def _qos():
 def run_publisher(duration_s: float, period_s: float) -> None:
     """Publish for ``duration_s``; print the blocked publishes and the ticking thread's gaps."""
     import rclpy
+    from rclpy.signals import SignalHandlerOptions
     from std_msgs.msg import Float64MultiArray
-    rclpy.init()
+    stop = []
+    signal.signal(signal.SIGTERM, lambda signum, frame: stop.append(signum))
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('dds_stall_publisher')
     publisher = node.create_publisher(Float64MultiArray, 'dds_stall', _qos())
     ticks = {'last': time.monotonic(), 'gap': 0.0}
@@ -48,11 +53,12 @@ def run_publisher(duration_s: float, period_s: float) -> None:
     threading.Thread(target=tick, daemon=True).start()
     msg = Float64MultiArray(data=[0.0] * 40)
     blocked: List[float] = []
+    stalls = 0
     longest = 0.0
     count = 0
     end = time.monotonic() + duration_s
     print('ready', flush=True)
-    while time.monotonic() < end:
+    while time.monotonic() < end and not stop:
         start = time.monotonic()
         publisher.publish(msg)
         took = time.monotonic() - start
@@ -60,8 +66,10 @@ def run_publisher(duration_s: float, period_s: float) -> None:
         count += 1
         if took > BLOCKED_S:
             blocked.append(took)
+        stalls += took > STALL_S
         time.sleep(period_s)
-    print(f'RESULT {count} {len(blocked)} {longest:.4f} {ticks["gap"]:.4f}', flush=True)
+    print(f'RESULT {count} {len(blocked)} {stalls} {longest:.4f} {ticks["gap"]:.4f}',
+          flush=True)
     node.destroy_node()
     rclpy.try_shutdown()
 
@@ -106,9 +114,9 @@ def one_round(env: Dict[str, str], kills: int, period_s: float) -> Dict[str, flo
     publisher.wait()
     if result is None:
         raise RuntimeError('the publisher printed no result')
-    _, count, blocked, longest, gap = result.split()
-    return {'publishes': int(count), 'blocked': int(blocked), 'longest_s': float(longest),
-            'thread_gap_s': float(gap)}
+    _, count, blocked, stalls, longest, gap = result.split()
+    return {'publishes': int(count), 'blocked': int(blocked), 'stalls': int(stalls),
+            'longest_s': float(longest), 'thread_gap_s': float(gap)}
 
 
 def main() -> None:
@@ -137,8 +145,8 @@ def main() -> None:
         if args.profile:
             settings['profile'] = dict(base, FASTRTPS_DEFAULT_PROFILES_FILE=os.path.abspath(
                 args.profile))
-        totals = {name: {'publishes': 0, 'blocked': 0, 'longest_s': 0.0, 'thread_gap_s': 0.0}
-                  for name in settings}
+        totals = {name: {'publishes': 0, 'blocked': 0, 'stalls': 0, 'longest_s': 0.0,
+                         'thread_gap_s': 0.0} for name in settings}
         per_round = max(1, args.kills // args.rounds)
         for _ in range(args.rounds):
             for name, env in settings.items():
@@ -146,6 +154,7 @@ def main() -> None:
                 total = totals[name]
                 total['publishes'] += figures['publishes']
                 total['blocked'] += figures['blocked']
+                total['stalls'] += figures['stalls']
                 total['longest_s'] = max(total['longest_s'], figures['longest_s'])
                 total['thread_gap_s'] = max(total['thread_gap_s'], figures['thread_gap_s'])
     finally:
@@ -157,8 +166,9 @@ def main() -> None:
     for name, total in totals.items():
         label = 'shared-memory default' if name == 'default' else f'profile {args.profile}'
         print(f'{label}: {total["publishes"]} publishes, {total["blocked"]} blocked over '
-              f'{BLOCKED_S * 1e3:.0f} ms, longest {total["longest_s"] * 1e3:.0f} ms, longest '
-              f'gap of a thread beside it {total["thread_gap_s"] * 1e3:.0f} ms')
+              f'{BLOCKED_S * 1e3:.0f} ms, {total["stalls"]} over {STALL_S * 1e3:.0f} ms, '
+              f'longest {total["longest_s"] * 1e3:.0f} ms, longest gap of a thread beside it '
+              f'{total["thread_gap_s"] * 1e3:.0f} ms')
 
 
 if __name__ == '__main__':

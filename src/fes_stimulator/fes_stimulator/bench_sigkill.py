@@ -17,11 +17,12 @@ profile (FASTRTPS_DEFAULT_PROFILES_FILE); ``--profile none`` forces the shared-m
 import argparse
 import os
 import pathlib
+import signal
 import subprocess
 import sys
 import tempfile
 import time
-from typing import Dict, Optional
+from typing import Dict, List, Optional
 
 from fes_common.machine import describe_machine
 from fes_stimulator.pty_device import PtyDevice
@@ -35,18 +36,24 @@ CONFIG = pathlib.Path(__file__).resolve().parents[3] / 'config' / 'stimulator' /
 def run_commander(duration_s: float) -> None:
     """Publish phase and a steady command at 100 Hz; print the longest stim/state gap."""
     import rclpy
+    from rclpy.signals import SignalHandlerOptions
     from fes_common.qos import COMMAND_QOS, LATCHED_QOS
     from fes_msgs.msg import Phase, StimulationCommand, StimulatorState
-    rclpy.init()
+    stop = []
+    signal.signal(signal.SIGTERM, lambda signum, frame: stop.append(signum))
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('stim_sigkill_commander')
     commands = node.create_publisher(StimulationCommand, 'stim/command', COMMAND_QOS)
     phase = node.create_publisher(Phase, 'phase', LATCHED_QOS)
     phase.publish(Phase(phase=Phase.STANDING, previous_phase=Phase.STANDING, reason='bench'))
     gaps = {'last': None, 'longest': 0.0, 'over_200ms': 0}
     sequence = [0]
+    faults: List[str] = []
 
     def on_state(msg: StimulatorState) -> None:
         now = time.monotonic()
+        if msg.fault and (not faults or faults[-1] != msg.fault):
+            faults.append(msg.fault)
         if gaps['last'] is not None and msg.armed:
             gap = now - gaps['last']
             gaps['longest'] = max(gaps['longest'], gap)
@@ -63,9 +70,11 @@ def run_commander(duration_s: float) -> None:
     node.create_subscription(StimulatorState, 'stim/state', on_state, LATCHED_QOS)
     node.create_timer(PERIOD_S, publish)
     end = time.monotonic() + duration_s
-    while time.monotonic() < end:
+    while time.monotonic() < end and not stop:
         rclpy.spin_once(node, timeout_sec=0.05)
     print(f'STATE_GAPS {gaps["longest"]:.4f} {gaps["over_200ms"]}', flush=True)
+    for fault in faults:
+        print(f'FAULT {fault}', flush=True)
     node.destroy_node()
     rclpy.try_shutdown()
 
@@ -155,9 +164,12 @@ def main() -> None:
     finally:
         commander.terminate()
         state_gaps = ''
+        faults = []
         for line in commander.stdout:
             if line.startswith('STATE_GAPS'):
                 state_gaps = line
+            elif line.startswith('FAULT '):
+                faults.append(line[len('FAULT '):].strip())
         commander.wait()
         stimulator.stop()
         device.close()
@@ -166,7 +178,9 @@ def main() -> None:
     widths = [d.pulse_width_us[0] for t, _, d in device.deliveries if start <= t <= end]
     gaps = [b - a for a, b in zip(times, times[1:])]
     below = sum(1 for w in widths if 0 < w < WIDTH_US)
-    cuts = sum(1 for a, b in zip(widths, widths[1:]) if a > 0.5 * WIDTH_US and b == 0)
+    cuts = [round(t - start, 2) for (t, _, a), (_, _, b) in zip(
+        device.deliveries, device.deliveries[1:])
+        if start <= t <= end and a.pulse_width_us[0] > 0.5 * WIDTH_US and b.pulse_width_us[0] == 0]
     longest_state, over = (state_gaps.split()[1:] + ['nan', '?'])[:2]
     print(f'machine: {describe_machine()}')
     print(f'{args.protocol}, commands at 100 Hz, {kills} subscribers of stim/state and '
@@ -174,10 +188,11 @@ def main() -> None:
           f'{env.get("FASTRTPS_DEFAULT_PROFILES_FILE") or "none (shared memory)"}')
     print(f'device: {len(times)} packets, largest gap between packets '
           f'{max(gaps) * 1e3:.1f} ms, watchdog resets {device.device.watchdog_resets}, '
-          f'deliveries below the command {below}, cuts {cuts}')
+          f'deliveries below the command {below}, cuts {len(cuts)}'
+          f'{" at " + str(cuts[:10]) + " s" if cuts else ""}')
     print(f'stimulator node: longest gap between stim/state messages '
           f'{float(longest_state) * 1e3:.0f} ms, {over} gaps over 200 ms (its executor\'s '
-          f'stalls)')
+          f'stalls); faults latched: {len(faults)}{": " if faults else ""}{"; ".join(faults)}')
 
 
 if __name__ == '__main__':

@@ -23,8 +23,9 @@ time; ``serve`` is the loop around it.
 """
 
 import argparse
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 import json
+import math
 import os
 import select
 import signal
@@ -33,7 +34,7 @@ import sys
 import time
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
-from fes_common.contract import NUM_CHANNELS
+from fes_common.contract import DEVICE_LIMITS, NUM_CHANNELS
 from fes_stimulator.envelope import quantise
 from fes_stimulator.link import LinkConfig, LinkState, StimulatorLink
 from fes_stimulator.silence_bound import SilenceBound
@@ -90,6 +91,8 @@ class IoStatus:
     orphaned: str = ''           # why the guardian acts without the node, if it does
     arm_id: int = 0              # the last ``arm`` request taken
     node_seq: int = 0            # the last node message taken that may change the output
+    bad_messages: int = 0        # node messages refused (malformed, or values off the device)
+    t_s: float = 0.0             # when the guardian made this report (monotonic clock)
     counters: Dict[str, int] = field(default_factory=dict)
 
     @property
@@ -134,17 +137,24 @@ class Guardian:
         self.limited = False
         self.arm_id = 0
         self.node_seq = 0
+        self.bad_messages = 0
+        self._now = 0.0
         self._closing_until: Optional[float] = None
         self._last_fault = ''
 
     # --- the node's messages ----------------------------------------------------------------
 
     def message(self, message: Dict, now_s: float) -> None:
-        """Take one message of the node."""
+        """Take one message of the node (a malformed one is counted and dropped)."""
         self._last_message_s = now_s
         op = message.get('op')
-        if 'seq' in message:
-            self.node_seq = int(message['seq'])
+        if op == 'output' and not self._valid_output(message):
+            self.bad_messages += 1
+            self._log(f'output message refused (not 8 whole values within the device limits): '
+                      f'{str(message)[:120]}')
+            return
+        if isinstance(message.get('seq'), int):
+            self.node_seq = message['seq']
         if op == 'output':
             self._requested = (list(message['w']), list(message['c']))
             if message.get('fresh'):
@@ -158,7 +168,19 @@ class Guardian:
         elif op == 'close':
             self.close(now_s)
         elif op != 'hb':
-            self._log(f'unknown message {message!r} ignored')
+            self.bad_messages += 1
+            self._log(f'unknown message ignored: {str(message)[:120]}')
+
+    def _valid_output(self, message: Dict) -> bool:
+        """Whether an output message holds values the device may be sent."""
+        limits = DEVICE_LIMITS[self.config.link.protocol]
+        for key, limit in (('w', limits.max_pulse_width_us), ('c', limits.max_current_ma)):
+            values = message.get(key)
+            if not isinstance(values, list) or len(values) != NUM_CHANNELS or not all(
+                    isinstance(v, (int, float)) and not isinstance(v, bool)
+                    and math.isfinite(v) and 0 <= v <= limit for v in values):
+                return False
+        return True
 
     def _arm(self, arm_id: int, now_s: float) -> None:
         self.arm_id = arm_id
@@ -200,6 +222,7 @@ class Guardian:
 
     def tick(self, now_s: float) -> None:
         """Poll the device, apply the wall-clock guards, end when asked to or orphaned."""
+        self._now = now_s
         self.link.poll(now_s)
         if self.orphaned:
             self._orphan_ramp(now_s)
@@ -263,7 +286,8 @@ class Guardian:
             running=view.output.running, width=list(view.output.width),
             current=list(view.output.current), confirmed=view.confirmed,
             unanswered=view.unanswered, limited=self.limited, orphaned=self.orphaned,
-            arm_id=self.arm_id, node_seq=self.node_seq, counters=dict(vars(link.counters)))
+            arm_id=self.arm_id, node_seq=self.node_seq, bad_messages=self.bad_messages,
+            t_s=self._now, counters=dict(vars(link.counters)))
 
 
 class LocalPort:
@@ -330,7 +354,8 @@ def serve(sock: socket.socket, guardian: Guardian, clock: Callable[[], float] = 
         if guardian.node_gone:
             continue
         status = guardian.status()
-        if not outbox and (status != last_report or now - last_report_s >= STATUS_PERIOD_S):
+        changed = last_report is None or replace(status, t_s=last_report.t_s) != last_report
+        if not outbox and (changed or now - last_report_s >= STATUS_PERIOD_S):
             outbox += (json.dumps(asdict(status)) + '\n').encode()
             last_report, last_report_s = status, now
         if outbox:
@@ -346,10 +371,12 @@ def _take(guardian: Guardian, line: bytes, now_s: float) -> None:
     try:
         message = json.loads(line)
     except ValueError:
-        guardian._log(f'malformed message ignored: {line[:80]!r}')
-        return
+        message = None
     if isinstance(message, dict):
         guardian.message(message, now_s)
+    else:
+        guardian.bad_messages += 1
+        guardian._log(f'malformed message ignored: {line[:80]!r}')
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:

@@ -12,6 +12,7 @@ whose first act is a Stop.
 import json
 import os
 import pathlib
+import select
 import socket
 import subprocess
 import sys
@@ -23,6 +24,9 @@ from fes_stimulator.guardian import GuardianConfig, IoStatus
 
 HEARTBEAT_S = 0.05
 SEND_TIMEOUT_S = 0.5
+# No report from the guardian for this long (it reports every 50 ms), while this process could
+# read: it is stopped or hung, and is killed so that its successor can stop the device.
+SILENCE_S = 1.0
 
 
 def _child_environment() -> Dict[str, str]:
@@ -103,13 +107,24 @@ class GuardianProcess:
 
     def _read(self, sock: socket.socket) -> None:
         buffer = bytearray()
+        heard = time.monotonic()
         while True:
             try:
                 data = sock.recv(65536)
             except socket.timeout:
+                # Silent for SEND_TIMEOUT_S of waiting. After a stall of this process (a Fast
+                # DDS publish holds the interpreter lock) its reports are waiting: not silent.
+                if select.select([sock], [], [], 0)[0]:
+                    continue
+                if time.monotonic() - heard > SILENCE_S and self._alive and sock is self._sock:
+                    self._log(f'the device I/O process sent nothing for {SILENCE_S} s (stopped '
+                              'or hung): killed, to be restarted')
+                    if self.process is not None:
+                        self.process.kill()
                 continue
             except OSError:
                 data = b''
+            heard = time.monotonic()
             if not data:
                 self._died(sock, 'its connection closed')
                 return

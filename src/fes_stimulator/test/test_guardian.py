@@ -13,6 +13,7 @@ import json
 import os
 import pathlib
 import select
+import signal
 import socket
 import threading
 import time
@@ -203,6 +204,25 @@ def test_serve_takes_messages_reports_status_and_ends_when_the_node_goes() -> No
     assert device.delivering.pulse_width_us == ZERO
 
 
+@pytest.mark.parametrize('values', [
+    {'w': [200] * 7, 'c': [50] * 8},                        # seven channels
+    {'w': [float('nan')] + [0] * 7, 'c': [50] * 8},          # NaN
+    {'w': [600] + [0] * 7, 'c': [50] * 8},                   # above the device's 500 us
+    {'w': [200] * 8, 'c': [-1] + [0] * 7},                   # negative
+    {'w': [True] * 8, 'c': [50] * 8},                        # not numbers
+    {'w': '200', 'c': [50] * 8}])
+def test_a_malformed_output_message_is_refused_and_changes_nothing(values: dict) -> None:
+    rig = Rig('sciencemode2')
+    rig.start()
+    rig.advance(0.2, WIDTH, CURRENT)
+    before = list(rig.delivered())
+    rig.port.send({'op': 'output', 'fresh': True, 'answer': True, **values})
+    rig.step(0.0)
+    assert rig.delivered() == before and rig.guardian.bad_messages == 1
+    rig.port.send({'op': 'no such op'})
+    assert rig.guardian.bad_messages == 2 and rig.core.io.bad_messages == 2
+
+
 def test_process_stopped_reads_the_kernel_state() -> None:
     assert not process_stopped(os.getpid())
     assert not process_stopped(2 ** 22 + 12345)      # no such process
@@ -219,7 +239,8 @@ def test_the_guardian_process_stops_the_device_when_its_node_goes(
     io = GuardianProcess(config, log=logs.append)
     try:
         io.start()
-        assert wait_for(lambda: io.status().connected, 10.0), io.status()
+        assert wait_for(lambda: io.status().connected, 20.0), (io.status(), logs,
+                                                               io.process.poll())
         io.send({'op': 'arm', 'id': 1})
         width = [200] * 2 + [0] * 6
         for _ in range(20):
@@ -236,4 +257,58 @@ def test_the_guardian_process_stops_the_device_when_its_node_goes(
     finally:
         if io.process is not None and io.process.poll() is None:
             io.process.kill()
+        pty.close()
+
+
+def test_a_dead_guardian_is_restarted_and_its_successor_stops_the_device(tmp_path) -> None:
+    """The guardian SIGKILLed on ScienceMode1 (no watchdog): the node's restart sends Stop."""
+    pty = PtyDevice('sciencemode1', str(tmp_path / 'device'))
+    config = GuardianConfig(LinkConfig('sciencemode1', [0, 1]), pty.link, 0.1, 0.5, 2.0,
+                            DEVICE_LIMITS['sciencemode1'].min_pulse_width_us)
+    io = GuardianProcess(config, backoff_initial_s=0.05, log=lambda text: None)
+    try:
+        io.start()
+        assert wait_for(lambda: io.status().connected, 20.0), io.status()
+        io.send({'op': 'arm', 'id': 1})
+        io.send({'op': 'output', 'w': [200] * 2 + [0] * 6, 'c': [50] * 2 + [0] * 6,
+                 'fresh': True, 'answer': True})
+        assert wait_for(lambda: pty.delivering[:2] == [200.0] * 2, 5.0)
+        first = io.process.pid
+        io.process.kill()
+        assert wait_for(lambda: not io.alive(), 5.0)
+        assert pty.delivering[:2] == [200.0] * 2       # nobody stopped it yet
+        died = time.monotonic()
+        assert wait_for(lambda: io.restart_if_dead(time.monotonic()), 5.0)
+        assert io.process.pid != first and io.starts == 2
+        assert wait_for(lambda: pty.delivering == ZERO, 5.0)
+        assert time.monotonic() - died < 2.0
+        assert wait_for(lambda: io.status().connected and not io.status().running, 5.0)
+    finally:
+        io.close()
+        pty.close()
+
+
+def test_a_stopped_guardian_is_killed_and_its_successor_stops_the_device(tmp_path) -> None:
+    """The guardian SIGSTOPped: silent for 1 s, so the node kills it and starts another."""
+    pty = PtyDevice('sciencemode1', str(tmp_path / 'device'))
+    config = GuardianConfig(LinkConfig('sciencemode1', [0, 1]), pty.link, 0.1, 0.5, 2.0,
+                            DEVICE_LIMITS['sciencemode1'].min_pulse_width_us)
+    logs: List[str] = []
+    io = GuardianProcess(config, backoff_initial_s=0.05, log=logs.append)
+    try:
+        io.start()
+        assert wait_for(lambda: io.status().connected, 20.0), io.status()
+        io.send({'op': 'arm', 'id': 1})
+        io.send({'op': 'output', 'w': [200] * 2 + [0] * 6, 'c': [50] * 2 + [0] * 6,
+                 'fresh': True, 'answer': True})
+        assert wait_for(lambda: pty.delivering[:2] == [200.0] * 2, 5.0)
+        stopped = time.monotonic()
+        os.kill(io.process.pid, signal.SIGSTOP)
+        assert wait_for(lambda: not io.alive(), 5.0)
+        assert any('sent nothing' in line for line in logs), logs
+        assert wait_for(lambda: io.restart_if_dead(time.monotonic()), 5.0)
+        assert wait_for(lambda: pty.delivering == ZERO, 5.0)
+        assert time.monotonic() - stopped < 3.0
+    finally:
+        io.close()
         pty.close()

@@ -149,11 +149,14 @@ def test_stimulation_error_latches_a_fault(rig: Rig) -> None:
     assert rig.delivered()[0] == 200.0 and not rig.link.faulted
 
 
-@pytest.mark.parametrize('fault', ['corrupt_replies', 'drop_acks', 'ack_delay_s'])
-def test_bad_acks_latch_a_fault(rig: Rig, fault: str) -> None:
-    if fault == 'ack_delay_s' and rig.protocol == 'sciencemode1':
-        pytest.skip('a ScienceMode1 answer carries no packet number: one later than the ack '
-                    'timeout is taken for the next packet\'s (README, "What confirmed means")')
+@pytest.mark.parametrize('protocol, fault', [
+    ('sciencemode1', 'corrupt_replies'), ('sciencemode1', 'drop_acks'),
+    ('sciencemode2', 'corrupt_replies'), ('sciencemode2', 'drop_acks'),
+    # A late ScienceMode1 answer carries no packet number: it is taken for the next packet's
+    # (README, "What confirmed means"), so only ScienceMode2 can tell it is late.
+    ('sciencemode2', 'ack_delay_s')])
+def test_bad_acks_latch_a_fault(protocol: str, fault: str) -> None:
+    rig = Rig(protocol)
     rig.start()
     rig.advance(0.1, [200.0] * 8, [50.0] * 8)
     setattr(rig.device.faults, fault, 0.5 if fault == 'ack_delay_s' else True)
@@ -163,6 +166,16 @@ def test_bad_acks_latch_a_fault(rig: Rig, fault: str) -> None:
     assert rig.delivered() == [0.0] * 8
     counters = rig.link.counters
     assert counters.crc_errors if fault == 'corrupt_replies' else counters.missing_acks
+
+
+@pytest.mark.parametrize('protocol', PROTOCOLS)
+def test_answers_late_within_the_ack_timeout_are_fine(protocol: str) -> None:
+    rig = Rig(protocol)
+    rig.start()
+    rig.device.faults.ack_delay_s = 0.1           # the ack timeout is 0.2 s
+    rig.advance(1.0, [200.0] * 8, [50.0] * 8)
+    assert rig.delivered()[0] == 200.0 and not rig.link.faulted
+    assert rig.link.counters.missing_acks == 0
 
 
 def test_vanished_and_returning_port(rig: Rig) -> None:
