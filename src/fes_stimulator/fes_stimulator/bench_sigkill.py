@@ -191,8 +191,8 @@ def main() -> None:
           f'deliveries below the command {below}, cuts {len(cuts)}'
           f'{" at " + str(cuts[:10]) + " s" if cuts else ""}')
     print(f'stimulator node: longest gap between stim/state messages '
-          f'{float(longest_state) * 1e3:.0f} ms, {over} gaps over 200 ms (its executor\'s '
-          f'stalls); faults latched: {len(faults)}{": " if faults else ""}{"; ".join(faults)}')
+          f'{float(longest_state) * 1e3:.0f} ms, {over} gaps over 200 ms (stalls of its '
+          f'executor); faults latched: {len(faults)}{": " if faults else ""}{"; ".join(faults)}')
 
 
 if __name__ == '__main__':

@@ -221,13 +221,12 @@ def quantise(width: Sequence[float], current: Sequence[float],
     A pulse width below the device's minimum, or a channel without current, is off (both zero).
     """
     out_width, out_current = [], []
+    floor = math.floor
     for w, c in zip(width, current):
-        w = float(math.floor(w))
-        c = float(math.floor(c))
-        if w < min_pulse_width_us or c == 0.0:
-            w = 0.0
-        out_width.append(w)
-        out_current.append(c if w > 0.0 else 0.0)
+        w, c = floor(w), floor(c)
+        on = w > 0 and w >= min_pulse_width_us and c > 0
+        out_width.append(float(w) if on else 0.0)
+        out_current.append(float(c) if on else 0.0)
     return out_width, out_current
 
 

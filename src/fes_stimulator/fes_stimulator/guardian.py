@@ -25,7 +25,6 @@ time; ``serve`` is the loop around it.
 import argparse
 from dataclasses import asdict, dataclass, field, replace
 import json
-import math
 import os
 import select
 import signal
@@ -126,6 +125,7 @@ class Guardian:
         self._log = log
         self._requested: Tuple[List[float], List[float]] = ([0.0] * NUM_CHANNELS,
                                                             [0.0] * NUM_CHANNELS)
+        self._applied: Optional[Tuple[List[float], List[float]]] = None
         self._last_message_s: Optional[float] = None
         self._next_check_s = 0.0
         self.orphaned = ''
@@ -156,7 +156,9 @@ class Guardian:
         if isinstance(message.get('seq'), int):
             self.node_seq = message['seq']
         if op == 'output':
-            self._requested = (list(message['w']), list(message['c']))
+            # On the wire grid whatever the node sent: whole units, off below the minimum width.
+            self._requested = quantise(message['w'], message['c'],
+                                       self.config.min_pulse_width_us)
             if message.get('fresh'):
                 self.bound.fresh(now_s)
             self._apply(now_s, bool(message.get('answer')))
@@ -176,10 +178,11 @@ class Guardian:
         limits = DEVICE_LIMITS[self.config.link.protocol]
         for key, limit in (('w', limits.max_pulse_width_us), ('c', limits.max_current_ma)):
             values = message.get(key)
-            if not isinstance(values, list) or len(values) != NUM_CHANNELS or not all(
-                    isinstance(v, (int, float)) and not isinstance(v, bool)
-                    and math.isfinite(v) and 0 <= v <= limit for v in values):
+            if not isinstance(values, list) or len(values) != NUM_CHANNELS:
                 return False
+            for value in values:
+                if type(value) not in (int, float) or not 0 <= value <= limit:
+                    return False      # (NaN fails the comparison, inf the limit)
         return True
 
     def _arm(self, arm_id: int, now_s: float) -> None:
@@ -197,10 +200,16 @@ class Guardian:
         if self.orphaned:
             return
         if self.link.state == LinkState.STIMULATING and not self.link.faulted:
-            width, current = self.bound.limit(now_s, *self._requested)
-            requested = quantise(*self._requested, self.config.min_pulse_width_us)
-            self.limited = (width, current) != requested
-            self.link.update([int(w) for w in width], [int(c) for c in current], now_s, answer)
+            passes = self.bound.passes(now_s)
+            if passes and not answer and self._requested is self._applied:
+                return        # written already, and nothing to limit
+            self._applied = self._requested
+            width, current = self._requested
+            self.limited = False
+            if not passes:
+                width, current = self.bound.limit(now_s, width, current)
+                self.limited = (width, current) != self._requested
+            self.link.update(width, current, now_s, answer)
         else:
             self.limited = False
             if answer:
@@ -232,10 +241,12 @@ class Guardian:
         if self.link.fault != self._last_fault and self.link.fault:
             self._log(f'fault: {self.link.fault}')
         self._last_fault = self.link.fault
-        stopped = self.link.device.confirmed and not self.link.device.output.running
         done_s = self._closing_until if self._closing_until is not None else (
             self._orphan_s + self.config.linger_s if self.node_gone else None)
-        if done_s is not None and (stopped or not self.link.connected or now_s >= done_s):
+        if done_s is None:
+            return
+        stopped = self.link.device.confirmed and not self.link.device.output.running
+        if stopped or not self.link.connected or now_s >= done_s:
             if not stopped and self.link.connected:
                 self._log('closing without a confirmed Stop')
             self.link.close()

@@ -117,6 +117,8 @@ class StimulatorLink:
         self._confirmed_seq = -1
         self._missing_seq = -1         # newest output packet that went unanswered
         self._stop_failures = 0        # Stops missing or refused since the last confirmed one
+        self._view_key: Optional[tuple] = None
+        self._view: Optional[DeviceView] = None
 
     @property
     def connected(self) -> bool:
@@ -133,11 +135,18 @@ class StimulatorLink:
     @property
     def device(self) -> DeviceView:
         """Return what the device confirmed it delivers."""
-        waiting = [s for s in self.protocol.waiting
-                   if s.output is not None and s.seq > self._confirmed_seq]
-        unresolved = max([s.seq for s in waiting] + [self._missing_seq])
-        return DeviceView(self._known, self._confirmed_output,
-                          self._known and unresolved <= self._confirmed_seq, len(waiting))
+        # Recomputed only when something it depends on changed (it is asked many times a poll).
+        key = (self._seq, self._confirmed_seq, self._confirmed_output, self._missing_seq,
+               self._known, len(self.protocol.waiting), id(self.protocol))
+        if self._view_key != key:
+            waiting = [s for s in self.protocol.waiting
+                       if s.output is not None and s.seq > self._confirmed_seq]
+            unresolved = max([s.seq for s in waiting] + [self._missing_seq])
+            self._view = DeviceView(self._known, self._confirmed_output,
+                                    self._known and unresolved <= self._confirmed_seq,
+                                    len(waiting))
+            self._view_key = key
+        return self._view
 
     def _device_does(self, output: Output) -> bool:
         view = self.device

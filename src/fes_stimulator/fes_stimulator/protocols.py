@@ -40,7 +40,7 @@ class Output:
     @staticmethod
     def of(width: Sequence[float], current: Sequence[float]) -> 'Output':
         """Return a running channel list with these (whole) values."""
-        return Output(True, tuple(int(w) for w in width), tuple(int(c) for c in current))
+        return Output(True, tuple(map(int, width)), tuple(map(int, current)))
 
     @property
     def active(self) -> bool:

@@ -1,5 +1,5 @@
 """
-An emulated RehaStim on a pseudo-terminal, served by a plain thread: the wire as the device sees it.
+An emulated RehaStim on a pseudo-terminal, served by a plain thread (the wire as a device sees it).
 
 No ROS (``emulator_node`` is the ROS node of the same device): benchmarks and tests use it where
 the device's own view must not depend on DDS. Every delivery is recorded with the monotonic and

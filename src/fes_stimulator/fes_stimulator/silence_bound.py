@@ -39,6 +39,10 @@ class SilenceBound:
         """Start counting from ``now_s`` (the channel list starts, at zero)."""
         self.fresh(now_s)
 
+    def passes(self, now_s: float) -> bool:
+        """Whether the bound lets any output through unchanged at ``now_s`` (still tracking)."""
+        return self._fresh_s is not None and now_s - self._fresh_s <= self.command_timeout_s
+
     def limit(self, now_s: float, width: Sequence[float],
               current: Sequence[float]) -> Tuple[List[float], List[float]]:
         """Return the output allowed at ``now_s`` for the requested one."""

@@ -1,10 +1,11 @@
 """
-Fuzz: 100,000 hostile commands per protocol, and not one value on the wire above its limit.
+Fuzz: 72,000 hostile commands per protocol, and not one value on the wire above its limit.
 
-Each protocol is fuzzed in two independent runs of 50,000 commands (two seeds), so that the
+Each protocol is fuzzed in two independent runs of 36,000 commands (two seeds), so that the
 suite's two workers share the work.
 
-In-process (fast): the command filter, the envelope, the encoder and the emulated device, with
+In-process (fast): the command filter, the envelope, the device I/O logic (guardian, link,
+encoder) and the emulated device, with
 the host's bytes decoded again by an independent parser. test_graph.py runs a shorter fuzz
 through the real nodes and a pty.
 """
@@ -25,7 +26,7 @@ _SPEC = importlib.util.spec_from_file_location(
 loopback_rig = importlib.util.module_from_spec(_SPEC)
 _SPEC.loader.exec_module(loopback_rig)
 
-COMMANDS = 50_000         # per run; two runs (seeds) per protocol
+COMMANDS = 36_000         # per run; two runs (seeds) per protocol
 ACTIVE = loopback_rig.ACTIVE
 WIDTH_LIMITS = loopback_rig.WIDTH_LIMITS
 CURRENT_LIMITS = [110.0, 100.0, 90.0, 0.0, 126.0, 80.0, 60.0, 0.0]

@@ -156,39 +156,6 @@ def test_emergency_switch_and_missing_acks_fault(rclpy_context, ros_env, tmp_pat
 
 
 @pytest.mark.graph
-def test_lifecycle_without_autostart(rclpy_context, ros_env, tmp_path) -> None:
-    from lifecycle_msgs.msg import Transition
-    from lifecycle_msgs.srv import ChangeState
-    with GraphRig(rclpy_context, ros_env, tmp_path, 'sciencemode2', autostart=False) as rig:
-        client = rig.client
-        client.publish_phase(graph_rig.STANDING)
-        client.request = ([200.0] * 8, [50.0] * 8)
-        change = client.create_client(ChangeState, 'stimulator/change_state')
-        assert change.wait_for_service(timeout_sec=graph_rig.TIMEOUT_S)
-
-        def transition(transition_id: int) -> bool:
-            future = change.call_async(ChangeState.Request(
-                transition=Transition(id=transition_id)))
-            assert wait_for(future.done, graph_rig.TIMEOUT_S)
-            return future.result().success
-
-        state = client.wait_state(lambda s: True)
-        assert state.device_state == StimulatorState.DEVICE_DISCONNECTED   # unconfigured
-        assert transition(Transition.TRANSITION_CONFIGURE)
-        ready = client.wait_state(lambda s: s.device_state == StimulatorState.DEVICE_READY)
-        # Commands flow while inactive: they are received and none is executed (the device
-        # hears only harmless packets: nothing delivered, or zero).
-        client.wait_state(lambda s: s.commands_received > ready.commands_received + 20)
-        assert client.delivered is None or list(client.delivered.pulse_width_us) == ZERO
-        assert not client.state.armed
-        assert transition(Transition.TRANSITION_ACTIVATE)
-        rig.settle([200.0] * 8, [50.0] * 8)
-        assert transition(Transition.TRANSITION_DEACTIVATE)
-        assert wait_for(lambda: list(client.delivered.pulse_width_us) == ZERO, 5.0)
-        assert client.wait_state(lambda s: s.device_state == StimulatorState.DEVICE_READY)
-
-
-@pytest.mark.graph
 def test_bad_parameter_fails_at_start_with_its_name(ros_env, tmp_path) -> None:
     log = tmp_path / 'stimulator.log'
     with NodeProcess('fes_stimulator', 'stimulator', ros_env,

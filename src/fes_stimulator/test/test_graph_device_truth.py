@@ -102,16 +102,17 @@ class Sleeper:
 
 
 @pytest.mark.graph
-@pytest.mark.parametrize('protocol', PROTOCOLS)
-def test_a_blocked_executor_holds_then_ramps_on_the_wire(rclpy_context, ros_env, tmp_path,
-                                                         protocol: str) -> None:
+def test_a_blocked_executor_holds_then_ramps_on_the_wire(rclpy_context, ros_env,
+                                                         tmp_path) -> None:
     """
     Must-show 2: the stimulator node's executor blocked for 3 s while stimulating.
 
-    On the wire: hold, then the ramp-down as configured, no cut; on ScienceMode2 no watchdog
-    reset (the guardian keeps the device fed). The node runs in this process, with a sleeping
-    timer callback injected into it; the emulator is a process.
+    On the wire: hold, then the ramp-down as configured, no cut, and no watchdog reset of the
+    RehaStim 2 (the guardian keeps it fed). The node runs in this process, with a sleeping timer
+    callback injected into it; the emulator is a process. (ScienceMode1, with the same guardian
+    logic: test_guardian.py::test_a_node_that_falls_silent_is_held_then_ramped_down_...)
     """
+    protocol = 'sciencemode2'
     from fes_stimulator.stimulator_node import StimulatorNode
     link = f'/tmp/fes_stim_block_{ros_env["ROS_DOMAIN_ID"]}_{time.monotonic_ns()}'
     emulator = NodeProcess('fes_stimulator', 'stimulator_emulator', ros_env,
@@ -250,7 +251,12 @@ PRIMARY_VALID = {'unconfigured': {1, 5}, 'inactive': {2, 3, 6}, 'active': {4, 7}
 @pytest.mark.graph
 def test_invalid_lifecycle_transitions_are_refused_and_the_node_keeps_running(
         rclpy_context, ros_env, tmp_path) -> None:
-    """Must-show 4: every transition id invalid in each primary state: success false."""
+    """
+    Must-show 4: every transition id invalid in each primary state: success false.
+
+    On the way, the lifecycle without autostart: unconfigured = no device I/O; inactive = link
+    up, commands received and never executed; active = stimulating; deactivated = Stop.
+    """
     from lifecycle_msgs.msg import Transition
     from lifecycle_msgs.srv import ChangeState, GetState
     ids = sorted({getattr(Transition, n) for n in dir(Transition)
@@ -280,10 +286,17 @@ def test_invalid_lifecycle_transitions_are_refused_and_the_node_keeps_running(
             assert rig.processes[1].process.poll() is None, 'the node died'
             assert call(get, GetState.Request()).current_state.label == state
 
+        client.request = (WIDTH, CURRENT)
+        assert client.wait_state(lambda s: True).device_state == \
+            StimulatorState.DEVICE_DISCONNECTED
         refuse_all_invalid('unconfigured')
         assert transition(Transition.TRANSITION_CONFIGURE)
-        client.wait_state(lambda s: s.device_state == StimulatorState.DEVICE_READY)
+        ready = client.wait_state(lambda s: s.device_state == StimulatorState.DEVICE_READY)
         refuse_all_invalid('inactive')
+        # Commands flow while inactive: received, never executed (nothing, or zero, delivered).
+        client.wait_state(lambda s: s.commands_received > ready.commands_received + 20)
+        assert client.delivered is None or list(client.delivered.pulse_width_us) == ZERO
+        assert not client.state.armed
         assert transition(Transition.TRANSITION_ACTIVATE)
         expected = rig.settle(WIDTH, CURRENT)
         refuse_all_invalid('active')
@@ -291,6 +304,11 @@ def test_invalid_lifecycle_transitions_are_refused_and_the_node_keeps_running(
         rig.settle([150.0] * 8, CURRENT)
         assert client.state.envelope_state == StimulatorState.ENVELOPE_TRACKING
         assert expected != graph_rig.expected_output([150.0] * 8, CURRENT)
+        assert transition(Transition.TRANSITION_DEACTIVATE)
+        assert wait_for(lambda: list(client.delivered.pulse_width_us) == ZERO, 5.0)
+        client.wait_state(lambda s: s.device_state == StimulatorState.DEVICE_READY)
+        assert transition(Transition.TRANSITION_ACTIVATE)
+        rig.settle(WIDTH, CURRENT)
         assert transition(Transition.TRANSITION_ACTIVE_SHUTDOWN)
         assert wait_for(lambda: list(client.delivered.pulse_width_us) == ZERO, 5.0)
         refuse_all_invalid('finalized')

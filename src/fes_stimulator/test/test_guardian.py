@@ -223,6 +223,17 @@ def test_a_malformed_output_message_is_refused_and_changes_nothing(values: dict)
     assert rig.guardian.bad_messages == 2 and rig.core.io.bad_messages == 2
 
 
+def test_values_off_the_wire_grid_are_put_on_it() -> None:
+    """5.7 us on ScienceMode1 (0 or 10..500 us): off, not an encoder error in the guardian."""
+    rig = Rig('sciencemode1')
+    rig.start()
+    rig.port.send({'op': 'output', 'w': [5.7, 20.9] + [0] * 6, 'c': [50, 50.5] + [0] * 6,
+                   'fresh': True, 'answer': True})
+    rig.step(0.0)
+    assert rig.delivered()[:2] == [0.0, 20.0] and rig.device.delivering.current_ma[1] == 50.0
+    assert rig.guardian.bad_messages == 0 and not rig.link.faulted
+
+
 def test_process_stopped_reads_the_kernel_state() -> None:
     assert not process_stopped(os.getpid())
     assert not process_stopped(2 ** 22 + 12345)      # no such process
