@@ -15,6 +15,7 @@ profile (FASTRTPS_DEFAULT_PROFILES_FILE); ``--profile none`` forces the shared-m
 """
 
 import argparse
+import json
 import os
 import pathlib
 import signal
@@ -37,6 +38,7 @@ def run_commander(duration_s: float) -> None:
     """Publish phase and a steady command at 100 Hz; print the longest stim/state gap."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
+    from diagnostic_msgs.msg import DiagnosticArray
     from fes_common.qos import COMMAND_QOS, LATCHED_QOS
     from fes_msgs.msg import Phase, StimulationCommand, StimulatorState
     stop = []
@@ -49,6 +51,14 @@ def run_commander(duration_s: float) -> None:
     gaps = {'last': None, 'longest': 0.0, 'over_200ms': 0}
     sequence = [0]
     faults: List[str] = []
+    io = {'wait_ms': 0.0, 'scheduler': ''}
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name == 'stimulator':
+                values = {v.key: v.value for v in status.values}
+                io['wait_ms'] = max(io['wait_ms'], float(values.get('io_longest_wait_ms', 0)))
+                io['scheduler'] = values.get('io_scheduler', '')
 
     def on_state(msg: StimulatorState) -> None:
         now = time.monotonic()
@@ -68,11 +78,13 @@ def run_commander(duration_s: float) -> None:
         msg.current_ma = [CURRENT_MA] * 8
         commands.publish(msg)
     node.create_subscription(StimulatorState, 'stim/state', on_state, LATCHED_QOS)
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
     node.create_timer(PERIOD_S, publish)
     end = time.monotonic() + duration_s
     while time.monotonic() < end and not stop:
         rclpy.spin_once(node, timeout_sec=0.05)
     print(f'STATE_GAPS {gaps["longest"]:.4f} {gaps["over_200ms"]}', flush=True)
+    print(f'IO {io["wait_ms"]:.1f} {io["scheduler"]}', flush=True)
     for fault in faults:
         print(f'FAULT {fault}', flush=True)
     node.destroy_node()
@@ -110,6 +122,22 @@ def environment(profile: Optional[str]) -> Dict[str, str]:
     return env
 
 
+def run_device(protocol: str, link: str, priority: int) -> None:
+    """Serve the emulated device until SIGTERM; then print what it saw (JSON, one line)."""
+    stop = []
+    signal.signal(signal.SIGTERM, lambda signum, frame: stop.append(signum))
+    device = PtyDevice(protocol, link, priority)
+    print('ready', flush=True)
+    while not stop:
+        time.sleep(0.05)
+    device.close()
+    print(json.dumps({'times': [t for t, _, _ in device.deliveries],
+                      'widths': [d.pulse_width_us[0] for _, _, d in device.deliveries],
+                      'resets': device.resets,
+                      'longest_loop_s': device.longest_loop_s,
+                      'scheduler': device.scheduler}), flush=True)
+
+
 def main() -> None:
     """Run the benchmark and print its figures."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
@@ -118,8 +146,11 @@ def main() -> None:
                         choices=['sciencemode1', 'sciencemode2'])
     parser.add_argument('--profile', default=None,
                         help="Fast DDS XML profile for every process ('none': shared memory)")
+    parser.add_argument('--realtime', type=int, default=0,
+                        help='SCHED_FIFO priority of the guardian and of the emulated device')
     parser.add_argument('--commander', action='store_true', help=argparse.SUPPRESS)
     parser.add_argument('--victim', action='store_true', help=argparse.SUPPRESS)
+    parser.add_argument('--device', default=None, help=argparse.SUPPRESS)
     parser.add_argument('--duration', type=float, default=10.0, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.commander:
@@ -128,27 +159,32 @@ def main() -> None:
     if args.victim:
         run_victim()
         return
+    if args.device:
+        run_device(args.protocol, args.device, args.realtime)
+        return
     from fes_common.processes import NodeProcess
     env = environment(args.profile)
     link = str(pathlib.Path(tempfile.gettempdir()) / f'fes_stim_sigkill_{os.getpid()}')
-    device = PtyDevice(args.protocol, link)
     me = [sys.executable, '-m', 'fes_stimulator.bench_sigkill']
+    # The emulated device in a process of its own: nothing of this one (forks, reads) stalls it.
+    device = subprocess.Popen(me + ['--device', link, '--protocol', args.protocol,
+                                    '--realtime', str(args.realtime)],
+                              stdout=subprocess.PIPE, text=True)
+    assert device.stdout.readline().strip() == 'ready'
     log = pathlib.Path(tempfile.gettempdir()) / f'fes_stim_sigkill_{os.getpid()}.log'
     stimulator = NodeProcess('fes_stimulator', 'stimulator', env,
                              ['--params-file', str(CONFIG), '-p', f'protocol:={args.protocol}',
                               '-p', f'port:={link}', '-p', 'autostart:=true',
                               '-p', f'max_pulse_width_us:={[WIDTH_US] * 8}',
-                              '-p', f'max_current_ma:={[CURRENT_MA] * 8}'], str(log))
+                              '-p', f'max_current_ma:={[CURRENT_MA] * 8}',
+                              '-p', f'guardian.realtime_priority:={args.realtime}'], str(log))
     commander = subprocess.Popen(me + ['--commander', '--duration',
-                                       str(3.0 * args.kills + 30.0)],
+                                       str(5.0 * args.kills + 60.0)],
                                  env=env, stdout=subprocess.PIPE, text=True)
     kills = 0
+    start = end = time.monotonic()
     try:
-        deadline = time.monotonic() + 30.0
-        while device.delivering[0] != WIDTH_US:
-            if time.monotonic() > deadline:
-                raise RuntimeError(f'the stimulator never stimulated: see {log}')
-            time.sleep(0.05)
+        time.sleep(5.0)          # the link up, the channel list started, commands flowing
         start = time.monotonic()
         for _ in range(args.kills):
             victim = subprocess.Popen(me + ['--victim'], env=env, stdout=subprocess.PIPE,
@@ -164,35 +200,44 @@ def main() -> None:
     finally:
         commander.terminate()
         state_gaps = ''
+        io_line = ['IO', 'nan', '?']
         faults = []
         for line in commander.stdout:
             if line.startswith('STATE_GAPS'):
                 state_gaps = line
+            elif line.startswith('IO '):
+                io_line = line.split(maxsplit=2)
             elif line.startswith('FAULT '):
                 faults.append(line[len('FAULT '):].strip())
         commander.wait()
         stimulator.stop()
-        device.close()
+        device.terminate()
+        seen = json.loads(device.stdout.read().strip().splitlines()[-1])
+        device.wait()
         environment.lease.release()
-    times = [t for t, _, _ in device.deliveries if start <= t <= end]
-    widths = [d.pulse_width_us[0] for t, _, d in device.deliveries if start <= t <= end]
-    gaps = [b - a for a, b in zip(times, times[1:])]
+    window = [(t, w) for t, w in zip(seen['times'], seen['widths']) if start <= t <= end]
+    times = [t for t, _ in window]
+    widths = [w for _, w in window]
+    gaps = [b - a for a, b in zip(times, times[1:])] or [float('nan')]
     below = sum(1 for w in widths if 0 < w < WIDTH_US)
-    cuts = [round(t - start, 2) for (t, _, a), (_, _, b) in zip(
-        device.deliveries, device.deliveries[1:])
-        if start <= t <= end and a.pulse_width_us[0] > 0.5 * WIDTH_US and b.pulse_width_us[0] == 0]
+    cuts = [round(t - start, 2) for (t, a), (_, b) in zip(window, window[1:])
+            if a > 0.5 * WIDTH_US and b == 0]
     longest_state, over = (state_gaps.split()[1:] + ['nan', '?'])[:2]
     print(f'machine: {describe_machine()}')
     print(f'{args.protocol}, commands at 100 Hz, {kills} subscribers of stim/state and '
           f'/diagnostics SIGKILLed over {end - start:.0f} s, Fast DDS profile: '
           f'{env.get("FASTRTPS_DEFAULT_PROFILES_FILE") or "none (shared memory)"}')
     print(f'device: {len(times)} packets, largest gap between packets '
-          f'{max(gaps) * 1e3:.1f} ms, watchdog resets {device.device.watchdog_resets}, '
-          f'deliveries below the command {below}, cuts {len(cuts)}'
-          f'{" at " + str(cuts[:10]) + " s" if cuts else ""}')
+          f'{max(gaps) * 1e3:.1f} ms, watchdog resets '
+          f'{sum(1 for t in seen["resets"] if start <= t <= end + 1.0)}, deliveries below the '
+          f'command {below} (of {sum(1 for w in widths if w > 0)} stimulating), cuts '
+          f'{len(cuts)}{" at " + str(cuts[:10]) + " s" if cuts else ""}; the emulated '
+          f'device ({seen["scheduler"]}) longest stall {seen["longest_loop_s"] * 1e3:.0f} ms')
     print(f'stimulator node: longest gap between stim/state messages '
           f'{float(longest_state) * 1e3:.0f} ms, {over} gaps over 200 ms (stalls of its '
           f'executor); faults latched: {len(faults)}{": " if faults else ""}{"; ".join(faults)}')
+    print(f'guardian ({io_line[2].strip()}): longest wait between two turns of its loop '
+          f'{io_line[1]} ms')
 
 
 if __name__ == '__main__':

@@ -57,6 +57,7 @@ class GuardianConfig:
     heartbeat_timeout_s: float = 0.2
     orphan_ramp_s: float = 0.4
     linger_s: float = 5.0
+    realtime_priority: int = 0    # SCHED_FIFO priority of the process (0: the normal scheduler)
 
     def to_json(self) -> str:
         """Return the configuration as JSON."""
@@ -92,6 +93,8 @@ class IoStatus:
     node_seq: int = 0            # the last node message taken that may change the output
     bad_messages: int = 0        # node messages refused (malformed, or values off the device)
     t_s: float = 0.0             # when the guardian made this report (monotonic clock)
+    longest_wait_s: float = 0.0  # the longest time between two turns of its loop (its stalls)
+    scheduler: str = ''          # how it is scheduled ('normal', 'SCHED_FIFO 20', or why not)
     counters: Dict[str, int] = field(default_factory=dict)
 
     @property
@@ -138,6 +141,8 @@ class Guardian:
         self.arm_id = 0
         self.node_seq = 0
         self.bad_messages = 0
+        self.longest_wait_s = 0.0
+        self.scheduler = 'normal'
         self._now = 0.0
         self._closing_until: Optional[float] = None
         self._last_fault = ''
@@ -298,7 +303,8 @@ class Guardian:
             current=list(view.output.current), confirmed=view.confirmed,
             unanswered=view.unanswered, limited=self.limited, orphaned=self.orphaned,
             arm_id=self.arm_id, node_seq=self.node_seq, bad_messages=self.bad_messages,
-            t_s=self._now, counters=dict(vars(link.counters)))
+            t_s=self._now, longest_wait_s=self.longest_wait_s, scheduler=self.scheduler,
+            counters=dict(vars(link.counters)))
 
 
 class LocalPort:
@@ -336,6 +342,7 @@ def serve(sock: socket.socket, guardian: Guardian, clock: Callable[[], float] = 
     outbox = bytearray()
     last_report: Optional[IoStatus] = None
     last_report_s = float('-inf')
+    last_turn = clock()
     while not guardian.finished:
         readable = [] if guardian.node_gone else [sock]
         serial = guardian.link.fileno()
@@ -344,6 +351,8 @@ def serve(sock: socket.socket, guardian: Guardian, clock: Callable[[], float] = 
         writable = [sock] if outbox and not guardian.node_gone else []
         ready, _, _ = select.select(readable, writable, [], LOOP_PERIOD_S)
         now = clock()
+        guardian.longest_wait_s = max(guardian.longest_wait_s, now - last_turn)
+        last_turn = now
         guardian.tick(now)
         if sock in ready:
             try:
@@ -365,7 +374,8 @@ def serve(sock: socket.socket, guardian: Guardian, clock: Callable[[], float] = 
         if guardian.node_gone:
             continue
         status = guardian.status()
-        changed = last_report is None or replace(status, t_s=last_report.t_s) != last_report
+        changed = last_report is None or replace(
+            status, t_s=last_report.t_s, longest_wait_s=last_report.longest_wait_s) != last_report
         if not outbox and (changed or now - last_report_s >= STATUS_PERIOD_S):
             outbox += (json.dumps(asdict(status)) + '\n').encode()
             last_report, last_report_s = status, now
@@ -390,6 +400,17 @@ def _take(guardian: Guardian, line: bytes, now_s: float) -> None:
         guardian._log(f'malformed message ignored: {line[:80]!r}')
 
 
+def realtime(priority: int) -> str:
+    """Ask for SCHED_FIFO at ``priority`` (if > 0); return how the process is scheduled."""
+    if priority <= 0:
+        return 'normal'
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (AttributeError, OSError) as error:   # no CAP_SYS_NICE or rtprio limit, not Linux
+        return f'normal (SCHED_FIFO {priority} refused: {error})'
+    return f'SCHED_FIFO {priority}'
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run the guardian process (started by the stimulator node)."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
@@ -407,7 +428,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
     link = StimulatorLink(config.link, open_serial(config.port, config.link.protocol))
     guardian = Guardian(config, link, lambda: process_stopped(args.node_pid), log)
-    log(f'{config.link.protocol} on {config.port} for node {args.node_pid}')
+    guardian.scheduler = realtime(config.realtime_priority)
+    log(f'{config.link.protocol} on {config.port} for node {args.node_pid}, scheduled '
+        f'{guardian.scheduler}')
     try:
         serve(socket.socket(fileno=args.fd), guardian, stop_requested=lambda: bool(terminate))
     except BaseException:

@@ -19,7 +19,7 @@ from fes_stimulator.device_emulator import Delivery, make_device
 class PtyDevice:
     """An emulated device on a pty whose slave is reachable through the symlink ``link``."""
 
-    def __init__(self, protocol: str, link: str) -> None:
+    def __init__(self, protocol: str, link: str, realtime_priority: int = 0) -> None:
         self.master, self._slave = os.openpty()
         tty.setraw(self._slave)
         tty.setraw(self.master)
@@ -31,18 +31,31 @@ class PtyDevice:
         self.device = make_device(protocol, time.monotonic())
         # (monotonic s, wall s, what the device delivers after the packet)
         self.deliveries: List[Tuple[float, float, Delivery]] = []
+        self.longest_loop_s = 0.0     # the longest wait of this thread (its own stalls)
+        self.resets: List[float] = []  # when the device's watchdog reset it (monotonic s)
         self._running = True
+        self._priority = realtime_priority
+        self.scheduler = 'normal'
         self._thread = threading.Thread(target=self._serve, daemon=True, name=f'pty {link}')
         self._thread.start()
 
     def _serve(self) -> None:
+        if self._priority > 0:       # a device is hardware: this thread should not starve
+            from fes_stimulator.guardian import realtime
+            self.scheduler = realtime(self._priority)
+        last = time.monotonic()
         while self._running:
             ready, _, _ = select.select([self.master], [], [], 0.005)
             with self.lock:
                 now, wall = time.monotonic(), time.time()
+                self.longest_loop_s = max(self.longest_loop_s, now - last)
+                last = now
                 data = os.read(self.master, 4096) if ready else b''
                 out = self.device.receive(data, now) if data else b''
+                resets = self.device.watchdog_resets
                 out += self.device.poll(now)
+                if self.device.watchdog_resets != resets:
+                    self.resets.append(now)
                 if out:
                     os.write(self.master, out)
                 self.deliveries += [(now, wall, d) for d in self.device.pop_deliveries()]

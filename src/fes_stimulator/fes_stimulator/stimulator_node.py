@@ -180,7 +180,11 @@ class StimulatorNode(Node):
                 'stopped, s', True),
             orphan_ramp_s=p.declare_float(
                 self, 'guardian.orphan_ramp_s', 0.4, 0.0, 2.0,
-                'ramp to zero, then Stop, when this node is stopped or gone, s', True))
+                'ramp to zero, then Stop, when this node is stopped or gone, s', True),
+            realtime_priority=p.declare_int(
+                self, 'guardian.realtime_priority', 0, 0, 99,
+                'SCHED_FIFO priority of the device I/O process (0: normal scheduling; needs '
+                'CAP_SYS_NICE or an rtprio limit)', True))
 
     # --- lifecycle ----------------------------------------------------------------------------
 
@@ -421,6 +425,8 @@ class StimulatorNode(Node):
                       'unanswered_packets': io.unanswered,
                       'io_limited': io.limited, 'io_orphaned': io.orphaned,
                       'io_process_starts': self.io.starts if self.io else 0,
+                      'io_scheduler': io.scheduler,
+                      'io_longest_wait_ms': f'{io.longest_wait_s * 1e3:.1f}',
                       'commands_received': core.commands_received,
                       'commands_rejected': core.commands_rejected,
                       'last_rejection': core.last_rejection,
