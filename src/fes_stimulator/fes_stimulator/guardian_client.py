@@ -25,8 +25,10 @@ from fes_stimulator.guardian import GuardianConfig, IoStatus
 HEARTBEAT_S = 0.05
 SEND_TIMEOUT_S = 0.5
 # No report from the guardian for this long (it reports every 50 ms), while this process could
-# read: it is stopped or hung, and is killed so that its successor can stop the device.
+# read: it is stopped or hung, and is killed so that its successor can stop the device. Before
+# its first report it is starting (a Python start-up on a loaded machine can take seconds).
 SILENCE_S = 1.0
+START_UP_S = 20.0
 
 
 def _child_environment() -> Dict[str, str]:
@@ -108,6 +110,7 @@ class GuardianProcess:
     def _read(self, sock: socket.socket) -> None:
         buffer = bytearray()
         heard = time.monotonic()
+        reported = False
         while True:
             try:
                 data = sock.recv(65536)
@@ -116,8 +119,9 @@ class GuardianProcess:
                 # DDS publish holds the interpreter lock) its reports are waiting: not silent.
                 if select.select([sock], [], [], 0)[0]:
                     continue
-                if time.monotonic() - heard > SILENCE_S and self._alive and sock is self._sock:
-                    self._log(f'the device I/O process sent nothing for {SILENCE_S} s (stopped '
+                silence = SILENCE_S if reported else START_UP_S
+                if time.monotonic() - heard > silence and self._alive and sock is self._sock:
+                    self._log(f'the device I/O process sent nothing for {silence} s (stopped '
                               'or hung): killed, to be restarted')
                     if self.process is not None:
                         self.process.kill()
@@ -131,6 +135,7 @@ class GuardianProcess:
             buffer += data
             *lines, rest = buffer.split(b'\n')
             buffer = bytearray(rest)
+            reported = reported or bool(lines)
             if lines:
                 try:
                     self._status = IoStatus(**json.loads(lines[-1]))

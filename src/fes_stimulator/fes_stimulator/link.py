@@ -15,7 +15,9 @@ ScienceMode2, no keep-alive goes out meanwhile, so if the line is really broken 
 watchdog stops it); an update answered negatively or not at all is written again at once (on
 ScienceMode1 as soon as the previous Update is answered). ``max_consecutive_errors`` failures in
 a row latch a FAULT, which stops the channel list (a Stop, repaired in the same way); a Stop that
-cannot get through latches a FAULT saying so.
+cannot get through latches a FAULT saying so. When nothing was written for ``keepalive_s`` the
+output is written again while stimulating (both protocols), a Watchdog (ScienceMode2) when
+stopped.
 """
 
 from dataclasses import dataclass
@@ -363,10 +365,8 @@ class StimulatorLink:
             self._retry_later(now_s)
             return
         self._repair(now_s)
-        if (self.connected and self.protocol.has_keepalive
-                and now_s - self._last_sent_s >= self.config.keepalive_s
-                and not (self.desired == STOPPED and not self._device_does(STOPPED))):
-            self._write(self.protocol.keepalive(), now_s)
+        if self.connected and now_s - self._last_sent_s >= self.config.keepalive_s:
+            self._keep_alive(now_s)
 
     def _repair(self, now_s: float) -> None:
         """Write again what the device has not confirmed (see the module docstring)."""
@@ -384,6 +384,22 @@ class StimulatorLink:
             # The packet carrying ``desired`` was refused or went missing: write it again.
             if self._send_desired(now_s):
                 self.counters.resends += 1
+
+    def _keep_alive(self, now_s: float) -> None:
+        """
+        Nothing written for ``keepalive_s``: write the output again, or a ScienceMode2 Watchdog.
+
+        While stimulating the keep-alive is the output itself (both protocols): it feeds the
+        ScienceMode2 watchdog, and it puts right within ``keepalive_s`` an output the device does
+        not have although an answer said so (a ScienceMode1 answer later than the ack timeout
+        taken for the next packet's, that packet lost). While stopped: a Watchdog (ScienceMode2
+        only), but none while a Stop is unconfirmed.
+        """
+        if self.state == LinkState.STIMULATING and not self.faulted and self.desired.running:
+            if self.protocol.can_write('update'):
+                self._send('update', self.desired, now_s)
+        elif self.protocol.has_keepalive and self._device_does(STOPPED):
+            self._write(self.protocol.keepalive(), now_s)
 
     def _handle(self, event: object, now_s: float) -> None:
         if isinstance(event, Answer):

@@ -161,3 +161,31 @@ def test_random_faults_both_ways_never_a_false_claim(protocol: str, seed: int) -
     assert rig.delivered() == ZERO
     assert rig.core.output_confirmed() and rig.core.delivered()[0] == ZERO
     assert rig.device.commands_dropped + rig.device.commands_corrupted > 0
+
+
+def test_a_late_sciencemode1_answer_and_a_lost_update_are_put_right_by_the_keep_alive() -> None:
+    """
+    The one false claim ScienceMode1 allows, and its bound.
+
+    An answer later than the ack timeout is taken for the next packet's (no packet numbers):
+    if that next packet, a zero, was lost, the link believes zero while the device goes on. The
+    keep-alive writes the output again within ``keepalive_s``: the device is at zero, and the
+    false claim lasted no longer than that.
+    """
+    rig = stimulating('sciencemode1')
+    rig.device.faults.ack_delay_s = 0.3          # later than the 0.2 s ack timeout
+    rig.advance(0.25, [300.0] * 8, CURRENT, check=rig.check_claims)
+    rig.device.faults.command_kind = 'zero_update'
+    rig.device.faults.drop_commands = 1
+    rig.command(ZERO, CURRENT)
+    false = []
+
+    def count() -> None:
+        try:
+            rig.check_claims()
+        except AssertionError:
+            false.append(rig.wall)
+    rig.advance(1.5, check=count)
+    assert rig.delivered() == ZERO
+    assert false, 'the scenario did not produce the false claim it is about'
+    assert false[-1] - false[0] <= rig.link.config.keepalive_s + rig.link.config.ack_timeout_s

@@ -199,11 +199,17 @@ def test_vanished_and_returning_port(rig: Rig) -> None:
 
 def test_sm2_keepalive_keeps_the_device_watchdog_fed() -> None:
     rig = Rig('sciencemode2')
-    rig.start()
-    rig.advance(5.0)          # no commands for 5 s: only the keep-alive
+    rig.advance(1.0)
+    rig.advance(5.0)          # linked, stopped, no commands for 5 s: only the Watchdog
     assert rig.device.watchdog_resets == 0 and rig.link.connected
     packets = sm2.PacketParser().feed(bytes(rig.transport.wire))
     assert sum(p.command == sm2.WATCHDOG for p in packets) >= 5.0 / 0.3 - 2
+    rig.start()
+    before = len(rig.transport.wire)
+    rig.advance(5.0)          # stimulating (at zero), no commands: the output itself again
+    assert rig.device.watchdog_resets == 0 and not rig.link.faulted
+    packets = sm2.PacketParser().feed(bytes(rig.transport.wire[before:]))
+    assert sum(p.command == sm2.START_CHANNEL_LIST_MODE for p in packets) >= 5.0 / 0.3 - 2
 
 
 def test_sm2_device_reset_while_stimulating_is_a_fault() -> None:
