@@ -26,9 +26,14 @@ stimulator:
       command_timeout_s: 0.1         # 10 control periods at 100 Hz
       hold_s: 0.5
       ramp_down_s: 2.0
-    link:
+    link:                            # the device I/O process (guardian), on the wall clock
       ack_timeout_s: 0.2
       max_consecutive_errors: 3
-      keepalive_s: 0.3
+      keepalive_s: 0.3               # the output again (stopped, SM2: Watchdog) if nothing else
+      stop_retry_s: 0.1              # an unconfirmed Stop is written again this often
       reconnect_backoff_initial_s: 0.25
       reconnect_backoff_max_s: 4.0
+    guardian:
+      heartbeat_timeout_s: 0.2       # then: is the node stopped? (SIGSTOP: ramp down, Stop)
+      orphan_ramp_s: 0.4             # node stopped or gone: ramp to zero, then Stop
+      realtime_priority: 0           # e.g. 20 on the clinic PC (needs CAP_SYS_NICE / rtprio)

@@ -155,8 +155,8 @@ class StimulatorNode(Node):
                 self, 'link.max_consecutive_errors', 3, 1, 100,
                 'missing/refused/corrupt answers in a row that make a fault', True),
             keepalive_s=p.declare_float(self, 'link.keepalive_s', 0.3, 0.05, 1.0,
-                                        'ScienceMode2 Watchdog period when idle (< 1.2 s), s',
-                                        True),
+                                        'nothing written for this long: the output again '
+                                        '(ScienceMode2 stopped: Watchdog), < 1.2 s, s', True),
             stop_retry_s=p.declare_float(self, 'link.stop_retry_s', 0.1, 0.01, 1.0,
                                          'an unconfirmed Stop is written again this often, s',
                                          True),
