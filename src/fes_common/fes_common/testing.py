@@ -8,8 +8,11 @@ traffic leaves loopback. Use from a package's ``test/conftest.py``::
     from fes_common.testing import ros_domain_id, rclpy_context, ros_env  # noqa: F401
 """
 
+import importlib.util
+import pathlib
 import threading
 import time
+from types import ModuleType
 from typing import Callable, Dict, Iterator, List
 
 from fes_common.domains import DomainLease, isolated_ros_environment, LOCK_DIR  # noqa: F401
@@ -88,3 +91,17 @@ def wait_for(predicate: Callable[[], bool], timeout_s: float, poll_s: float = 0.
             return True
         time.sleep(poll_s)
     return bool(predicate())
+
+
+def load_test_helper(test_file: str, name: str) -> ModuleType:
+    """
+    Import the helper module ``name``.py that sits beside ``test_file`` (a test's ``__file__``).
+
+    pytest runs in importlib mode, where test directories are not on sys.path, so helpers that
+    several test modules share are loaded by path.
+    """
+    spec = importlib.util.spec_from_file_location(name, pathlib.Path(test_file).with_name(
+        f'{name}.py'))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module

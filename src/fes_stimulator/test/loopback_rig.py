@@ -115,3 +115,11 @@ class Rig:
         if self.core.output_confirmed():
             assert all(r >= d for r, d in zip(reported, self.delivered())), \
                 (reported, self.delivered(), io)
+
+
+def stimulating(protocol: str, width: float = 200.0, current: float = 50.0) -> Rig:
+    """Return a rig that has been stimulating at ``width`` on every channel for 0.3 s."""
+    rig = Rig(protocol)
+    rig.start()
+    rig.advance(0.3, [width] * 8, [current] * 8, check=rig.check_claims)
+    return rig

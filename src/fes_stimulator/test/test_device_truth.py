@@ -9,18 +9,14 @@ At every step ``check_claims`` asserts that what stim/state would report as conf
 below what the device delivers.
 """
 
-import importlib.util
-import pathlib
 import random
 
+from fes_common.testing import load_test_helper
 from fes_stimulator import sciencemode2 as sm2
 from fes_stimulator.envelope import EnvelopeState
 import pytest
 
-_SPEC = importlib.util.spec_from_file_location(
-    'loopback_rig', pathlib.Path(__file__).with_name('loopback_rig.py'))
-loopback_rig = importlib.util.module_from_spec(_SPEC)
-_SPEC.loader.exec_module(loopback_rig)
+loopback_rig = load_test_helper(__file__, 'loopback_rig')
 Rig = loopback_rig.Rig
 PROTOCOLS = loopback_rig.PROTOCOLS
 WIDTH = [200.0] * 8
@@ -30,9 +26,7 @@ ON = [min(200.0, w) for w in loopback_rig.WIDTH_LIMITS]
 
 
 def stimulating(protocol: str) -> Rig:
-    rig = Rig(protocol)
-    rig.start()
-    rig.advance(0.2, WIDTH, CURRENT, check=rig.check_claims)
+    rig = loopback_rig.stimulating(protocol)
     assert rig.delivered() == ON
     return rig
 

@@ -10,21 +10,17 @@ the host's bytes decoded again by an independent parser. test_graph.py runs a sh
 through the real nodes and a pty.
 """
 
-import importlib.util
 import math
-import pathlib
 import random
 from typing import List, Tuple
 
 from fes_common.contract import DEVICE_LIMITS
+from fes_common.testing import load_test_helper
 from fes_stimulator import sciencemode1 as sm1
 from fes_stimulator import sciencemode2 as sm2
 import pytest
 
-_SPEC = importlib.util.spec_from_file_location(
-    'loopback_rig', pathlib.Path(__file__).with_name('loopback_rig.py'))
-loopback_rig = importlib.util.module_from_spec(_SPEC)
-_SPEC.loader.exec_module(loopback_rig)
+loopback_rig = load_test_helper(__file__, 'loopback_rig')
 
 COMMANDS = 36_000         # per run; two runs (seeds) per protocol
 ACTIVE = loopback_rig.ACTIVE

@@ -5,20 +5,16 @@ Must-show 2 (delivered pulses equal the commands after the envelope), 4 (each sa
 shorter fuzz through the nodes.
 """
 
-import importlib.util
 import math
 import pathlib
 import random
 
 from diagnostic_msgs.msg import DiagnosticStatus
-from fes_common.testing import NodeProcess, wait_for
+from fes_common.testing import load_test_helper, NodeProcess, wait_for
 from fes_msgs.msg import StimulatorState
 import pytest
 
-_SPEC = importlib.util.spec_from_file_location(
-    'graph_rig', pathlib.Path(__file__).with_name('graph_rig.py'))
-graph_rig = importlib.util.module_from_spec(_SPEC)
-_SPEC.loader.exec_module(graph_rig)
+graph_rig = load_test_helper(__file__, 'graph_rig')
 GraphRig = graph_rig.GraphRig
 PROTOCOLS = ['sciencemode1', 'sciencemode2']
 ZERO = [0.0] * 8

@@ -7,7 +7,6 @@ executor blocked; the node process stopped and killed; invalid lifecycle request
 behind each is tested without ROS in test_device_truth.py and test_guardian.py.
 """
 
-import importlib.util
 import os
 import pathlib
 import re
@@ -16,7 +15,7 @@ import threading
 import time
 from typing import List
 
-from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
+from fes_common.testing import load_test_helper, NodeProcess, SpinningExecutor, wait_for
 from fes_msgs.msg import StimulatorState
 import pytest
 import rclpy
@@ -24,10 +23,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
-_SPEC = importlib.util.spec_from_file_location(
-    'graph_rig', pathlib.Path(__file__).with_name('graph_rig.py'))
-graph_rig = importlib.util.module_from_spec(_SPEC)
-_SPEC.loader.exec_module(graph_rig)
+graph_rig = load_test_helper(__file__, 'graph_rig')
 GraphRig = graph_rig.GraphRig
 PROTOCOLS = ['sciencemode1', 'sciencemode2']
 WIDTH = [200.0] * 8

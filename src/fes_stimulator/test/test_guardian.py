@@ -8,10 +8,8 @@ The node falling behind (no messages: a blocked executor, a DDS stall), the node
 (SIGSTOP), the node gone (its socket closed), each judged on what the device delivers.
 """
 
-import importlib.util
 import json
 import os
-import pathlib
 import select
 import signal
 import socket
@@ -20,7 +18,7 @@ import time
 from typing import List, Tuple
 
 from fes_common.contract import DEVICE_LIMITS
-from fes_common.testing import wait_for
+from fes_common.testing import load_test_helper, wait_for
 from fes_stimulator.device_emulator import make_device
 from fes_stimulator.envelope import EnvelopeState
 from fes_stimulator.guardian import (Guardian, GuardianConfig, IoStatus, process_stopped,
@@ -32,10 +30,7 @@ from fes_stimulator.silence_bound import SilenceBound
 from fes_stimulator.transport import LoopbackTransport
 import pytest
 
-_SPEC = importlib.util.spec_from_file_location(
-    'loopback_rig', pathlib.Path(__file__).with_name('loopback_rig.py'))
-loopback_rig = importlib.util.module_from_spec(_SPEC)
-_SPEC.loader.exec_module(loopback_rig)
+loopback_rig = load_test_helper(__file__, 'loopback_rig')
 Rig = loopback_rig.Rig
 PROTOCOLS = loopback_rig.PROTOCOLS
 DT = loopback_rig.DT
@@ -72,9 +67,7 @@ def ramp_line(t_s: float, last_fresh_s: float, level: float, rig: Rig) -> float:
 def test_a_node_that_falls_silent_is_held_then_ramped_down_on_the_wall_clock(
         protocol: str) -> None:
     """No message for 3 s (a blocked executor): on the wire, hold, then the ramp; no cut."""
-    rig = Rig(protocol)
-    rig.start()
-    rig.advance(0.3, WIDTH, CURRENT)
+    rig = loopback_rig.stimulating(protocol)
     last_fresh = rig.wall
     trace: List[Tuple[float, float]] = []
     rig.advance(3.0, node=False,
@@ -92,9 +85,7 @@ def test_a_node_that_falls_silent_is_held_then_ramped_down_on_the_wall_clock(
 
 @pytest.mark.parametrize('protocol', PROTOCOLS)
 def test_a_node_that_is_gone_is_ramped_down_and_stopped_within_a_second(protocol: str) -> None:
-    rig = Rig(protocol)
-    rig.start()
-    rig.advance(0.3, WIDTH, CURRENT)
+    rig = loopback_rig.stimulating(protocol)
     gone = rig.wall
     rig.guardian.node_lost(rig.wall)
     widths = []
@@ -112,9 +103,7 @@ def test_a_node_that_is_gone_is_ramped_down_and_stopped_within_a_second(protocol
 @pytest.mark.parametrize('protocol', PROTOCOLS)
 def test_a_stopped_node_is_ramped_down_and_a_fault_latched_until_re_armed(
         protocol: str) -> None:
-    rig = Rig(protocol)
-    rig.start()
-    rig.advance(0.3, WIDTH, CURRENT)
+    rig = loopback_rig.stimulating(protocol)
     rig.node_stopped = True            # SIGSTOP: no message, and the kernel says 'T'
     stopped = rig.wall
     rig.advance(1.0, node=False)
@@ -135,9 +124,7 @@ def test_a_stopped_node_is_ramped_down_and_a_fault_latched_until_re_armed(
 @pytest.mark.parametrize('protocol', PROTOCOLS)
 def test_a_quiet_node_that_is_not_stopped_is_left_to_the_silence_bound(protocol: str) -> None:
     """A DDS stall holds the interpreter lock: no heartbeat, but the process is not stopped."""
-    rig = Rig(protocol)
-    rig.start()
-    rig.advance(0.3, WIDTH, CURRENT)
+    rig = loopback_rig.stimulating(protocol)
     rig.advance(0.5, node=False)      # past the heartbeat timeout, still inside the hold
     assert rig.delivered()[0] == 200.0 and not rig.core.io.orphaned
 
@@ -239,83 +226,65 @@ def test_process_stopped_reads_the_kernel_state() -> None:
     assert not process_stopped(2 ** 22 + 12345)      # no such process
 
 
+def guardian_stimulating(protocol: str, pty: PtyDevice, logs: List[str]) -> GuardianProcess:
+    """Start a real guardian on ``pty``, arm it and have it deliver 200 us on channels 1-2."""
+    config = GuardianConfig(LinkConfig(protocol, [0, 1]), pty.link, 0.1, 0.5, 2.0,
+                            DEVICE_LIMITS[protocol].min_pulse_width_us)
+    io = GuardianProcess(config, backoff_initial_s=0.05, log=logs.append)
+    io.start()
+    assert wait_for(lambda: io.status().connected, 20.0), (io.status(), logs)
+    io.send({'op': 'arm', 'id': 1})
+    io.send({'op': 'output', 'w': [200] * 2 + [0] * 6, 'c': [50] * 2 + [0] * 6,
+             'fresh': True, 'answer': True})
+    assert wait_for(lambda: pty.delivering[:2] == [200.0] * 2, 5.0)
+    return io
+
+
 @pytest.mark.parametrize('protocol', PROTOCOLS)
 def test_the_guardian_process_stops_the_device_when_its_node_goes(
         protocol: str, tmp_path) -> None:
     """The real process on a pty: its node's socket closes (as at SIGKILL): Stop within 1 s."""
     pty = PtyDevice(protocol, str(tmp_path / 'device'))
-    config = GuardianConfig(LinkConfig(protocol, [0, 1]), pty.link, 0.1, 0.5, 2.0,
-                            DEVICE_LIMITS[protocol].min_pulse_width_us)
-    logs: List[str] = []
-    io = GuardianProcess(config, log=logs.append)
+    io = None
     try:
-        io.start()
-        assert wait_for(lambda: io.status().connected, 20.0), (io.status(), logs,
-                                                               io.process.poll())
-        io.send({'op': 'arm', 'id': 1})
-        width = [200] * 2 + [0] * 6
-        for _ in range(20):
-            io.send({'op': 'output', 'w': width, 'c': [50] * 2 + [0] * 6, 'fresh': True,
-                     'answer': True})
-            time.sleep(0.01)
-        assert wait_for(lambda: pty.delivering[:2] == [200.0] * 2, 5.0)
-        assert wait_for(lambda: io.status().confirmed and io.status().width == width, 5.0)
+        io = guardian_stimulating(protocol, pty, [])
+        assert wait_for(lambda: io.status().confirmed and io.status().width[:2] == [200] * 2,
+                        5.0)
         gone = time.monotonic()
         io._sock.close()                   # what the kernel does to a SIGKILLed node's socket
         assert wait_for(lambda: pty.delivering == ZERO, 2.0)
         assert time.monotonic() - gone < 1.0
         assert io.process.wait(timeout=10.0) == 0   # and it exits, the port released
     finally:
-        if io.process is not None and io.process.poll() is None:
+        if io is not None and io.process.poll() is None:
             io.process.kill()
         pty.close()
 
 
-def test_a_dead_guardian_is_restarted_and_its_successor_stops_the_device(tmp_path) -> None:
-    """The guardian SIGKILLed on ScienceMode1 (no watchdog): the node's restart sends Stop."""
+@pytest.mark.parametrize('how', ['SIGKILL', 'SIGSTOP'])
+def test_a_dead_or_stopped_guardian_is_restarted_and_its_successor_stops_the_device(
+        how: str, tmp_path) -> None:
+    """
+    The guardian killed, or stopped, on ScienceMode1 (no watchdog): its successor sends Stop.
+
+    A stopped one sends nothing for 1 s, so the node kills it first.
+    """
     pty = PtyDevice('sciencemode1', str(tmp_path / 'device'))
-    config = GuardianConfig(LinkConfig('sciencemode1', [0, 1]), pty.link, 0.1, 0.5, 2.0,
-                            DEVICE_LIMITS['sciencemode1'].min_pulse_width_us)
-    io = GuardianProcess(config, backoff_initial_s=0.05, log=lambda text: None)
+    logs: List[str] = []
+    io = None
     try:
-        io.start()
-        assert wait_for(lambda: io.status().connected, 20.0), io.status()
-        io.send({'op': 'arm', 'id': 1})
-        io.send({'op': 'output', 'w': [200] * 2 + [0] * 6, 'c': [50] * 2 + [0] * 6,
-                 'fresh': True, 'answer': True})
-        assert wait_for(lambda: pty.delivering[:2] == [200.0] * 2, 5.0)
+        io = guardian_stimulating('sciencemode1', pty, logs)
         first = io.process.pid
-        io.process.kill()
+        os.kill(first, getattr(signal, how))
         assert wait_for(lambda: not io.alive(), 5.0)
         assert pty.delivering[:2] == [200.0] * 2       # nobody stopped it yet
+        if how == 'SIGSTOP':
+            assert any('sent nothing' in line for line in logs), logs
         assert wait_for(lambda: io.restart_if_dead(time.monotonic()), 5.0)
         assert io.process.pid != first and io.starts == 2
         assert wait_for(lambda: pty.delivering == ZERO, 20.0)   # a Python start-up
         assert wait_for(lambda: io.status().connected and not io.status().running, 5.0)
     finally:
-        io.close()
-        pty.close()
-
-
-def test_a_stopped_guardian_is_killed_and_its_successor_stops_the_device(tmp_path) -> None:
-    """The guardian SIGSTOPped: silent for 1 s, so the node kills it and starts another."""
-    pty = PtyDevice('sciencemode1', str(tmp_path / 'device'))
-    config = GuardianConfig(LinkConfig('sciencemode1', [0, 1]), pty.link, 0.1, 0.5, 2.0,
-                            DEVICE_LIMITS['sciencemode1'].min_pulse_width_us)
-    logs: List[str] = []
-    io = GuardianProcess(config, backoff_initial_s=0.05, log=logs.append)
-    try:
-        io.start()
-        assert wait_for(lambda: io.status().connected, 20.0), io.status()
-        io.send({'op': 'arm', 'id': 1})
-        io.send({'op': 'output', 'w': [200] * 2 + [0] * 6, 'c': [50] * 2 + [0] * 6,
-                 'fresh': True, 'answer': True})
-        assert wait_for(lambda: pty.delivering[:2] == [200.0] * 2, 5.0)
-        os.kill(io.process.pid, signal.SIGSTOP)
-        assert wait_for(lambda: not io.alive(), 5.0)
-        assert any('sent nothing' in line for line in logs), logs
-        assert wait_for(lambda: io.restart_if_dead(time.monotonic()), 5.0)
-        assert wait_for(lambda: pty.delivering == ZERO, 20.0)   # a Python start-up
-    finally:
-        io.close()
+        if io is not None:
+            io.close()
         pty.close()

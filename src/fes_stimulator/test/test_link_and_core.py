@@ -5,9 +5,8 @@ Each safety row of DESIGN.md is shown here on the logic, and again over a real p
 test_graph.py.
 """
 
-import importlib.util
-import pathlib
 
+from fes_common.testing import load_test_helper
 from fes_stimulator import sciencemode1 as sm1
 from fes_stimulator import sciencemode2 as sm2
 from fes_stimulator.envelope import EnvelopeState
@@ -15,10 +14,7 @@ from fes_stimulator.link import LinkState
 from fes_stimulator.stimulator_core import CommandFilter, EnvelopeClock, FilterConfig
 import pytest
 
-_SPEC = importlib.util.spec_from_file_location(
-    'loopback_rig', pathlib.Path(__file__).with_name('loopback_rig.py'))
-loopback_rig = importlib.util.module_from_spec(_SPEC)
-_SPEC.loader.exec_module(loopback_rig)
+loopback_rig = load_test_helper(__file__, 'loopback_rig')
 Rig = loopback_rig.Rig
 PROTOCOLS = loopback_rig.PROTOCOLS
 WIDTH_LIMITS = loopback_rig.WIDTH_LIMITS
