@@ -13,6 +13,7 @@ machine load. Prints the machine.
 
 import argparse
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -90,18 +91,24 @@ def run_subscriber() -> None:
     rclpy.spin(node)
 
 
+def wait_line(process: subprocess.Popen, timeout_s: float) -> str:
+    """Return the next line the process prints, or '' after ``timeout_s``."""
+    if select.select([process.stdout], [], [], timeout_s)[0]:
+        return process.stdout.readline().strip()
+    return ''
+
+
 def one_round(env: Dict[str, str], kills: int, period_s: float) -> Dict[str, float]:
     """Run the publisher and kill ``kills`` subscribers; return its figures."""
     me = [sys.executable, '-m', 'fes_stimulator.bench_dds_stall']
-    publisher = subprocess.Popen(me + ['--publisher', '--duration', str(3.0 * kills + 10.0),
+    publisher = subprocess.Popen(me + ['--publisher', '--duration', '3600',
                                        '--period', str(period_s)],
                                  env=env, stdout=subprocess.PIPE, text=True)
-    assert publisher.stdout.readline().strip() == 'ready'
+    assert wait_line(publisher, 60.0) == 'ready'
     for _ in range(kills):
         subscriber = subprocess.Popen(me + ['--subscriber'], env=env, stdout=subprocess.PIPE,
                                       text=True)
-        line = subscriber.stdout.readline()    # after discovery, at its first message
-        if line.strip() == 'receiving':
+        if wait_line(subscriber, 30.0) == 'receiving':   # after discovery, its first message
             time.sleep(0.3)
         subscriber.kill()
         subscriber.wait()

@@ -18,6 +18,7 @@ import argparse
 import json
 import os
 import pathlib
+import select
 import signal
 import subprocess
 import sys
@@ -178,8 +179,7 @@ def main() -> None:
                               '-p', f'max_pulse_width_us:={[WIDTH_US] * 8}',
                               '-p', f'max_current_ma:={[CURRENT_MA] * 8}',
                               '-p', f'guardian.realtime_priority:={args.realtime}'], str(log))
-    commander = subprocess.Popen(me + ['--commander', '--duration',
-                                       str(5.0 * args.kills + 60.0)],
+    commander = subprocess.Popen(me + ['--commander', '--duration', '3600'],
                                  env=env, stdout=subprocess.PIPE, text=True)
     kills = 0
     start = end = time.monotonic()
@@ -189,7 +189,8 @@ def main() -> None:
         for _ in range(args.kills):
             victim = subprocess.Popen(me + ['--victim'], env=env, stdout=subprocess.PIPE,
                                       text=True)
-            if victim.stdout.readline().strip() == 'receiving':
+            if select.select([victim.stdout], [], [], 30.0)[0] and \
+                    victim.stdout.readline().strip() == 'receiving':
                 time.sleep(0.2)
                 kills += 1
             victim.kill()
