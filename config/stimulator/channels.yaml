@@ -36,4 +36,5 @@ stimulator:
     guardian:
       heartbeat_timeout_s: 0.2       # then: is the node stopped? (SIGSTOP: ramp down, Stop)
       orphan_ramp_s: 0.4             # node stopped or gone: ramp to zero, then Stop
-      realtime_priority: 0           # e.g. 20 on the clinic PC (needs CAP_SYS_NICE / rtprio)
+      realtime_priority: 20          # SCHED_FIFO, so a loaded machine cannot starve the device I/O
+                                     # (needs CAP_SYS_NICE or an rtprio limit; else logged, normal)

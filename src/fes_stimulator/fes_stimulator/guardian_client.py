@@ -20,15 +20,19 @@ import threading
 import time
 from typing import Callable, Dict, Optional
 
-from fes_stimulator.guardian import GuardianConfig, IoStatus
+from fes_stimulator.guardian import GuardianConfig, IoStatus, process_stopped
 
 HEARTBEAT_S = 0.05
-SEND_TIMEOUT_S = 0.5
-# No report from the guardian for this long (it reports every 50 ms), while this process could
-# read: it is stopped or hung, and is killed so that its successor can stop the device. Before
-# its first report it is starting (a Python start-up on a loaded machine can take seconds).
+READ_WAIT_S = 0.5
+# The guardian reports every 50 ms. Silent for SILENCE_S, while this process could read: if the
+# kernel says it is stopped (SIGSTOP), it is killed so that its successor can stop the device.
+# A guardian that is only starved of CPU on a loaded machine is left alone: killing it would cut
+# the output (seen in a soak at load 35). One silent for HUNG_S is hung, and killed. Before its
+# first report it is starting (a Python start-up on a loaded machine can take seconds).
 SILENCE_S = 1.0
+HUNG_S = 5.0
 START_UP_S = 20.0
+SEND_TIMEOUT_S = HUNG_S     # a guardian that takes no message for this long is hung too
 
 
 def _child_environment() -> Dict[str, str]:
@@ -113,20 +117,14 @@ class GuardianProcess:
         reported = False
         while True:
             try:
-                data = sock.recv(65536)
-            except socket.timeout:
-                # Silent for SEND_TIMEOUT_S of waiting. After a stall of this process (a Fast
-                # DDS publish holds the interpreter lock) its reports are waiting: not silent.
-                if select.select([sock], [], [], 0)[0]:
+                readable = select.select([sock], [], [], READ_WAIT_S)[0]
+                # Nothing for READ_WAIT_S of waiting. (After a stall of this process, a Fast
+                # DDS publish holding the interpreter lock, its reports are waiting: readable.)
+                if not readable:
+                    self._judge_silence(sock, time.monotonic() - heard, reported)
                     continue
-                silence = SILENCE_S if reported else START_UP_S
-                if time.monotonic() - heard > silence and self._alive and sock is self._sock:
-                    self._log(f'the device I/O process sent nothing for {silence} s (stopped '
-                              'or hung): killed, to be restarted')
-                    if self.process is not None:
-                        self.process.kill()
-                continue
-            except OSError:
+                data = sock.recv(65536)
+            except (OSError, ValueError):      # closed here (ValueError: a closed socket's fd)
                 data = b''
             heard = time.monotonic()
             if not data:
@@ -141,6 +139,23 @@ class GuardianProcess:
                     self._status = IoStatus(**json.loads(lines[-1]))
                 except (TypeError, ValueError) as error:
                     self._log(f'unreadable guardian status ignored: {error}')
+
+    def _judge_silence(self, sock: socket.socket, silence_s: float, reported: bool) -> None:
+        """Kill a guardian that is stopped (after SILENCE_S) or hung (after HUNG_S)."""
+        process = self.process
+        if not self._alive or sock is not self._sock or process is None:
+            return
+        if not reported:
+            why = 'never reported' if silence_s > START_UP_S else ''
+        elif silence_s > HUNG_S:
+            why = f'sent nothing for {silence_s:.1f} s (hung)'
+        elif silence_s > SILENCE_S and process_stopped(process.pid):
+            why = f'sent nothing for {silence_s:.1f} s and is stopped'
+        else:
+            why = ''
+        if why:
+            self._log(f'the device I/O process {why}: killed, to be restarted')
+            process.kill()
 
     def _beat(self, sock: socket.socket) -> None:
         while self._alive and self._sock is sock:

@@ -22,6 +22,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
 
 graph_rig = load_test_helper(__file__, 'graph_rig')
 GraphRig = graph_rig.GraphRig
@@ -309,3 +310,13 @@ def test_invalid_lifecycle_transitions_are_refused_and_the_node_keeps_running(
         assert wait_for(lambda: list(client.delivered.pulse_width_us) == ZERO, 5.0)
         refuse_all_invalid('finalized')
         assert "not valid in state 'active'" in rig.logs()
+        # The same class of request to the parameter services: refused, the nodes live on.
+        for node, name, value in (('stimulator', 'protocol', 'sciencemode1'),
+                                  ('stimulator', 'timeout.hold_s', 5.0),
+                                  ('stimulator_emulator', 'fault.command_kind', 'bogus')):
+            parameters = AsyncParameterClient(client, node)
+            assert parameters.wait_for_services(timeout_sec=graph_rig.TIMEOUT_S)
+            future = parameters.set_parameters([Parameter(name, value=value)])
+            assert wait_for(future.done, graph_rig.TIMEOUT_S)
+            assert not future.result().results[0].successful, (node, name)
+        assert all(p.process.poll() is None for p in rig.processes), 'a node died'

@@ -279,7 +279,7 @@ def test_a_dead_or_stopped_guardian_is_restarted_and_its_successor_stops_the_dev
         assert wait_for(lambda: not io.alive(), 5.0)
         assert pty.delivering[:2] == [200.0] * 2       # nobody stopped it yet
         if how == 'SIGSTOP':
-            assert any('sent nothing' in line for line in logs), logs
+            assert any('is stopped' in line for line in logs), logs
         assert wait_for(lambda: io.restart_if_dead(time.monotonic()), 5.0)
         assert io.process.pid != first and io.starts == 2
         assert wait_for(lambda: pty.delivering == ZERO, 20.0)   # a Python start-up
