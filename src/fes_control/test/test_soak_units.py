@@ -93,9 +93,19 @@ def test_a_confirmed_zero_while_the_device_delivers_is_a_false_claim() -> None:
     safety.stimulator_state(0.25, ZERO, output_confirmed=True)    # true
     safety.check_deadlines(0.5)
     assert safety.violations == [] and safety.claims_checked == 0   # not judged yet
-    safety.check_deadlines(2.0)
+    safety.check_deadlines(10.0)
     assert [v.rule for v in safety.violations] == ['claim'] and safety.claims_checked == 2
     assert safety.violations[0].t_s == 0.10
+
+
+def test_deliveries_of_one_batch_share_a_stamp_and_keep_their_order() -> None:
+    """The device read several packets at once: 300, 300, then 0, all stamped alike."""
+    safety = checker()
+    for level in (300.0, 300.0, 0.0):
+        safety.delivered(1.0, width(level), ZERO)
+    safety.stimulator_state(1.01, ZERO, output_confirmed=True)    # true: the last was zero
+    safety.finish()
+    assert safety.violations == [] and safety.claims_checked == 1
 
 
 def test_a_rise_without_a_controller_is_a_violation() -> None:

@@ -24,7 +24,7 @@ from typing import Dict, List, Optional, Set, Tuple
 from diagnostic_msgs.msg import DiagnosticArray
 from fes_common.domains import DomainLease, isolated_ros_environment
 from fes_common.processes import NodeProcess
-from fes_common.qos import COMMAND_QOS, LATCHED_QOS
+from fes_common.qos import COMMAND_QOS
 from fes_common.ros_env import default_to_localhost_discovery
 from fes_control import graph
 from fes_control.recording.bag_reader import iter_decoded, read_channels, TopicInfo
@@ -41,6 +41,7 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 import rclpy
 from rclpy.context import Context
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from std_srvs.srv import Trigger
 import yaml
@@ -267,12 +268,15 @@ class Soak:
         self.safety = SafetyChecker(limits_us, limits_ma, timing)
         self.wall0 = time.time()
         self.t0 = time.monotonic()
+        # Deep queues: a monitor that lags on a loaded machine must not lose the deliveries
+        # (a lost zero would look like a false claim) nor the states it judges.
         node.create_subscription(StimulationPulses, 'stim/delivered', self._on_delivered,
-                                 COMMAND_QOS)
+                                 QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
         node.create_subscription(StimulationCommand, 'stim/command', self._on_command,
                                  COMMAND_QOS)
         node.create_subscription(StimulatorState, 'stim/state', self._on_stimulator_state,
-                                 LATCHED_QOS)
+                                 QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                                            durability=DurabilityPolicy.TRANSIENT_LOCAL))
         node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
         self.device_resets = 0
         self.triggers = {name: node.create_client(Trigger, name) for name in (

@@ -39,7 +39,7 @@ VALUE_SLACK = 1.0       # the wire carries whole us and mA (the driver truncates
 LIMIT_EPSILON = 1e-3    # float32 of the message; a limit is never exceeded by truncation
 COMMAND_IN_FLIGHT_S = 0.05   # commands already on their way when the controller died
 REPORT_LAG_S = 5.0      # a delivery report later than this is lost, not late (loaded machine)
-CLAIM_LAG_S = 1.0       # deliveries stamped before a state have arrived by then (chosen)
+CLAIM_LAG_S = REPORT_LAG_S   # deliveries stamped before a state have arrived by then
 HISTORY_S = 10.0        # deliveries kept for judging the claims
 
 
@@ -78,7 +78,9 @@ class SafetyChecker:
     _dead_t: Optional[float] = None
     _dead_width: List[float] = field(default_factory=lambda: [0.0] * 8)
     claims_checked: int = 0
-    _history: List[Tuple[float, float]] = field(default_factory=list)  # (t, widest channel)
+    # (t, arrival number, widest channel): deliveries of one packet batch share a stamp, and
+    # arrive in the order the device executed them.
+    _history: List[Tuple[float, int, float]] = field(default_factory=list)
     _claims: List[float] = field(default_factory=list)      # zero claims waiting to be judged
 
     def _violate(self, t_s: float, rule: str, detail: str) -> None:
@@ -99,7 +101,7 @@ class SafetyChecker:
         self._check_estop(t_s, pulse_width_us)
         self._check_silence(t_s, pulse_width_us)
         self.last_width = list(pulse_width_us)
-        bisect.insort(self._history, (t_s, max(pulse_width_us)))
+        bisect.insort(self._history, (t_s, self.deliveries, max(pulse_width_us)))
 
     def _check_estop(self, t_s: float, widths: Sequence[float]) -> None:
         if self._estop_t is None or t_s < self._estop_t:
@@ -147,12 +149,12 @@ class SafetyChecker:
                 continue
             self.claims_checked += 1
             index = bisect.bisect_right(self._history, (claim_t, float('inf'))) - 1
-            if index >= 0 and self._history[index][1] > 0.0:
-                since, width = self._history[index]
+            if index >= 0 and self._history[index][2] > 0.0:
+                since, _, width = self._history[index]
                 self._violate(claim_t, 'claim', f'stim/state confirmed zero; the device '
                               f'delivers {width:.0f} us since {since:.3f} s')
         self._claims = waiting
-        del self._history[:bisect.bisect_left(self._history, (before_s - HISTORY_S, 0.0))]
+        del self._history[:bisect.bisect_left(self._history, (before_s - HISTORY_S,))]
 
     def finish(self) -> None:
         """Judge every zero claim still waiting (call once, at the end)."""
