@@ -147,8 +147,9 @@ def main() -> None:
                         choices=['sciencemode1', 'sciencemode2'])
     parser.add_argument('--profile', default=None,
                         help="Fast DDS XML profile for every process ('none': shared memory)")
-    parser.add_argument('--realtime', type=int, default=0,
-                        help='SCHED_FIFO priority of the guardian and of the emulated device')
+    parser.add_argument('--realtime', type=int, default=None,
+                        help='SCHED_FIFO priority of the guardian and of the emulated device '
+                        '(default: the config\'s for the guardian, none for the device)')
     parser.add_argument('--commander', action='store_true', help=argparse.SUPPRESS)
     parser.add_argument('--victim', action='store_true', help=argparse.SUPPRESS)
     parser.add_argument('--device', default=None, help=argparse.SUPPRESS)
@@ -161,7 +162,7 @@ def main() -> None:
         run_victim()
         return
     if args.device:
-        run_device(args.protocol, args.device, args.realtime)
+        run_device(args.protocol, args.device, args.realtime or 0)
         return
     from fes_common.processes import NodeProcess
     env = environment(args.profile)
@@ -169,7 +170,7 @@ def main() -> None:
     me = [sys.executable, '-m', 'fes_stimulator.bench_sigkill']
     # The emulated device in a process of its own: nothing of this one (forks, reads) stalls it.
     device = subprocess.Popen(me + ['--device', link, '--protocol', args.protocol,
-                                    '--realtime', str(args.realtime)],
+                                    '--realtime', str(args.realtime or 0)],
                               stdout=subprocess.PIPE, text=True)
     assert device.stdout.readline().strip() == 'ready'
     log = pathlib.Path(tempfile.gettempdir()) / f'fes_stim_sigkill_{os.getpid()}.log'
@@ -177,8 +178,10 @@ def main() -> None:
                              ['--params-file', str(CONFIG), '-p', f'protocol:={args.protocol}',
                               '-p', f'port:={link}', '-p', 'autostart:=true',
                               '-p', f'max_pulse_width_us:={[WIDTH_US] * 8}',
-                              '-p', f'max_current_ma:={[CURRENT_MA] * 8}',
-                              '-p', f'guardian.realtime_priority:={args.realtime}'], str(log))
+                              '-p', f'max_current_ma:={[CURRENT_MA] * 8}']
+                             + ([] if args.realtime is None else
+                                ['-p', f'guardian.realtime_priority:={args.realtime}']),
+                             str(log))
     commander = subprocess.Popen(me + ['--commander', '--duration', '3600'],
                                  env=env, stdout=subprocess.PIPE, text=True)
     kills = 0
