@@ -1,4 +1,4 @@
-# The phase supervisor (fes_control.supervisor.machine). Its per-leg sit-down thresholds
+# The phase supervisor (fes_control.supervisor.state_machine). Its per-leg sit-down thresholds
 # (sit_down.<leg>.*) come from controllers.yaml: pass both files.
 supervisor:
   ros__parameters:

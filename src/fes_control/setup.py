@@ -16,14 +16,12 @@ setup(
     zip_safe=True,
     maintainer='FES ROS maintainers',
     maintainer_email='maintainers@fes-ros.org',
-    description='Phase supervisor, sit-stand-sit controllers, MCAP recording and replay.',
+    description='Phase supervisor and the sit-stand-sit controllers of the FES literature.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'supervisor = fes_control.supervisor_node:main',
             'controller = fes_control.controller_node:main',
-            'recorder = fes_control.recorder_node:main',
-            'bag_player = fes_control.bag_player_node:main',
         ],
     },
 )

@@ -1,7 +1,7 @@
 """
 The ``supervisor`` node: the phase of the sit-stand-sit task, latched on ``phase``.
 
-Thin wrapper around fes_control.supervisor.machine.Supervisor. Inputs: ``joint_states`` (knee
+Thin wrapper around fes_control.supervisor.state_machine.Supervisor. Inputs: ``joint_states`` (knee
 thresholds, stale / NaN / out-of-range checks), ``sensors/health`` (flagged knee signals),
 ``stim/state`` (stimulator fault and e-stop latch), ``supervisor/request``
 (fes_msgs/RequestTransition) and ``supervisor/emergency_stop`` (std_srvs/Trigger). The e-stop is
@@ -20,8 +20,8 @@ from fes_control.controller_node import declare_specs
 from fes_control.controllers.factory import GROUPS, load_config, SCALAR_SPECS
 from fes_control.controllers.params import all_keys
 from fes_control.controllers.phases import ESTOP, FAULT, NAMES
-from fes_control.supervisor.machine import ACTION_CALIBRATE, ACTION_ESTOP, KNEES
-from fes_control.supervisor.machine import Supervisor, SUPERVISOR_SPECS, SupervisorConfig
+from fes_control.supervisor.state_machine import ACTION_CALIBRATE, ACTION_ESTOP, KNEES
+from fes_control.supervisor.state_machine import Supervisor, SUPERVISOR_SPECS, SupervisorConfig
 from fes_msgs.msg import Phase, SensorHealth, StimulatorState
 from fes_msgs.srv import RequestTransition
 from rclpy.node import Node

@@ -5,7 +5,7 @@ import pathlib
 from fes_control.controllers.factory import GROUPS, load_config, read_parameter_files
 from fes_control.controllers.factory import SCALAR_SPECS
 from fes_control.controllers.params import all_keys, ControllerConfigError
-from fes_control.supervisor.machine import SUPERVISOR_SPECS
+from fes_control.supervisor.state_machine import SUPERVISOR_SPECS
 import pytest
 
 CONFIG = pathlib.Path(__file__).resolve().parents[3] / 'config' / 'controllers'

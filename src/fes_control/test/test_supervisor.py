@@ -5,9 +5,9 @@ import math
 from fes_control.controllers.factory import load_config
 from fes_control.controllers.phases import BUCKLE1, BUCKLE2, ESTOP, FAULT, SIT_DOWN, SITTING
 from fes_control.controllers.phases import STANDING, STANDING_UP
-from fes_control.supervisor.machine import ACTION_CALIBRATE, ACTION_ESTOP, REQUEST_RESET
-from fes_control.supervisor.machine import REQUEST_SIT_DOWN, REQUEST_STAND_UP, Supervisor
-from fes_control.supervisor.machine import SupervisorConfig
+from fes_control.supervisor.state_machine import ACTION_CALIBRATE, ACTION_ESTOP, REQUEST_RESET
+from fes_control.supervisor.state_machine import REQUEST_SIT_DOWN, REQUEST_STAND_UP, Supervisor
+from fes_control.supervisor.state_machine import SupervisorConfig
 import pytest
 
 

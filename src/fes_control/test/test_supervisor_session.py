@@ -5,8 +5,8 @@ import math
 from fes_control.controllers.factory import load_config
 from fes_control.controllers.phases import BUCKLE1, BUCKLE2, SIT_DOWN, SITTING, STANDING
 from fes_control.controllers.phases import STANDING_UP
-from fes_control.supervisor.machine import REQUEST_STAND_UP, SupervisorConfig
-from fes_control.supervisor.session import ScriptedRequest, SessionController
+from fes_control.supervisor.session_controller import ScriptedRequest, SessionController
+from fes_control.supervisor.state_machine import REQUEST_STAND_UP, SupervisorConfig
 import numpy as np
 
 

@@ -21,7 +21,7 @@ import time
 from typing import List, Mapping, Tuple
 
 from fes_common.domains import DomainLease
-from fes_common.machine import describe_machine
+from fes_common.host import describe_machine
 from fes_common.processes import NodeProcess
 from fes_common.testing import isolated_ros_environment, wait_for
 from fes_msgs.msg import StimulationPulses

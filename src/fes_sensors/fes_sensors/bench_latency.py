@@ -20,14 +20,14 @@ import time
 from typing import Callable, Dict, List
 
 from diagnostic_msgs.msg import DiagnosticArray
-from fes_common.machine import describe_machine
+from fes_common.host import describe_machine
 from fes_common.qos import SENSOR_QOS
 from fes_common.testing import (DomainLease, isolated_ros_environment, NodeProcess,
                                 SpinningExecutor, wait_for)
 from fes_msgs.msg import AcquisitionFrame
 from fes_sensors.boards import board, BOARD_NAMES
+from fes_sensors.graph_probes import Collector
 from fes_sensors.pty_board import PtyBoard
-from fes_sensors.testing import Collector
 from geometry_msgs.msg import WrenchStamped
 import numpy as np
 import rclpy

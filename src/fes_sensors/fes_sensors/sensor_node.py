@@ -17,7 +17,7 @@ from fes_msgs.msg import AcquisitionFrame, SensorHealth, SignalHealth
 from fes_sensors.boards import board
 from fes_sensors.calibration import Calibration
 from fes_sensors.health import FLAG_CORRUPTED, HealthMonitor
-from fes_sensors.latency import LatencyStats
+from fes_sensors.latency_window import LatencyStats
 from fes_sensors.pipeline import BoardPipeline, Sample
 from fes_sensors.serial_link import Backoff, SerialReader
 from rclpy.clock import Clock, ClockType

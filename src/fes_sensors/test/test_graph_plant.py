@@ -13,7 +13,7 @@ from fes_common.qos import COMMAND_QOS, LATCHED_QOS
 from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
 from fes_msgs.msg import SensorHealth, SignalHealth, StimulationPulses
 from fes_sensors.boards import BOARDS
-from fes_sensors.testing import Collector
+from fes_sensors.graph_probes import Collector
 from fes_sensors.velocity_filter import delay_samples, design_lowpass
 import numpy as np
 import pytest

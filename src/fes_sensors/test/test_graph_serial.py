@@ -12,7 +12,8 @@ from fes_common.qos import LATCHED_QOS
 from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
 from fes_msgs.msg import SensorHealth, SignalHealth
 from fes_sensors.boards import BOARDS
-from fes_sensors.testing import call, Collector, joint_trajectory, ScriptedPlant, set_parameters
+from fes_sensors.graph_probes import call, Collector, joint_trajectory, ScriptedPlant
+from fes_sensors.graph_probes import set_parameters
 from fes_sensors.velocity_filter import delay_samples, design_lowpass
 import numpy as np
 import pytest

@@ -12,7 +12,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from fes_common.qos import LATCHED_QOS
 from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
 from fes_msgs.msg import Insoles, SensorHealth, SignalHealth
-from fes_sensors.testing import call, Collector, ScriptedPlant
+from fes_sensors.graph_probes import call, Collector, ScriptedPlant
 from geometry_msgs.msg import WrenchStamped
 import numpy as np
 import pytest

@@ -4,7 +4,7 @@ import math
 
 from fes_sensors.health import (FLAG_CORRUPTED, FLAG_DISCONNECTED, FLAG_NAN, FLAG_OUT_OF_RANGE,
                                 FLAG_STALE, HealthMonitor, SequenceTracker)
-from fes_sensors.latency import LatencyStats
+from fes_sensors.latency_window import LatencyStats
 import pytest
 
 

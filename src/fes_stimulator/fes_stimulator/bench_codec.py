@@ -10,7 +10,7 @@ import argparse
 import time
 from typing import Callable
 
-from fes_common.machine import describe_machine
+from fes_common.host import describe_machine
 from fes_stimulator import sciencemode1 as sm1
 from fes_stimulator import sciencemode2 as sm2
 from fes_stimulator.device_emulator import ScienceMode1Device, ScienceMode2Device

@@ -19,7 +19,7 @@ import tempfile
 import time
 from typing import List
 
-from fes_common.machine import describe_machine
+from fes_common.host import describe_machine
 from fes_common.ros_env import default_to_localhost_discovery
 
 PERIOD_S = 0.01   # 100 Hz, the controllers' rate (paper 002: sampled at 100 Hz)

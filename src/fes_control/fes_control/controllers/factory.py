@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import pathlib
 from typing import Dict, Iterable, List, Mapping, Sequence, Union
 
+from fes_common.parameter_files import node_parameters
 from fes_control.controllers.bilateral import BilateralController
 from fes_control.controllers.channels import ChannelMap, CURRENT_SPECS, DEFAULT_CHANNEL_MUSCLES
 from fes_control.controllers.onoff import ONOFF_SPECS, OnOffSitDown
@@ -21,7 +22,6 @@ from fes_control.controllers.phases import BUCKLE1, FAULT, SITTING, STANDING, ST
 from fes_control.controllers.sit_down import OpenLoopSitDown, SIT_DOWN_SPECS
 from fes_control.controllers.standing import KEC_SPECS, KneeExtensionController, KneePid
 from fes_control.controllers.standing import PID_SPECS
-from fes_control.recording.parameter_files import node_parameters
 
 # Per-leg parameter groups: ``<group>.<leg>.<name>``.
 GROUPS: Dict[str, Sequence[ParamSpec]] = {

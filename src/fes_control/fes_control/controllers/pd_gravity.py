@@ -427,7 +427,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         help='controller parameters (default config/controllers/'
                         'quiet_standing.yaml) for the replay through the channels')
     args = parser.parse_args(argv)
-    from fes_common.machine import describe_machine
+    from fes_common.host import describe_machine
     law = PdGravityLaw(ClosedChain(QuietStandingModel(), ChainParameters()))
     start = time.perf_counter()
     run = section_v.simulate(law, frame=args.frame, dt_s=args.dt)

@@ -11,9 +11,9 @@ channel ramps open-loop to zero; a stimulator fault or e-stop gives zero.
 from typing import Dict, Mapping, Tuple
 
 from fes_control.controllers.bilateral import BilateralController
-from fes_control.controllers.factory import ControllerConfig, make_channel_map, make_fault_hold
-from fes_control.controllers.factory import make_fault_ramp_down, make_idle, make_sit_down
-from fes_control.controllers.factory import make_stand_up, make_standing
+from fes_control.controllers.factory import ControllerConfig, load_config, make_channel_map
+from fes_control.controllers.factory import make_fault_hold, make_fault_ramp_down, make_idle
+from fes_control.controllers.factory import make_sit_down, make_stand_up, make_standing
 from fes_control.controllers.phases import FAULT, SIT_DOWN_PHASES, SITTING
 from fes_control.controllers.phases import STANDING, STANDING_PHASES, STANDING_UP
 import numpy as np
@@ -94,3 +94,8 @@ class PhaseSwitch:
              velocities_rad_s: Mapping[str, float]) -> Tuple[np.ndarray, np.ndarray]:
         """Run the active controller on one sample."""
         return self.active.step(t_s, angles_rad, velocities_rad_s)
+
+
+def phase_switch(parameters: Mapping[str, object]) -> PhaseSwitch:
+    """Build the controller node's phase switch from its flat parameters (a replay factory)."""
+    return PhaseSwitch(load_config(parameters))

@@ -1,0 +1,46 @@
+"""``./fes bench NAME``: the project's benchmarks, each a module that prints its figures."""
+
+import runpy
+import sys
+from typing import Dict
+
+# name -> (module run as __main__, what it measures)
+BENCHMARKS: Dict[str, tuple] = {
+    'plant': ('fes_plant_sim.bench',
+              'real-time factors: plant, batch sit-down trial, plant node in lockstep'),
+    'stim_latency': ('fes_stimulator.bench_latency',
+                     'stimulator: command received -> bytes written at 100 Hz (p50/p99/max)'),
+    'stim_codec': ('fes_stimulator.bench_codec',
+                   'ScienceMode1/2 codec, emulator and envelope throughput'),
+    'paper002_experiment': ('fes_bringup.experiment',
+                            'paper 002 sit-down experiment: knee end velocity per controller'),
+    'sensors_latency': ('fes_sensors.bench_latency',
+                        'sensor node: frame received -> message published at 200 Hz'),
+    'sensors_velocity': ('fes_sensors.velocity_report',
+                         'velocity FIR response and error on a sit-down trajectory'),
+    'recorder': ('fes_recording.bench_recorder', 'recorder throughput (msg/s with zero drops)'),
+    'replay': ('fes_recording.bench_replay', 'offline replay speed (x real time)'),
+    'loop-latency': ('fes_bringup.timing.bench_loop',
+                     'closed loop in real time: sample read -> stimulation bytes, and a baseline'),
+    'soak': ('fes_bringup.soak.run_soak',
+             'whole graph in real time with injected faults (default 30 min)'),
+    'quiet_standing': ('fes_control.controllers.pd_gravity',
+                       'paper 003 section V run: figures and wall time'),
+}
+
+
+def main() -> int:
+    """Run the named benchmark with the remaining arguments, or list them."""
+    if len(sys.argv) < 2 or sys.argv[1] not in BENCHMARKS:
+        print('benchmarks (./fes bench NAME [ARGS]):')
+        for name, (_, what) in sorted(BENCHMARKS.items()):
+            print(f'  {name:20s} {what}')
+        return 0 if len(sys.argv) < 2 else 2
+    module, _ = BENCHMARKS[sys.argv[1]]
+    sys.argv = [module] + sys.argv[2:]
+    runpy.run_module(module, run_name='__main__')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,15 @@
+"""Lint: flake8 over this package, with the ROS 2 (ament_flake8) configuration."""
+
+import pathlib
+
+from ament_flake8.main import main_with_errors
+import pytest
+
+PACKAGE_DIR = pathlib.Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.flake8
+@pytest.mark.linter
+def test_flake8() -> None:
+    rc, errors = main_with_errors(argv=[str(PACKAGE_DIR)])
+    assert rc == 0, 'Found %d code style errors / warnings:\n' % len(errors) + '\n'.join(errors)

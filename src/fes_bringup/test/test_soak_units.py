@@ -1,0 +1,170 @@
+"""The soak's pure checks: safety rules, memory growth, recording gaps, fault schedule."""
+
+from fes_bringup.soak.gaps import find_gaps, Gap, published_from_sequences, sequence_gaps
+from fes_bringup.soak.gaps import unexcused
+from fes_bringup.soak.memory import GROWTH_FLOOR_BYTES, MemoryTrace
+from fes_bringup.soak.safety import EnvelopeTiming, SafetyChecker
+from fes_bringup.soak.schedule import FAULT_KINDS, fault_schedule
+import pytest
+
+LIMITS_US = [320.0, 250.0, 250.0, 0.0, 320.0, 250.0, 250.0, 0.0]
+LIMITS_MA = [110.0, 110.0, 110.0, 0.0, 110.0, 110.0, 110.0, 0.0]
+ZERO = [0.0] * 8
+
+
+def checker() -> SafetyChecker:
+    return SafetyChecker(LIMITS_US, LIMITS_MA, EnvelopeTiming(0.1, 0.5, 2.0))
+
+
+def width(quadriceps: float) -> list:
+    return [quadriceps, 0.0, 0.0, 0.0, quadriceps, 0.0, 0.0, 0.0]
+
+
+def test_within_the_limits_is_no_violation_and_above_is_one_per_value() -> None:
+    safety = checker()
+    safety.delivered(0.0, width(320.0), [110.0] + [0.0] * 7)
+    assert safety.violations == []
+    safety.delivered(0.1, width(321.0), [110.0, 0.0, 0.0, 5.0, 0.0, 0.0, 0.0, 0.0])
+    rules = [(v.rule, v.detail.split(':')[0]) for v in safety.violations]
+    assert rules == [('limit', 'channel 1'), ('limit', 'channel 4'), ('limit', 'channel 5')]
+
+
+def test_output_after_the_stop_and_before_the_rearm_is_a_violation() -> None:
+    safety = checker()
+    safety.delivered(0.0, width(300.0), ZERO)
+    safety.emergency_stop(1.0)
+    safety.delivered(1.001, width(300.0), ZERO)    # written before the Stop: allowed
+    safety.delivered(1.002, ZERO, ZERO)            # the Stop
+    assert safety.violations == []
+    safety.delivered(1.5, width(10.0), ZERO)
+    assert [v.rule for v in safety.violations] == ['estop']
+    safety.rearmed(2.0)
+    safety.delivered(2.1, width(100.0), ZERO)
+    assert len(safety.violations) == 1
+
+
+def test_a_stop_that_comes_late_or_never_is_a_violation_once() -> None:
+    safety = checker()
+    safety.emergency_stop(1.0)
+    safety.delivered(1.2, width(300.0), ZERO)     # within the 0.5 s deadline
+    safety.check_deadlines(5.9)                   # reports may lag: not yet
+    assert safety.violations == []
+    safety.delivered(1.6, width(300.0), ZERO)     # stamped after the deadline, no Stop yet
+    assert [v.rule for v in safety.violations] == ['estop']
+    never = checker()
+    never.emergency_stop(1.0)
+    never.check_deadlines(6.1)
+    never.check_deadlines(7.0)
+    assert [v.rule for v in never.violations] == ['estop']
+
+
+def test_ramp_down_after_the_controller_stops_passes_and_a_cut_does_not() -> None:
+    safety = checker()
+    safety.delivered(0.0, width(300.0), ZERO)
+    safety.controller_stopped(0.0)
+    # Hold until 0.6 s, then 300 us falling linearly to 0 over 2 s, as the envelope does.
+    for t in (0.1, 0.5, 0.6, 1.0, 1.6, 2.6, 3.0):
+        level = 300.0 * max(0.0, 1.0 - max(0.0, t - 0.6) / 2.0)
+        safety.delivered(t, width(level), ZERO)
+    assert safety.violations == []
+    safety.controller_back(3.0)
+    safety.delivered(3.1, width(200.0), ZERO)
+    safety.controller_stopped(3.1)
+    safety.delivered(3.3, ZERO, ZERO)       # cut at once: 200 us should still be held
+    safety.finish()
+    assert [v.rule for v in safety.violations] == ['cut', 'cut']
+    assert safety.excused_cuts == 0
+
+
+def test_a_cut_is_judged_once_a_latch_could_be_reported_and_a_device_fault_excuses_it() -> None:
+    safety = checker()
+    safety.delivered(0.0, width(300.0), ZERO)
+    safety.controller_stopped(0.0)
+    safety.delivered(0.2, ZERO, ZERO)       # the device reset itself: stopped before the latch
+    safety.check_deadlines(1.0)
+    assert safety.violations == [] and safety.excused_cuts == 0    # not judged yet
+    safety.stimulator_latched(1.1)          # the driver read the device's Init
+    safety.delivered(1.2, ZERO, ZERO)
+    safety.check_deadlines(30.0)
+    assert safety.violations == [] and safety.excused_cuts == 4
+    # A latch from before the controller died excuses nothing in this dead window.
+    safety.controller_back(31.0)
+    safety.delivered(31.1, width(200.0), ZERO)
+    safety.controller_stopped(31.1)
+    safety.delivered(31.3, ZERO, ZERO)
+    safety.check_deadlines(60.0)
+    assert [v.rule for v in safety.violations] == ['cut', 'cut']
+    # Nor does one long after the cut.
+    late = checker()
+    late.delivered(0.0, width(300.0), ZERO)
+    late.controller_stopped(0.0)
+    late.delivered(0.2, ZERO, ZERO)
+    late.stimulator_latched(2.3)
+    late.finish()
+    assert [v.rule for v in late.violations] == ['cut', 'cut'] and late.excused_cuts == 0
+
+
+def test_a_rise_without_a_controller_is_a_violation() -> None:
+    safety = checker()
+    safety.delivered(0.0, width(100.0), ZERO)
+    safety.controller_stopped(0.0)
+    safety.delivered(0.2, width(150.0), ZERO)
+    assert {v.rule for v in safety.violations} == {'rise'}
+
+
+def test_memory_that_levels_off_is_bounded_and_a_steady_climb_is_not() -> None:
+    mib = 2 ** 20
+    step = MemoryTrace('step')
+    climb = MemoryTrace('climb')
+    for i in range(100):
+        t = 10.0 * i
+        step.add(t, 80 * mib + (40 * mib if i > 5 else 0))    # +40 MiB once, then flat
+        climb.add(t, 80 * mib + int(i * 0.5 * mib))           # +0.5 MiB per 10 s
+    climb.add(1000.0, None)                                   # a gone process is ignored
+    assert not step.grows_without_bound(warmup_s=0.0)
+    assert climb.grows_without_bound(warmup_s=0.0)
+    start, end = climb.start_end(warmup_s=0.0)
+    assert end - start == int(99 * 0.5 * mib) and end - start > GROWTH_FLOOR_BYTES
+    assert climb.slope_second_half() == pytest.approx(0.05 * mib, rel=1e-6)
+
+
+def test_sequence_gaps_are_found_restarts_are_not_and_windows_excuse() -> None:
+    items = [(0.0, 5), (0.1, 6), (0.2, 9), (0.3, 0), (0.4, 1), (0.5, 3)]
+    gaps = sequence_gaps('t', items)
+    assert [(g.start_s, g.end_s) for g in gaps] == [(0.1, 0.2), (0.4, 0.5)]
+    assert unexcused(gaps, [(0.45, 1.0)]) == [gaps[0]]
+    assert published_from_sequences(('t', s) for _, s in items) == {'t': (9 - 5 + 1) + (3 + 1)}
+
+
+def test_stalls_are_the_intervals_longer_than_the_limit() -> None:
+    gaps = find_gaps('j', [0.0, 0.01, 0.5, 0.51, 0.52, 1.0], 0.25)
+    assert gaps == [Gap('j', 0.01, 0.5), Gap('j', 0.52, 1.0)]
+
+
+def test_the_schedule_rotates_through_every_fault_kind() -> None:
+    faults = fault_schedule(70.0, 10.0, 12.0)
+    assert [f.at_s for f in faults] == [10.0, 22.0, 34.0, 46.0, 58.0]
+    assert tuple(f.kind for f in faults) == FAULT_KINDS
+    assert fault_schedule(80.0, 10.0, 12.0)[-1].kind == FAULT_KINDS[0]
+    with pytest.raises(ValueError):
+        fault_schedule(10.0, 1.0, 0.0)
+
+
+def test_the_reference_level_is_the_last_delivery_stamped_before_the_in_flight_window() -> None:
+    safety = checker()
+    safety.delivered(0.0, width(100.0), ZERO)
+    safety.controller_stopped(0.5)
+    # Seen late by the monitor, stamped before the controller died: the reference moves up.
+    safety.delivered(0.45, width(110.0), ZERO)
+    safety.delivered(0.52, width(112.0), ZERO)     # a command still in flight
+    safety.delivered(0.8, width(112.0), ZERO)
+    assert safety.violations == []
+    safety.delivered(0.9, width(113.5), ZERO)
+    assert [v.rule for v in safety.violations] == ['rise', 'rise']
+
+
+def test_the_schedule_can_rotate_through_a_subset_and_refuses_unknown_kinds() -> None:
+    faults = fault_schedule(50.0, 5.0, 10.0, kinds=('drop_acks', 'estop'))
+    assert [f.kind for f in faults] == ['drop_acks', 'estop', 'drop_acks', 'estop', 'drop_acks']
+    with pytest.raises(ValueError):
+        fault_schedule(50.0, 5.0, 10.0, kinds=('unplug_everything',))
