@@ -3,11 +3,13 @@
 <package format="3">
   <name>fes_common</name>
   <version>0.1.0</version>
-  <description>Shared rclpy helpers of the FES stack: loopback-only discovery default, QoS profiles, parameter declaration with ranges, the node main loop, and pytest fixtures for rclpy tests.</description>
+  <description>What every package of the FES stack shares: the contract constants (no rclpy), loopback-only discovery default, QoS profiles, parameter declaration with ranges, config lookup, the node main loop, node processes and pytest fixtures.</description>
   <maintainer email="maintainers@fes-ros.org">FES ROS maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

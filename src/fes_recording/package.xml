@@ -13,8 +13,6 @@
   <exec_depend>fes_control</exec_depend>
   <exec_depend>fes_plant_sim</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>geometry_msgs</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
@@ -27,6 +25,7 @@
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-rosbags</test_depend>
+  <test_depend>std_msgs</test_depend>
   <test_depend>fes_sensors</test_depend>
   <test_depend>fes_stimulator</test_depend>
 

@@ -1,8 +1,12 @@
 """Install fes_stimulator (ament_python): the package, its marker, manifest and executables."""
 
+import glob
+
 from setuptools import find_packages, setup
 
 PACKAGE_NAME = 'fes_stimulator'
+# The parts of the repository's config/ this package installs (fes_common.config finds them).
+CONFIG_KINDS = ('stimulator',)
 
 setup(
     name=PACKAGE_NAME,
@@ -11,6 +15,9 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE_NAME]),
         ('share/' + PACKAGE_NAME, ['package.xml']),
+    ] + [
+        (f'share/{PACKAGE_NAME}/config/{kind}', sorted(glob.glob(f'../../config/{kind}/*.yaml')))
+        for kind in CONFIG_KINDS
     ],
     install_requires=['setuptools'],
     zip_safe=True,

@@ -24,7 +24,7 @@ BENCHMARKS: Dict[str, tuple] = {
                      'closed loop in real time: sample read -> stimulation bytes, and a baseline'),
     'soak': ('fes_bringup.soak.run_soak',
              'whole graph in real time with injected faults (default 30 min)'),
-    'quiet_standing': ('fes_control.controllers.pd_gravity',
+    'quiet_standing': ('fes_bringup.quiet_standing',
                        'paper 003 section V run: figures and wall time'),
 }
 

@@ -24,7 +24,8 @@ import time
 from typing import Dict, List, Optional, Sequence
 
 from fes_common.host import describe_machine
-from fes_control.controllers.factory import load_config, read_parameter_files
+from fes_control.controllers.factory import default_parameter_file, load_config
+from fes_control.controllers.factory import read_parameter_files
 from fes_control.controllers.phases import SIT_DOWN
 from fes_control.supervisor.session_controller import SessionController
 from fes_control.supervisor.state_machine import SupervisorConfig
@@ -37,8 +38,6 @@ LABELS = {'open_loop': 'open loop', 'onoff': 'On/Off', 'onzoff': 'ONZOFF'}
 # 002 III.C: knee end velocity, mean (SD), deg/s, and the rank-sum p of ONZOFF against On/Off.
 PAPER = {'onzoff': (67.6, 33.1), 'onoff': (106.9, 16.7)}
 PAPER_P = 0.0002
-DEFAULT_CONFIG = pathlib.Path(__file__).resolve().parents[3] / 'config' / 'controllers' / \
-    'controllers.yaml'
 
 
 @dataclass
@@ -135,7 +134,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args = parser.parse_args(argv)
     if args.trials < 2:
         parser.error('--trials must be at least 2 (a standard deviation needs two)')
-    values = read_parameter_files(args.params_file or [DEFAULT_CONFIG])
+    values = read_parameter_files(args.params_file or [default_parameter_file()])
     results = run(values, args.trials, args.seed, args.stand_s, args.profiles,
                   progress=not args.quiet)
     print('\n'.join(report(results, args.trials, args.seed)))

@@ -10,9 +10,9 @@ import dataclasses
 import pathlib
 from typing import Dict, List, Optional, Sequence
 
-REPO = pathlib.Path(__file__).resolve().parents[3]
-CONFIG = REPO / 'config'
-SENSOR_BOARDS = ('goniometer', 'insole', 'gyro', 'handle')
+from fes_common.config import config_path
+from fes_common.contract import SENSOR_BOARDS
+from fes_control.controllers.factory import default_parameter_file
 # Ack timeout of the stimulator link to the emulated device, s (the device itself: 0.2 s).
 EMULATOR_ACK_TIMEOUT_S = 1.0
 
@@ -57,12 +57,18 @@ class GraphOptions:
     protocol: str = 'sciencemode2'
     lockstep: bool = True
     stimulator_link: str = '/tmp/fes_session_stimulator'
-    bags_dir: pathlib.Path = REPO / 'bags'
+    bags_dir: pathlib.Path = pathlib.Path('bags')
     session_name: str = ''
     seed: int = 0
     arm_share: Optional[float] = None
-    controller_params: Sequence[pathlib.Path] = (CONFIG / 'controllers' / 'controllers.yaml',)
+    controller_params: Sequence[pathlib.Path] = dataclasses.field(
+        default_factory=lambda: [default_parameter_file()])
     record: bool = True
+
+
+def stimulator_channels_file() -> pathlib.Path:
+    """Return the installed stimulator parameter file (channel map and patient limits)."""
+    return config_path('fes_stimulator', 'stimulator', 'channels.yaml')
 
 
 def session_graph(options: GraphOptions) -> List[NodeSpec]:
@@ -76,29 +82,29 @@ def session_graph(options: GraphOptions) -> List[NodeSpec]:
     nodes = [NodeSpec('fes_plant_sim', 'plant', params=plant_params)]
     nodes.append(NodeSpec(
         'fes_stimulator', 'stimulator_emulator',
-        params_files=[CONFIG / 'stimulator' / 'emulator.yaml'],
+        params_files=[config_path('fes_stimulator', 'stimulator', 'emulator.yaml')],
         params={**sim_time, 'protocol': options.protocol, 'link': options.stimulator_link}))
     for board in SENSOR_BOARDS:
         nodes.append(NodeSpec('fes_sensors', board,
-                              params_files=[CONFIG / 'sensors' / f'{board}.yaml'],
+                              params_files=[config_path('fes_sensors', 'sensors', f'{board}.yaml')],
                               params={**sim_time, 'source': 'sim'}))
     controllers = list(options.controller_params)
     strategies = {'sit_down_strategy': options.sit_down_strategy,
                   'standing_strategy': options.standing_strategy}
     nodes.append(NodeSpec('fes_control', 'supervisor',
-                          params_files=controllers + [CONFIG / 'controllers' / 'supervisor.yaml'],
+                          params_files=controllers + [default_parameter_file('supervisor.yaml')],
                           params={**sim_time, **strategies}))
     nodes.append(NodeSpec('fes_control', 'controller', params_files=controllers,
                           params={**sim_time, **strategies}))
     nodes.append(NodeSpec('fes_stimulator', 'stimulator',
-                          params_files=[CONFIG / 'stimulator' / 'channels.yaml'],
+                          params_files=[stimulator_channels_file()],
                           params={**sim_time, 'protocol': options.protocol,
                                   'port': options.stimulator_link, 'autostart': True,
                                   # The emulated device is a Python process sharing the
                                   # machine: it may answer later than a RehaStim's 100 ms.
                                   'link.ack_timeout_s': EMULATOR_ACK_TIMEOUT_S}))
     if options.record:
-        nodes.append(NodeSpec('fes_control', 'recorder',
+        nodes.append(NodeSpec('fes_recording', 'recorder',
                               params={**sim_time, 'output_dir': str(options.bags_dir),
                                       'session_name': options.session_name}))
     return nodes

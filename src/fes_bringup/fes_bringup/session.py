@@ -160,7 +160,7 @@ def parse_args(argv: Optional[List[str]]) -> argparse.Namespace:
                         help='seconds of standing between stand-up and sit-down')
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--name', default='', help='session name (default: timestamped)')
-    parser.add_argument('--bags-dir', type=pathlib.Path, default=graph.REPO / 'bags')
+    parser.add_argument('--bags-dir', type=pathlib.Path, default=pathlib.Path('bags'))
     parser.add_argument('--plots-dir', type=pathlib.Path, default=None,
                         help='where the figures go (default: out/session_<name>/)')
     parser.add_argument('--wall-timeout-s', type=float, default=120.0,
@@ -231,7 +231,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     except SessionError as error:
         print(f'fes session FAILED: {error}', file=sys.stderr)
         return 1
-    plots = args.plots_dir or graph.REPO / 'out' / bag.stem
+    plots = args.plots_dir or pathlib.Path('out') / bag.stem
     report = session_report.analyse(str(bag))
     print(session_report.format_summary(report))
     params = read_parameter_files(graph.GraphOptions().controller_params)

@@ -9,13 +9,14 @@ and the experiment's table is built from those same per-trial velocities.
 import math
 
 from fes_bringup import experiment
+from fes_control.controllers.factory import default_parameter_file
 from fes_control.controllers.phases import BUCKLE1, BUCKLE2, SIT_DOWN, STANDING
 from fes_plant_sim import batch
 from fes_plant_sim.patient import load_named
 import numpy as np
 import pytest
 
-VALUES = experiment.read_parameter_files([experiment.DEFAULT_CONFIG])
+VALUES = experiment.read_parameter_files([default_parameter_file()])
 
 
 def sit_down(strategy: str) -> batch.Trace:

@@ -22,7 +22,7 @@ EXPECTED_PHASES = ['SITTING', 'STANDING_UP', 'STANDING', 'BUCKLE1', 'BUCKLE2', '
 
 
 def stimulator_limits() -> list:
-    config = yaml.safe_load((graph.CONFIG / 'stimulator' / 'channels.yaml').read_text())
+    config = yaml.safe_load(graph.stimulator_channels_file().read_text())
     return config['stimulator']['ros__parameters']['max_pulse_width_us']
 
 

@@ -30,9 +30,18 @@ JOINT_NAMES: Tuple[str, ...] = tuple(f'{joint}_{side}' for side in SIDES for joi
 
 # --- phases (the values of the fes_msgs/Phase constants; a test checks them) ------------------
 
+SITTING = 0        # seated, no stimulation
+STANDING_UP = 1    # open-loop stand-up ramp until upright
+STANDING = 2       # upright, standing controller
+BUCKLE1 = 3        # sit-down start: the knees unlock
+BUCKLE2 = 4        # controlled descent
+SIT_DOWN = 5       # near the seat: every channel ramps to zero
+FAULT = 6          # a sensor or stimulator fault
+ESTOP = 7          # emergency stop: output stopped, re-arm required
 PHASE_NAMES: Tuple[str, ...] = ('SITTING', 'STANDING_UP', 'STANDING', 'BUCKLE1', 'BUCKLE2',
                                 'SIT_DOWN', 'FAULT', 'ESTOP')
-PHASE: Dict[str, int] = {name: value for value, name in enumerate(PHASE_NAMES)}
+SIT_DOWN_PHASES: Tuple[int, ...] = (BUCKLE1, BUCKLE2, SIT_DOWN)
+STANDING_PHASES: Tuple[int, ...] = (STANDING_UP, STANDING)
 
 
 def phase_name(value: int) -> str:

@@ -1,5 +1,5 @@
 """
-Pytest fixtures and helpers for every rclpy test of the stack.
+Pytest fixtures for every rclpy test of the stack (a test dependency: only tests import this).
 
 Each test that starts rclpy gets a ROS_DOMAIN_ID of its own, allocated under a file lock so that
 concurrent pytest processes on this machine never share one, and LOCALHOST discovery, so no DDS
@@ -8,17 +8,14 @@ traffic leaves loopback. Use from a package's ``test/conftest.py``::
     from fes_common.testing import ros_domain_id, rclpy_context, ros_env  # noqa: F401
 """
 
-import threading
-import time
-from typing import Callable, Dict, Iterator, List
+from typing import Dict, Iterator
 
 from fes_common.domains import DomainLease, isolated_ros_environment, LOCK_DIR  # noqa: F401
 from fes_common.processes import node_executable, NodeProcess, stop_all  # noqa: F401 (re-exported)
+from fes_common.spinning import SpinningExecutor, wait_for  # noqa: F401 (re-exported)
 import pytest
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 
 
 @pytest.fixture
@@ -49,42 +46,3 @@ def rclpy_context(ros_domain_id: int) -> Iterator[Context]:
         yield context
     finally:
         rclpy.try_shutdown(context=context)
-
-
-class SpinningExecutor:
-    """
-    A single-threaded executor spinning the given nodes in a background thread.
-
-    Single-threaded: rclpy's MultiThreadedExecutor spends most of a core re-polling entities
-    whose callbacks are in flight, which starved the nodes under test on a 2-core machine
-    (a lockstep graph ran 4 times slower than real time). Tests call services and wait on
-    futures from their own thread, so one spinning thread is enough.
-    """
-
-    def __init__(self, context: Context, nodes: List[Node]) -> None:
-        self.executor = SingleThreadedExecutor(context=context)
-        for node in nodes:
-            self.executor.add_node(node)
-        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
-
-    def __enter__(self) -> 'SpinningExecutor':
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc_info: object) -> None:
-        self.stop()
-
-    def stop(self) -> None:
-        """Stop spinning and wait for the thread (idempotent): the nodes are then safe to edit."""
-        self.executor.shutdown(timeout_sec=2.0)
-        self._thread.join(timeout=5.0)
-
-
-def wait_for(predicate: Callable[[], bool], timeout_s: float, poll_s: float = 0.01) -> bool:
-    """Poll ``predicate`` until it is true or ``timeout_s`` passes; return its last value."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(poll_s)
-    return bool(predicate())

@@ -2,11 +2,11 @@
 
 import math
 
+from fes_common.contract import ANY_DEVICE_MAX_PULSE_WIDTH_US
 from fes_control.controllers import pd_gravity
 from fes_plant_sim import muscles, patient
-from fes_plant_sim.quiet_standing import nakamura, section_v
-from fes_plant_sim.quiet_standing.closed_chain import ClosedChain
-from fes_plant_sim.quiet_standing.model import DOF_NAMES, QuietStandingModel
+from fes_plant_sim.quiet_standing import ClosedChain, DOF_NAMES, nakamura
+from fes_plant_sim.quiet_standing import QuietStandingModel, section_v
 import numpy as np
 import pytest
 
@@ -137,7 +137,7 @@ def test_bad_config_fails_with_the_parameter_name(key, value):
 
 
 def _smoothstep_inverse(r: float) -> float:
-    """Return x in [0, 1] with 3 x^2 - 2 x^3 = r (issue-4 recruitment) from the cubic's roots."""
+    """Return x in [0, 1] with 3 x^2 - 2 x^3 = r (the plant's recruitment), from the roots."""
     roots = np.roots([-2.0, 3.0, 0.0, -r])
     real = [z.real for z in roots if abs(z.imag) < 1e-9 and -1e-9 <= z.real <= 1.0 + 1e-9]
     return min(real)
@@ -153,12 +153,12 @@ def test_recruitment_inverse_matches_the_muscle_model_by_hand():
         x = _smoothstep_inverse(torque / (52.0 * factor))
         assert width == pytest.approx(80.0 + x * 220.0, abs=1e-6)
         assert curve.torque_nm(width, 110.0, angle) == pytest.approx(torque, rel=1e-9)
-    # Twice the current, half the pulse width for the same charge (issue-4 model).
+    # Twice the current, half the pulse width for the same charge (the plant's muscle model).
     assert curve.pulse_width_us(10.0, 55.0, angle) == \
         pytest.approx(2.0 * curve.pulse_width_us(10.0, 110.0, angle))
     # More than the muscle gives at this angle: saturation; nothing asked: off.
     assert curve.pulse_width_us(52.0 * factor * 1.01, 110.0, angle) == 300.0
-    assert curve.pulse_width_us(500.0, 30.0, angle) == pd_gravity.MAX_PULSE_WIDTH_US
+    assert curve.pulse_width_us(500.0, 30.0, angle) == ANY_DEVICE_MAX_PULSE_WIDTH_US
     assert curve.pulse_width_us(0.0, 110.0) == 0.0 and curve.pulse_width_us(-5.0, 110.0) == 0.0
     assert curve.pulse_width_us(5.0, 0.0) == 0.0
     with pytest.raises(ValueError):
@@ -198,7 +198,7 @@ def test_controller_routes_torques_to_channels(controller):
     assert set(controller.unrealised_torque_nm) >= {'ankle_left', 'ankle_right'}
     assert controller.delivered_torque_nm['ankle_left'] == 0.0
     assert pulse_width[3] == 0.0 and pulse_width[7] == 0.0
-    assert np.all(pulse_width <= pd_gravity.MAX_PULSE_WIDTH_US)
+    assert np.all(pulse_width <= ANY_DEVICE_MAX_PULSE_WIDTH_US)
     # Near full extension the quadriceps are weak (torque-angle factor): 3 deg of flexion asks
     # more than they give, and they saturate.
     pulse_width, _ = controller.step(0.01, *_state(knee_left=0.05))

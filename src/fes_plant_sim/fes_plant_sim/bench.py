@@ -21,9 +21,10 @@ import time
 from typing import List, Mapping, Tuple
 
 from fes_common.domains import DomainLease
+from fes_common.domains import isolated_ros_environment
 from fes_common.host import describe_machine
 from fes_common.processes import NodeProcess
-from fes_common.testing import isolated_ros_environment, wait_for
+from fes_common.spinning import wait_for
 from fes_msgs.msg import StimulationPulses
 from fes_plant_sim import batch
 from fes_plant_sim.patient import load_named

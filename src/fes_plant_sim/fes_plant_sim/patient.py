@@ -12,6 +12,7 @@ import math
 import pathlib
 from typing import Any, Dict, Mapping, Tuple, Union
 
+from fes_common.config import config_path, ConfigNotFound
 import yaml
 
 GROUPS = ('quadriceps', 'hamstrings', 'gluteal')
@@ -273,18 +274,28 @@ def load_profile(path: Union[str, pathlib.Path]) -> Profile:
 
 
 def profiles_dir() -> pathlib.Path:
-    """Return config/patients of the source tree (the package is installed with symlinks)."""
-    here = pathlib.Path(__file__).resolve()
-    for parent in here.parents:
-        candidate = parent / 'config' / 'patients'
-        if candidate.is_dir():
-            return candidate
-    raise ProfileError(f'config/patients not found above {here}')
+    """Return the installed config/patients (fes_common.config)."""
+    try:
+        return config_path('fes_plant_sim', 'patients')
+    except ConfigNotFound as error:
+        raise ProfileError(str(error)) from None
 
 
-def load_named(name: str) -> Profile:
-    """Load config/patients/<name>.yaml."""
-    return load_profile(profiles_dir() / f'{name}.yaml')
+def load_named(spec: Union[str, pathlib.Path]) -> Profile:
+    """
+    Load a profile given as a name in config/patients or as a path to a YAML file.
+
+    The one resolver of patient names: anything with a directory part or a .yaml suffix is a
+    path; anything else is a name, and an unknown name is an error that lists the known ones.
+    """
+    text = str(spec)
+    if pathlib.Path(text).suffix in ('.yaml', '.yml') or '/' in text:
+        return load_profile(text)
+    path = profiles_dir() / f'{text}.yaml'
+    if not path.is_file():
+        raise ProfileError(f"no patient profile named '{text}' in {profiles_dir()} (known: "
+                           f"{', '.join(available_profiles())}; or give a path to a YAML file)")
+    return load_profile(path)
 
 
 def available_profiles() -> Tuple[str, ...]:

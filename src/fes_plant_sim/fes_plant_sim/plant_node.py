@@ -50,8 +50,7 @@ class PlantNode(Node):
         name = declare_string(self, 'profile', 'p3_paper000',
                               'patient profile: a name in config/patients or a YAML path')
         try:
-            profile = patient.load_profile(name) if name.endswith('.yaml') else \
-                patient.load_named(name)
+            profile = patient.load_named(name)
         except patient.ProfileError as error:
             raise ParameterError('profile', str(error)) from None
         self.mode = declare_string(self, 'mode', 'realtime', 'stepping mode',

@@ -16,9 +16,10 @@ import time
 from typing import Dict
 
 from fes_common.domains import DomainLease
+from fes_common.domains import isolated_ros_environment
 from fes_common.host import describe_machine
 from fes_common.processes import NodeProcess
-from fes_common.testing import isolated_ros_environment, wait_for
+from fes_common.spinning import wait_for
 from fes_recording import bag_reader
 from fes_recording.bag_writer import BagWriter, DEFAULT_CHUNK_SIZE_BYTES
 import rclpy
@@ -110,7 +111,7 @@ def main() -> None:
         path = directory / 'bench.mcap'
         recorder_args = ['-p', f'output_dir:={directory}', '-p', 'session_name:=bench',
                          '-p', 'include_regex:=["/bench/.*"]', '-p', 'discovery_period_s:=0.05']
-        with NodeProcess('fes_control', 'recorder', env, recorder_args) as recorder:
+        with NodeProcess('fes_recording', 'recorder', env, recorder_args) as recorder:
             ready = wait_for(lambda: [p.publish(joint_state(0, PROBE)) for p in publishers]
                              and len(count_recorded(str(path), probes=True)) == len(topics),
                              30.0, poll_s=0.2)

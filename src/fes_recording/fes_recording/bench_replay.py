@@ -16,7 +16,7 @@ import time
 from fes_common.host import describe_machine
 from fes_recording.replay import cli as replay
 
-BAGS = pathlib.Path(__file__).resolve().parents[3] / 'bags'
+BAGS = pathlib.Path('bags')
 
 
 def main() -> None:

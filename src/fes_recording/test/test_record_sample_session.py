@@ -87,7 +87,7 @@ def record_session(context: Context, env: Dict[str, str], output_dir: pathlib.Pa
     phase_pub.publish(Phase(phase=Phase.SITTING, previous_phase=Phase.SITTING, reason='start'))
     with contextlib.ExitStack() as processes:
         recorder = processes.enter_context(NodeProcess(
-            'fes_control', 'recorder', env, recorder_args,
+            'fes_recording', 'recorder', env, recorder_args,
             log_path=str(output_dir / f'{name}_recorder.log')))
         # Seated pre-roll: first until the recorder holds a sample, then, with the controller
         # started, until it holds a command too (volatile readers only get what is published

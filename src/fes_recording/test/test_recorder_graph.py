@@ -207,7 +207,7 @@ def test_two_readers_decode_what_was_published(rclpy_context, ros_env, tmp_path)
                 '/stim/command': (command_pub, make_command(999, source='probe')),
                 '/insoles': (insoles_pub, make_insoles(999))}
     with SpinningExecutor(rclpy_context, [node, second, mute]), \
-            NodeProcess('fes_control', 'recorder', ros_env, args, log_path=log) as recorder:
+            NodeProcess('fes_recording', 'recorder', ros_env, args, log_path=log) as recorder:
         # A volatile reader takes only what is published after it has matched the writer, and
         # only the reader knows when: publish probes until each topic has one in the file.
         assert wait_for(lambda: _probe(volatile, path), 20.0, poll_s=0.05), \
@@ -283,7 +283,7 @@ def test_sigkill_loses_at_most_the_open_chunk(rclpy_context, ros_env, tmp_path) 
                          '-p', 'chunk_interval_s:=60.0', '-p', 'include_regex:=["/stim/.*"]')
     path = tmp_path / 'killed.mcap'
     recovered = str(tmp_path / 'recovered.mcap')
-    with NodeProcess('fes_control', 'recorder', ros_env, args,
+    with NodeProcess('fes_recording', 'recorder', ros_env, args,
                      log_path=str(tmp_path / 'recorder.log')) as recorder:
         assert wait_for(lambda: publisher.get_subscription_count() >= 1, 20.0)
         sent = [make_command(i) for i in range(173)]
@@ -329,7 +329,7 @@ def test_bad_parameters_fail_at_start_with_their_names(ros_env, tmp_path) -> Non
                         (['-p', 'include_regex:=["(unclosed"]'], 'include_regex'),
                         (['-p', 'compression:=bzip2'], 'compression')):
         log = tmp_path / f'{name}.log'
-        with NodeProcess('fes_control', 'recorder', ros_env,
+        with NodeProcess('fes_recording', 'recorder', ros_env,
                          recorder_args(tmp_path, name, *extra), log_path=str(log)) as recorder:
             assert recorder.process.wait(timeout=20.0) != 0
         assert f"parameter '{name}" in log.read_text(), log.read_text()
@@ -345,7 +345,7 @@ def test_on_sim_time_log_times_are_sim_time_and_a_paused_clock_stops_nothing(
                          '-p', 'chunk_interval_s:=0.05', '-p', 'include_regex:=["/sim/.*"]')
     path = tmp_path / 'sim.mcap'
     paused_at = Time(sec=1000, nanosec=0)
-    with NodeProcess('fes_control', 'recorder', ros_env, args,
+    with NodeProcess('fes_recording', 'recorder', ros_env, args,
                      log_path=str(tmp_path / 'recorder.log')):
         # Sim time stands still at 1000 s; discovery and flushing run on wall time, so a
         # topic created meanwhile is found and its messages reach the file, stamped 1000 s.

@@ -81,7 +81,7 @@ def test_player_publishes_the_bag_on_clock_time(rclpy_context, ros_env, tmp_path
     args = ['-p', f'bag:={bag}', '-p', 'rate:=5.0']
     log = tmp_path / 'player.log'
     with SpinningExecutor(rclpy_context, [node]), \
-            NodeProcess('fes_control', 'bag_player', ros_env, args, log_path=str(log)) as player:
+            NodeProcess('fes_recording', 'bag_player', ros_env, args, log_path=str(log)) as player:
         assert wait_for(lambda: (len(joints) == COUNT and len(commands) == COUNT)
                         or player.process.poll() is not None, 20.0)
         assert len(joints) == COUNT and len(commands) == COUNT, log.read_text()
@@ -111,7 +111,7 @@ def test_player_publishes_the_bag_on_clock_time(rclpy_context, ros_env, tmp_path
 def test_missing_bag_fails_at_start_with_the_parameter_name(ros_env, tmp_path) -> None:
     log = tmp_path / 'player.log'
     missing = tmp_path / 'nothing.mcap'
-    with NodeProcess('fes_control', 'bag_player', ros_env, ['-p', f'bag:={missing}'],
+    with NodeProcess('fes_recording', 'bag_player', ros_env, ['-p', f'bag:={missing}'],
                      log_path=str(log)) as player:
         assert player.process.wait(timeout=20.0) != 0
     assert "parameter 'bag'" in log.read_text()

@@ -20,10 +20,11 @@ import time
 from typing import Callable, Dict, List
 
 from diagnostic_msgs.msg import DiagnosticArray
+from fes_common.domains import DomainLease, isolated_ros_environment
 from fes_common.host import describe_machine
+from fes_common.processes import NodeProcess
 from fes_common.qos import SENSOR_QOS
-from fes_common.testing import (DomainLease, isolated_ros_environment, NodeProcess,
-                                SpinningExecutor, wait_for)
+from fes_common.spinning import SpinningExecutor, wait_for
 from fes_msgs.msg import AcquisitionFrame
 from fes_sensors.boards import board, BOARD_NAMES
 from fes_sensors.graph_probes import Collector

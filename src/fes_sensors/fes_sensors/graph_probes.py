@@ -9,7 +9,7 @@ import threading
 from typing import Callable, Dict, List, Optional, Sequence
 
 from fes_common.qos import SENSOR_QOS
-from fes_common.testing import wait_for
+from fes_common.spinning import wait_for
 from fes_msgs.msg import AcquisitionFrame
 from fes_sensors.boards import board
 from fes_sensors.goniometer_node import JOINT_NAMES

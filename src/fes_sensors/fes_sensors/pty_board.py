@@ -6,9 +6,9 @@ Plain Python. The slave side's path is exposed as a symlink so a node opens it l
 """
 
 import os
-import tty
 from typing import Optional, Sequence
 
+from fes_common.pty_link import PtyLink
 from fes_sensors.boards import BoardSpec
 from fes_sensors.frame_codec import encode_frame
 
@@ -19,8 +19,7 @@ class PtyBoard:
     def __init__(self, spec: BoardSpec, link: str) -> None:
         self.spec = spec
         self.link = link
-        self._master: Optional[int] = None
-        self._slave: Optional[int] = None
+        self._pty: Optional[PtyLink] = None
         self.slave_path = ''
         self.frames_written = 0
         self.frames_unsent = 0      # written while unplugged or with a full buffer
@@ -30,33 +29,20 @@ class PtyBoard:
     @property
     def plugged(self) -> bool:
         """Return True while the pseudo-terminal exists."""
-        return self._master is not None
+        return self._pty is not None
 
     def plug(self) -> str:
         """Create the pseudo-terminal and the link to its slave; return the slave's path."""
-        if self.plugged:
-            return self.slave_path
-        master, slave = os.openpty()
-        # Raw mode: no echo, no line editing, no newline translation of the binary frames.
-        tty.setraw(slave)
-        os.set_blocking(master, False)   # a reader that does not read must not block the plant
-        self._master, self._slave = master, slave
-        self.slave_path = os.ttyname(slave)
-        temporary = f'{self.link}.{os.getpid()}.tmp'
-        if os.path.lexists(temporary):
-            os.unlink(temporary)
-        os.symlink(self.slave_path, temporary)
-        os.replace(temporary, self.link)   # atomic: a reader never sees a half-made link
+        if self._pty is None:
+            self._pty = PtyLink(self.link)
+            self.slave_path = self._pty.slave_path
         return self.slave_path
 
     def unplug(self) -> None:
         """Remove the link and close the pseudo-terminal (readers get an I/O error)."""
-        if os.path.islink(self.link):
-            os.unlink(self.link)
-        for fd in (self._master, self._slave):
-            if fd is not None:
-                os.close(fd)
-        self._master = self._slave = None
+        if self._pty is not None:
+            self._pty.close()
+            self._pty = None
 
     def encode(self, sequence: int, counts: Sequence[int]) -> bytes:
         """Encode counts as the board does, clamping those its 16-bit word cannot carry."""
@@ -67,11 +53,11 @@ class PtyBoard:
 
     def write(self, data: bytes) -> bool:
         """Write bytes to the line; return False (and count) if unplugged or the buffer is full."""
-        if self._master is None:
+        if self._pty is None:
             self.frames_unsent += 1
             return False
         try:
-            written = os.write(self._master, data)
+            written = os.write(self._pty.master, data)
         except BlockingIOError:
             written = 0
         if written < len(data):

@@ -80,7 +80,8 @@ def main() -> None:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
-    from fes_common.testing import DomainLease, isolated_ros_environment, NodeProcess
+    from fes_common.domains import DomainLease, isolated_ros_environment
+    from fes_common.processes import NodeProcess
     from fes_stimulator import driver
     from fes_stimulator.stimulator_node import StimulatorNode
 

@@ -216,7 +216,7 @@ def soak_graph(work: pathlib.Path, name: str, bags_dir: pathlib.Path,
 
 def channel_limits() -> Tuple[List[float], List[float], EnvelopeTiming]:
     """Return the patient limits and the silence timing the stimulator runs with."""
-    config = yaml.safe_load((graph.CONFIG / 'stimulator' / 'channels.yaml').read_text())
+    config = yaml.safe_load(graph.stimulator_channels_file().read_text())
     params = config['stimulator']['ros__parameters']
     timeout = params['timeout']
     return (params['max_pulse_width_us'], params['max_current_ma'],

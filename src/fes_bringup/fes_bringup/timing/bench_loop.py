@@ -26,15 +26,18 @@ import threading
 import time
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
-from fes_bringup.graph import CONFIG, NodeSpec
+from fes_bringup.graph import NodeSpec, stimulator_channels_file
 from fes_bringup.timing import baseline_nodes, pattern
 from fes_bringup.timing.proc_stats import cpu_seconds
-from fes_bringup.timing.pty_device import PtyEndpoint, TimedDevice, TimedReader
+from fes_bringup.timing.pty_device import TimedDevice, TimedReader
 from fes_bringup.timing.sample_matching import LatencyFigures, SampleMatcher
+from fes_common.config import config_path
 from fes_common.domains import DomainLease, isolated_ros_environment
 from fes_common.host import describe_machine
 from fes_common.processes import NodeProcess, stop_all
+from fes_common.pty_link import PtyLink
 from fes_common.qos import LATCHED_QOS
+from fes_control.controllers.factory import default_parameter_file
 from fes_msgs.msg import Phase, StimulatorState
 from fes_sensors.boards import board
 from fes_sensors.pty_board import PtyBoard
@@ -64,15 +67,15 @@ def project_nodes(gonio_link: str, stim_link: str) -> List[NodeSpec]:
     controller_params = dict(pattern.CONTROLLER_OVERRIDES)
     return [
         NodeSpec('fes_sensors', 'goniometer',
-                 params_files=[CONFIG / 'sensors' / 'goniometer.yaml'],
+                 params_files=[config_path('fes_sensors', 'sensors', 'goniometer.yaml')],
                  params={'source': 'serial', 'port': gonio_link}),
         NodeSpec('fes_control', 'controller',
-                 params_files=[CONFIG / 'controllers' / 'controllers.yaml'],
+                 params_files=[default_parameter_file()],
                  params=controller_params),
         # The rate bounds are lifted so the envelope passes each distinct command as it is
         # (their maxima, 100000 us/s and mA/s); the limits still apply.
         NodeSpec('fes_stimulator', 'stimulator',
-                 params_files=[CONFIG / 'stimulator' / 'channels.yaml'],
+                 params_files=[stimulator_channels_file()],
                  params={'port': stim_link, 'autostart': True,
                          'envelope.max_rise_pulse_width_us_s': 100000.0,
                          'envelope.max_rise_current_ma_s': 100000.0}),
@@ -251,7 +254,7 @@ def run_baseline(rate_hz: float, seconds: float, env: Dict[str, str],
                 matcher.add_packet(now, (float(sequence),))
         return b''
 
-    reader = TimedReader(PtyEndpoint(str(work / f'base_out_{rate_hz:.0f}')), on_bytes)
+    reader = TimedReader(PtyLink(str(work / f'base_out_{rate_hz:.0f}')), on_bytes)
     reader.start()
     module = 'fes_bringup.timing.baseline_nodes'
     relays = {}

@@ -13,8 +13,8 @@ frames' counts.
 import math
 from typing import Dict, List, Mapping, Sequence, Tuple
 
-from fes_bringup.graph import CONFIG
-from fes_control.controllers.factory import load_config, read_parameter_files
+from fes_control.controllers.factory import default_parameter_file, load_config
+from fes_control.controllers.factory import read_parameter_files
 from fes_control.controllers.phases import STANDING, STANDING_UP
 from fes_control.controllers.switch import PhaseSwitch
 
@@ -63,7 +63,7 @@ def sample_counts(k: int) -> List[int]:
 
 def controller_parameters() -> Dict[str, object]:
     """Return the controller node's parameters for the benchmark (config file + overrides)."""
-    values = read_parameter_files([CONFIG / 'controllers' / 'controllers.yaml'])
+    values = read_parameter_files([default_parameter_file()])
     values.update(CONTROLLER_OVERRIDES)
     return values
 

@@ -10,9 +10,9 @@ import os
 import select
 import threading
 import time
-import tty
 from typing import Callable, List, Optional, Tuple
 
+from fes_common.pty_link import PtyLink
 from fes_stimulator.device_emulator import make_device
 
 # Poll period of the device's own output (Init until InitAck, late acks): well under its 500 ms
@@ -20,32 +20,10 @@ from fes_stimulator.device_emulator import make_device
 POLL_S = 0.01
 
 
-class PtyEndpoint:
-    """A pseudo-terminal in raw mode whose slave is reachable through the symlink ``link``."""
-
-    def __init__(self, link: str) -> None:
-        self.link = link
-        self.master, self._slave = os.openpty()
-        tty.setraw(self._slave)
-        if os.path.lexists(link):
-            os.unlink(link)
-        os.symlink(os.ttyname(self._slave), link)
-
-    def close(self) -> None:
-        """Remove the link and close both sides."""
-        if os.path.islink(self.link):
-            os.unlink(self.link)
-        for fd in (self.master, self._slave):
-            try:
-                os.close(fd)
-            except OSError:
-                pass
-
-
 class TimedReader:
     """Read a pty master in a thread; hand each chunk and its read time to ``on_bytes``."""
 
-    def __init__(self, endpoint: PtyEndpoint,
+    def __init__(self, endpoint: PtyLink,
                  on_bytes: Callable[[bytes, float], bytes],
                  on_idle: Optional[Callable[[float], bytes]] = None) -> None:
         self.endpoint = endpoint
@@ -101,7 +79,7 @@ class TimedDevice:
         self.deliveries: List[Tuple[float, List[float]]] = []
         self.on_delivery: Optional[Callable[[float, List[float]], None]] = None
         self._lock = threading.Lock()
-        self.reader = TimedReader(PtyEndpoint(link), self._receive, self._poll)
+        self.reader = TimedReader(PtyLink(link), self._receive, self._poll)
 
     def _receive(self, data: bytes, now: float) -> bytes:
         with self._lock:

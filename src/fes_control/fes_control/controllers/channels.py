@@ -7,23 +7,15 @@ arrays of fes_msgs/StimulationCommand, with the configured current on every chan
 
 from typing import Dict, Mapping, Sequence, Tuple
 
+from fes_common.contract import ANY_DEVICE_MAX_CURRENT_MA, DEFAULT_CHANNEL_MUSCLES
+from fes_common.contract import MUSCLE_GROUPS as MUSCLES, NO_MUSCLE, NUM_CHANNELS
 from fes_control.controllers.params import ControllerConfigError, LEGS, ParamSpec
 from fes_control.controllers.params import validate_group
 import numpy as np
 
-NUM_CHANNELS = 8
-MUSCLES = ('quadriceps', 'hamstrings', 'gluteal')
-DEFAULT_CHANNEL_MUSCLES = (
-    'quadriceps_left', 'hamstrings_left', 'gluteal_left', 'none',
-    'quadriceps_right', 'hamstrings_right', 'gluteal_right', 'none')
-
-# Device limits, docs/sciencemode.md: pulse width 0 or 10..500 us, current 0..127 mA.
-MAX_PULSE_WIDTH_US = 500.0
-MAX_CURRENT_MA = 127.0
-
 # Per-leg currents. 002, III.A and III.B: "The current intensity has been kept constant at 110 mA".
 CURRENT_SPECS = tuple(
-    ParamSpec(f'{muscle}_current_ma', 110.0, 0.0, MAX_CURRENT_MA,
+    ParamSpec(f'{muscle}_current_ma', 110.0, 0.0, ANY_DEVICE_MAX_CURRENT_MA,
               f'{muscle} pulse amplitude, mA, constant (002 III.A: 110 mA)')
     for muscle in MUSCLES)
 
@@ -47,7 +39,7 @@ class ChannelMap:
         self.channels: Dict[int, Tuple[str, str]] = {}
         seen = set()
         for index, entry in enumerate(channel_muscles):
-            if entry == 'none':
+            if entry == NO_MUSCLE:
                 continue
             if entry not in valid:
                 raise ControllerConfigError(

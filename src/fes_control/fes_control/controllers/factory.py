@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import pathlib
 from typing import Dict, Iterable, List, Mapping, Sequence, Union
 
+from fes_common.config import config_path
 from fes_common.parameter_files import node_parameters
 from fes_control.controllers.bilateral import BilateralController
 from fes_control.controllers.channels import ChannelMap, CURRENT_SPECS, DEFAULT_CHANNEL_MUSCLES
@@ -74,6 +75,11 @@ def load_config(values: Mapping[str, object]) -> ControllerConfig:
         standing_strategy=choice(values, 'standing_strategy', 'pid', STANDING_STRATEGIES),
         sit_down_strategy=choice(values, 'sit_down_strategy', 'onzoff', SIT_DOWN_STRATEGIES),
         fallback_ramp_down_s=scalars['fallback_ramp_down_s'])
+
+
+def default_parameter_file(name: str = 'controllers.yaml') -> pathlib.Path:
+    """Return an installed parameter file of fes_control (config/controllers/<name>)."""
+    return config_path('fes_control', 'controllers', name)
 
 
 def read_parameter_files(paths: Iterable[Union[str, pathlib.Path]],

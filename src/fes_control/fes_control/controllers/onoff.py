@@ -26,8 +26,8 @@ the knee end velocity is measured, so with Fig. 4's C = 70 deg and Fig. 7's B = 
 
 from typing import Mapping, Optional, Tuple
 
+from fes_common.contract import ANY_DEVICE_MAX_PULSE_WIDTH_US as MAX_PULSE_WIDTH_US
 from fes_control.controllers.bilateral import LegLevels
-from fes_control.controllers.channels import MAX_PULSE_WIDTH_US
 from fes_control.controllers.params import ControllerConfigError, leg_key, ParamSpec
 from fes_control.controllers.ramp import ramp
 from fes_control.controllers.sit_down import SitDownLaw

@@ -25,8 +25,8 @@ without the equations. Chosen here:
 
 from typing import Mapping, Tuple
 
+from fes_common.contract import ANY_DEVICE_MAX_PULSE_WIDTH_US as MAX_PULSE_WIDTH_US
 from fes_control.controllers.bilateral import LegLevels
-from fes_control.controllers.channels import MAX_PULSE_WIDTH_US
 from fes_control.controllers.params import ControllerConfigError, leg_key, ParamSpec
 from fes_control.controllers.params import require_order
 from fes_control.controllers.ramp import ramp

@@ -10,8 +10,9 @@ run open-loop when the knee angles cannot be trusted (DESIGN.md, Safety behaviou
 
 from typing import Dict, Mapping
 
+from fes_common.contract import ANY_DEVICE_MAX_PULSE_WIDTH_US as MAX_PULSE_WIDTH_US
 from fes_control.controllers.bilateral import LegLaw, LegLevels
-from fes_control.controllers.channels import MAX_PULSE_WIDTH_US, MUSCLES
+from fes_control.controllers.channels import MUSCLES
 from fes_control.controllers.params import ControllerConfigError, leg_key, ParamSpec
 from fes_control.controllers.ramp import ramp
 

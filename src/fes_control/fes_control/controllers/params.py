@@ -10,7 +10,10 @@ from dataclasses import dataclass
 import math
 from typing import Dict, Iterable, Mapping, Sequence
 
-LEGS = ('left', 'right')
+from fes_common.contract import SIDES
+
+# The controllers' word for the sides: each leg has its own parameters (paper 002 III.C).
+LEGS = SIDES
 
 
 class ControllerConfigError(ValueError):

@@ -13,29 +13,29 @@ as in the paper). ``PdGravityController`` is the contract's controller (docs/con
 ``ankle_inversion_*``, ``hip_abduction_*``, ``hip_rotation_*``; signs in
 ``fes_plant_sim.quiet_standing.model``) and returns the eight pulse widths and currents. Each
 active DOF's torque goes, by its sign, to one muscle (``DEFAULT_DOF_MUSCLES``: e.g. knee
-extension to the quadriceps), and the muscle's torque to a pulse width by inverting the issue-4
+extension to the quadriceps), and the muscle's torque to a pulse width by inverting the stack's
 muscle model (``fes_plant_sim.muscles``: smoothstep recruitment between threshold and
 saturation, torque-angle factor; steady, isometric, fresh muscle), with the patient profile's
 curves for the quadriceps, hamstrings and gluteals and config/controllers/quiet_standing.yaml's
 for the muscles the profile does not have. A torque whose muscle has no channel in
 ``channel_muscles`` is not delivered; it is reported in ``unrealised_torque_nm``.
 
-Run ``python -m fes_control.controllers.pd_gravity`` for paper 003's section V simulation.
+Paper 003's section V simulation with this law: ``./fes bench quiet_standing``
+(fes_bringup.quiet_standing).
 """
 
-import argparse
 from dataclasses import dataclass
 import math
 import pathlib
-import sys
-import time
 from typing import Dict, Mapping, Optional, Sequence, Tuple
 
+from fes_common.contract import ANY_DEVICE_MAX_CURRENT_MA, ANY_DEVICE_MAX_PULSE_WIDTH_US
+from fes_common.contract import DEFAULT_CHANNEL_MUSCLES, NO_MUSCLE, NUM_CHANNELS, SIDES
+from fes_control.controllers.factory import default_parameter_file, read_parameter_files
+from fes_control.controllers.params import ControllerConfigError
 from fes_plant_sim import muscles as muscle_model
-from fes_plant_sim.quiet_standing import nakamura, section_v
-from fes_plant_sim.quiet_standing.closed_chain import ChainParameters, ClosedChain
-from fes_plant_sim.quiet_standing.model import DOF_NAMES, QuietStandingModel
-from fes_plant_sim.quiet_standing.table1 import PAPER_TABLE_I
+from fes_plant_sim.quiet_standing import ClosedChain, nakamura, PAPER_TABLE_I
+from fes_plant_sim.quiet_standing import QuietStandingModel
 import numpy as np
 
 # Paper 003 section V (gains from [20]).
@@ -44,50 +44,36 @@ PAPER_KV_NM_S_RAD = 300.0
 # Paper 003 section V simulates case VI of Table I.
 CASE_VI: Tuple[str, ...] = PAPER_TABLE_I['VI']
 
-NUM_CHANNELS = 8
-# docs/contracts.md channel map (module A left, module B right; channels 4 and 8 spare).
-CONTRACT_CHANNEL_MUSCLES: Tuple[str, ...] = (
-    'quadriceps_left', 'hamstrings_left', 'gluteal_left', 'none',
-    'quadriceps_right', 'hamstrings_right', 'gluteal_right', 'none')
-# Device limit, docs/sciencemode.md: pulse width 0 or 10..500 us.
-MAX_PULSE_WIDTH_US = 500.0
-MAX_CURRENT_MA = 127.0
+# The node whose ros__parameters block config/controllers/quiet_standing.yaml holds.
+CONFIG_NODE = 'quiet_standing_controller'
 
 
 def _default_dof_muscles() -> Dict[str, Tuple[str, str]]:
-    """(muscle for positive torque, muscle for negative torque) per DOF, 'none' if no muscle."""
+    """(muscle for positive torque, muscle for negative torque) per DOF, NO_MUSCLE if none."""
     table = {}
-    for side in ('left', 'right'):
+    for side in SIDES:
         # Knee: flexion by the hamstrings, extension by the quadriceps (002 II.A).
         table[f'knee_{side}'] = (f'hamstrings_{side}', f'quadriceps_{side}')
         # Hip: extension by the gluteals (002); the hip flexors are not reachable by surface
         # electrodes.
-        table[f'hip_{side}'] = ('none', f'gluteal_{side}')
+        table[f'hip_{side}'] = (NO_MUSCLE, f'gluteal_{side}')
         # Ankle: dorsiflexion by tibialis anterior, plantarflexion by triceps surae (the
         # "ankle flexion torque" paper 003 section V measured under FES).
         table[f'ankle_{side}'] = (f'tibialis_anterior_{side}', f'triceps_surae_{side}')
         # Hip abduction by gluteus medius; the adductors are not stimulated.
-        table[f'hip_abduction_{side}'] = (f'gluteus_medius_{side}', 'none')
-        table[f'ankle_inversion_{side}'] = ('none', 'none')
-        table[f'hip_rotation_{side}'] = ('none', 'none')
+        table[f'hip_abduction_{side}'] = (f'gluteus_medius_{side}', NO_MUSCLE)
+        table[f'ankle_inversion_{side}'] = (NO_MUSCLE, NO_MUSCLE)
+        table[f'hip_rotation_{side}'] = (NO_MUSCLE, NO_MUSCLE)
     return table
 
 
 DEFAULT_DOF_MUSCLES: Dict[str, Tuple[str, str]] = _default_dof_muscles()
 
 
-class ControllerConfigError(ValueError):
-    """A bad quiet-standing controller parameter (the message names it)."""
-
-    def __init__(self, name: str, message: str) -> None:
-        super().__init__(f'{name}: {message}')
-        self.name = name
-
-
 @dataclass(frozen=True)
 class Recruitment:
     """
-    One muscle's steady isometric torque under FES, as the issue-4 muscle model computes it.
+    One muscle's steady isometric torque under FES, as the plant's muscle model computes it.
 
     ``fes_plant_sim.muscles``: torque = max_torque * recruitment(pulse width * current /
     reference current; smoothstep between threshold and saturation) * torque_angle(angle), for a
@@ -107,9 +93,10 @@ class Recruitment:
                   self.reference_current_ma, self.angle_width_rad)
         if not all(math.isfinite(v) for v in values):
             raise ValueError(f'recruitment values must be finite, got {values}')
-        if not 0.0 <= self.threshold_pw_us < self.saturation_pw_us <= MAX_PULSE_WIDTH_US:
+        ceiling = ANY_DEVICE_MAX_PULSE_WIDTH_US
+        if not 0.0 <= self.threshold_pw_us < self.saturation_pw_us <= ceiling:
             raise ValueError('need 0 <= threshold_pw_us < saturation_pw_us <= '
-                             f'{MAX_PULSE_WIDTH_US}, got {values[:2]}')
+                             f'{ANY_DEVICE_MAX_PULSE_WIDTH_US}, got {values[:2]}')
         if min(self.max_torque_nm, self.reference_current_ma, self.angle_width_rad) <= 0.0:
             raise ValueError('max_torque_nm, reference_current_ma and angle_width_rad must be '
                              f'> 0, got {values[2:]}')
@@ -141,7 +128,7 @@ class Recruitment:
             return 0.0
         scale = self.reference_current_ma / current_ma
         low = self.threshold_pw_us * scale
-        high = min(self.saturation_pw_us * scale, MAX_PULSE_WIDTH_US)
+        high = min(self.saturation_pw_us * scale, ANY_DEVICE_MAX_PULSE_WIDTH_US)
         if low >= high or torque_nm >= self.torque_nm(high, current_ma, angle_rad):
             return high
         for _ in range(60):
@@ -214,7 +201,7 @@ class PdGravityController:
     name = 'pd_gravity'
 
     def __init__(self, law: PdGravityLaw, recruitment: Mapping[str, Recruitment],
-                 channel_muscles: Sequence[str] = CONTRACT_CHANNEL_MUSCLES,
+                 channel_muscles: Sequence[str] = DEFAULT_CHANNEL_MUSCLES,
                  current_ma: Sequence[float] = (110.0,) * NUM_CHANNELS,
                  dof_muscles: Mapping[str, Tuple[str, str]] = DEFAULT_DOF_MUSCLES) -> None:
         self.law = law
@@ -223,7 +210,7 @@ class PdGravityController:
         self.current_ma = _currents(current_ma)
         self.dof_muscles = {name: tuple(dof_muscles[name]) for name in law.split.active_names}
         needed = {m for pair in self.dof_muscles.values() for m in pair
-                  if m != 'none' and m in self.channel_of}
+                  if m != NO_MUSCLE and m in self.channel_of}
         missing = sorted(needed - set(recruitment))
         if missing:
             raise ControllerConfigError('recruitment', f'no recruitment curve for {missing}')
@@ -288,7 +275,7 @@ def _channel_index(channel_muscles: Sequence[str]) -> Dict[str, int]:
                                     f'expected {NUM_CHANNELS} entries, got {len(entries)}')
     index: Dict[str, int] = {}
     for channel, muscle in enumerate(entries):
-        if muscle == 'none':
+        if muscle == NO_MUSCLE:
             continue
         if muscle in index:
             raise ControllerConfigError('channel_muscles', f'{muscle!r} appears twice')
@@ -301,14 +288,15 @@ def _currents(current_ma: Sequence[float]) -> np.ndarray:
     if values.shape != (NUM_CHANNELS,):
         raise ControllerConfigError('current_ma', f'expected {NUM_CHANNELS} values')
     if not np.all(np.isfinite(values)) or np.any(values < 0.0) or \
-            np.any(values > MAX_CURRENT_MA):
-        raise ControllerConfigError('current_ma', f'each must be in [0, {MAX_CURRENT_MA}] mA')
+            np.any(values > ANY_DEVICE_MAX_CURRENT_MA):
+        raise ControllerConfigError('current_ma',
+                                    f'each must be in [0, {ANY_DEVICE_MAX_CURRENT_MA}] mA')
     return values
 
 
 def controller_from_config(config: Mapping[str, object]) -> PdGravityController:
     """
-    Build the controller from a ros__parameters-style mapping (config/controllers/).
+    Build the controller from a flat, dotted parameter mapping (``load_config``).
 
     Keys: ``active_dof`` (six names), ``kp_nm_rad``, ``kv_nm_s_rad``, ``mass_kg``,
     ``height_m``, ``channel_muscles`` (eight), ``current_ma`` (eight), ``patient_profile``
@@ -345,9 +333,14 @@ def controller_from_config(config: Mapping[str, object]) -> PdGravityController:
                                          params.max_torque_nm, profile.reference_current_ma,
                                          muscle_model.OPTIMAL_ANGLE_RAD[group],
                                          params.angle_width_rad)
-    table = get('recruitment', {}) or {}
-    if not isinstance(table, Mapping):
-        raise ControllerConfigError('recruitment', 'must be a mapping muscle -> curve')
+    table: Dict[str, Dict[str, object]] = {}
+    for key, value in config.items():
+        group, _, rest = key.partition('.')
+        muscle, _, field = rest.partition('.')
+        if group == 'recruitment':
+            if not muscle or not field:
+                raise ControllerConfigError(key, 'expected recruitment.<muscle>.<field>')
+            table.setdefault(muscle, {})[field] = value
     for muscle, params in table.items():
         try:
             curves[str(muscle)] = Recruitment(float(params['threshold_pw_us']),
@@ -357,95 +350,14 @@ def controller_from_config(config: Mapping[str, object]) -> PdGravityController:
         except (KeyError, TypeError, ValueError) as error:
             raise ControllerConfigError(f'recruitment.{muscle}', str(error)) from None
     return PdGravityController(law, curves,
-                               list(get('channel_muscles', CONTRACT_CHANNEL_MUSCLES)),
+                               list(get('channel_muscles', DEFAULT_CHANNEL_MUSCLES)),
                                list(get('current_ma', (110.0,) * NUM_CHANNELS)))
 
 
-def replay_through_channels(controller: PdGravityController,
-                            run: section_v.SectionVRun) -> Dict[str, Tuple[float, float]]:
-    """
-    Return, per active DOF, (peak demanded |torque|, share of the demand the pulses deliver).
-
-    The controller is replayed on the run's ideal-FES trajectory (open loop: the trajectory
-    is not re-simulated with the muscles); the share is the integral of the delivered |torque|
-    over that of the demanded |torque|.
-    """
-    standing = controller.standing
-    names = controller.law.split.active_names
-    demanded = {n: [] for n in names}
-    delivered = {n: [] for n in names}
-    controller.reset()
-    for t, q, v in zip(run.trace.t, run.trace.q, run.trace.v):
-        angles = {n: float(q[standing.index(n)]) for n in DOF_NAMES}
-        rates = {n: float(v[standing.index(n)]) for n in DOF_NAMES}
-        controller.step(float(t), angles, rates)
-        for name, torque in zip(names, controller.torques_nm):
-            demanded[name].append(abs(float(torque)))
-            delivered[name].append(abs(controller.delivered_torque_nm.get(name, 0.0)))
-    out = {}
-    for name in names:
-        total = float(np.trapezoid(demanded[name], run.trace.t))
-        given = float(np.trapezoid(delivered[name], run.trace.t))
-        out[name] = (max(demanded[name]), given / total if total > 0.0 else 1.0)
-    return out
-
-
-def default_config_path() -> pathlib.Path:
-    """Return config/controllers/quiet_standing.yaml of the source tree."""
-    here = pathlib.Path(__file__).resolve()
-    for parent in here.parents:
-        candidate = parent / 'config' / 'controllers' / 'quiet_standing.yaml'
-        if candidate.is_file():
-            return candidate
-    raise FileNotFoundError('config/controllers/quiet_standing.yaml not found above '
-                            f'{here}')
-
-
 def load_config(path: Optional[pathlib.Path] = None) -> Dict[str, object]:
-    """Return the ros__parameters of the quiet-standing controller's YAML file."""
-    import yaml
-    path = default_config_path() if path is None else pathlib.Path(path)
-    with open(path, encoding='utf-8') as stream:
-        data = yaml.safe_load(stream) or {}
-    for node in data.values():
-        if isinstance(node, Mapping) and 'ros__parameters' in node:
-            return dict(node['ros__parameters'])
-    raise ControllerConfigError(str(path), 'no <node>: ros__parameters: section')
-
-
-def main(argv: Optional[Sequence[str]] = None) -> int:
-    """Run paper 003's section V with PD plus gravity compensation and print its figures."""
-    parser = argparse.ArgumentParser(description='Paper 003 section V: case VI under PD plus '
-                                     'gravity compensation, pushed at the HAT COM for 0.5 s.')
-    parser.add_argument('--frame', choices=sorted(section_v.PAPER_FRAMES), default='lateral',
-                        help="paper's x_w axis: 'lateral' (to the right, the default) or "
-                        "'forward'")
-    parser.add_argument('--plot', type=pathlib.Path, default=None,
-                        help='write a plot like Figure 3 to this PNG')
-    parser.add_argument('--dt', type=float, default=section_v.DT_S, help='RK4 step, s')
-    parser.add_argument('--config', type=pathlib.Path, default=None,
-                        help='controller parameters (default config/controllers/'
-                        'quiet_standing.yaml) for the replay through the channels')
-    args = parser.parse_args(argv)
-    from fes_common.host import describe_machine
-    law = PdGravityLaw(ClosedChain(QuietStandingModel(), ChainParameters()))
-    start = time.perf_counter()
-    run = section_v.simulate(law, frame=args.frame, dt_s=args.dt)
-    wall = time.perf_counter() - start
-    print(section_v.format_report(run))
-    steps = int(round(section_v.DURATION_S / args.dt))
-    controller = controller_from_config(load_config(args.config))
-    print(f'through the stimulation channels ({args.config or default_config_path()}, issue-4 '
-          'muscle model, replayed open loop on this trajectory):')
-    for name, (peak, share) in replay_through_channels(controller, run).items():
-        print(f'  {name:<22} peak demand {peak:6.1f} Nm, delivered {100.0 * share:5.1f} %')
-    print(f'simulation: {steps} RK4 steps of {args.dt * 1e3:g} ms in {wall:.2f} s wall time '
-          f'({section_v.DURATION_S / wall:.2f} x real time) on {describe_machine()}')
-    if args.plot is not None:
-        section_v.plot_figure3(run, args.plot)
-        print(f'wrote {args.plot}')
-    return 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())
+    """Return the flat parameters of the quiet-standing controller's file (default: installed)."""
+    path = default_parameter_file('quiet_standing.yaml') if path is None else pathlib.Path(path)
+    values = read_parameter_files([path], CONFIG_NODE)
+    if not values:
+        raise ControllerConfigError(str(path), f'no {CONFIG_NODE}: ros__parameters: section')
+    return values

@@ -1,23 +1,14 @@
 """
-The phases of the sit-stand-sit task, the values of the fes_msgs/Phase constants.
+The phases of the sit-stand-sit task, as the controllers and the supervisor use them.
 
-Kept here as plain integers so that the controllers and the supervisor stay free of ROS imports;
-test_phases.py checks them against the generated message.
+Plain integers (the values of the fes_msgs/Phase constants, from fes_common.contract), so the
+controllers and the supervisor stay free of ROS imports; a test checks them against the message.
 """
 
-SITTING = 0
-STANDING_UP = 1
-STANDING = 2
-BUCKLE1 = 3
-BUCKLE2 = 4
-SIT_DOWN = 5
-FAULT = 6
-ESTOP = 7
+from fes_common.contract import BUCKLE1, BUCKLE2, ESTOP, FAULT, PHASE_NAMES, SIT_DOWN
+from fes_common.contract import SIT_DOWN_PHASES, SITTING, STANDING, STANDING_PHASES, STANDING_UP
 
-NAMES = {
-    SITTING: 'SITTING', STANDING_UP: 'STANDING_UP', STANDING: 'STANDING', BUCKLE1: 'BUCKLE1',
-    BUCKLE2: 'BUCKLE2', SIT_DOWN: 'SIT_DOWN', FAULT: 'FAULT', ESTOP: 'ESTOP',
-}
+NAMES = dict(enumerate(PHASE_NAMES))
 
-SIT_DOWN_PHASES = (BUCKLE1, BUCKLE2, SIT_DOWN)
-STANDING_PHASES = (STANDING_UP, STANDING)
+__all__ = ['BUCKLE1', 'BUCKLE2', 'ESTOP', 'FAULT', 'NAMES', 'SIT_DOWN', 'SIT_DOWN_PHASES',
+           'SITTING', 'STANDING', 'STANDING_PHASES', 'STANDING_UP']

@@ -14,8 +14,8 @@ standing". Choices made here, each a parameter:
 
 from typing import Mapping, Optional
 
+from fes_common.contract import ANY_DEVICE_MAX_PULSE_WIDTH_US as MAX_PULSE_WIDTH_US
 from fes_control.controllers.bilateral import LegLaw, LegLevels
-from fes_control.controllers.channels import MAX_PULSE_WIDTH_US
 from fes_control.controllers.params import ControllerConfigError, leg_key, ParamSpec
 from fes_control.controllers.params import require_order
 

@@ -84,8 +84,6 @@ def load_patient(spec: str, metadata: Mapping[str, Mapping[str, str]]) -> Tuple[
         spec = str(recorded_node_parameters(metadata, 'plant').get('profile', ''))
         if not spec:
             raise LookupError('the recording has no patient profile: pass --closed-loop NAME')
-    if pathlib.Path(spec).is_file():
-        return spec, patient.load_profile(spec)
     return spec, patient.load_named(spec)
 
 
