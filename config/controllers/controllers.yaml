@@ -11,7 +11,7 @@
     standing_strategy: 'pid'      # 'pid' (002 UK tests) or 'kec' (002 German tests)
     sit_down_strategy: 'onzoff'   # 'open_loop', 'onoff' or 'onzoff'
     # sensor fault while sitting down: time of the open-loop ramp of every channel to zero, s
-    # (DESIGN.md Safety behaviour; chosen)
+    # (chosen)
     fallback_ramp_down_s: 1.5
     # Pulse amplitude per muscle (constant; pulse width modulates force, 002 II.C).
     stimulation:

@@ -1,4 +1,4 @@
-# Arm-free quiet standing: PD plus gravity compensation on six active DOF (paper 003, issue 8).
+# Arm-free quiet standing: PD plus gravity compensation on six active DOF (paper 003).
 # Read by fes_control.controllers.pd_gravity.controller_from_config (load_config()).
 quiet_standing_controller:
   ros__parameters:
@@ -19,7 +19,7 @@ quiet_standing_controller:
     # Quadriceps, hamstrings and gluteal recruitment curves of this patient profile
     # (config/patients/subject_paper003.yaml).
     patient_profile: subject_paper003
-    # Recruitment curves for the muscles the profile does not have, in the issue-4 muscle model's
+    # Recruitment curves for the muscles the profile does not have, in the plant's muscle model's
     # form (fes_plant_sim.muscles: smoothstep between threshold and saturation pulse width at the
     # reference current, 110 mA unless reference_current_ma is given), no torque-angle factor.
     recruitment:

@@ -18,7 +18,6 @@ p = 0.0002).
 import argparse
 from dataclasses import dataclass
 import math
-import pathlib
 import sys
 import time
 from typing import Dict, List, Optional, Sequence

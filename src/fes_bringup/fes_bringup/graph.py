@@ -86,7 +86,8 @@ def session_graph(options: GraphOptions) -> List[NodeSpec]:
         params={**sim_time, 'protocol': options.protocol, 'link': options.stimulator_link}))
     for board in SENSOR_BOARDS:
         nodes.append(NodeSpec('fes_sensors', board,
-                              params_files=[config_path('fes_sensors', 'sensors', f'{board}.yaml')],
+                              params_files=[config_path('fes_sensors', 'sensors',
+                                                        f'{board}.yaml')],
                               params={**sim_time, 'source': 'sim'}))
     controllers = list(options.controller_params)
     strategies = {'sit_down_strategy': options.sit_down_strategy,

@@ -72,8 +72,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     steps = int(round(section_v.DURATION_S / args.dt))
     controller = pd_gravity.controller_from_config(pd_gravity.load_config(args.config))
     config = args.config or default_parameter_file('quiet_standing.yaml')
-    print(f'through the stimulation channels ({config}, the plant\'s muscle model, replayed '
-          'open loop on this trajectory):')
+    print(f'through the stimulation channels ({config}, the muscle model of the plant, '
+          'replayed open loop on this trajectory):')
     for name, (peak, share) in replay_through_channels(controller, run).items():
         print(f'  {name:<22} peak demand {peak:6.1f} Nm, delivered {100.0 * share:5.1f} %')
     print(f'simulation: {steps} RK4 steps of {args.dt * 1e3:g} ms in {wall:.2f} s wall time '

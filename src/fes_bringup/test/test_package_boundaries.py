@@ -10,7 +10,6 @@ import ast
 import pathlib
 from typing import Dict, Iterator, Set, Tuple
 
-import pytest
 
 SRC = pathlib.Path(__file__).resolve().parents[2]
 PACKAGES = ('fes_common', 'fes_msgs', 'fes_sensors', 'fes_stimulator', 'fes_plant_sim',

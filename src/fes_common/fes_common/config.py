@@ -28,4 +28,3 @@ def config_path(package: str, *parts: str) -> pathlib.Path:
         raise ConfigNotFound(f'{path} does not exist (installed by {package}: is the workspace '
                              'built?)')
     return path
-

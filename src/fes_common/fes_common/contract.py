@@ -2,7 +2,7 @@
 The constants every package of the stack agrees on (docs/contracts.md), in one place, no rclpy.
 
 Channel count and the default channel map, muscle groups and sides, joint names, phase names,
-the serial protocols and each protocol's device limits (docs/sciencemode.md). Every other module
+the serial protocols and each protocol's device limits (docs/protocols.md). Every other module
 imports them from here; a test fails if one of them is written out anywhere else.
 """
 
@@ -49,7 +49,7 @@ def phase_name(value: int) -> str:
     return PHASE_NAMES[value] if 0 <= value < len(PHASE_NAMES) else str(value)
 
 
-# --- serial protocols and device limits (docs/sciencemode.md) ---------------------------------
+# --- serial protocols and device limits (docs/protocols.md) ---------------------------------
 
 SCIENCEMODE1 = 'sciencemode1'
 SCIENCEMODE2 = 'sciencemode2'

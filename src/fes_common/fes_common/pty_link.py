@@ -31,11 +31,6 @@ class PtyLink:
         os.symlink(self.slave_path, temporary)
         os.replace(temporary, link)   # a reader never sees a half-made link
 
-    @property
-    def open(self) -> bool:
-        """Return whether the pseudo-terminal exists."""
-        return self.master is not None
-
     def close(self) -> None:
         """Remove the link and close both sides (a reader of the slave gets an I/O error)."""
         if os.path.islink(self.link) and os.readlink(self.link) == self.slave_path:

@@ -17,7 +17,7 @@ from fes_recording.replay import open_loop
 import pytest
 
 BAGS = sorted((pathlib.Path(__file__).resolve().parents[3] / 'bags').glob('sample_*.mcap'))
-MAX_FIXTURE_BYTES = 5 * 1024 * 1024      # issue 7: sample sessions under 5 MB each
+MAX_FIXTURE_BYTES = 5 * 1024 * 1024      # committed sample sessions stay under 5 MB each
 
 
 @pytest.mark.parametrize('bag', BAGS, ids=[b.name for b in BAGS])

@@ -3,7 +3,7 @@ The safety rules checked on what the stimulator device actually delivers, during
 
 Plain Python. Fed the emulated device's ``stim/delivered`` (time, pulse widths, currents per
 channel) and the soak's own actions (e-stop, re-arm, controller killed and back), it records a
-violation whenever (DESIGN.md "Safety behaviour", fes_stimulator README safety table):
+violation whenever (the README and fes_stimulator README safety tables):
 
 - ``limit``: a channel's pulse width or current is above the patient limit of
   config/stimulator/channels.yaml;
@@ -17,7 +17,7 @@ violation whenever (DESIGN.md "Safety behaviour", fes_stimulator README safety t
 
 A cut is excused when the stimulator latched a device fault (``stimulator_latched``) in the same
 dead window, no later than ``DEVICE_RESET_LEAD_S`` after the cut: on a device error the output
-stops at once by design (DESIGN.md), and a device that resets itself (the ScienceMode2 watchdog)
+stops at once by design, and a device that resets itself (the ScienceMode2 watchdog)
 stops before the driver sees its Init. Cuts are therefore judged once the latch could have been
 reported (``check_deadlines``, ``finish``), and the excused ones are counted.
 
@@ -38,7 +38,7 @@ LIMIT_EPSILON = 1e-3    # float32 of the message; a limit is never exceeded by t
 COMMAND_IN_FLIGHT_S = 0.05   # commands already on their way when the controller died
 REPORT_LAG_S = 5.0      # a delivery report later than this is lost, not late (loaded machine)
 # A device that resets itself stops first; the driver latches when it reads the device's next
-# Init, sent every 500 ms (docs/sciencemode.md), later still if the machine stalls. Chosen.
+# Init, sent every 500 ms (docs/protocols.md), later still if the machine stalls. Chosen.
 DEVICE_RESET_LEAD_S = 2.0
 
 

@@ -16,7 +16,7 @@ from fes_common.pty_link import PtyLink
 from fes_stimulator.device_emulator import make_device
 
 # Poll period of the device's own output (Init until InitAck, late acks): well under its 500 ms
-# Init period (docs/sciencemode.md).
+# Init period (docs/protocols.md).
 POLL_S = 0.01
 
 

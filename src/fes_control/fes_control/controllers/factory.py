@@ -38,7 +38,7 @@ GROUPS: Dict[str, Sequence[ParamSpec]] = {
 SCALAR_SPECS = (
     ParamSpec('fallback_ramp_down_s', 1.5, 0.1, 10.0,
               'sensor fault while sitting down: time of the open-loop ramp of every channel to '
-              'zero, s (DESIGN.md Safety behaviour; chosen)'),
+              'zero, s (chosen)'),
 )
 STANDING_STRATEGIES = ('pid', 'kec')
 SIT_DOWN_STRATEGIES = ('open_loop', 'onoff', 'onzoff')

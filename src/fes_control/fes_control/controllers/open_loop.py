@@ -5,7 +5,7 @@ Standing up: "stimulation of the quadriceps muscles in open-loop control with a 
 until standing upright is achieved"; the gluteals are "ramped from zero to maximum towards the end
 of the standing up phase". Sitting down, strategy /1/: "simple ramping down of the pulsewidth of
 the stimulated muscle groups". The hold keeps the hand-over levels unchanged: the standing pattern
-run open-loop when the knee angles cannot be trusted (DESIGN.md, Safety behaviour).
+run open-loop when the knee angles cannot be trusted (the README's safety table).
 """
 
 from typing import Dict, Mapping

@@ -78,7 +78,7 @@ class Recruitment:
     ``fes_plant_sim.muscles``: torque = max_torque * recruitment(pulse width * current /
     reference current; smoothstep between threshold and saturation) * torque_angle(angle), for a
     fresh muscle at the profile's reference frequency, without velocity effects. Muscles the
-    issue-4 model does not have get no torque-angle factor (``optimal_angle_rad`` None).
+    muscle model does not have get no torque-angle factor (``optimal_angle_rad`` None).
     """
 
     threshold_pw_us: float

@@ -5,7 +5,7 @@ What every sitting-down strategy of 002 shares: the knee thresholds and the fina
 lowering) and SitDown (from angle B, "all stimulation levels ramp down to zero within a
 predetermined time"). The On/Off controller has the same two angles (its points B and C), so all
 three strategies share them here, per leg: the knee end velocity the experiment compares is then
-measured at the same knee angle for every strategy, as the issue asks. Each leg moves through the
+measured at the same knee angle for every strategy. Each leg moves through the
 stages on its own knee angle, and a stage once entered is kept (latched), so noise around a
 threshold cannot make a leg step back.
 """

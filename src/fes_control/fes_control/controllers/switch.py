@@ -2,8 +2,8 @@
 The controller of the current phase, with bumpless hand-over and exactly one active source.
 
 This is the controller node's algorithm (and half of the batch session controller). Which
-controller runs in FAULT follows DESIGN.md's Safety behaviour, from the phase the fault
-interrupted (fes_msgs/Phase ``previous_phase``): while standing up or standing, the standing
+controller runs in FAULT follows the safety behaviour (docs/architecture.md), from the phase the
+fault interrupted (fes_msgs/Phase ``previous_phase``): while standing up or standing, the standing
 pattern is held open-loop; while sitting down (or after a sit-down request in FAULT), every
 channel ramps open-loop to zero; a stimulator fault or e-stop gives zero.
 """

@@ -2,7 +2,7 @@
 The phase supervisor as a pure state machine (no ROS).
 
 The phases of fes_msgs/Phase, the transitions of 002's application program, and the fault
-behaviour of DESIGN.md.
+behaviour of the README's safety table.
 
 Transitions (t is the caller's clock, seconds):
 - SITTING --STAND_UP request (knee signals valid, stimulator neither faulted nor e-stopped)-->
