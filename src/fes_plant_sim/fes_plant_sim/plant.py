@@ -246,6 +246,12 @@ class Plant:
             result[name] = (x, z)
         return result
 
+    def joint_index(self, name: str) -> int:
+        """Return the index in q and v of the contract joint ``name`` (e.g. ``knee_left``)."""
+        if name not in JOINT_NAMES:
+            raise KeyError(f'unknown joint {name!r}; known: {JOINT_NAMES}')
+        return {'ankle': 0, 'knee': 1, 'hip': 2}[name.split('_')[0]]
+
     def joint_states(self) -> Tuple[Dict[str, float], Dict[str, float]]:
         """Return the true angles and velocities under the contract's joint names."""
         ankle, knee, hip = self.q[0], self.q[1], self.q[2]
