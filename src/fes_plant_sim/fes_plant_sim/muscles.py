@@ -113,7 +113,8 @@ class MuscleSet:
                 self.action[HIP, i] = -HAMSTRING_HIP_RATIO
             else:
                 self.action[HIP, i] = -1.0
-        # Shortening velocity = -(sign of the main action) * joint velocity.
+        # Shortening velocity = (sign of the main action) * joint velocity: a muscle shortens
+        # while its joint moves the way the muscle moves it (quadriceps: knee extending).
         self.main_sign = np.array([self.action[j, i] for i, j in enumerate(self.angle_joint)])
         self._strength = None   # activation * fitness * max torque, cached until they change
         self.activation = np.zeros(len(MUSCLES))
@@ -199,7 +200,7 @@ class MuscleSet:
     def muscle_torques(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Return each muscle's torque about its main joint (N m, >= 0)."""
         angle = q[self.angle_joint]
-        shortening = -self.main_sign * v[self.angle_joint]
+        shortening = self.main_sign * v[self.angle_joint]
         return self.max_torque * self.activation * self.fitness * \
             torque_angle(angle, self.optimal, self.width) * \
             torque_velocity(shortening, self.max_velocity)
@@ -227,7 +228,7 @@ class MuscleSet:
             joint, sign, optimal, width, v_max, action = pack
             if t_max_a <= 0.0:
                 continue
-            x = -sign * vl[joint] / v_max
+            x = sign * vl[joint] / v_max
             if x >= 0.0:
                 fv = max(0.0, (1.0 - x) / (1.0 + x / k))
             else:
