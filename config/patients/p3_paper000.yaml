@@ -20,6 +20,8 @@ segments:
   foot_length_m: 0.2706     # 0.152 H (Winter Fig. 4.1)
   upper_arm_m: 0.335        # Table 1
   forearm_m: 0.258          # Table 1
+  hip_joint_width_m: 0.178   # chosen: about 0.1 H between the hip joint centres (Bell et al. 1990:
+                            # 14 % of the inter-ASIS width medial of each ASIS)
 environment:
   handle_forward_m: 0.30    # Table 1 "feet to support distance"
   handle_height_m: 0.98     # Table 1 "support"
@@ -27,6 +29,7 @@ environment:
   seat_front_m: -0.05       # chosen: seat front edge 5 cm behind the ankle axis
   seat_stiffness_n_m: 40000.0   # chosen: a firm cushion, 1-2 cm under the seated body
   seat_damping_n_s_m: 2500.0    # chosen: near-critical for the seated mass
+  ground_friction: 0.8        # chosen: rubber soles on a clinic floor (0.6-1.0)
 stimulation:
   reference_current_ma: 110.0   # paper 002 III.A: current kept constant at 110 mA
 muscles:
@@ -60,10 +63,17 @@ passive:
           damping_nm_s_rad: 3.0}
   hip:   {low_rad: -0.25, high_rad: 2.0, k_low_nm: 10.0, k_high_nm: 4.0, slope_per_rad: 10.0,
           damping_nm_s_rad: 3.0}
-  ankle: {low_rad: -0.10, high_rad: 0.35, k_low_nm: 10.0, k_high_nm: 10.0, slope_per_rad: 10.0,
-          damping_nm_s_rad: 3.0}
+  # Ankle: the range ends of Norkin and White (plantarflexion 50 deg, dorsiflexion 20 deg, as
+  # in the quiet-standing model), so the relaxed foot rests slightly plantarflexed; its
+  # damping is that of a free foot (chosen).
+  ankle: {low_rad: -0.87, high_rad: 0.35, k_low_nm: 10.0, k_high_nm: 10.0, slope_per_rad: 10.0,
+          damping_nm_s_rad: 1.0}
   neck_stiffness_nm_rad: 60.0   # chosen: voluntary neck control (not paralysed)
   neck_damping_nm_s_rad: 8.0
+  # Pelvic obliquity (one hip dropping): passive lumbar lateral bending and hip
+  # ab/adductors while the arms hold the trunk upright; chosen (about 3.5 N m/deg).
+  obliquity_stiffness_nm_rad: 200.0
+  obliquity_damping_nm_s_rad: 10.0
 spasticity:
   # Knee flexor spasticity, velocity dependent (Lance 1980 definition), per side. Paper 002 III.A
   # blames it, with the varying hand forces, for the irreproducible sit-down.

@@ -18,16 +18,20 @@ Per muscle (quadriceps, hamstrings, gluteal per side), vectorised over the six:
   lengthening (x = shortening velocity / v_max < 0).
 
 The joint actions: quadriceps extend the knee; hamstrings flex the knee and extend the hip
-(paper 002 II.C) with HAMSTRING_HIP_RATIO of their knee torque; gluteals extend the hip.
+(paper 002 II.C) with HAMSTRING_HIP_RATIO of their knee torque; gluteals extend the hip. Each
+muscle acts on its own side's joints only. A muscle shortens while its main joint moves the way
+the muscle moves it (the quadriceps while the knee extends), and lengthens the other way.
 """
 
-import math
-from typing import Dict, Mapping, Sequence
+from typing import Dict, Mapping, Optional, Sequence
 
-from fes_plant_sim.patient import GROUPS, Muscle, MUSCLES
+from fes_common.contract import JOINT_NAMES, MUSCLE_GROUPS, MUSCLES
+from fes_plant_sim.patient import Muscle
 import numpy as np
 
-KNEE, HIP = 1, 2  # joint indices of body.JOINTS (ankle, knee, hip, neck)
+# The joint a group's torque-angle and torque-velocity factors read, and its actions (sign of
+# the generalised torque on each joint it crosses, in the contract's joint conventions).
+MAIN_JOINT = {'quadriceps': 'knee', 'hamstrings': 'knee', 'gluteal': 'hip'}
 # Optimal joint angle per group (rad, contract conventions): knee extensor moment peaks near
 # 60 deg of knee flexion, knee flexor moment near 30 deg, hip extensor moment in deep flexion
 # (about 70 deg); chosen from the classical isometric joint moment-angle curves.
@@ -81,10 +85,20 @@ class MuscleSet:
     """The six muscle groups of one patient, with their activation and fatigue states."""
 
     def __init__(self, muscles: Mapping[str, Muscle], reference_current_ma: float,
-                 strength_scale: Sequence[float] = None) -> None:
+                 strength_scale: Sequence[float] = None,
+                 joint_index: Optional[Mapping[str, int]] = None, dof: Optional[int] = None
+                 ) -> None:
+        """
+        Build the set; ``joint_index`` maps contract joint names to generalised coordinates.
+
+        By default the coordinates are the contract's JOINT_NAMES in order (six of them).
+        """
         def column(key: str) -> np.ndarray:
             return np.array([getattr(muscles[name], key) for name in MUSCLES], float)
 
+        if joint_index is None:
+            joint_index = {name: i for i, name in enumerate(JOINT_NAMES)}
+            dof = len(JOINT_NAMES)
         self.names = MUSCLES
         self.reference_current_ma = reference_current_ma
         self.threshold = column('threshold_pw_us')
@@ -101,29 +115,33 @@ class MuscleSet:
         self.half_hz = column('frequency_half_hz')
         self.reference_hz = column('reference_frequency_hz')
         groups = [name.rsplit('_', 1)[0] for name in MUSCLES]
+        sides = [name.rsplit('_', 1)[1] for name in MUSCLES]
+        assert set(groups) == set(MUSCLE_GROUPS)
         self.optimal = np.array([OPTIMAL_ANGLE_RAD[g] for g in groups])
-        # Angle each group's torque-angle factor reads, and its joint action matrix (4 x 6).
-        self.angle_joint = np.array([KNEE if g != 'gluteal' else HIP for g in groups])
-        self.action = np.zeros((4, len(MUSCLES)))
-        for i, g in enumerate(groups):
+        # The coordinate each muscle's factors read, and the action matrix (dof x 6).
+        self.angle_index = np.array([joint_index[f'{MAIN_JOINT[g]}_{s}']
+                                     for g, s in zip(groups, sides)])
+        self.action = np.zeros((dof, len(MUSCLES)))
+        for i, (g, side) in enumerate(zip(groups, sides)):
+            knee, hip = joint_index[f'knee_{side}'], joint_index[f'hip_{side}']
             if g == 'quadriceps':
-                self.action[KNEE, i] = -1.0
+                self.action[knee, i] = -1.0
             elif g == 'hamstrings':
-                self.action[KNEE, i] = 1.0
-                self.action[HIP, i] = -HAMSTRING_HIP_RATIO
+                self.action[knee, i] = 1.0
+                self.action[hip, i] = -HAMSTRING_HIP_RATIO
             else:
-                self.action[HIP, i] = -1.0
+                self.action[hip, i] = -1.0
         # Shortening velocity = (sign of the main action) * joint velocity: a muscle shortens
         # while its joint moves the way the muscle moves it (quadriceps: knee extending).
-        self.main_sign = np.array([self.action[j, i] for i, j in enumerate(self.angle_joint)])
+        self.main_sign = self.action[self.angle_index, np.arange(len(MUSCLES))]
         self._strength = None   # activation * fitness * max torque, cached until they change
         self.activation = np.zeros(len(MUSCLES))
         self.fitness = np.ones(len(MUSCLES))
         self.drive = np.zeros(len(MUSCLES))
         self._gain_dt = -1.0
-        self._pack = None
         self._stim_pack = None
-        assert set(groups) == set(GROUPS)
+        self._x_scale = self.main_sign / self.max_velocity
+        self._inv_width = 1.0 / self.width
 
     @property
     def activation(self) -> np.ndarray:
@@ -185,7 +203,7 @@ class MuscleSet:
             self._fatigue_rate = (dt_s / self.fatigue_time).tolist()
             self._recovery_rate = (dt_s / self.recovery_time).tolist()
             self._fmin = self.min_fitness.tolist()
-        # Six muscles: plain floats are faster than numpy for this size (hot path).
+        # Six muscles: plain floats are faster than numpy for this size (once per period).
         drive, act, fit = self.drive.tolist(), self.activation.tolist(), self.fitness.tolist()
         for i in range(len(act)):
             act[i] += (drive[i] - act[i]) * (self._gain_up[i] if drive[i] > act[i]
@@ -197,47 +215,44 @@ class MuscleSet:
         self.activation = act
         self.fitness = fit
 
+    def strength(self) -> np.ndarray:
+        """Return activation * fitness * maximal torque per muscle (N m)."""
+        if self._strength is None:
+            self._strength = self.activation * self.fitness * self.max_torque
+        return self._strength
+
     def muscle_torques(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Return each muscle's torque about its main joint (N m, >= 0)."""
-        angle = q[self.angle_joint]
-        shortening = self.main_sign * v[self.angle_joint]
-        return self.max_torque * self.activation * self.fitness * \
-            torque_angle(angle, self.optimal, self.width) * \
+        angle = q[self.angle_index]
+        shortening = self.main_sign * v[self.angle_index]
+        return self.strength() * torque_angle(angle, self.optimal, self.width) * \
             torque_velocity(shortening, self.max_velocity)
 
     def joint_torques(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Return the generalised torques (ankle, knee, hip, neck) of all muscles, summed."""
-        return np.array(self.joint_torques_list(np.asarray(q).tolist(), np.asarray(v).tolist()))
+        """Return the generalised torques of all muscles, summed (the same maths, fewer calls)."""
+        x = self._x_scale * v[self.angle_index]
+        # Hill's hyperbola (shortening, x > 0) or the saturating lengthening branch (x < 0).
+        fv = np.where(x >= 0.0, np.maximum((1.0 - x) / (1.0 + x / HILL_CURVATURE), 0.0),
+                      ECCENTRIC_ASYMPTOTE - (ECCENTRIC_ASYMPTOTE - 1.0) / (
+                          1.0 - ECCENTRIC_SLOPE / HILL_CURVATURE * np.minimum(x, 0.0)))
+        fa = np.exp(-np.square((q[self.angle_index] - self.optimal) * self._inv_width))
+        return self.action @ (self.strength() * fa * fv)
 
-    def joint_torques_list(self, ql: Sequence[float], vl: Sequence[float]) -> list:
-        """Return joint_torques for plain-float q, v (the same maths, for the hot path)."""
-        if self._strength is None:
-            self._strength = (self.activation * self.fitness * self.max_torque).tolist()
-            self._any = any(s > 0.0 for s in self._strength)
-        tau = [0.0, 0.0, 0.0, 0.0]
-        if not self._any:
-            return tau
-        if self._pack is None:
-            sparse = [[(j, c) for j, c in enumerate(column) if c != 0.0]
-                      for column in self.action.T.tolist()]
-            self._pack = list(zip(self.angle_joint.tolist(), self.main_sign.tolist(),
-                                  self.optimal.tolist(), self.width.tolist(),
-                                  self.max_velocity.tolist(), sparse))
+    def damping(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """
+        Return -d(torque)/d(velocity) of each muscle about its main joint (N m s/rad, >= 0).
+
+        The slope of the torque-velocity factor at the present velocity: the muscle's viscous
+        stiffness, which sets how short an integration step must be.
+        """
+        x = self._x_scale * v[self.angle_index]
         k = HILL_CURVATURE
-        for t_max_a, pack in zip(self._strength, self._pack):
-            joint, sign, optimal, width, v_max, action = pack
-            if t_max_a <= 0.0:
-                continue
-            x = sign * vl[joint] / v_max
-            if x >= 0.0:
-                fv = max(0.0, (1.0 - x) / (1.0 + x / k))
-            else:
-                fv = ECCENTRIC_ASYMPTOTE - (ECCENTRIC_ASYMPTOTE - 1.0) / (
-                    1.0 - ECCENTRIC_SLOPE * x / k)
-            torque = t_max_a * math.exp(-((ql[joint] - optimal) / width) ** 2) * fv
-            for j, coefficient in action:
-                tau[j] += coefficient * torque
-        return tau
+        slope = np.where(x >= 0.0, (1.0 + 1.0 / k) / np.square(1.0 + x / k),
+                         (ECCENTRIC_ASYMPTOTE - 1.0) * ECCENTRIC_SLOPE / k / np.square(
+                             1.0 - ECCENTRIC_SLOPE / k * np.minimum(x, 0.0)))
+        slope = np.where(x >= 1.0, 0.0, slope)
+        fa = np.exp(-np.square((q[self.angle_index] - self.optimal) * self._inv_width))
+        return self.strength() * fa * slope / self.max_velocity
 
     def summary(self) -> Dict[str, float]:
         """Return activation and fitness per muscle name."""

@@ -12,12 +12,13 @@ import math
 import pathlib
 from typing import Any, Dict, Mapping, Tuple, Union
 
+from fes_common.contract import JOINTS, MUSCLES, SIDES
 import yaml
 
-GROUPS = ('quadriceps', 'hamstrings', 'gluteal')
-SIDES = ('left', 'right')
-MUSCLES = tuple(f'{g}_{s}' for s in SIDES for g in GROUPS)
-PASSIVE_JOINTS = ('knee', 'hip', 'ankle')
+PASSIVE_JOINTS = JOINTS
+# Passive moments of the pelvis and neck, given as plain stiffness and damping.
+PASSIVE_EXTRAS = ('neck_stiffness_nm_rad', 'neck_damping_nm_s_rad',
+                  'obliquity_stiffness_nm_rad', 'obliquity_damping_nm_s_rad')
 
 
 class ProfileError(ValueError):
@@ -36,6 +37,7 @@ class Segments:
     foot_length_m: float
     upper_arm_m: float
     forearm_m: float
+    hip_joint_width_m: float    # between the hip joint centres
 
 
 @dataclass(frozen=True)
@@ -48,6 +50,7 @@ class Environment:
     seat_front_m: float
     seat_stiffness_n_m: float
     seat_damping_n_s_m: float
+    ground_friction: float      # Coulomb coefficient of the soles on the floor
 
 
 @dataclass(frozen=True)
@@ -123,6 +126,8 @@ class Profile:
     passive: Mapping[str, PassiveJoint]
     neck_stiffness_nm_rad: float
     neck_damping_nm_s_rad: float
+    obliquity_stiffness_nm_rad: float    # pelvic obliquity (lumbar spine, hip ab/adductors)
+    obliquity_damping_nm_s_rad: float
     spasticity: Mapping[str, Spasticity]   # per side
     arm_effort: ArmEffort
 
@@ -195,10 +200,9 @@ def _muscles(data: Dict[str, Any]) -> Dict[str, Muscle]:
     return result
 
 
-def _passive(data: Dict[str, Any]) -> Tuple[Dict[str, PassiveJoint], float, float]:
+def _passive(data: Dict[str, Any]) -> Tuple[Dict[str, PassiveJoint], Dict[str, float]]:
     table = dict(_section('passive', data.get('passive')))
-    neck = tuple(_number(f'passive.{k}', table.pop(k, None))
-                 for k in ('neck_stiffness_nm_rad', 'neck_damping_nm_s_rad'))
+    extras = {k: _number(f'passive.{k}', table.pop(k, None)) for k in PASSIVE_EXTRAS}
     joints = {}
     for joint in PASSIVE_JOINTS:
         if joint not in table:
@@ -210,7 +214,7 @@ def _passive(data: Dict[str, Any]) -> Tuple[Dict[str, PassiveJoint], float, floa
     unknown = sorted(set(table) - set(PASSIVE_JOINTS))
     if unknown:
         raise ProfileError(f'passive: unknown key(s) {unknown}')
-    return joints, neck[0], neck[1]
+    return joints, extras
 
 
 def _per_side(cls: type, where: str, data: Any) -> Dict[str, Any]:
@@ -242,7 +246,7 @@ def profile_from_dict(data: Mapping[str, Any]) -> Profile:
         raise ProfileError(f'segments: ankle_height+shank+thigh+trunk+head_neck = {stacked:.3f} m '
                            f'differs from height_m = {height:.3f} m by more than 1 cm')
     stimulation = _section('stimulation', data.get('stimulation'))
-    joints, neck_k, neck_d = _passive(data)
+    joints, extras = _passive(data)
     return Profile(
         name=data['name'], source=data['source'], sex=data['sex'], height_m=height,
         mass_kg=_number('mass_kg', data.get('mass_kg')), segments=segments,
@@ -250,8 +254,7 @@ def profile_from_dict(data: Mapping[str, Any]) -> Profile:
                            _section('environment', data.get('environment'))),
         reference_current_ma=_number('stimulation.reference_current_ma',
                                      stimulation.get('reference_current_ma')),
-        muscles=_muscles(data), passive=joints, neck_stiffness_nm_rad=neck_k,
-        neck_damping_nm_s_rad=neck_d,
+        muscles=_muscles(data), passive=joints, **extras,
         spasticity=_per_side(Spasticity, 'spasticity', data.get('spasticity')),
         arm_effort=_build(ArmEffort, 'arm_effort', _section('arm_effort',
                                                             data.get('arm_effort'))))

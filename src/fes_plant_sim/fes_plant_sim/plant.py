@@ -1,50 +1,52 @@
 """
-The sit-stand-sit plant: the Pinocchio model of a profile with contacts, arms and muscles.
+The sit-stand-sit plant: the two-legged Pinocchio body of a profile with contacts, arms, muscles.
 
-State: q, v of the four joints (ankle, knee, hip, neck; body.JOINTS). Each call of
-``advance(duration)`` holds the delivered stimulation; per control period (CONTROL_CHUNK_S) it
-updates the slow states (muscle activation and fatigue, spasticity, the voluntary arm effort)
-and then integrates with Pinocchio's articulated-body algorithm and classical RK4: a 5 ms step
-while the seat or a deep range end acts, 10 ms otherwise. Muscle torques, seat, taut arms and
-passive moments are evaluated at every RK4 stage.
+State: q, v of the 12 coordinates of fes_plant_sim.body (the pelvis floating in the plane, the
+neck, and per leg the obliquity joint, hip, knee and ankle), plus the contact states. Each call
+of ``advance(duration)`` holds the delivered stimulation; per control period (CONTROL_CHUNK_S) it
+updates the slow states (muscle activation and fatigue, spasticity, the voluntary arm effort),
+then integrates with classical RK4: a 5 ms step while the seat or a deep range end acts, 10 ms
+otherwise. Every stage solves Pinocchio's constrained dynamics (``forwardDynamics``: the mass
+matrix and bias forces with the contact rows of the soles and the pelvic obliquity constraint);
+muscle torques, seat, taut arms and passive moments are evaluated at every stage.
 
 Forces and why they are where they are:
 
-* feet: fixed to the ground (the foot link is the fixed base). The ground reaction and its
-  centre of pressure are computed from the ankle's joint reaction (``ground_reaction``); a
-  negative vertical reaction (the ground would have to pull) is counted, not prevented.
-* seat: a horizontal cushion at ``seat_height_m`` behind ``seat_front_m``, a spring-damper
-  (force >= 0) with regularised Coulomb friction at two points under the thigh (ischium under
-  the hip, and mid-thigh), SEAT_TISSUE_M below the thigh axis.
+* floor: fes_plant_sim.contact.Soles, rigid unilateral contacts with Coulomb friction under
+  each foot's heel and ball; the feet lift, rock and slide, and never pull;
+* seat: fes_plant_sim.contact.Cushion under two points of each thigh (the ischium under the hip,
+  and mid-thigh), SEAT_TISSUE_M below the thigh axis;
 * arms: paper 000's second branch as a one-sided constraint (straight arms never let the
   shoulder leave the handle by more than upper arm + forearm); and the voluntary effort: the
   hands push the shoulders up by a share of body weight (ArmEffort) that rises with knee
   flexion velocity, and hold the shoulders over a reference (horizontal spring-damper) and the
   trunk upright (a moment through the shoulder girdle), all bounded and faded out when the
-  shoulder is at the arms' reach of the handles.
-* muscles: fes_plant_sim.muscles; knee flexor spasticity: a velocity-dependent flexion torque.
-* passive joint moments: double exponential at both ends of the range plus viscous damping;
-  the neck has a voluntary spring-damper (neck muscles are not paralysed).
+  shoulder is at the arms' reach of the handles;
+* muscles: fes_plant_sim.muscles, each on its own leg; knee flexor spasticity per side, a
+  velocity-dependent flexion torque on that side's knee;
+* passive joint moments: double exponential at both ends of each joint's range plus viscous
+  damping, per leg; the pelvic obliquity's passive stiffness and damping; the neck has a
+  voluntary spring-damper (neck muscles are not paralysed).
 """
 
 from dataclasses import dataclass, field
 import math
 from typing import Dict, Optional, Sequence, Tuple
 
-from fes_plant_sim.body import AXIS_SIGN, Body, build_body, HEEL_BEHIND_ANKLE_FRACTION, to_urdf
+from fes_common.contract import (DEFAULT_CHANNEL_MUSCLES, JOINT_NAMES, MUSCLES, NO_MUSCLE,
+                                 NUM_CHANNELS, SIDES)
+from fes_plant_sim import contact
+from fes_plant_sim.body import Body, build_body, HEEL_CONTACT_M, to_urdf
+from fes_plant_sim.chain import Chain
 from fes_plant_sim.muscles import MuscleSet
-from fes_plant_sim.patient import MUSCLES, Profile
+from fes_plant_sim.patient import Profile
 import numpy as np
 import pinocchio as pin
 
 GRAVITY = 9.81
 CONTROL_CHUNK_S = 0.01          # slow forces are held at most this long (one control period)
 SEAT_TISSUE_M = 0.07            # chosen: soft tissue and bone between thigh axis and seat
-SEAT_POINTS = (0.5, 1.0)        # contact points at these fractions of the thigh from the knee
-SEAT_FRICTION = 1.0             # chosen: clothing on an upholstered cushion
-# Regularisation of Coulomb friction; keeps RK4 well inside its stability bound at 5 ms
-# (mu N / v_eps * h / m < 1 for the seated body).
-FRICTION_VELOCITY_M_S = 0.05
+SEAT_POINTS = (0.0, 0.5)        # contact points at these fractions of the thigh from the hip
 ARM_REACH_MARGIN_M = 0.05       # voluntary arm force fades over this margin at full reach
 # Straight arms on the handles: paper 000's second branch (handle - forearm - upper arm -
 # shoulder) as a one-sided distance constraint, stiff spring-damper when the arms are taut.
@@ -54,20 +56,16 @@ SEATED_TRUNK_LEAN_RAD = 0.15    # chosen: the seated trunk leans about 9 deg for
 STANDING_TRUNK_LEAN_RAD = 0.03  # chosen: reference trunk lean of the arms when standing
 # The fine step is used when a range end is this deep (e^2: ~7 times its end moment) or a
 # seat contact point is within the margin of the cushion (a coarse step moves about 1 cm).
-# Seat and taut-arm springs alone are soft enough for the coarse step (omega h < 0.4); the
-# seat's regularised friction is not.
 STIFF_STOP_X = 2.0
 STIFF_MARGIN_M = 0.03
+# Steps per period are also chosen so that h times the fastest damping rate stays below this
+# (RK4 is stable on the negative real axis up to 2.78): the eccentric slope of a strong muscle
+# on a straight leg whose feet the floor holds is a damper of several hundred per second.
+RK4_DAMPING_LIMIT = 2.2
 STOP_DAMPING_S_RAD = 1.5        # chosen: Hunt-Crossley factor of the range-end moments
-EXP_FLOOR = -14.0               # e^-14 (< 1e-6): moment negligible, skipped with its energy
 EXP_KNEE = 4.0                  # passive moments grow linearly past e^4 (bounded stiffness)
-FOOT_COM_FRACTION = 0.25        # foot COM in front of the ankle axis, share of foot length
 # Insole cell positions along the foot from the heel, m (docs/contracts.md).
 HEEL_CELL_M, FORE_CELL_M = 0.02, 0.165
-
-DEFAULT_CHANNEL_MUSCLES = ('quadriceps_left', 'hamstrings_left', 'gluteal_left', 'none',
-                           'quadriceps_right', 'hamstrings_right', 'gluteal_right', 'none')
-JOINT_NAMES = ('hip_left', 'knee_left', 'ankle_left', 'hip_right', 'knee_right', 'ankle_right')
 
 
 @dataclass(frozen=True)
@@ -75,12 +73,12 @@ class PlantOptions:
     """Switches for the physics checks, and the integration step."""
 
     muscles: bool = True
-    passive: bool = True       # elastic joint moments and the neck spring (conservative)
-    damping: bool = True       # joint and neck viscous damping
+    passive: bool = True       # elastic joint moments, obliquity and neck springs (conservative)
+    damping: bool = True       # joint, obliquity and neck viscous damping
     seat: bool = True
     arms: bool = True
     spasticity: bool = True
-    integrator: str = 'rk4'    # 'rk4' or 'euler' (semi-implicit)
+    ground: bool = True        # the floor (off: the body is in the air)
     dt_s: float = 0.005        # step while a stiff element is engaged (seat, deep range end)
     free_dt_s: float = 0.01    # step otherwise (RK4 is accurate there at 10 ms)
 
@@ -101,23 +99,28 @@ class TrialConditions:
         return TrialConditions(arm_share=profile.arm_effort.share_mean)
 
 
-def _u(phi: float) -> Tuple[float, float]:
-    return math.sin(phi), math.cos(phi)
+@dataclass
+class Forces:
+    """The external forces on the body at the start of a step (N; x forward, z up)."""
+
+    sole_normal: np.ndarray      # per sole point: heel left, ball left, heel right, ball right
+    sole_horizontal: np.ndarray  # per foot
+    seat_x: np.ndarray           # per thigh point: ischium left, mid-thigh left, then right
+    seat_z: np.ndarray
+    tether: Tuple[float, float]  # straight arms at the shoulder
 
 
-def _exp_linear(x: float) -> float:
+def _exp_linear(x: np.ndarray) -> np.ndarray:
     """Return e^x, continued linearly past x = EXP_KNEE so the stiffness stays bounded."""
-    if x <= EXP_KNEE:
-        return math.exp(x)
-    return math.exp(EXP_KNEE) * (1.0 + x - EXP_KNEE)
+    return np.where(x <= EXP_KNEE, np.exp(np.minimum(x, EXP_KNEE)),
+                    math.exp(EXP_KNEE) * (1.0 + x - EXP_KNEE))
 
 
-def _exp_linear_integral(x: float) -> float:
+def _exp_linear_integral(x: np.ndarray) -> np.ndarray:
     """Return the integral of _exp_linear from -infinity to x (its potential energy)."""
-    if x <= EXP_KNEE:
-        return math.exp(x)
-    d = x - EXP_KNEE
-    return math.exp(EXP_KNEE) * (1.0 + d + 0.5 * d * d)
+    d = np.maximum(x - EXP_KNEE, 0.0)
+    return np.where(x <= EXP_KNEE, np.exp(np.minimum(x, EXP_KNEE)),
+                    math.exp(EXP_KNEE) * (1.0 + d + 0.5 * d * d))
 
 
 class Plant:
@@ -126,12 +129,13 @@ class Plant:
     def __init__(self, profile: Profile, options: PlantOptions = PlantOptions(),
                  conditions: Optional[TrialConditions] = None,
                  channel_muscles: Sequence[str] = DEFAULT_CHANNEL_MUSCLES) -> None:
-        if len(channel_muscles) != 8:
-            raise ValueError(f'channel_muscles needs 8 entries, got {len(channel_muscles)}')
+        if len(channel_muscles) != NUM_CHANNELS:
+            raise ValueError(f'channel_muscles needs {NUM_CHANNELS} entries, '
+                             f'got {len(channel_muscles)}')
         for name in channel_muscles:
-            if name != 'none' and name not in MUSCLES:
+            if name != NO_MUSCLE and name not in MUSCLES:
                 raise ValueError(f'channel_muscles: unknown muscle {name!r}; expected one of '
-                                 f'{list(MUSCLES)} or none')
+                                 f'{list(MUSCLES)} or {NO_MUSCLE}')
         self.profile = profile
         self.options = options
         self.conditions = conditions or TrialConditions.nominal(profile)
@@ -139,64 +143,135 @@ class Plant:
         self.urdf = to_urdf(self.body, profile.name)
         self.model = pin.buildModelFromXML(self.urdf)
         self.data = self.model.createData()
-        self.channel_index = [MUSCLES.index(n) if n != 'none' else -1 for n in channel_muscles]
+        self.nv = self.model.nv
+        self.index = {self.model.names[i]: self.model.joints[i].idx_v
+                      for i in range(1, self.model.njoints)}
+        self.ix, self.iz, self.ip = (self.index[n] for n in ('pelvis_x', 'pelvis_z',
+                                                             'pelvis_pitch'))
+        self.ineck = self.index['neck']
+        self.carriers = np.array([self.index[f'obliquity_{s}'] for s in SIDES])
+        self.joints = np.array([self.index[n] for n in JOINT_NAMES])   # contract order
+        self.knees = np.array([self.index[f'knee_{s}'] for s in SIDES])
+        self._quadriceps = [MUSCLES.index(f'quadriceps_{s}') for s in SIDES]
+        self.channel_index = [MUSCLES.index(n) if n != NO_MUSCLE else -1
+                              for n in channel_muscles]
         self.muscles = MuscleSet(profile.muscles, profile.reference_current_ma,
-                                 self.conditions.strength_scale)
+                                 self.conditions.strength_scale, self.index, self.nv)
         self._default_hz = float(self.muscles.reference_hz[0])
-        self._lengths = [link.length_m for link in self.body.links]
-        env = profile.environment
         seg = profile.segments
+        env = profile.environment
+        body = self.body
+        legs = range(len(SIDES))
+        # The contact points: the soles (heel and ball per foot), then the seat's (per thigh).
+        soles = [('foot', leg, *point) for leg in legs for point in body.sole_points()]
+        seat = [('thigh', leg, -SEAT_TISSUE_M, -f * seg.thigh_m) for leg in legs
+                for f in SEAT_POINTS]
+        self.chain = Chain(body, self.index, self.nv, soles + seat)
+        n = len(soles) + len(seat)
+        self._sole_x, self._sole_z = np.arange(len(soles)), n + np.arange(len(soles))
+        self._seat_x = len(soles) + np.arange(len(seat))
+        self._seat_z = n + self._seat_x
+        self._seat_rows = np.concatenate((self._seat_x, self._seat_z))
+        # Joint centres, for outputs: hip, knee, ankle of each leg.
+        self.joint_chain = Chain(body, self.index, self.nv,
+                                 [(link, leg, 0.0, 0.0) for leg in legs
+                                  for link in ('thigh', 'shank', 'foot')])
         self.handle = (env.handle_forward_m, env.handle_height_m)
-        self._seat_pack = (env.seat_height_m, env.seat_front_m, env.seat_stiffness_n_m,
-                           env.seat_damping_n_s_m)
         self.reach_m = seg.upper_arm_m + seg.forearm_m
         self.seated_hip_z = env.seat_height_m + SEAT_TISSUE_M
         self.standing_hip_z = seg.ankle_height_m + seg.shank_m + seg.thigh_m
         self.seated_shoulder_x = -seg.thigh_m + seg.trunk_m * math.sin(SEATED_TRUNK_LEAN_RAD)
+        # Passive moments of the six leg joints (contract order), vectorised.
         damp = 1.0 if options.damping else 0.0
-        self._passive_pack = tuple(
-            (p.low_rad, p.high_rad, p.k_low_nm, p.k_high_nm, p.slope_per_rad,
-             damp * p.damping_nm_s_rad)
-            for p in (profile.passive[j] for j in ('ankle', 'knee', 'hip')))
-        self._neck_k = profile.neck_stiffness_nm_rad
+        specs = [profile.passive[name.split('_')[0]] for name in JOINT_NAMES]
+        self._low = np.array([p.low_rad for p in specs])
+        self._high = np.array([p.high_rad for p in specs])
+        self._k_low = np.array([p.k_low_nm for p in specs])
+        self._k_high = np.array([p.k_high_nm for p in specs])
+        self._slope = np.array([p.slope_per_rad for p in specs])
+        self._joint_damping = damp * np.array([p.damping_nm_s_rad for p in specs])
         self._stop_damping = damp * STOP_DAMPING_S_RAD
-        self._neck_d = damp * profile.neck_damping_nm_s_rad
-        hamstrings = [profile.muscles[f'hamstrings_{s}'].max_torque_nm for s in ('left', 'right')]
-        self._spastic = [profile.spasticity[side] for side in ('left', 'right')]
-        self._spastic_max = [h * sp.gain * self.conditions.spasticity_scale
-                             for h, sp in zip(hamstrings, self._spastic)]
+        self._neck = (profile.neck_stiffness_nm_rad, damp * profile.neck_damping_nm_s_rad)
+        width = body.hip_width_m
+        self._obliquity = (profile.obliquity_stiffness_nm_rad / width ** 2,
+                           damp * profile.obliquity_damping_nm_s_rad / width ** 2)
+        self._spastic = [profile.spasticity[side] for side in SIDES]
+        self._spastic_max = [profile.muscles[f'hamstrings_{side}'].max_torque_nm * sp.gain *
+                             self.conditions.spasticity_scale
+                             for side, sp in zip(SIDES, self._spastic)]
+        # The obliquity constraint: obliquity_left + obliquity_right = 0.
+        self._obliquity_row = np.zeros((1, self.nv))
+        self._obliquity_row[0, self.carriers] = 1.0
+        self.soles = contact.Soles(env.ground_friction, self._sole_x, self._sole_z, [2 * n],
+                                   2 * n + 1)
+        self.cushion = contact.Cushion(env.seat_height_m, env.seat_front_m,
+                                       env.seat_stiffness_n_m, env.seat_damping_n_s_m,
+                                       2 * len(SEAT_POINTS))
         self.reset('seated')
 
     # ----------------------------------------------------------------- state and postures
+    def posture(self, ankle: float, knee: float, hip: float, neck: float = 0.0) -> np.ndarray:
+        """Return q with both legs at these angles (rad) and both feet flat, ankles at x = 0."""
+        seg = self.profile.segments
+        shank = ankle                 # the foot flat: the shank's angle is the dorsiflexion
+        thigh = shank - knee
+        pitch = thigh + hip
+        knee_x, knee_z = seg.shank_m * math.sin(shank), seg.ankle_height_m + \
+            seg.shank_m * math.cos(shank)
+        hip_x, hip_z = knee_x + seg.thigh_m * math.sin(thigh), knee_z + \
+            seg.thigh_m * math.cos(thigh)
+        q = np.zeros(self.nv)
+        q[[self.ix, self.iz, self.ip, self.ineck]] = hip_x, hip_z, pitch, neck
+        for side in SIDES:
+            for name, value in (('ankle', ankle), ('knee', knee), ('hip', hip)):
+                q[self.index[f'{name}_{side}']] = value
+        return q
+
     def seated_posture(self) -> np.ndarray:
-        """Return q seated: shank vertical, thigh horizontal, trunk leaning slightly forward."""
-        return np.array([0.0, 0.5 * math.pi, 0.5 * math.pi + SEATED_TRUNK_LEAN_RAD, 0.0])
+        """Return q seated: shanks vertical, thighs horizontal, trunk leaning slightly forward."""
+        return self.posture(0.0, 0.5 * math.pi, 0.5 * math.pi + SEATED_TRUNK_LEAN_RAD)
 
     def standing_posture(self) -> np.ndarray:
         """Return q standing: knees and hips nearly straight, trunk upright."""
-        return np.array([0.02, 0.03, 0.01 + STANDING_TRUNK_LEAN_RAD, 0.0])
+        return self.posture(0.02, 0.03, 0.01 + STANDING_TRUNK_LEAN_RAD)
 
     def reset(self, posture: str = 'seated', q: Optional[Sequence[float]] = None,
               v: Optional[Sequence[float]] = None) -> None:
-        """Reset time, state, muscles (rested, relaxed), spasticity and arm effort."""
+        """Reset time, state, contacts, muscles (rested, relaxed), spasticity and arm effort."""
         if q is None:
             if posture not in ('seated', 'standing'):
                 raise ValueError(f"posture must be 'seated' or 'standing', got {posture!r}")
             q = self.seated_posture() if posture == 'seated' else self.standing_posture()
         self.q = np.array(q, float)
-        self.v = np.zeros(4) if v is None else np.array(v, float)
+        self.v = np.zeros(self.nv) if v is None else np.array(v, float)
         self.t = 0.0
         self.muscles.rest()
         self.spasm = [0.0, 0.0]
         self.arm_share = self.conditions.arm_share
-        self.seat_force = (0.0, 0.0)
         self.arm_force = (0.0, 0.0)
-        self.tether_force = (0.0, 0.0)
         self.arm_moment = 0.0
-        self._slow_total = [0.0, 0.0, 0.0, 0.0]
-        self.ground_tension_count = 0
-        self.delivered = (np.zeros(8), np.zeros(8))
+        self._tau_slow = np.zeros(self.nv)
+        points = self.chain.evaluate(self.q, self.v)
+        if self.options.ground:
+            self.soles.reset(points.position[self._sole_x])
+        else:
+            self.soles.disable()
+        self.cushion.reset(points.position[self._seat_x])
+        self.forces = self._zero_forces()
+        self.min_sole_force_n = 0.0     # the most negative normal force any stage saw
+        self.delivered = (np.zeros(NUM_CHANNELS), np.zeros(NUM_CHANNELS))
         self._last_stimulation = None
+        self._cache = None
+
+    def _zero_forces(self) -> Forces:
+        count = 2 * len(SEAT_POINTS)
+        return Forces(np.zeros(4), np.zeros(2), np.zeros(count), np.zeros(count), (0.0, 0.0))
+
+    def joint_index(self, name: str) -> int:
+        """Return the index in q and v of the contract joint ``name`` (e.g. ``knee_left``)."""
+        if name not in JOINT_NAMES:
+            raise KeyError(f'unknown joint {name!r}; known: {JOINT_NAMES}')
+        return self.index[name]
 
     # ------------------------------------------------------------------------ stimulation
     def set_stimulation(self, pulse_width_us: Sequence[float], current_ma: Sequence[float],
@@ -206,11 +281,12 @@ class Plant:
         # Once per period; plain floats. NaN or negative values deliver nothing.
         pw = [float(x) for x in pulse_width_us]
         cur = [float(x) for x in current_ma]
-        if len(pw) != 8 or len(cur) != 8:
-            raise ValueError('pulse_width_us and current_ma need 8 values each')
-        freq = [self._default_hz] * 8 if frequency_hz is None else \
+        if len(pw) != NUM_CHANNELS or len(cur) != NUM_CHANNELS:
+            raise ValueError(f'pulse_width_us and current_ma need {NUM_CHANNELS} values each')
+        freq = [self._default_hz] * NUM_CHANNELS if frequency_hz is None else \
             [float(x) for x in frequency_hz]
-        ppp = [1.0] * 8 if pulses_per_period is None else [float(x) for x in pulses_per_period]
+        ppp = [1.0] * NUM_CHANNELS if pulses_per_period is None else \
+            [float(x) for x in pulses_per_period]
         pw = [x if x > 0.0 else 0.0 for x in pw]     # also maps NaN to 0
         cur = [x if x > 0.0 else 0.0 for x in cur]
         key = (pw, cur, freq, ppp)
@@ -227,65 +303,74 @@ class Plant:
         self.muscles.set_stimulation(m_pw, m_cur, m_f, m_p)
 
     # ------------------------------------------------------------------------- kinematics
-    def absolute_angles(self, q: Optional[np.ndarray] = None) -> Tuple[float, ...]:
-        """Return each link's angle from the vertical, forward positive (shank..head)."""
-        q = self.q if q is None else q
-        shank = AXIS_SIGN[0] * q[0]
-        thigh = shank + AXIS_SIGN[1] * q[1]
-        trunk = thigh + AXIS_SIGN[2] * q[2]
-        return shank, thigh, trunk, trunk + AXIS_SIGN[3] * q[3]
-
     def points(self, q: Optional[np.ndarray] = None) -> Dict[str, Tuple[float, float]]:
-        """Return the (x, z) of ankle, knee, hip, shoulder and head top in the world."""
-        x, z = 0.0, self.body.ankle_height_m
-        result = {'ankle': (x, z)}
-        for name, phi, length in zip(('knee', 'hip', 'shoulder', 'head_top'),
-                                     self.absolute_angles(q), self._lengths):
-            s, c = _u(phi)
-            x, z = x + length * s, z + length * c
-            result[name] = (x, z)
+        """Return the (x, z) of the pelvis, shoulder, head top and each side's joints and sole."""
+        q = self.q if q is None else np.asarray(q, float)
+        zero = np.zeros(self.nv)
+        joints = self.joint_chain.evaluate(q, zero).position
+        contacts = self.chain.evaluate(q, zero).position
+        seg = self.profile.segments
+        pitch, neck = q[self.ip], q[self.ineck]
+        ox, oz = q[self.ix], q[self.iz]
+        sx, sz = ox + seg.trunk_m * math.sin(pitch), oz + seg.trunk_m * math.cos(pitch)
+        result = {'pelvis': (float(ox), float(oz)), 'shoulder': (float(sx), float(sz)),
+                  'head_top': (float(sx + seg.head_neck_m * math.sin(pitch + neck)),
+                               float(sz + seg.head_neck_m * math.cos(pitch + neck)))}
+        n, m = self.joint_chain.count, self.chain.count
+        for leg, side in enumerate(SIDES):
+            for k, name in enumerate(('hip', 'knee', 'ankle')):
+                i = 3 * leg + k
+                result[f'{name}_{side}'] = (float(joints[i]), float(joints[n + i]))
+            for k, name in enumerate(('heel', 'ball')):
+                i = 2 * leg + k
+                result[f'{name}_{side}'] = (float(contacts[i]), float(contacts[m + i]))
         return result
-
-    def joint_index(self, name: str) -> int:
-        """Return the index in q and v of the contract joint ``name`` (e.g. ``knee_left``)."""
-        if name not in JOINT_NAMES:
-            raise KeyError(f'unknown joint {name!r}; known: {JOINT_NAMES}')
-        return {'ankle': 0, 'knee': 1, 'hip': 2}[name.split('_')[0]]
 
     def joint_states(self) -> Tuple[Dict[str, float], Dict[str, float]]:
         """Return the true angles and velocities under the contract's joint names."""
-        ankle, knee, hip = self.q[0], self.q[1], self.q[2]
-        angles = {'hip': hip, 'knee': knee, 'ankle': ankle}
-        rates = {'hip': self.v[2], 'knee': self.v[1], 'ankle': self.v[0]}
-        return ({f'{j}_{s}': float(angles[j]) for s in ('left', 'right') for j in angles},
-                {f'{j}_{s}': float(rates[j]) for s in ('left', 'right') for j in rates})
+        angles, rates = self.q[self.joints].tolist(), self.v[self.joints].tolist()
+        return dict(zip(JOINT_NAMES, angles)), dict(zip(JOINT_NAMES, rates))
+
+    def obliquity_rad(self) -> float:
+        """Return the pelvic obliquity (rad, left hip higher positive)."""
+        s = self.q[self.carriers]
+        return float(math.atan2(s[0] - s[1], self.body.hip_width_m))
 
     # --------------------------------------------------------------------- slow forces
     def _update_slow(self, dt: float) -> None:
-        # Once per control period, plain floats: muscle states, spasticity, voluntary arms.
+        # Once per control period: muscle states, spasticity, voluntary arms.
         self.muscles.update(dt)
-        q, v = self.q.tolist(), self.v.tolist()
-        tau = [0.0, 0.0, 0.0, 0.0]
+        tau = np.zeros(self.nv)
         if self.options.spasticity:
-            speed = abs(v[1])
             for side, sp in enumerate(self._spastic):
+                speed = abs(float(self.v[self.knees[side]]))
                 drive = min(1.0, max(0.0, (speed - sp.velocity_threshold_rad_s)
                                      / sp.velocity_threshold_rad_s))
                 gain = 1.0 - math.exp(-dt / sp.time_constant_s)
                 self.spasm[side] += (drive - self.spasm[side]) * gain
-                tau[1] += self._spastic_max[side] * self.spasm[side]
+                tau[self.knees[side]] += self._spastic_max[side] * self.spasm[side]
         if self.options.arms:
-            self._arm_forces(dt, q, v, tau)
+            self._arm_forces(dt, tau)
         else:
             self.arm_force, self.arm_moment = (0.0, 0.0), 0.0
         self._tau_slow = tau
 
-    def _arm_forces(self, dt: float, q: list, v: list, tau: list) -> None:
+    def _shoulder(self, q: np.ndarray, v: np.ndarray) -> Tuple[float, ...]:
+        """Return the shoulder's x, z, vx, vz and its lever arm (x, z) from the pelvis origin."""
+        length = self.profile.segments.trunk_m
+        pitch, rate = float(q[self.ip]), float(v[self.ip])
+        rx, rz = length * math.sin(pitch), length * math.cos(pitch)
+        return (float(q[self.ix]) + rx, float(q[self.iz]) + rz, float(v[self.ix]) + rate * rz,
+                float(v[self.iz]) - rate * rx, rx, rz)
+
+    def _arm_forces(self, dt: float, tau: np.ndarray) -> None:
         arm = self.profile.arm_effort
-        joints, (sx, sz), (vx, vz), trunk_angle, trunk_rate = self._shoulder_chain(q, v)
-        hip_z = joints[2][1]
-        # Voluntary support: reacts to knee flexion velocity over comfort, after a lag.
-        flexion = max(0.0, v[1] - arm.comfort_velocity_rad_s)
+        sx, sz, vx, _, rx, rz = self._shoulder(self.q, self.v)
+        hip_z = float(self.q[self.iz])
+        trunk_angle, trunk_rate = float(self.q[self.ip]), float(self.v[self.ip])
+        # Voluntary support: reacts to knee flexion velocity over comfort (the faster knee),
+        # after a lag.
+        flexion = max(0.0, float(np.max(self.v[self.knees])) - arm.comfort_velocity_rad_s)
         target = min(arm.share_max, self.conditions.arm_share + arm.reaction_gain_s_rad *
                      self.conditions.arm_reaction_scale * flexion)
         self.arm_share += (target - self.arm_share) * (1.0 - math.exp(-dt / arm.reaction_time_s))
@@ -295,8 +380,11 @@ class Plant:
         up = min(1.0, max(0.0, (hip_z - self.seated_hip_z) /
                           (self.standing_hip_z - self.seated_hip_z)))
         # Off the seat the arms bring the shoulders over the ankles (x = 0); seated they hold
-        # them where the seated posture puts them, blended by the hip's height.
-        x_ref = (1.0 - up) * self.seated_shoulder_x
+        # them where the seated posture puts them, blended by the hip's height. While the
+        # quadriceps are driven the patient pulls the shoulders forward over the feet (the
+        # rise of a sit-to-stand needs the centre of mass over them before seat-off).
+        rise = float(np.mean(self.muscles.activation[self._quadriceps]))
+        x_ref = (1.0 - max(up, min(1.0, rise))) * self.seated_shoulder_x
         fx = -arm.horizontal_stiffness_n_m * (sx - x_ref) - arm.horizontal_damping_n_s_m * vx
         fx = reach * max(-arm.horizontal_max_n, min(arm.horizontal_max_n, fx))
         lean_ref = (1.0 - up) * SEATED_TRUNK_LEAN_RAD + up * STANDING_TRUNK_LEAN_RAD
@@ -304,119 +392,48 @@ class Plant:
             arm.trunk_damping_nm_s_rad * trunk_rate
         self.arm_moment = reach * max(-arm.trunk_max_nm, min(arm.trunk_max_nm, moment))
         self.arm_force = (fx, fz)
-        # Generalised forces of the shoulder force and trunk moment: s_j ((p - p_j) x F)_y + M.
-        for index, (jx, jz) in enumerate(joints):
-            tau[index] += AXIS_SIGN[index] * ((sz - jz) * fx - (sx - jx) * fz + self.arm_moment)
+        # A force at the shoulder and a moment on the trunk: the root's generalised forces.
+        tau[self.ix] += fx
+        tau[self.iz] += fz
+        tau[self.ip] += rz * fx - rx * fz + self.arm_moment
 
     # --------------------------------------------------------------------- fast forces
-    def _passive_torques(self, q: Sequence[float], v: Sequence[float]) -> list:
-        # Hot path (four times per step): plain floats, parameters pre-packed in __init__.
-        if not self.options.passive:
-            return [0.0, 0.0, 0.0, 0.0]
-        tau = [0.0, 0.0, 0.0, 0.0]
+    def _passive(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> None:
+        angle, rate = q[self.joints], v[self.joints]
         hunt = self._stop_damping
-        for index, (low, high, k_low, k_high, slope, damping) in enumerate(self._passive_pack):
-            angle = q[index]
-            x_low = slope * (low - angle)
-            x_high = slope * (angle - high)
-            rate = v[index]
-            moment = 0.0
-            # Hunt-Crossley style stop damping: the end-of-range moment grows with the rate of
-            # going further in (never pulls), so hitting a range end dissipates energy.
-            if x_low > EXP_FLOOR:
-                moment += k_low * (math.exp(x_low) if x_low <= EXP_KNEE else
-                                   _exp_linear(x_low)) * max(0.0, 1.0 - hunt * rate)
-            if x_high > EXP_FLOOR:
-                moment -= k_high * (math.exp(x_high) if x_high <= EXP_KNEE else
-                                    _exp_linear(x_high)) * max(0.0, 1.0 + hunt * rate)
-            tau[index] = moment - damping * rate
-        tau[3] = -self._neck_k * q[3] - self._neck_d * v[3]
-        return tau
+        # Hunt-Crossley style stop damping: the end-of-range moment grows with the rate of
+        # going further in (never pulls), so hitting a range end dissipates energy.
+        low = self._k_low * _exp_linear(self._slope * (self._low - angle)) * np.maximum(
+            0.0, 1.0 - hunt * rate)
+        high = self._k_high * _exp_linear(self._slope * (angle - self._high)) * np.maximum(
+            0.0, 1.0 + hunt * rate)
+        tau[self.joints] += low - high - self._joint_damping * rate
+        stiffness, damping = self._neck
+        tau[self.ineck] -= stiffness * q[self.ineck] + damping * v[self.ineck]
+        # Obliquity: potential k/2 ((s_l - s_r) / w)^2 on the two hip joints' offsets.
+        k, c = self._obliquity
+        spread = (q[self.carriers[0]] - q[self.carriers[1]],
+                  v[self.carriers[0]] - v[self.carriers[1]])
+        moment = k * spread[0] + c * spread[1]
+        tau[self.carriers[0]] -= moment
+        tau[self.carriers[1]] += moment
 
     def elastic_energy(self, q: Optional[np.ndarray] = None) -> float:
         """Return the potential energy (J) stored in the passive elastic moments."""
         q = self.q if q is None else q
         if not self.options.passive:
             return 0.0
-        total = 0.5 * self.profile.neck_stiffness_nm_rad * q[3] ** 2
-        for index, (low, high, k_low, k_high, slope, _) in enumerate(self._passive_pack):
-            for k, x in ((k_low, slope * (low - q[index])), (k_high, slope * (q[index] - high))):
-                if x > EXP_FLOOR:
-                    total += k / slope * _exp_linear_integral(x)
-        return total
+        angle = q[self.joints]
+        total = self._k_low / self._slope * _exp_linear_integral(self._slope * (self._low - angle))
+        total = total + self._k_high / self._slope * _exp_linear_integral(
+            self._slope * (angle - self._high))
+        spread = q[self.carriers[0]] - q[self.carriers[1]]
+        return float(np.sum(total) + 0.5 * self._neck[0] * q[self.ineck] ** 2 +
+                     0.5 * self._obliquity[0] * spread ** 2)
 
-    def _seat(self, q: Sequence[float], v: Sequence[float], tau: list) -> Tuple[float, float]:
-        seat_height, seat_front, stiffness, damping = self._seat_pack
-        shank, thigh = AXIS_SIGN[0] * q[0], AXIS_SIGN[0] * q[0] + AXIS_SIGN[1] * q[1]
-        ws, wt = AXIS_SIGN[0] * v[0], AXIS_SIGN[0] * v[0] + AXIS_SIGN[1] * v[1]
-        ss, cs = _u(shank)
-        st, ct = _u(thigh)
-        ls, lt = self._lengths[0], self._lengths[1]
-        kx, kz = ls * ss, self.body.ankle_height_m + ls * cs
-        # Both contact points lie within the tissue offset of the knee-hip segment.
-        if min(kz, kz + lt * ct) - SEAT_TISSUE_M > seat_height:
-            return 0.0, 0.0
-        kvx, kvz = ls * ws * cs, -ls * ws * ss
-        total_x = total_z = 0.0
-        for fraction in SEAT_POINTS:
-            along = fraction * lt
-            # Point = knee + along * u(thigh) - tissue * n(thigh), n = (cos, -sin).
-            px = kx + along * st - SEAT_TISSUE_M * ct
-            pz = kz + along * ct + SEAT_TISSUE_M * st
-            depth = seat_height - pz
-            if depth <= 0.0 or px > seat_front:
-                continue
-            pvx = kvx + wt * (along * ct + SEAT_TISSUE_M * st)
-            pvz = kvz + wt * (-along * st + SEAT_TISSUE_M * ct)
-            fz = max(0.0, stiffness * depth - damping * pvz)
-            fx = -SEAT_FRICTION * fz * math.tanh(pvx / FRICTION_VELOCITY_M_S)
-            # Generalised forces on ankle and knee: s_j * ((p - p_j) x F)_y.
-            tau[0] += AXIS_SIGN[0] * ((pz - self.body.ankle_height_m) * fx - px * fz)
-            tau[1] += AXIS_SIGN[1] * ((pz - kz) * fx - (px - kx) * fz)
-            total_x += fx
-            total_z += fz
-        return total_x, total_z
-
-    # ------------------------------------------------------------------------ integration
-    def _acceleration(self, q: np.ndarray, v: np.ndarray, slow: list) -> np.ndarray:
-        """Return the joint accelerations at (q, v) with the held slow torques ``slow``."""
-        return np.array(self._acceleration_list(q.tolist(), v.tolist(), slow))
-
-    def _acceleration_list(self, ql: list, vl: list, slow: list) -> list:
-        # Hot path (four times per step): plain floats, one conversion each way.
-        tau = self._passive_torques(ql, vl)
-        if self.options.seat:
-            self.seat_force = self._seat(ql, vl, tau)
-        if self.options.arms:
-            self.tether_force = self._tether(ql, vl, tau)
-        if self.options.muscles:
-            # Evaluated at every stage: the eccentric torque-velocity slope is a stiff damper
-            # on the light shank, unstable if held over a control period.
-            muscle = self.muscles.joint_torques_list(ql, vl)
-            total = [a + b + c for a, b, c in zip(slow, tau, muscle)]
-        else:
-            total = [a + b for a, b in zip(slow, tau)]
-        return pin.aba(self.model, self.data, np.array(ql), np.array(vl),
-                       np.array(total)).tolist()
-
-    def _shoulder_chain(self, q: Sequence[float], v: Sequence[float]) -> tuple:
-        """Return ankle/knee/hip positions, shoulder position and velocity, trunk angle, rate."""
-        x, z = 0.0, self.body.ankle_height_m
-        vx = vz = phi = rate = 0.0
-        joints = []
-        for index in range(3):
-            joints.append((x, z))
-            phi += AXIS_SIGN[index] * q[index]
-            rate += AXIS_SIGN[index] * v[index]
-            s, c = math.sin(phi), math.cos(phi)
-            length = self._lengths[index]
-            x, z = x + length * s, z + length * c
-            vx, vz = vx + length * rate * c, vz - length * rate * s
-        return joints, (x, z), (vx, vz), phi, rate
-
-    def _tether(self, q: Sequence[float], v: Sequence[float], tau: list) -> Tuple[float, float]:
-        joints, (x, z), (vx, vz), _, _ = self._shoulder_chain(q, v)
-        dx, dz = self.handle[0] - x, self.handle[1] - z
+    def _tether(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> Tuple[float, float]:
+        sx, sz, vx, vz, rx, rz = self._shoulder(q, v)
+        dx, dz = self.handle[0] - sx, self.handle[1] - sz
         distance = math.hypot(dx, dz)
         stretch = distance - self.reach_m
         if stretch <= 0.0:
@@ -425,48 +442,131 @@ class Plant:
         opening = -(vx * ux + vz * uz)   # rate at which the shoulder moves away
         pull = max(0.0, ARM_TETHER_STIFFNESS_N_M * stretch + ARM_TETHER_DAMPING_N_S_M * opening)
         fx, fz = pull * ux, pull * uz
-        for index, (jx, jz) in enumerate(joints):
-            tau[index] += AXIS_SIGN[index] * ((z - jz) * fx - (x - jx) * fz)
+        tau[self.ix] += fx
+        tau[self.iz] += fz
+        tau[self.ip] += rz * fx - rx * fz
         return fx, fz
 
+    # ------------------------------------------------------------------------ integration
+    def _evaluate(self, q: np.ndarray, v: np.ndarray) -> Tuple[np.ndarray, tuple]:
+        """Return the accelerations at (q, v) under the present contact set and held forces."""
+        tau = self._tau_slow.copy()
+        if self.options.passive or self.options.damping:
+            self._passive(q, v, tau)
+        if self.options.muscles:
+            # At every stage: the eccentric torque-velocity slope is a stiff damper.
+            tau += self.muscles.joint_torques(q, v)
+        points = self.chain.evaluate(q, v)
+        pos, vel = points.position, points.velocity
+        seat = None
+        if self.options.seat:
+            fx, fz = self.cushion.forces(pos[self._seat_x], pos[self._seat_z],
+                                         vel[self._seat_x], vel[self._seat_z])
+            tau += points.jacobian[self._seat_rows].T @ np.concatenate((fx, fz))
+            seat = (fx, fz)
+        tether = self._tether(q, v, tau) if self.options.arms else (0.0, 0.0)
+        if self.soles.sliding.any():
+            tau += points.jacobian[self._sole_x].T @ self.soles.slide_force
+        rows = self.soles.rows()
+        jac = np.vstack((points.jacobian, self._obliquity_row))[rows]
+        carriers = self.carriers
+        # Pinocchio's drift of each row: J a = -gamma, with Baumgarte's terms for the error.
+        w = contact.BAUMGARTE_RATE_1_S
+        error = np.append(pos, q[carriers].sum()) - self.soles.target
+        gamma = (np.append(points.drift, 0.0) + 2.0 * w * np.append(vel, v[carriers].sum()) +
+                 w * w * error)[rows]
+        # A copy: Pinocchio returns its data.ddq, which the next stage overwrites.
+        a = pin.forwardDynamics(self.model, self.data, q, v, tau, jac, gamma, 0.0).copy()
+        return a, (self.data.lambda_c.copy(), points, seat, tether)
+
+    def _start_step(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Settle the contact set at a step's start (lift-offs, slips); return the first stage."""
+        for _ in range(8):
+            a, extra = self._evaluate(q, v)
+            x = extra[1].position[self._sole_x]
+            if not self.options.ground or not self.soles.release(extra[0], x):
+                break
+        if self.soles.sliding.any() and self.soles.hold_slides(
+                extra[0], x, extra[1].velocity[self._sole_x]) or self.soles.sliding.any():
+            a, extra = self._evaluate(q, v)
+        lam, _, seat, tether = extra
+        sole = self.soles.forces(lam)
+        self.min_sole_force_n = min(self.min_sole_force_n, float(np.min(sole.normal)))
+        self._stage = (sole, seat, tether)
+        return a
+
+    def _end_step(self) -> None:
+        """Slide the seat anchors and land the sole points that reached the floor."""
+        points = self.chain.evaluate(self.q, self.v)
+        pos, vel = points.position, points.velocity
+        if self.options.seat:
+            self.cushion.slide_anchors(pos[self._seat_x], pos[self._seat_z], vel[self._seat_x],
+                                       vel[self._seat_z])
+        if not self.options.ground:
+            return
+        x = pos[self._sole_x]
+        if not self.soles.land(x, pos[self._sole_z]):
+            return
+        full = np.vstack((points.jacobian, self._obliquity_row))
+        for _ in range(8):
+            v_after = pin.impulseDynamics(self.model, self.data, self.q, self.v,
+                                          full[self.soles.rows()], 0.0, 0.0).copy()
+            if not self.soles.lift_pulled(self.data.impulse_c, x):
+                break
+        self.v = v_after
+
+    def damping_rate(self) -> float:
+        """
+        Return the fastest damping rate of the motion (1/s) at the present state.
+
+        The largest eigenvalue of (constrained inverse inertia) x (viscous slopes of the
+        muscles, the joints' damping and the range ends' Hunt-Crossley damping).
+        """
+        q, v = self.q, self.v
+        slopes = np.zeros(self.nv)
+        if self.options.muscles:
+            np.add.at(slopes, self.muscles.angle_index, self.muscles.damping(q, v))
+        if self.options.passive or self.options.damping:
+            angle = q[self.joints]
+            stops = self._k_low * _exp_linear(self._slope * (self._low - angle)) + \
+                self._k_high * _exp_linear(self._slope * (angle - self._high))
+            slopes[self.joints] += self._joint_damping + self._stop_damping * stops
+        inverse = pin.computeMinverse(self.model, self.data, q)
+        inverse = np.triu(inverse) + np.triu(inverse, 1).T
+        rows = self.soles.rows()
+        jac = np.vstack((self.chain.evaluate(q, v).jacobian, self._obliquity_row))[rows]
+        through = inverse @ jac.T
+        inverse = inverse - through @ np.linalg.solve(jac @ through, through.T)
+        return float(np.max(np.linalg.eigvals(inverse * slopes).real))
+
     def _stiff_engaged(self) -> bool:
-        """Return whether the seat (its friction is the stiff part) or a deep range end acts."""
-        q = self.q.tolist()
-        for index, (low, high, _, _, slope, _) in enumerate(self._passive_pack):
-            if slope * (low - q[index]) > STIFF_STOP_X or slope * (q[index] - high) > STIFF_STOP_X:
-                return True
+        """Return whether the seat, a deep range end or a foot off the floor needs the fine step."""
+        # A foot that rocks or swings moves its own small inertia against the ankle's damping.
+        if self.options.ground and not self.soles.touching.all():
+            return True
+        angle = self.q[self.joints]
+        if np.any(self._slope * (self._low - angle) > STIFF_STOP_X) or \
+                np.any(self._slope * (angle - self._high) > STIFF_STOP_X):
+            return True
         if not self.options.seat:
             return False
-        seat_height, seat_front = self._seat_pack[0], self._seat_pack[1]
-        shank = AXIS_SIGN[0] * q[0]
-        thigh = shank + AXIS_SIGN[1] * q[1]
-        knee_x = self._lengths[0] * math.sin(shank)
-        knee_z = self.body.ankle_height_m + self._lengths[0] * math.cos(shank)
-        st, ct = math.sin(thigh), math.cos(thigh)
-        for fraction in SEAT_POINTS:
-            along = fraction * self._lengths[1]
-            px = knee_x + along * st - SEAT_TISSUE_M * ct
-            pz = knee_z + along * ct + SEAT_TISSUE_M * st
-            if pz < seat_height + STIFF_MARGIN_M and px < seat_front + STIFF_MARGIN_M:
-                return True
-        return False
+        pos = self.chain.evaluate(self.q, self.v).position
+        return self.cushion.engaged(pos[self._seat_x], pos[self._seat_z], STIFF_MARGIN_M)
 
-    def _rk4_step(self, q: list, v: list, slow: list, h: float) -> Tuple[list, list]:
-        # Classical RK4 on (q, v) in plain floats (4-vectors: faster than numpy here).
-        f = self._acceleration_list
-        a1 = f(q, v, slow)
-        v2 = [x + 0.5 * h * y for x, y in zip(v, a1)]
-        a2 = f([x + 0.5 * h * y for x, y in zip(q, v)], v2, slow)
-        v3 = [x + 0.5 * h * y for x, y in zip(v, a2)]
-        a3 = f([x + 0.5 * h * y for x, y in zip(q, v2)], v3, slow)
-        v4 = [x + h * y for x, y in zip(v, a3)]
-        a4 = f([x + h * y for x, y in zip(q, v3)], v4, slow)
+    def _rk4_step(self, h: float) -> None:
+        q, v = self.q, self.v
+        f = self._evaluate
+        a1 = self._start_step(q, v)
+        v2 = v + 0.5 * h * a1
+        a2 = f(q + 0.5 * h * v, v2)[0]
+        v3 = v + 0.5 * h * a2
+        a3 = f(q + 0.5 * h * v2, v3)[0]
+        v4 = v + h * a3
+        a4 = f(q + h * v3, v4)[0]
         c = h / 6.0
-        q_next = [x + c * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-                  for x, b1, b2, b3, b4 in zip(q, v, v2, v3, v4)]
-        v_next = [x + c * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-                  for x, b1, b2, b3, b4 in zip(v, a1, a2, a3, a4)]
-        return q_next, v_next
+        self.q = q + c * (v + 2.0 * v2 + 2.0 * v3 + v4)
+        self.v = v + c * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        self._end_step()
 
     def advance(self, duration_s: float) -> None:
         """Integrate ``duration_s`` with the present stimulation (in control-period chunks)."""
@@ -475,25 +575,43 @@ class Plant:
         while remaining > 1e-12:
             chunk = min(CONTROL_CHUNK_S, remaining)
             self._update_slow(chunk)
-            slow = self._tau_slow
-            self._slow_total = slow
             step = dt if self._stiff_engaged() else max(dt, self.options.free_dt_s)
-            steps = max(1, int(round(chunk / step)))
+            steps = max(1, int(round(chunk / step)),
+                        math.ceil(chunk * self.damping_rate() / RK4_DAMPING_LIMIT))
             h = chunk / steps
-            q, v = self.q.tolist(), self.v.tolist()
-            if self.options.integrator == 'rk4':
-                for _ in range(steps):
-                    q, v = self._rk4_step(q, v, slow, h)
-            else:
-                for _ in range(steps):
-                    a = self._acceleration_list(q, v, slow)
-                    v = [x + h * y for x, y in zip(v, a)]
-                    q = [x + h * y for x, y in zip(q, v)]
-            self.q, self.v = np.array(q), np.array(v)
+            for index in range(steps):
+                self._rk4_step(h)
+                if index == 0:
+                    self._record_forces()
             self.t += chunk
             remaining -= chunk
+        self._cache = None
+
+    def _record_forces(self) -> None:
+        sole, seat, tether = self._stage
+        count = 2 * len(SEAT_POINTS)
+        seat_x, seat_z = seat if seat is not None else (np.zeros(count),
+                                                                      np.zeros(count))
+        self.forces = Forces(sole.normal, sole.horizontal, seat_x, seat_z, tether)
 
     # --------------------------------------------------------------------------- outputs
+    def current_forces(self) -> Forces:
+        """Return the external forces at the present state (evaluated once per state)."""
+        if self._cache is None:
+            self._start_step(self.q, self.v)
+            self._record_forces()
+            self._cache = self.forces
+        return self._cache
+
+    @property
+    def seat_force(self) -> Tuple[float, float]:
+        """Return the seat's total force on the body (x, z; N) at the last step's start."""
+        return float(np.sum(self.forces.seat_x)), float(np.sum(self.forces.seat_z))
+
+    def seat_forces_per_side(self) -> np.ndarray:
+        """Return the seat's vertical force under each thigh (N), left then right."""
+        return self.forces.seat_z.reshape(len(SIDES), -1).sum(axis=1)
+
     def energy(self) -> float:
         """Return the mechanical energy in joules: kinetic, gravity (Pinocchio), elastic."""
         kinetic = pin.computeKineticEnergy(self.model, self.data, self.q, self.v)
@@ -505,48 +623,45 @@ class Plant:
         q = self.q if q is None else np.asarray(q, float)
         return np.array(pin.computeGeneralizedGravity(self.model, self.data, q))
 
-    def ground_reaction(self) -> Tuple[float, float, float]:
+    def ground_reaction(self) -> np.ndarray:
         """
-        Return the ground's force on both feet (Fx, Fz, N) and the COP x from the ankle (m).
+        Return the floor's force on each foot: rows left, right; columns Fx, Fz (N), COP x (m).
 
-        From the moving links' momentum rate (Pinocchio COM acceleration), gravity, seat and arm
-        forces, and the foot's moment balance about the ankle (the passive ankle moment is the
-        only moment the ankle transmits).
+        The centre of pressure is in world x (the ankles stand at 0); NaN for a foot in the air.
         """
-        # Acceleration at the present state, with the forces held over this period.
-        a = self._acceleration(self.q, self.v, self._slow_total)
-        pin.centerOfMass(self.model, self.data, self.q, self.v, a)
-        moving = sum(link.mass_kg for link in self.body.links)
-        acom = self.data.acom[0]
-        sum_ma = acom * self.data.mass[0]
-        hands_x, hands_z = self.hand_force()
-        fos_x = sum_ma[0] - self.seat_force[0] - hands_x
-        fos_z = sum_ma[2] + moving * GRAVITY - self.seat_force[1] - hands_z
-        foot_weight = self.body.foot_mass_kg * GRAVITY
-        fx, fz = fos_x, fos_z + foot_weight
-        ankle_tau = self._passive_torques(self.q.tolist(), self.v.tolist())[0]
-        if fz <= 1e-6:
-            self.ground_tension_count += 1
-            return fx, fz, 0.0
-        foot_x = FOOT_COM_FRACTION * self.body.foot_length_m
-        cop = (foot_x * foot_weight - AXIS_SIGN[0] * ankle_tau -
-               self.body.ankle_height_m * fx) / fz
-        return fx, fz, cop
+        forces = self.current_forces()
+        x = self.chain.evaluate(self.q, self.v).position[self._sole_x]
+        result = np.zeros((len(SIDES), 3))
+        for foot in range(len(SIDES)):
+            span = slice(2 * foot, 2 * foot + 2)
+            fz = float(np.sum(forces.sole_normal[span]))
+            cop = float(np.dot(forces.sole_normal[span], x[span]) / fz) if fz > 0.0 \
+                else math.nan
+            result[foot] = (forces.sole_horizontal[foot], fz, cop)
+        return result
 
     def insole_forces(self) -> np.ndarray:
         """Return the six insole cell forces (N): left heel, 1st, 5th, right heel, 1st, 5th."""
-        _, fz, cop = self.ground_reaction()
-        if fz <= 0.0:
-            return np.zeros(6)
-        from_heel = cop + HEEL_BEHIND_ANKLE_FRACTION * self.body.foot_length_m
-        fore = min(1.0, max(0.0, (from_heel - HEEL_CELL_M) / (FORE_CELL_M - HEEL_CELL_M)))
-        side = 0.5 * fz
-        cells = [side * (1.0 - fore), 0.5 * side * fore, 0.5 * side * fore]
-        return np.array(cells + cells)
+        reaction = self.ground_reaction()
+        points = self.points()
+        cells = []
+        for foot, side in enumerate(SIDES):
+            _, fz, cop = reaction[foot]
+            if not fz > 0.0:
+                cells += [0.0, 0.0, 0.0]
+                continue
+            # The COP along the sole from the heel pad; the insole bends between its cells.
+            heel, ball = np.array(points[f'heel_{side}']), np.array(points[f'ball_{side}'])
+            along = HEEL_CONTACT_M + (cop - heel[0]) / (ball[0] - heel[0]) * (
+                self.body.ball_x_m - self.body.heel_x_m)
+            fore = min(1.0, max(0.0, (along - HEEL_CELL_M) / (FORE_CELL_M - HEEL_CELL_M)))
+            cells += [fz * (1.0 - fore), 0.5 * fz * fore, 0.5 * fz * fore]
+        return np.array(cells)
 
     def hand_force(self) -> Tuple[float, float]:
         """Return the total force (x, z; N) the handles exert on the patient through the arms."""
-        return (self.arm_force[0] + self.tether_force[0], self.arm_force[1] + self.tether_force[1])
+        tether = self.forces.tether
+        return (self.arm_force[0] + tether[0], self.arm_force[1] + tether[1])
 
     def handle_forces(self) -> list:
         """
@@ -560,8 +675,10 @@ class Plant:
         return [left * fx, 0.0, left * fz, (1 - left) * fx, 0.0, (1 - left) * fz]
 
     def segment_rates(self) -> Dict[str, float]:
-        """Return the sagittal angular velocity of pelvis, thighs, shanks, feet (rad/s)."""
-        shank = AXIS_SIGN[0] * self.v[0]
-        thigh = shank + AXIS_SIGN[1] * self.v[1]
-        pelvis = thigh + AXIS_SIGN[2] * self.v[2]
-        return {'pelvis': pelvis, 'thigh': thigh, 'shank': shank, 'foot': 0.0}
+        """Return the sagittal angular velocity of the pelvis and each side's segments (rad/s)."""
+        rates = self.chain.link_rates(self.v)
+        result = {'pelvis': float(rates[0])}
+        for leg, side in enumerate(SIDES):
+            for k, link in enumerate(('thigh', 'shank', 'foot')):
+                result[f'{link}_{side}'] = float(rates[1 + 3 * leg + k])
+        return result
