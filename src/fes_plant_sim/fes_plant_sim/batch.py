@@ -19,9 +19,10 @@ import sys
 import time
 from typing import Any, Callable, Dict, List, Optional, Sequence, TextIO
 
+from fes_common.contract import JOINT_NAMES, MUSCLES
 from fes_plant_sim import sensors
-from fes_plant_sim.patient import load_named, MUSCLES, Profile
-from fes_plant_sim.plant import JOINT_NAMES, Plant, PlantOptions, TrialConditions
+from fes_plant_sim.patient import load_named, Profile
+from fes_plant_sim.plant import Plant, PlantOptions, TrialConditions
 import numpy as np
 
 CONTROL_PERIOD_S = 0.01   # the goniometer's 100 Hz (docs/contracts.md)
@@ -45,15 +46,27 @@ class Trace:
     delivered_current_ma: np.ndarray  # (N, 8)
     hand_forces_n: np.ndarray         # (N, 6): left x, y, z, right x, y, z on the patient
     seat_force_n: np.ndarray          # (N, 2): x, z on the patient
+    seat_side_n: np.ndarray           # (N, 2): the seat's vertical force under each thigh
+    sole_normal_n: np.ndarray         # (N, 4): floor under heel, ball left, heel, ball right
+    ground_horizontal_n: np.ndarray   # (N, 2): the floor's horizontal force per foot
     phase: List[Any] = field(default_factory=list)
     seated_at_s: Optional[float] = None
     wall_s: float = 0.0
     cpu_s: float = 0.0
 
+    def seat_contact_index(self, threshold_n: float = 1.0) -> Optional[int]:
+        """Return the first period at which the seat carries weight (after the first period)."""
+        index = np.flatnonzero(self.seat_force_n[1:, 1] > threshold_n)
+        return None if index.size == 0 else int(index[0]) + 1
+
     def at_seat_contact(self, name: str, threshold_n: float = 1.0) -> Optional[float]:
-        """Return velocity ``name`` (rad/s) at the first period the seat carries weight."""
-        index = np.flatnonzero(self.seat_force_n[:, 1] > threshold_n)
-        return None if index.size == 0 else float(self.velocities[name][index[0]])
+        """Return velocity ``name`` (rad/s) as the seat starts carrying weight."""
+        index = self.seat_contact_index(threshold_n)
+        return None if index is None else float(self.velocities[name][index])
+
+    def peak_seat_force_n(self) -> float:
+        """Return the largest vertical seat force of the trial (N)."""
+        return float(np.max(self.seat_force_n[:, 1])) if len(self.t) else 0.0
 
     def real_time_factor(self, cpu: bool = False) -> float:
         """Return simulated seconds per wall (or this process's CPU) second of this trial."""
@@ -93,7 +106,8 @@ def run_trial(profile: Profile, controller: Any, duration_s: float, envelope: An
     controller.reset()
     steps = int(round(duration_s / CONTROL_PERIOD_S))
     # Rows are appended as plain lists (cheaper per period) and stacked at the end.
-    names = ('t', 'ang', 'vel', 'cmd', 'pw', 'cur', 'hands', 'seat')
+    names = ('t', 'ang', 'vel', 'cmd', 'pw', 'cur', 'hands', 'seat', 'sides', 'soles',
+             'ground')
     rows: Dict[str, list] = {name: [] for name in names}
     phases: List[Any] = []
     previous = None
@@ -127,10 +141,14 @@ def run_trial(profile: Profile, controller: Any, duration_s: float, envelope: An
         rows['cmd'].append(list(pw))
         rows['pw'].append(list(out_pw))
         rows['cur'].append(list(out_cur))
-        rows['hands'].append(plant.handle_forces())
-        rows['seat'].append(plant.seat_force)
         phases.append(getattr(controller, 'phase', None))
         plant.advance(CONTROL_PERIOD_S)
+        # The forces at the period's start (the first stage of its integration).
+        rows['hands'].append(plant.handle_forces())
+        rows['seat'].append(plant.seat_force)
+        rows['sides'].append(plant.seat_forces_per_side().tolist())
+        rows['soles'].append(plant.forces.sole_normal.tolist())
+        rows['ground'].append(plant.forces.sole_horizontal.tolist())
         if seated_at is None and plant.seat_force[1] > SEATED_WEIGHT_SHARE * weight and \
                 abs(plant.v[1]) < SEATED_KNEE_SPEED_RAD_S:
             seated_at = plant.t
@@ -141,8 +159,8 @@ def run_trial(profile: Profile, controller: Any, duration_s: float, envelope: An
                                                              type(controller).__name__)),
                  arrays['t'], {j: arrays['ang'][:, i] for i, j in enumerate(JOINT_NAMES)},
                  {j: arrays['vel'][:, i] for i, j in enumerate(JOINT_NAMES)}, arrays['cmd'],
-                 arrays['pw'], arrays['cur'], arrays['hands'], arrays['seat'], phases,
-                 seated_at, time.perf_counter() - start_wall, time.process_time() - start_cpu)
+                 arrays['pw'], arrays['cur'], arrays['hands'], arrays['seat'], arrays['sides'],
+                 arrays['soles'], arrays['ground'], phases, seated_at, time.perf_counter() - start_wall, time.process_time() - start_cpu)
 
 
 class Progress:

@@ -15,7 +15,7 @@ Jacobian and drift follow by differentiating those.
 """
 
 from dataclasses import dataclass
-from typing import Mapping, Sequence, Tuple
+from typing import Mapping, Optional, Sequence, Tuple
 
 from fes_common.contract import SIDES
 from fes_plant_sim.body import AXIS_SIGN, Body
@@ -28,28 +28,26 @@ LINKS = ('thigh', 'shank', 'foot')   # the leg links a point can sit on
 class Points:
     """The points at one state: rows are every point's x, then every point's z."""
 
-    position: np.ndarray   # (2 n,)
-    jacobian: np.ndarray   # (2 n, nv)
-    velocity: np.ndarray   # (2 n,)
-    drift: np.ndarray      # (2 n,): acceleration at zero q''
-
-    @property
-    def count(self) -> int:
-        """Return the number of points."""
-        return len(self.position) // 2
+    position: np.ndarray   # (2 n + extra rows,)
+    jacobian: np.ndarray   # (2 n + extra rows, nv)
+    velocity: np.ndarray   # (2 n + extra rows,)
+    drift: np.ndarray      # (2 n + extra rows,): acceleration at zero q''
 
 
 class Chain:
     """The kinematics of one body for points given on its leg links."""
 
     def __init__(self, body: Body, index: Mapping[str, int], nv: int,
-                 points: Sequence[Tuple[str, int, float, float]]) -> None:
+                 points: Sequence[Tuple[str, int, float, float]],
+                 extra_rows: Optional[np.ndarray] = None) -> None:
         """
         Prepare for ``points``: (link in LINKS, leg index in SIDES, x, z in the link's frame).
 
         ``index`` maps joint names (pelvis_x, pelvis_z, pelvis_pitch, neck, <joint>_<side>) to
         velocity indices. A link's frame is at its proximal joint: the thigh at the hip, the
-        shank at the knee, the foot at the ankle.
+        shank at the knee, the foot at the ankle. ``extra_rows``: constant Jacobian rows appended
+        after the points' rows (their position, velocity and drift entries are left at zero for
+        the caller).
         """
         self.nv = nv
         self.ix, self.iz, self.ip = index['pelvis_x'], index['pelvis_z'], index['pelvis_pitch']
@@ -64,9 +62,11 @@ class Chain:
                 self.angles[1 + len(LINKS) * leg + link] = row.copy()
         n = len(points)
         self.count = n
+        extra = np.zeros((0, nv)) if extra_rows is None else np.asarray(extra_rows, float)
+        m = 2 * n + len(extra)
         # Position = origin + a_sin @ sin(psi) + a_cos @ cos(psi) + obliquity terms.
-        self.a_sin = np.zeros((2 * n, len(self.angles)))
-        self.a_cos = np.zeros((2 * n, len(self.angles)))
+        self.a_sin = np.zeros((m, len(self.angles)))
+        self.a_cos = np.zeros((m, len(self.angles)))
         self.leg_of = np.array([p[1] for p in points], int)
         down = {'thigh': body.thigh.length_m, 'shank': body.shank.length_m}
         for k, (link, leg, x, z) in enumerate(points):
@@ -78,12 +78,13 @@ class Chain:
                 self.a_sin[k, column] += lz
                 self.a_sin[n + k, column] -= lx
                 self.a_cos[n + k, column] += lz
-        self._origin = np.zeros((2 * n, nv))
+        self._origin = np.zeros((m, nv))
         self._origin[:n, self.ix] = 1.0
-        self._origin[n:, self.iz] = 1.0
+        self._origin[n:2 * n, self.iz] = 1.0
+        self._origin[2 * n:] = extra
         # The obliquity joint of each point's leg moves it along (sin psi_p, cos psi_p).
-        self._carrier_x = np.zeros((2 * n, nv))
-        self._carrier_z = np.zeros((2 * n, nv))
+        self._carrier_x = np.zeros((m, nv))
+        self._carrier_z = np.zeros((m, nv))
         self._carrier_x[np.arange(n), self.carriers[self.leg_of]] = 1.0
         self._carrier_z[n + np.arange(n), self.carriers[self.leg_of]] = 1.0
 
@@ -98,17 +99,17 @@ class Chain:
         sp, cp, wp = sin[0], cos[0], rate[0]
         position = self.a_sin @ sin + self.a_cos @ cos
         position[:n] += q[self.ix] + s * sp
-        position[n:] += q[self.iz] + s * cp
+        position[n:2 * n] += q[self.iz] + s * cp
         jacobian = (self.a_sin * cos - self.a_cos * sin) @ self.angles + self._origin + \
             self._carrier_x * sp + self._carrier_z * cp
         # The obliquity offset turns with the pelvis.
         jacobian[:n, self.ip] += s * cp
-        jacobian[n:, self.ip] -= s * sp
+        jacobian[n:2 * n, self.ip] -= s * sp
         velocity = jacobian @ v
         squared = rate * rate
         drift = -(self.a_sin @ (sin * squared) + self.a_cos @ (cos * squared))
         drift[:n] += 2.0 * s_rate * wp * cp - s * wp * wp * sp
-        drift[n:] += -2.0 * s_rate * wp * sp - s * wp * wp * cp
+        drift[n:2 * n] += -2.0 * s_rate * wp * sp - s * wp * wp * cp
         return Points(position, jacobian, velocity, drift)
 
     def link_angles(self, q: np.ndarray) -> np.ndarray:

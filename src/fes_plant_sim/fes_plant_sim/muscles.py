@@ -231,10 +231,12 @@ class MuscleSet:
     def joint_torques(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Return the generalised torques of all muscles, summed (the same maths, fewer calls)."""
         x = self._x_scale * v[self.angle_index]
-        # Hill's hyperbola (shortening, x > 0) or the saturating lengthening branch (x < 0).
-        fv = np.where(x >= 0.0, np.maximum((1.0 - x) / (1.0 + x / HILL_CURVATURE), 0.0),
-                      ECCENTRIC_ASYMPTOTE - (ECCENTRIC_ASYMPTOTE - 1.0) / (
-                          1.0 - ECCENTRIC_SLOPE / HILL_CURVATURE * np.minimum(x, 0.0)))
+        # Hill's hyperbola (shortening, x > 0) times the saturating lengthening branch (x < 0):
+        # each is 1 on the other side, so the product is the one that applies.
+        short, long = np.maximum(x, 0.0), np.minimum(x, 0.0)
+        fv = np.maximum((1.0 - short) / (1.0 + short / HILL_CURVATURE), 0.0) * (
+            ECCENTRIC_ASYMPTOTE - (ECCENTRIC_ASYMPTOTE - 1.0) / (
+                1.0 - ECCENTRIC_SLOPE / HILL_CURVATURE * long))
         fa = np.exp(-np.square((q[self.angle_index] - self.optimal) * self._inv_width))
         return self.action @ (self.strength() * fa * fv)
 

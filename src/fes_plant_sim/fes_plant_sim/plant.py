@@ -62,6 +62,7 @@ STIFF_MARGIN_M = 0.03
 # (RK4 is stable on the negative real axis up to 2.78): the eccentric slope of a strong muscle
 # on a straight leg whose feet the floor holds is a damper of several hundred per second.
 RK4_DAMPING_LIMIT = 2.2
+LANDING_TOLERANCE_M = 2e-4      # a landing sinks at most this deep before its step is split
 STOP_DAMPING_S_RAD = 1.5        # chosen: Hunt-Crossley factor of the range-end moments
 EXP_KNEE = 4.0                  # passive moments grow linearly past e^4 (bounded stiffness)
 # Insole cell positions along the foot from the heel, m (docs/contracts.md).
@@ -112,8 +113,7 @@ class Forces:
 
 def _exp_linear(x: np.ndarray) -> np.ndarray:
     """Return e^x, continued linearly past x = EXP_KNEE so the stiffness stays bounded."""
-    return np.where(x <= EXP_KNEE, np.exp(np.minimum(x, EXP_KNEE)),
-                    math.exp(EXP_KNEE) * (1.0 + x - EXP_KNEE))
+    return np.exp(np.minimum(x, EXP_KNEE)) * (1.0 + np.maximum(x - EXP_KNEE, 0.0))
 
 
 def _exp_linear_integral(x: np.ndarray) -> np.ndarray:
@@ -161,12 +161,18 @@ class Plant:
         seg = profile.segments
         env = profile.environment
         body = self.body
+        # The obliquity constraint: obliquity_left + obliquity_right = 0, a row the contact
+        # chain carries after its points' rows.
+        self._obliquity_row = np.zeros((1, self.nv))
+        self._obliquity_row[0, self.carriers] = 1.0
         legs = range(len(SIDES))
         # The contact points: the soles (heel and ball per foot), then the seat's (per thigh).
         soles = [('foot', leg, *point) for leg in legs for point in body.sole_points()]
         seat = [('thigh', leg, -SEAT_TISSUE_M, -f * seg.thigh_m) for leg in legs
                 for f in SEAT_POINTS]
-        self.chain = Chain(body, self.index, self.nv, soles + seat)
+        self.contact_points = soles + seat
+        self.chain = Chain(body, self.index, self.nv, self.contact_points,
+                           self._obliquity_row)
         n = len(soles) + len(seat)
         self._sole_x, self._sole_z = np.arange(len(soles)), n + np.arange(len(soles))
         self._seat_x = len(soles) + np.arange(len(seat))
@@ -199,9 +205,6 @@ class Plant:
         self._spastic_max = [profile.muscles[f'hamstrings_{side}'].max_torque_nm * sp.gain *
                              self.conditions.spasticity_scale
                              for side, sp in zip(SIDES, self._spastic)]
-        # The obliquity constraint: obliquity_left + obliquity_right = 0.
-        self._obliquity_row = np.zeros((1, self.nv))
-        self._obliquity_row[0, self.carriers] = 1.0
         self.soles = contact.Soles(env.ground_friction, self._sole_x, self._sole_z, [2 * n],
                                    2 * n + 1)
         self.cushion = contact.Cushion(env.seat_height_m, env.seat_front_m,
@@ -468,13 +471,12 @@ class Plant:
         if self.soles.sliding.any():
             tau += points.jacobian[self._sole_x].T @ self.soles.slide_force
         rows = self.soles.rows()
-        jac = np.vstack((points.jacobian, self._obliquity_row))[rows]
-        carriers = self.carriers
-        # Pinocchio's drift of each row: J a = -gamma, with Baumgarte's terms for the error.
+        jac = points.jacobian[rows]
+        # Pinocchio's drift of each row: J a = -gamma, with Baumgarte's terms for the error
+        # (the last row is the obliquity constraint, whose position is q_left + q_right).
         w = contact.BAUMGARTE_RATE_1_S
-        error = np.append(pos, q[carriers].sum()) - self.soles.target
-        gamma = (np.append(points.drift, 0.0) + 2.0 * w * np.append(vel, v[carriers].sum()) +
-                 w * w * error)[rows]
+        pos[-1] = q[self.carriers].sum()
+        gamma = (points.drift + 2.0 * w * vel + w * w * (pos - self.soles.target))[rows]
         # A copy: Pinocchio returns its data.ddq, which the next stage overwrites.
         a = pin.forwardDynamics(self.model, self.data, q, v, tau, jac, gamma, 0.0).copy()
         return a, (self.data.lambda_c.copy(), points, seat, tether)
@@ -495,9 +497,8 @@ class Plant:
         self._stage = (sole, seat, tether)
         return a
 
-    def _end_step(self) -> None:
+    def _end_step(self, points) -> None:
         """Slide the seat anchors and land the sole points that reached the floor."""
-        points = self.chain.evaluate(self.q, self.v)
         pos, vel = points.position, points.velocity
         if self.options.seat:
             self.cushion.slide_anchors(pos[self._seat_x], pos[self._seat_z], vel[self._seat_x],
@@ -507,10 +508,9 @@ class Plant:
         x = pos[self._sole_x]
         if not self.soles.land(x, pos[self._sole_z]):
             return
-        full = np.vstack((points.jacobian, self._obliquity_row))
         for _ in range(8):
             v_after = pin.impulseDynamics(self.model, self.data, self.q, self.v,
-                                          full[self.soles.rows()], 0.0, 0.0).copy()
+                                          points.jacobian[self.soles.rows()], 0.0, 0.0).copy()
             if not self.soles.lift_pulled(self.data.impulse_c, x):
                 break
         self.v = v_after
@@ -534,7 +534,7 @@ class Plant:
         inverse = pin.computeMinverse(self.model, self.data, q)
         inverse = np.triu(inverse) + np.triu(inverse, 1).T
         rows = self.soles.rows()
-        jac = np.vstack((self.chain.evaluate(q, v).jacobian, self._obliquity_row))[rows]
+        jac = self.chain.evaluate(q, v).jacobian[rows]
         through = inverse @ jac.T
         inverse = inverse - through @ np.linalg.solve(jac @ through, through.T)
         return float(np.max(np.linalg.eigvals(inverse * slopes).real))
@@ -553,7 +553,7 @@ class Plant:
         pos = self.chain.evaluate(self.q, self.v).position
         return self.cushion.engaged(pos[self._seat_x], pos[self._seat_z], STIFF_MARGIN_M)
 
-    def _rk4_step(self, h: float) -> None:
+    def _rk4(self, h: float) -> None:
         q, v = self.q, self.v
         f = self._evaluate
         a1 = self._start_step(q, v)
@@ -566,7 +566,26 @@ class Plant:
         c = h / 6.0
         self.q = q + c * (v + 2.0 * v2 + 2.0 * v3 + v4)
         self.v = v + c * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-        self._end_step()
+
+    def _rk4_step(self, h: float, splits: int = 3) -> None:
+        """One RK4 step; a free sole point that would sink into the floor lands on time."""
+        q, v = self.q, self.v
+        before = self.chain.evaluate(q, v).position[self._sole_z] if self.options.ground \
+            else None
+        self._rk4(h)
+        points = self.chain.evaluate(self.q, self.v)
+        if before is not None and splits > 0:
+            z = points.position[self._sole_z]
+            sinking = (~self.soles.touching) & (z < -LANDING_TOLERANCE_M)
+            if sinking.any():
+                # Linear estimate of the landing time within the step, then the rest of it.
+                fall = np.maximum(before[sinking] - z[sinking], 1e-12)
+                share = min(1.0, max(0.05, float(np.min(before[sinking] / fall))))
+                self.q, self.v = q, v
+                self._rk4_step(share * h, splits - 1)
+                self._rk4_step((1.0 - share) * h, splits - 1)
+                return
+        self._end_step(points)
 
     def advance(self, duration_s: float) -> None:
         """Integrate ``duration_s`` with the present stimulation (in control-period chunks)."""

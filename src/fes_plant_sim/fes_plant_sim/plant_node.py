@@ -14,17 +14,19 @@ Subscribes ``stim/delivered`` (fes_msgs/StimulationPulses); publishes ``plant/ra
 The physics is fes_plant_sim.plant.Plant; this node only moves messages.
 """
 
+from dataclasses import replace
 import math
 import time
 from typing import List, Optional
 
+from fes_common.contract import DEFAULT_CHANNEL_MUSCLES, JOINT_NAMES, SIDES
 from fes_common.node_main import run_node
 from fes_common.parameters import (declare_bool, declare_float, declare_int, declare_string,
                                    declare_string_list, ParameterError)
 from fes_common.qos import COMMAND_QOS, SENSOR_QOS
 from fes_msgs.msg import AcquisitionFrame, StimulationPulses
-from fes_plant_sim import patient, sensors
-from fes_plant_sim.plant import DEFAULT_CHANNEL_MUSCLES, JOINT_NAMES, Plant, TrialConditions
+from fes_plant_sim import batch, patient, sensors
+from fes_plant_sim.plant import Plant, TrialConditions
 from geometry_msgs.msg import WrenchStamped
 import numpy as np
 from rclpy.clock import Clock, ClockType
@@ -62,19 +64,30 @@ class PlantNode(Node):
                                           'lockstep: wall time to wait for stim/delivered (s)')
         posture = declare_string(self, 'initial_posture', 'seated', 'posture at start',
                                  choices=('seated', 'standing'))
-        seed = declare_int(self, 'seed', 0, 0, 2 ** 31 - 1, 'seed of the sensor noise')
+        seed = declare_int(self, 'seed', 0, 0, 2 ** 31 - 1,
+                           'seed of the patient variation and the sensor noise')
+        vary = declare_bool(self, 'vary_patient', True,
+                            'draw arm share, arm reaction, spasticity and strengths from the seed '
+                            '(as trial 0 of a batch with this seed), else the profile means')
         noise = declare_bool(self, 'noise', True, 'add sensor noise before quantisation')
-        share = declare_float(self, 'arm_share', profile.arm_effort.share_mean, 0.0, 1.0,
-                              'share of body weight the arms carry at rest')
+        share = declare_float(self, 'arm_share', -1.0, -1.0, 1.0,
+                              'share of body weight the arms carry at rest (-1: drawn from the '
+                              'seed, or the profile mean)')
         channels = declare_string_list(self, 'channel_muscles', list(DEFAULT_CHANNEL_MUSCLES),
                                        'muscle per stimulation channel (or none)', length=8)
+        # The batch's draw for trial 0 of this seed: conditions first, then the noise seed.
+        rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
+        conditions = batch.vary_conditions(profile, rng) if vary else \
+            TrialConditions.nominal(profile)
+        noise_seed = int(rng.integers(2 ** 31))
+        if share >= 0.0:
+            conditions = replace(conditions, arm_share=share)
         try:
-            self.plant = Plant(profile, conditions=TrialConditions(arm_share=share),
-                               channel_muscles=channels)
+            self.plant = Plant(profile, conditions=conditions, channel_muscles=channels)
         except ValueError as error:
             raise ParameterError('channel_muscles', str(error)) from None
         self.plant.reset(posture)
-        self.rng = np.random.default_rng(seed) if noise else None
+        self.rng = np.random.default_rng(noise_seed) if noise else None
         lockstep = self.mode == 'lockstep'
         # Lockstep: reliable and deep enough that a subscriber a second behind loses nothing.
         raw_qos = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE) if lockstep \
@@ -84,7 +97,7 @@ class PlantNode(Node):
         self.sequence = dict.fromkeys(sensors.BOARDS, 0)
         self.truth_pub = self.create_publisher(JointState, 'plant/truth/joint_states', SENSOR_QOS)
         self.handle_pubs = {s: self.create_publisher(WrenchStamped, f'plant/truth/handles/{s}',
-                                                     SENSOR_QOS) for s in ('left', 'right')}
+                                                     SENSOR_QOS) for s in SIDES}
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', 10) if lockstep else None
         self.create_subscription(StimulationPulses, 'stim/delivered', self._on_pulses,
                                  COMMAND_QOS)
@@ -104,7 +117,9 @@ class PlantNode(Node):
             self.timer = self.create_timer(self.period, self._realtime_tick, clock=wall)
         self.get_logger().info(
             f"plant '{profile.name}' in {self.mode} mode, period {self.period} s, "
-            f'{posture}, arm share {share:.2f}')
+            f'{posture}, seed {seed}: arm share {conditions.arm_share:.2f}, spasticity x'
+            f'{conditions.spasticity_scale:.2f}, strengths x'
+            f'{", ".join(f"{x:.2f}" for x in conditions.strength_scale)}')
 
     # ------------------------------------------------------------------------- callbacks
     def _on_pulses(self, msg: StimulationPulses) -> None:
@@ -190,7 +205,7 @@ class PlantNode(Node):
         truth.velocity = [rates[n] for n in JOINT_NAMES]
         self.truth_pub.publish(truth)
         forces = self.plant.handle_forces()
-        for index, side in enumerate(('left', 'right')):
+        for index, side in enumerate(SIDES):
             wrench = WrenchStamped()
             wrench.header.stamp = stamp
             wrench.header.frame_id = f'handle_{side}'

@@ -11,7 +11,8 @@ from dataclasses import dataclass
 import math
 from typing import Dict, Optional, Tuple
 
-from fes_plant_sim.plant import JOINT_NAMES, Plant
+from fes_common.contract import JOINT_NAMES, SENSOR_BOARDS
+from fes_plant_sim.plant import Plant
 import numpy as np
 
 
@@ -28,13 +29,14 @@ class Board:
     noise_sd: float     # in SI units of the channel
 
 
+_GONIOMETER, _INSOLE, _GYRO, _HANDLE = SENSOR_BOARDS
 BOARDS: Dict[str, Board] = {
-    'goniometer': Board('goniometer', 100.0, 2.0 * math.pi / 65535.0, -math.pi, 0, 65535,
-                        math.radians(0.1)),
-    'insole': Board('insole', 100.0, 1000.0 / 4095.0, 0.0, 0, 4095, 3.0),
-    'gyro': Board('gyro', 200.0, (2000.0 / 32767.0) * math.pi / 180.0, 0.0, -32768, 32767,
-                  math.radians(0.5)),
-    'handle': Board('handle', 100.0, 2000.0 / 4095.0, -1000.0, 0, 4095, 2.0),
+    _GONIOMETER: Board(_GONIOMETER, 100.0, 2.0 * math.pi / 65535.0, -math.pi, 0, 65535,
+                       math.radians(0.1)),
+    _INSOLE: Board(_INSOLE, 100.0, 1000.0 / 4095.0, 0.0, 0, 4095, 3.0),
+    _GYRO: Board(_GYRO, 200.0, (2000.0 / 32767.0) * math.pi / 180.0, 0.0, -32768, 32767,
+                 math.radians(0.5)),
+    _HANDLE: Board(_HANDLE, 100.0, 2000.0 / 4095.0, -1000.0, 0, 4095, 2.0),
 }
 GYRO_SEGMENTS = ('pelvis', 'thigh_left', 'shank_left', 'foot_left', 'thigh_right',
                  'shank_right', 'foot_right')
@@ -56,19 +58,19 @@ def decode(board: Board, counts: np.ndarray) -> np.ndarray:
 
 def true_values(board: str, plant: Plant) -> np.ndarray:
     """Return the board's channels (SI, contract order) from the plant's present truth."""
-    if board == 'goniometer':
+    if board == _GONIOMETER:
         angles, _ = plant.joint_states()
         return np.array([angles[name] for name in JOINT_NAMES])
-    if board == 'insole':
+    if board == _INSOLE:
         return plant.insole_forces()
-    if board == 'handle':
+    if board == _HANDLE:
         return plant.handle_forces()
-    if board == 'gyro':
+    if board == _GYRO:
         rates = plant.segment_rates()
         values = []
         for segment in GYRO_SEGMENTS:
             # Sagittal rotation is about the lateral (y) axis of each segment.
-            values += [0.0, rates[segment.split('_')[0]], 0.0]
+            values += [0.0, rates[segment], 0.0]
         return np.array(values)
     raise KeyError(f'unknown board {board!r}; known: {sorted(BOARDS)}')
 

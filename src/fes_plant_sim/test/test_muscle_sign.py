@@ -15,9 +15,10 @@ from fes_plant_sim.patient import load_named
 import numpy as np
 import pytest
 
-# Everything but the muscles off: gravity and inertia act alike with and without stimulation.
+# Everything but the muscles off, the body in the air (any joint velocity is then a motion
+# the plant can have): gravity and inertia act alike with and without stimulation.
 MUSCLES_ONLY = pl.PlantOptions(passive=False, damping=False, seat=False, arms=False,
-                               spasticity=False)
+                               spasticity=False, ground=False)
 MAIN_JOINT = {'quadriceps': 'knee', 'hamstrings': 'knee', 'gluteal': 'hip'}
 SPEED_RAD_S = 2.0     # about 115 deg/s, a sit-down knee speed
 ADVANCE_S = 0.005

@@ -1,9 +1,8 @@
-"""Physics checks of the sit-stand plant (issue 4, "Must show" 2)."""
+"""Physics checks of the two-legged sit-stand plant."""
 
 import math
 
 from fes_plant_sim import plant as pl
-from fes_plant_sim.body import AXIS_SIGN
 from fes_plant_sim.patient import load_named
 import numpy as np
 import pinocchio as pin
@@ -17,203 +16,223 @@ NOTHING = pl.PlantOptions(muscles=False, passive=False, damping=False, seat=Fals
 
 
 @pytest.fixture(scope='module')
-def p3():
-    return load_named('p3_paper000')
+def p1():
+    return load_named('p1_paper002_female')
 
 
-def com_positions(plant: pl.Plant, q: np.ndarray) -> list:
-    """Return (x, z, mass) of each link's COM by hand, from the link table (not Pinocchio)."""
-    pts = plant.points(q)
-    starts = ('ankle', 'knee', 'hip', 'shoulder')
-    result = []
-    for link, start, phi in zip(plant.body.links, starts, plant.absolute_angles(q)):
-        x0, z0 = pts[start]
-        result.append((x0 + link.com_m * math.sin(phi), z0 + link.com_m * math.cos(phi),
-                       link.mass_kg))
+def _rot(psi: float, x: float, z: float) -> np.ndarray:
+    return np.array([x * math.cos(psi) + z * math.sin(psi), -x * math.sin(psi) + z * math.cos(psi)])
+
+
+def hand_masses(plant: pl.Plant, q: np.ndarray) -> list:
+    """Return (mass, x, z) of every body's COM, by hand from the link table (not Pinocchio)."""
+    b, i = plant.body, plant.index
+    origin, pitch = np.array([q[i['pelvis_x']], q[i['pelvis_z']]]), q[i['pelvis_pitch']]
+    shoulder = origin + _rot(pitch, 0.0, b.trunk.length_m)
+    result = [(b.trunk.mass_kg, *(origin + _rot(pitch, b.trunk.com_x_m, b.trunk.com_z_m))),
+              (b.head.mass_kg, *(shoulder + _rot(pitch + q[i['neck']], 0.0, b.head.com_z_m)))]
+    for side in ('left', 'right'):
+        hip = origin + _rot(pitch, 0.0, q[i[f'obliquity_{side}']])
+        thigh = pitch - q[i[f'hip_{side}']]
+        shank = thigh + q[i[f'knee_{side}']]
+        foot = shank - q[i[f'ankle_{side}']]
+        knee = hip + _rot(thigh, 0.0, -b.thigh.length_m)
+        ankle = knee + _rot(shank, 0.0, -b.shank.length_m)
+        for mass, start, angle, link in ((0.5 * b.pelvis_mass_kg, hip, 0.0, None),
+                                         (b.thigh.mass_kg, hip, thigh, b.thigh),
+                                         (b.shank.mass_kg, knee, shank, b.shank),
+                                         (b.foot.mass_kg, ankle, foot, b.foot)):
+            offset = _rot(angle, link.com_x_m, link.com_z_m) if link else np.zeros(2)
+            result.append((mass, *(start + offset)))
     return result
 
 
-def hand_gravity_torques(plant: pl.Plant, q: np.ndarray) -> np.ndarray:
-    """Return the joint torques that hold q against gravity, from the COMs by hand."""
-    pts = plant.points(q)
-    coms = com_positions(plant, q)
-    torques = []
-    for j, joint in enumerate(('ankle', 'knee', 'hip', 'shoulder')):
-        jx = pts[joint][0]
-        # Gravity moment about +y of the links above joint j is sum m g (x_com - x_joint);
-        # the holding torque cancels it, expressed along the joint's axis sign.
-        moment = sum(m * G * (x - jx) for x, _, m in coms[j:])
-        torques.append(-AXIS_SIGN[j] * moment)
-    return np.array(torques)
+def hand_potential(plant: pl.Plant, q: np.ndarray) -> float:
+    return sum(m * G * z for m, _, z in hand_masses(plant, q))
 
 
-@pytest.mark.parametrize('q', [[0.02, 0.03, 0.04, 0.0], [0.0, 1.5708, 1.72, 0.0],
-                               [0.3, 0.9, 0.6, -0.2]])
-def test_gravity_torques_equal_an_independent_computation(p3, q) -> None:
-    plant = pl.Plant(p3, NOTHING)
-    q = np.array(q)
-    # The URDF carries 10 significant digits.
-    assert plant.gravity_torques(q) == pytest.approx(hand_gravity_torques(plant, q), rel=1e-8)
+QS = [np.array([0.1, 0.9, 0.05, 0.0, 0.0, 0.03, 0.05, 0.02, 0.0, 0.03, 0.05, 0.02]),
+      np.array([-0.3, 0.5, 0.2, -0.3, 0.02, 1.7, 1.5, 0.1, -0.02, 1.5, 1.7, -0.2]),
+      np.array([0.0, 0.7, -0.4, 0.5, -0.05, 0.6, 0.9, -0.6, 0.05, 0.2, 0.4, 0.3])]
 
 
-def test_hand_gravity_torques_hold_standing_still(p3) -> None:
-    plant = pl.Plant(p3, NOTHING)
-    q0 = plant.standing_posture()
-    plant.reset(q=q0)
-    hold = hand_gravity_torques(plant, q0)
-    # Apply the holding torques as the only generalised force: no acceleration, and half a
-    # second later the (unstable, inverted) posture has not moved.
-    first = pin.aba(plant.model, plant.data, plant.q, plant.v, hold)
-    assert np.max(np.abs(first)) < 1e-7
-    for _ in range(50):
-        a = pin.aba(plant.model, plant.data, plant.q, plant.v, hold)
-        plant.v = plant.v + 0.01 * a
-        plant.q = plant.q + 0.01 * plant.v
-    assert plant.q == pytest.approx(q0, abs=1e-6)
-    # And without them the posture is not static (the check can fail).
-    assert np.max(np.abs(pin.aba(plant.model, plant.data, q0, np.zeros(4), np.zeros(4)))) > 0.1
+@pytest.mark.parametrize('q', QS)
+def test_gravity_torques_equal_an_independent_computation(p1, q) -> None:
+    plant = pl.Plant(p1, NOTHING)
+    # The gradient of the potential energy computed by hand from the link table.
+    by_hand = np.array([(hand_potential(plant, q + d) - hand_potential(plant, q - d)) / 2e-6
+                        for d in np.eye(12) * 1e-6])
+    assert plant.gravity_torques(q) == pytest.approx(by_hand, rel=1e-6, abs=1e-6)
+    assert pin.computePotentialEnergy(plant.model, plant.data, q) == pytest.approx(
+        hand_potential(plant, q), rel=1e-10)
+    # The pelvis's vertical gravity force is the whole body's weight.
+    assert plant.gravity_torques(q)[plant.index['pelvis_z']] == pytest.approx(p1.mass_kg * G)
 
 
-def test_potential_energy_matches_the_link_table(p3) -> None:
-    plant = pl.Plant(p3, NOTHING)
-    q = np.array([0.3, 0.9, 0.6, -0.2])
-    # The fixed foot belongs to Pinocchio's universe body and carries no potential energy.
-    by_hand = sum(m * G * z for _, z, m in com_positions(plant, q))
-    potential = pin.computePotentialEnergy(plant.model, plant.data, q)
-    assert potential == pytest.approx(by_hand, rel=1e-8)
-
-
-@pytest.mark.parametrize('q0', [[0.02, 0.03, 0.04, 0.0], [0.0, 1.5708, 1.7, 0.0]])
-def test_energy_drift_below_half_a_percent_over_5_s(p3, q0) -> None:
-    # Muscles, damping and contacts (seat, arms) off; the passive joint moments are elastic
-    # (conservative) and their potential energy is part of Plant.energy().
-    plant = pl.Plant(p3, CONSERVATIVE)
-    plant.reset(q=q0)
+def _energy_drift(plant: pl.Plant, seconds: float) -> tuple:
     start = plant.energy()
-    energies = []
-    travel = 0.0
-    for _ in range(500):
-        q_before = plant.q.copy()
+    energies, travel = [], 0.0
+    for _ in range(int(seconds / 0.01)):
+        before = plant.q.copy()
         plant.advance(0.01)
-        travel += float(np.sum(np.abs(plant.q - q_before)))
+        travel += float(np.sum(np.abs(plant.q - before)))
         energies.append(plant.energy())
-    drift = np.max(np.abs(np.array(energies) - start)) / abs(start)
+    return np.max(np.abs(np.array(energies) - start)) / abs(start), travel
+
+
+def test_energy_on_the_floor_is_kept_while_the_feet_hold_and_never_gained(p1) -> None:
+    # Muscles, damping, seat and arms off; the passive joint moments are elastic and their
+    # energy counted. Released from standing the body folds violently: while both feet hold,
+    # the rigid contacts do no work and the energy stays; afterwards the feet lift (no work)
+    # and land (plastic impacts take energy out), so it never rises above the start.
+    plant = pl.Plant(p1, CONSERVATIVE)
+    plant.reset('standing')
+    start = plant.energy()
+    held, highest, travel = None, start, 0.0
+    for _ in range(150):
+        before = plant.q.copy()
+        plant.advance(0.01)
+        travel += float(np.sum(np.abs(plant.q - before)))
+        highest = max(highest, plant.energy())
+        if held is None and plant.soles.lift_offs + plant.soles.landings > 0:
+            held = (travel, abs(plant.energy() - start) / abs(start))
+    assert held is not None and held[0] > 1.0 and held[1] < 0.005
+    assert plant.soles.landings > 0 and plant.energy() < start
+    assert (highest - start) / abs(start) < 0.005
+
+
+def test_energy_drift_in_the_air_below_half_a_percent(p1) -> None:
+    # No floor: the body falls and swings freely; kinetic + potential + elastic is conserved.
+    plant = pl.Plant(p1, pl.PlantOptions(muscles=False, damping=False, seat=False, arms=False,
+                                         spasticity=False, ground=False))
+    v = np.zeros(12)
+    v[plant.index['knee_left']], v[plant.index['hip_right']] = 3.0, -2.0
+    plant.reset(q=QS[0], v=v)
+    drift, travel = _energy_drift(plant, 2.0)
+    assert travel > 2.0
     assert drift < 0.005
-    assert travel > 3.0   # the body really moved (fell and swung), not a trivial rest
 
 
-def test_released_from_standing_without_stimulation_ends_on_the_seat(p3) -> None:
-    for share in (0.1, 0.3, 0.5):
-        plant = pl.Plant(p3, conditions=pl.TrialConditions(arm_share=share))
-        plant.reset('standing')
-        plant.advance(5.0)
-        hip_x, hip_z = plant.points()['hip']
-        assert plant.seat_force[1] > 0.2 * p3.mass_kg * G, share
-        assert hip_x < p3.environment.seat_front_m
-        assert abs(hip_z - plant.seated_hip_z) < 0.03
-        assert np.max(np.abs(plant.v)) < 0.05
-        assert plant.q[1] > math.radians(80)
+def test_at_rest_the_feet_seat_and_hands_carry_the_body_weight(p1) -> None:
+    plant = pl.Plant(p1)
+    plant.reset('seated')
+    plant.advance(1.5)
+    forces = plant.current_forces()
+    total = forces.sole_normal.sum() + forces.seat_z.sum() + plant.hand_force()[1]
+    assert total == pytest.approx(p1.mass_kg * G, rel=0.005)
+    assert np.all(forces.sole_normal > 0.0) and forces.seat_z.sum() > 0.4 * p1.mass_kg * G
+    assert np.max(np.abs(plant.v)) < 0.01
 
 
-def _stand_up(profile, pulse_width_us: float, share: float = 0.3) -> pl.Plant:
+def test_released_from_standing_the_feet_lift_rather_than_pull_and_it_sits(p1) -> None:
+    plant = pl.Plant(p1, conditions=pl.TrialConditions(arm_share=0.3))
+    plant.reset('standing')
+    lowest = math.inf
+    for _ in range(300):
+        plant.advance(0.01)
+        lowest = min(lowest, float(np.min(plant.forces.sole_normal)))
+    # Never a pulling floor force, at any integration stage either.
+    assert lowest >= 0.0 and plant.min_sole_force_n >= -1e-6
+    assert plant.seat_force[1] > 0.3 * p1.mass_kg * G
+    assert abs(plant.points()['pelvis'][1] - plant.seated_hip_z) < 0.03
+    assert np.max(np.abs(plant.v)) < 0.05
+
+
+def _stand_up(profile, pulse_width_us: float, share: float = 0.3, seconds: float = 4.0):
     plant = pl.Plant(profile, conditions=pl.TrialConditions(arm_share=share))
     plant.reset('seated')
-    plant.advance(1.0)
-    for step in range(400):
-        ramp = min(1.0, step / 100.0)   # open-loop ramp to full over 1 s (paper 002 II.D)
+    plant.advance(0.5)
+    knee_torque = []
+    for step in range(int(seconds / 0.01)):
+        ramp = min(1.0, step / 200.0)   # open-loop ramp to full over 2 s (paper 002 II.D)
         pw = pulse_width_us * ramp
-        plant.set_stimulation([pw, 0, 0, 0, pw, 0, 0, 0], [110.0] * 8)
+        plant.set_stimulation([pw, 0, 250 * ramp, 0, pw, 0, 250 * ramp, 0], [110.0] * 8)
         plant.advance(0.01)
-    return plant
+        knee = plant.muscles.joint_torques(plant.q, plant.v)[plant.index['knee_left']]
+        knee_torque.append(-knee)
+    return plant, np.array(knee_torque)
 
 
-def test_full_quadriceps_and_arm_support_reach_standing(p3) -> None:
-    full = max(p3.muscles[m].saturation_pw_us for m in ('quadriceps_left', 'quadriceps_right'))
-    plant = _stand_up(p3, full + 20.0)
-    assert plant.q[1] < math.radians(10)              # knee extended
-    assert abs(plant.q[2]) < math.radians(20)         # hip nearly straight
-    assert plant.points()['hip'][1] > 0.97 * plant.standing_hip_z
-    assert plant.points()['head_top'][1] > 0.97 * p3.height_m
+def test_quadriceps_ramp_and_arm_support_stand_the_patient_with_credible_knee_torques(p1) -> None:
+    plant, knee_torque = _stand_up(p1, 320.0)
+    angles, _ = plant.joint_states()
+    assert abs(angles['knee_left']) < math.radians(8) and abs(angles['knee_right']) < \
+        math.radians(8)
+    assert plant.points()['pelvis'][1] > 0.97 * plant.standing_hip_z
     assert plant.seat_force[1] == 0.0
-    assert np.max(np.abs(plant.v)) < 0.1
+    # A shortening quadriceps delivers less than its isometric maximum.
+    assert np.max(knee_torque) < p1.muscles['quadriceps_left'].max_torque_nm
 
 
-def test_arm_support_alone_does_not_stand_the_patient(p3) -> None:
-    plant = _stand_up(p3, 0.0)
-    assert plant.q[1] > math.radians(70)
+def test_arm_support_alone_does_not_stand_the_patient(p1) -> None:
+    plant, _ = _stand_up(p1, 0.0, seconds=2.0)
+    assert plant.q[plant.index['knee_left']] > math.radians(70)
     assert plant.seat_force[1] > 0.0
 
 
-def _point_jacobian(plant: pl.Plant, q: np.ndarray, link_joint: str, along_m: float):
-    """Return Pinocchio's 6 x 4 world-aligned Jacobian of a point ``along_m`` up a link."""
+def _point_jacobian(plant: pl.Plant, q: np.ndarray, joint: str, x: float, z: float):
+    """Return Pinocchio's 6 x 12 world-aligned Jacobian of a point on a joint's child link."""
     model = plant.model.copy()
-    joint = model.getJointId(link_joint)
-    placement = pin.SE3(np.eye(3), np.array([0.0, 0.0, along_m]))
-    frame = model.addFrame(pin.Frame('probe', joint, 0, placement, pin.FrameType.OP_FRAME))
+    frame = model.addFrame(pin.Frame('probe', model.getJointId(joint), 0,
+                                     pin.SE3(np.eye(3), np.array([x, 0.0, z])),
+                                     pin.FrameType.OP_FRAME))
     data = model.createData()
     return pin.computeFrameJacobian(model, data, q, frame, pin.LOCAL_WORLD_ALIGNED)
 
 
-def test_arm_and_tether_generalised_forces_equal_the_jacobian_transpose(p3) -> None:
+def test_arm_and_tether_generalised_forces_equal_the_jacobian_transpose(p1) -> None:
     options = pl.PlantOptions(muscles=False, passive=False, seat=False, spasticity=False)
-    plant = pl.Plant(p3, options, pl.TrialConditions(arm_share=0.4))
-    q = np.array([0.05, 0.4, 0.5, 0.1])   # shoulders within the arms' reach
-    plant.reset(q=q, v=[0.1, -0.2, 0.3, 0.0])
+    plant = pl.Plant(p1, options, pl.TrialConditions(arm_share=0.4))
+    q = plant.posture(0.05, 0.4, 0.5)
+    plant.reset(q=q, v=np.full(12, 0.1))
     plant._update_slow(0.01)
     fx, fz = plant.arm_force
     assert fz > 0.0 and plant.arm_moment != 0.0
-    jac = _point_jacobian(plant, q, 'hip', p3.segments.trunk_m)   # the shoulder
+    jac = _point_jacobian(plant, q, 'pelvis_pitch', 0.0, p1.segments.trunk_m)  # the shoulder
     expected = jac[:3].T @ np.array([fx, 0.0, fz]) + jac[3:].T @ np.array(
         [0.0, plant.arm_moment, 0.0])
-    assert plant._tau_slow == pytest.approx(expected.tolist(), abs=1e-9)
+    assert plant._tau_slow == pytest.approx(expected, abs=1e-9)
     # The taut-arm (tether) force at the shoulder, pulled far from the handles.
-    q_far = np.array([-0.3, 0.2, -0.2, 0.0])
-    tau = [0.0] * 4
-    force = plant._tether(q_far.tolist(), [0.0] * 4, tau)
+    q_far = plant.posture(-0.3, 0.2, -0.2)
+    tau = np.zeros(12)
+    force = plant._tether(q_far, np.zeros(12), tau)
     assert math.hypot(*force) > 0.0
-    jac = _point_jacobian(plant, q_far, 'hip', p3.segments.trunk_m)
-    assert tau == pytest.approx((jac[:3].T @ np.array([force[0], 0.0, force[1]])).tolist())
+    jac = _point_jacobian(plant, q_far, 'pelvis_pitch', 0.0, p1.segments.trunk_m)
+    assert tau == pytest.approx(jac[:3].T @ np.array([force[0], 0.0, force[1]]))
 
 
-def test_seat_generalised_forces_equal_the_jacobian_transpose(p3) -> None:
-    plant = pl.Plant(p3, NOTHING)
-    q = np.array([0.0, 1.5708, 1.7, 0.0])
-    # Lower the seated body 2 cm into the cushion by raising the seat.
-    env = p3.environment
-    plant._seat_pack = (env.seat_height_m + 0.02, env.seat_front_m, env.seat_stiffness_n_m, 0.0)
-    tau = [0.0] * 4
-    plant._seat(q.tolist(), [0.0] * 4, tau)
-    assert plant.points(q)['hip'][1] < env.seat_height_m + 0.02 + pl.SEAT_TISSUE_M
-    expected = np.zeros(4)
-    link = p3.segments.thigh_m
-    for fraction in pl.SEAT_POINTS:
-        # Each contact point is on the thigh, SEAT_TISSUE_M below its axis: in the thigh
-        # frame at x = -tissue, z = fraction * length; its force is the spring's alone here.
-        model = plant.model.copy()
-        placement = pin.SE3(np.eye(3), np.array([-pl.SEAT_TISSUE_M, 0.0, fraction * link]))
-        frame = model.addFrame(pin.Frame('p', model.getJointId('knee'), 0, placement,
-                                         pin.FrameType.OP_FRAME))
-        data = model.createData()
-        jac = pin.computeFrameJacobian(model, data, q, frame, pin.LOCAL_WORLD_ALIGNED)
-        pin.updateFramePlacements(model, data)
-        depth = env.seat_height_m + 0.02 - data.oMf[frame].translation[2]
-        if depth > 0.0:
-            expected += jac[:3].T @ np.array([0.0, 0.0, env.seat_stiffness_n_m * depth])
-    assert np.any(expected != 0.0)
-    assert tau == pytest.approx(expected.tolist(), rel=1e-9)
+def test_seat_generalised_forces_equal_the_jacobian_transpose(p1) -> None:
+    plant = pl.Plant(p1, pl.PlantOptions(muscles=False, passive=False, damping=False,
+                                         arms=False, spasticity=False, ground=False))
+    q = plant.seated_posture()
+    q[plant.index['pelvis_z']] -= 0.02      # 2 cm into the cushion
+    plant.reset(q=q)
+    a, extra = plant._evaluate(q, np.zeros(12))
+    fx, fz = extra[2]
+    assert np.all(fz[:2] > 0.0) and np.all(fz[2:] > 0.0)
+    expected = np.zeros(12)
+    for (link, leg, x, z), px, pz in zip(plant.contact_points[4:], fx, fz):
+        jac = _point_jacobian(plant, q, f'hip_{("left", "right")[leg]}', x, z)
+        expected += jac[:3].T @ np.array([px, 0.0, pz])
+    # Without floor and arms the seat is the only force besides gravity and the obliquity
+    # constraint's: M a + b - J_o^T lambda_o = J^T F.
+    mass = pin.crba(plant.model, plant.data, q)
+    mass = np.triu(mass) + np.triu(mass, 1).T
+    bias = pin.nonLinearEffects(plant.model, plant.data, q, np.zeros(12))
+    obliquity = plant._obliquity_row[0] * extra[0][-1]
+    assert mass @ a + bias - obliquity == pytest.approx(expected, abs=1e-8)
 
 
-def test_arm_support_reacts_to_fast_knee_flexion(p3) -> None:
+def test_arm_support_reacts_to_fast_knee_flexion(p1) -> None:
     peaks = {}
     for scale in (0.0, 1.0):
-        plant = pl.Plant(p3, conditions=pl.TrialConditions(arm_share=0.3,
+        plant = pl.Plant(p1, conditions=pl.TrialConditions(arm_share=0.3,
                                                            arm_reaction_scale=scale))
         plant.reset('standing')   # no stimulation: the knees buckle fast
         shares = []
-        for _ in range(150):
+        for _ in range(100):
             plant.advance(0.01)
             shares.append(plant.arm_share)
         peaks[scale] = max(shares)
     assert peaks[0.0] == pytest.approx(0.3)
-    arm = p3.arm_effort
-    assert 0.3 + 0.05 < peaks[1.0] <= arm.share_max
+    assert 0.3 + 0.05 < peaks[1.0] <= p1.arm_effort.share_max
