@@ -22,8 +22,10 @@ environment:
   handle_height_m: 0.908    # paper 000 Table 1 scaled by height
   seat_height_m: 0.400      # chosen: thigh horizontal when seated (knee height - 7 cm tissue)
   seat_front_m: -0.05       # chosen: seat front edge 5 cm behind the ankle axis
+  # The cushion under each thigh (its two contact points share it): force k d (1 + c v_in),
+  # Hunt and Crossley's damping that grows with the depth d, so a landing starts at zero force.
   seat_stiffness_n_m: 40000.0   # chosen: a firm cushion, 1-2 cm under the seated body
-  seat_damping_n_s_m: 2500.0    # chosen: near-critical for the seated mass
+  seat_damping_s_m: 2.0         # chosen: restitution about 0.3 at 0.5 m/s (3 (1 - e) / 2 v)
   ground_friction: 0.8        # chosen: rubber soles on a clinic floor (0.6-1.0)
 stimulation:
   reference_current_ma: 110.0   # paper 002 III.A: current kept constant at 110 mA

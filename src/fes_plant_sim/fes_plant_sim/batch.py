@@ -160,7 +160,8 @@ def run_trial(profile: Profile, controller: Any, duration_s: float, envelope: An
                  arrays['t'], {j: arrays['ang'][:, i] for i, j in enumerate(JOINT_NAMES)},
                  {j: arrays['vel'][:, i] for i, j in enumerate(JOINT_NAMES)}, arrays['cmd'],
                  arrays['pw'], arrays['cur'], arrays['hands'], arrays['seat'], arrays['sides'],
-                 arrays['soles'], arrays['ground'], phases, seated_at, time.perf_counter() - start_wall, time.process_time() - start_cpu)
+                 arrays['soles'], arrays['ground'], phases, seated_at,
+                 time.perf_counter() - start_wall, time.process_time() - start_cpu)
 
 
 class Progress:

@@ -45,7 +45,6 @@ y to the left; the ankles stand at x = 0, the sole on z = 0.
 """
 
 from dataclasses import dataclass
-import math
 import sys
 from typing import List, Optional, Tuple
 

@@ -14,7 +14,8 @@ points down is held in x by its heel row only (the ball's x follows from the foo
 the rows are never redundant. The decisions are taken at the start of each integration step
 (the contact set is fixed within a step) and landings are found at its end.
 
-Seat (``Cushion``): a compliant cushion (spring-damper, pushes only) under points of the thighs,
+Seat (``Cushion``): a compliant cushion (Hunt-Crossley spring-damper: the damping grows with the
+depth, so a landing starts at zero force; it only pushes) under points of the thighs,
 with elasto-plastic friction: each point is tied to an anchor on the cushion by a tangential
 spring-damper whose force is bounded by friction * normal force; the anchor slides when the bound
 is reached, so sticking and sliding follow without the stiff regularised friction law.
@@ -96,7 +97,7 @@ class Soles:
         return -1
 
     def rows(self) -> np.ndarray:
-        """Return the active constraint rows (x rows of the holding points, z rows, extras)."""
+        """Return the active constraint rows: holding points' x, touching points' z, extras."""
         if self._rows is None:
             held = [p for p in (self.x_row_point(f) for f in range(FEET)) if p >= 0]
             down = [p for p in range(FEET * POINTS_PER_FOOT) if self.touching[p]]
@@ -198,11 +199,12 @@ class Cushion:
     """The seat under the thigh points: normal spring-damper and elasto-plastic friction."""
 
     def __init__(self, height_m: float, front_m: float, stiffness_n_m: float,
-                 damping_n_s_m: float, count: int) -> None:
+                 damping_s_m: float, count: int) -> None:
+        """``stiffness_n_m``: per contact point; ``damping_s_m``: the Hunt-Crossley factor."""
         self.height = height_m
         self.front = front_m
         self.stiffness = stiffness_n_m
-        self.damping = damping_n_s_m
+        self.damping = damping_s_m
         self.anchor_x = np.zeros(count)
 
     def reset(self, x: np.ndarray) -> None:
@@ -212,9 +214,9 @@ class Cushion:
     def forces(self, x: np.ndarray, z: np.ndarray, vx: np.ndarray,
                vz: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
         """Return the cushion's forces on the points (x, z; N); zero off the cushion."""
-        depth = self.height - z
-        on = (depth > 0.0) & (x < self.front)
-        normal = np.where(on, np.maximum(self.stiffness * depth - self.damping * vz, 0.0), 0.0)
+        depth = np.maximum(self.height - z, 0.0) * (x < self.front)
+        # Hunt and Crossley: the damping grows with the depth (no force step at first touch).
+        normal = self.stiffness * depth * np.maximum(1.0 - self.damping * vz, 0.0)
         bound = SEAT_FRICTION * normal
         shear = -SEAT_SHEAR_STIFFNESS_N_M * (x - self.anchor_x) - SEAT_SHEAR_DAMPING_N_S_M * vx
         return np.clip(shear, -bound, bound), normal

@@ -48,8 +48,8 @@ class Environment:
     handle_height_m: float
     seat_height_m: float
     seat_front_m: float
-    seat_stiffness_n_m: float
-    seat_damping_n_s_m: float
+    seat_stiffness_n_m: float   # per thigh
+    seat_damping_s_m: float     # Hunt-Crossley factor: force k d (1 + c v_in)
     ground_friction: float      # Coulomb coefficient of the soles on the floor
 
 

@@ -207,9 +207,10 @@ class Plant:
                              for side, sp in zip(SIDES, self._spastic)]
         self.soles = contact.Soles(env.ground_friction, self._sole_x, self._sole_z, [2 * n],
                                    2 * n + 1)
+        # Each thigh's cushion stiffness is shared by its contact points.
         self.cushion = contact.Cushion(env.seat_height_m, env.seat_front_m,
-                                       env.seat_stiffness_n_m, env.seat_damping_n_s_m,
-                                       2 * len(SEAT_POINTS))
+                                       env.seat_stiffness_n_m / len(SEAT_POINTS),
+                                       env.seat_damping_s_m, 2 * len(SEAT_POINTS))
         self.reset('seated')
 
     # ----------------------------------------------------------------- state and postures
@@ -540,7 +541,7 @@ class Plant:
         return float(np.max(np.linalg.eigvals(inverse * slopes).real))
 
     def _stiff_engaged(self) -> bool:
-        """Return whether the seat, a deep range end or a foot off the floor needs the fine step."""
+        """Return whether the seat, a deep range end or a lifted foot needs the fine step."""
         # A foot that rocks or swings moves its own small inertia against the ankle's damping.
         if self.options.ground and not self.soles.touching.all():
             return True
@@ -609,8 +610,7 @@ class Plant:
     def _record_forces(self) -> None:
         sole, seat, tether = self._stage
         count = 2 * len(SEAT_POINTS)
-        seat_x, seat_z = seat if seat is not None else (np.zeros(count),
-                                                                      np.zeros(count))
+        seat_x, seat_z = seat if seat is not None else (np.zeros(count), np.zeros(count))
         self.forces = Forces(sole.normal, sole.horizontal, seat_x, seat_z, tether)
 
     # --------------------------------------------------------------------------- outputs

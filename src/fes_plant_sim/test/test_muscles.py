@@ -2,10 +2,11 @@
 
 import math
 
+from fes_common.contract import MUSCLES
 from fes_plant_sim import muscle_curves
 from fes_plant_sim import muscles as mu
 from fes_plant_sim import plant as pl
-from fes_plant_sim.patient import load_named, MUSCLES
+from fes_plant_sim.patient import load_named
 import numpy as np
 import pytest
 
@@ -99,34 +100,58 @@ def test_fast_torque_path_equals_the_vectorised_formula(p3) -> None:
     for _ in range(20):
         muscles.activation = rng.uniform(0.0, 1.0, len(MUSCLES))
         muscles.fitness = rng.uniform(0.3, 1.0, len(MUSCLES))
-        q = rng.uniform(-0.2, 2.0, 4)
-        v = rng.uniform(-8.0, 8.0, 4)
+        q = rng.uniform(-0.2, 2.0, 6)
+        v = rng.uniform(-8.0, 8.0, 6)
         assert muscles.joint_torques(q, v) == pytest.approx(
             muscles.action @ muscles.muscle_torques(q, v), rel=1e-12)
 
 
+def test_damping_is_the_slope_of_the_torque_velocity_factor(p3) -> None:
+    muscles = mu.MuscleSet(p3.muscles, p3.reference_current_ma)
+    muscles.activation = np.full(len(MUSCLES), 0.8)
+    q = np.full(6, 0.7)
+    for speed in (-3.0, -0.5, 0.5, 3.0):
+        v = np.full(6, speed)
+        step = 1e-6
+        slope = [(muscles.muscle_torques(q, v + step * e) - muscles.muscle_torques(
+            q, v - step * e)) / (2 * step) for e in np.eye(6)]
+        # -d(torque of muscle i)/d(velocity of its main joint), times its action's sign: the
+        # resistance to moving the joint the way the muscle moves it.
+        along = np.array([-slope[j][i] * muscles.main_sign[i]
+                          for i, j in enumerate(muscles.angle_index)])
+        assert muscles.damping(q, v) == pytest.approx(along, rel=1e-5)
+        assert np.all(muscles.damping(q, v) >= 0.0)
+
+
 def test_channels_drive_their_muscles_only(p3) -> None:
     plant = pl.Plant(p3)
+    knee, hip = plant.index['knee_left'], plant.index['hip_left']
     plant.set_stimulation([400, 0, 0, 0, 0, 0, 0, 0], [110.0] * 8)
     drive = dict(zip(MUSCLES, plant.muscles.drive))
     assert drive['quadriceps_left'] == pytest.approx(1.0)
     assert all(v == 0.0 for k, v in drive.items() if k != 'quadriceps_left')
     plant.muscles.settle()
-    tau = plant.muscles.joint_torques(np.array([0.0, 1.0, 0.5, 0.0]), np.zeros(4))
-    assert tau[1] < 0.0 and tau[2] == 0.0   # knee extension only
+    q = plant.posture(0.0, 1.0, 0.5)
+    tau = plant.muscles.joint_torques(q, np.zeros(12))
+    assert tau[knee] < 0.0 and np.count_nonzero(tau) == 1   # left knee extension only
     plant.set_stimulation([0, 0, 0, 0, 0, 0, 400, 0], [110.0] * 8)
     plant.muscles.settle()
-    tau = plant.muscles.joint_torques(np.array([0.0, 1.0, 0.5, 0.0]), np.zeros(4))
-    assert tau[1] == 0.0 and tau[2] < 0.0   # right gluteal: hip extension only
+    tau = plant.muscles.joint_torques(q, np.zeros(12))
+    assert tau[plant.index['hip_right']] < 0.0 and np.count_nonzero(tau) == 1
+    assert tau[hip] == 0.0   # the right gluteal leaves the left hip alone
 
 
 def test_knee_flexor_spasticity_needs_velocity_over_threshold(p3) -> None:
     threshold = min(p3.spasticity[s].velocity_threshold_rad_s for s in ('left', 'right'))
     for speed, spastic in ((0.5 * threshold, False), (3.0 * threshold, True)):
         plant = pl.Plant(p3, pl.PlantOptions(muscles=False, seat=False, arms=False))
-        plant.reset(q=[0.0, 0.8, 0.8, 0.0], v=[0.0, speed, 0.0, 0.0])
+        v = np.zeros(12)
+        v[plant.index['knee_left']] = speed
+        plant.reset(q=plant.posture(0.0, 0.8, 0.8), v=v)
         plant._update_slow(0.05)
-        assert bool(plant._tau_slow[1] > 0.0) is spastic
+        assert bool(plant._tau_slow[plant.index['knee_left']] > 0.0) is spastic
+        # Each side's spasm follows its own knee: the right one did not move.
+        assert plant._tau_slow[plant.index['knee_right']] == 0.0
 
 
 def test_curves_command_writes_the_figures(tmp_path) -> None:

@@ -21,7 +21,8 @@ def p1():
 
 
 def _rot(psi: float, x: float, z: float) -> np.ndarray:
-    return np.array([x * math.cos(psi) + z * math.sin(psi), -x * math.sin(psi) + z * math.cos(psi)])
+    c, s = math.cos(psi), math.sin(psi)
+    return np.array([x * c + z * s, -x * s + z * c])
 
 
 def hand_masses(plant: pl.Plant, q: np.ndarray) -> list:

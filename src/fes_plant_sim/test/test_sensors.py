@@ -49,11 +49,14 @@ def test_sample_offsets_follow_the_board_rates() -> None:
 
 
 def _settled(posture: str, pw: float, share: float) -> pl.Plant:
-    plant = pl.Plant(load_named('p3_paper000'), conditions=pl.TrialConditions(arm_share=share))
+    plant = pl.Plant(load_named('p1_paper002_female'),
+                     conditions=pl.TrialConditions(arm_share=share))
     plant.reset(posture)
-    plant.set_stimulation([pw, 0, 0, 0, pw, 0, 0, 0], [110.0] * 8)
+    # Standing: paper 002's standing pattern (quadriceps 320 us, gluteals 250 us).
+    gluteal = 250.0 if pw > 0.0 else 0.0
+    plant.set_stimulation([pw, 0, gluteal, 0, pw, 0, gluteal, 0], [110.0] * 8)
     plant.muscles.settle()
-    plant.advance(3.0)
+    plant.advance(2.0)
     return plant
 
 
@@ -61,10 +64,14 @@ def _settled(posture: str, pw: float, share: float) -> pl.Plant:
 def test_feet_seat_and_hands_carry_the_body_weight_at_rest(posture: str, pw: float) -> None:
     plant = _settled(posture, pw, 0.3)
     assert np.max(np.abs(plant.v)) < 0.02
-    feet = float(np.sum(plant.insole_forces()))
+    cells = plant.insole_forces()
+    feet = float(np.sum(cells))
     hands = plant.handle_forces()
     vertical = feet + hands[2] + hands[5] + plant.seat_force[1]
     assert vertical == pytest.approx(plant.body.total_mass_kg * G, rel=0.01)
+    # The insole cells carry each foot's own floor force.
+    reaction = plant.ground_reaction()
+    assert [cells[:3].sum(), cells[3:].sum()] == pytest.approx(reaction[:, 1].tolist())
     share = 0.3 * plant.profile.mass_kg * G
     if posture == 'standing':
         assert hands[2] + hands[5] == pytest.approx(share, rel=0.05)
@@ -78,9 +85,19 @@ def test_feet_seat_and_hands_carry_the_body_weight_at_rest(posture: str, pw: flo
 
 def test_gyro_reads_the_segment_rates() -> None:
     plant = pl.Plant(load_named('p3_paper000'))
-    plant.reset(q=[0.1, 0.5, 0.6, 0.0], v=[0.2, -0.3, 0.4, 0.0])
+    v = np.zeros(12)
+    rates = {'pelvis_pitch': 0.4, 'hip_left': 0.3, 'knee_left': -0.2, 'ankle_left': 0.1,
+             'hip_right': -0.5, 'knee_right': 0.6, 'ankle_right': 0.0}
+    for name, rate in rates.items():
+        v[plant.index[name]] = rate
+    plant.reset(q=plant.posture(0.1, 0.5, 0.6), v=v)
     values = sensors.true_values('gyro', plant).reshape(7, 3)
-    shank, thigh, pelvis = 0.2, 0.2 + 0.3, 0.2 + 0.3 + 0.4   # knee axis is -y
-    assert values[:, 1].tolist() == pytest.approx([pelvis, thigh, shank, 0.0, thigh, shank,
-                                                   0.0])
+    # Hip flexion swings the thigh forward (about -y), knee flexion the shank back (+y),
+    # dorsiflexion lifts the toes (foot about -y relative to the shank).
+    expected = [0.4]
+    for side in ('left', 'right'):
+        thigh = 0.4 - rates[f'hip_{side}']
+        shank = thigh + rates[f'knee_{side}']
+        expected += [thigh, shank, shank - rates[f'ankle_{side}']]
+    assert values[:, 1].tolist() == pytest.approx(expected)
     assert np.all(values[:, [0, 2]] == 0.0)
