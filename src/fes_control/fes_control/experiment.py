@@ -2,17 +2,22 @@
 Paper 002's experiment in simulation: knee end velocity of the three sitting-down controllers.
 
 ``python -m fes_control.experiment [--trials 30] [--seed 0]`` runs the same ``--trials``
-simulated sit-down trials (fes_plant_sim.batch.sit_down_trials: 002's subject 1, who did both
-the On/Off and the ONZOFF trials (002 III.A-B), with the arm share, arm reaction, spasticity and
-muscle strengths of each trial drawn from the seed; ``--profiles`` adds others) with each
-controller: open loop, On/Off, ONZOFF. Every trial starts standing under the standing controller,
+simulated sit-down trials (fes_plant_sim.batch.sit_down_trials: 002's two patients in turn, with
+the arm share, arm reaction, spasticity and muscle strengths of each trial drawn from the seed;
+``--profiles`` changes them) with each controller: open loop, On/Off, ONZOFF. Every trial starts standing under the standing controller,
 sitting down is requested after ``--stand-s`` and the supervisor moves through BUCKLE1, BUCKLE2
 and SIT_DOWN on the knee angles (fes_control.supervisor.session.SessionController). The knee end
 velocity is the knee angular velocity as SIT_DOWN is entered, at the same knee angle for every
 controller (sit_down.<leg>.seat_knee_deg), as 002 III.C measures it for ONZOFF; left side, as in
-002's figures. Printed: mean and SD per controller, the Wilcoxon rank-sum p-value of ONZOFF
-against On/Off, and 002's figures beside them (67.6 +- 33.1 against 106.9 +- 16.7 deg/s,
-p = 0.0002).
+002's figures. Beside it, where the outcome matters: the knee angular velocity as the seat
+starts carrying weight and the peak seat force. Printed: mean and SD per controller, the
+Wilcoxon rank-sum p-value of ONZOFF against On/Off, and 002's figures beside them (67.6 +- 33.1
+against 106.9 +- 16.7 deg/s, p = 0.0002).
+
+``--sensitivity`` then reruns the same trials with one parameter of On/Off or ONZOFF at an end
+of the range 002 suggests (both legs), and gives each setting's change of the knee end velocity
+against the nominal setting with the paired Wilcoxon signed-rank p-value (same patients, same
+conditions): whether the simulator can rank the settings.
 """
 
 import argparse
@@ -29,6 +34,7 @@ from fes_control.controllers.phases import SIT_DOWN
 from fes_control.supervisor.machine import SupervisorConfig
 from fes_control.supervisor.session import SessionController
 from fes_plant_sim import batch
+from fes_plant_sim.patient import load_named
 import numpy as np
 from scipy import stats
 
@@ -41,13 +47,31 @@ DEFAULT_CONFIG = pathlib.Path(__file__).resolve().parents[3] / 'config' / 'contr
     'controllers.yaml'
 
 
+# 002's suggested ranges (II.D; DESIGN.md), one end each away from the nominal Fig. 4 / Fig. 7
+# values of config/controllers/controllers.yaml: (strategy, parameter, value, label).
+SENSITIVITY = (
+    ('onoff', 'onoff.{leg}.ox_deg', 90.0, 'On/Off Ox A = 90 deg (nominal 100)'),
+    ('onoff', 'onoff.{leg}.gradient_1_s', -1.8, 'On/Off gradient -1.8 1/s (nominal -2.0)'),
+    ('onoff', 'onoff.{leg}.gradient_1_s', -2.2, 'On/Off gradient -2.2 1/s'),
+    ('onoff', 'onoff.{leg}.exit_knee_deg', 80.0, 'On/Off exit C = 80 deg (nominal 70)'),
+    ('onzoff', 'onzoff.{leg}.max_velocity_deg_s', 110.0, 'ONZOFF C = 110 deg/s (nominal 120)'),
+    ('onzoff', 'onzoff.{leg}.max_velocity_deg_s', 130.0, 'ONZOFF C = 130 deg/s'),
+    ('onzoff', 'onzoff.{leg}.ox_low_deg', 0.0, 'ONZOFF D = 0 deg (nominal -10)'),
+    ('onzoff', 'onzoff.{leg}.ox_high_deg', 90.0, 'ONZOFF E = 90 deg (nominal 100)'),
+    ('onzoff', 'onzoff.{leg}.zone_width_deg_s', 30.0, 'ONZOFF zone width 30 deg/s (nominal 70)'),
+    ('onzoff', 'sit_down.{leg}.seat_knee_deg', 90.0, 'ONZOFF SitDown B = 90 deg (nominal 80)'),
+)
+
+
 @dataclass
 class Result:
-    """Knee end velocities of one controller over the trials (NaN: SIT_DOWN never entered)."""
+    """One controller's outcomes per trial (NaN: SIT_DOWN never entered, or never seated)."""
 
     strategy: str
     end_velocity_deg_s: np.ndarray
     wall_s: float
+    contact_velocity_deg_s: np.ndarray = None   # knee velocity as the seat starts carrying
+    peak_seat_body_weights: np.ndarray = None
 
     @property
     def valid(self) -> np.ndarray:
@@ -74,10 +98,17 @@ def knee_end_velocity_deg_s(trace: batch.Trace, knee: str = 'knee_left') -> floa
     return math.nan
 
 
+def seat_outcome(trace: batch.Trace, knee: str = 'knee_left') -> tuple:
+    """Return the knee velocity (deg/s) as the seat starts carrying and the peak seat force."""
+    contact = trace.at_seat_contact(knee)
+    return (math.nan if contact is None else math.degrees(contact)), trace.peak_seat_force_n()
+
+
 def run(values: Dict[str, object], trials: int, seed: int, stand_s: float = 1.0,
-        profiles: Sequence[str] = ('p1_paper002_female',),
+        profiles: Sequence[str] = ('p1_paper002_female', 'p2_paper002_male'),
         strategies: Sequence[str] = STRATEGIES, progress: bool = True) -> Dict[str, Result]:
     """Run the same trials (patients and conditions from ``seed``) with each strategy."""
+    weights = {name: load_named(name).mass_kg * 9.81 for name in profiles}
     results = {}
     for strategy in strategies:
         start = time.perf_counter()
@@ -85,7 +116,11 @@ def run(values: Dict[str, object], trials: int, seed: int, stand_s: float = 1.0,
             lambda profile, s=strategy: make_session(values, s, stand_s), trials, seed,
             profiles, progress=progress)
         velocities = np.array([knee_end_velocity_deg_s(trace) for trace in traces])
-        results[strategy] = Result(strategy, velocities, time.perf_counter() - start)
+        outcomes = [seat_outcome(trace) for trace in traces]
+        results[strategy] = Result(
+            strategy, velocities, time.perf_counter() - start,
+            np.array([o[0] for o in outcomes]),
+            np.array([o[1] / weights[t.profile] for o, t in zip(outcomes, traces)]))
     return results
 
 
@@ -94,19 +129,29 @@ def rank_sum_p(a: np.ndarray, b: np.ndarray) -> float:
     return float(stats.ranksums(a, b).pvalue)
 
 
+def _mean_sd(values: Optional[np.ndarray], digits: int = 1) -> str:
+    if values is None:
+        return '-'
+    finite = values[np.isfinite(values)]
+    if finite.size < 2:
+        return '-'
+    return f'{finite.mean():.{digits}f} +- {finite.std(ddof=1):.{digits}f}'
+
+
 def report(results: Dict[str, Result], trials: int, seed: int) -> List[str]:
     """Return the printed table."""
     lines = [f'paper 002 sit-down experiment: {trials} simulated trials per controller, '
              f'seed {seed}', f'machine: {describe_machine()}',
-             '| controller | trials reaching SitDown | knee end velocity, deg/s, mean +- SD '
-             '| paper 002 |',
-             '|---|---|---|---|']
+             '| controller | trials reaching SitDown | knee end velocity at SitDown, deg/s '
+             '| paper 002 | knee velocity at seat contact, deg/s | peak seat force, body weights |',
+             '|---|---|---|---|---|---|']
     for strategy, result in results.items():
         valid = result.valid
         paper = PAPER.get(strategy)
         paper_text = f'{paper[0]} +- {paper[1]}' if paper else '(not reported)'
-        lines.append(f'| {LABELS[strategy]} | {valid.size}/{trials} | '
-                     f'{valid.mean():.1f} +- {valid.std(ddof=1):.1f} | {paper_text} |')
+        lines.append(f'| {LABELS[strategy]} | {valid.size}/{trials} | {_mean_sd(valid)} | '
+                     f'{paper_text} | {_mean_sd(result.contact_velocity_deg_s)} | '
+                     f'{_mean_sd(result.peak_seat_body_weights, 2)} |')
     if 'onzoff' in results and 'onoff' in results:
         p = rank_sum_p(results['onzoff'].valid, results['onoff'].valid)
         lines.append(f'Wilcoxon rank-sum ONZOFF vs On/Off: p = {p:.2g} (paper 002: p = '
@@ -116,6 +161,29 @@ def report(results: Dict[str, Result], trials: int, seed: int) -> List[str]:
         lines.append(f'Wilcoxon rank-sum On/Off vs open loop: p = {p:.2g}')
     lines.append('wall time per controller: ' + ', '.join(
         f'{LABELS[s]} {r.wall_s:.1f} s' for s, r in results.items()))
+    return lines
+
+
+def sensitivity(values: Dict[str, object], trials: int, seed: int, stand_s: float,
+                profiles: Sequence[str], nominal: Dict[str, Result],
+                progress: bool = True) -> List[str]:
+    """Rerun the trials with each SENSITIVITY setting; return the table against the nominal."""
+    lines = ['| setting (both legs) | trials reaching SitDown | knee end velocity, deg/s | '
+             'change against nominal, deg/s | paired Wilcoxon p | knee velocity at seat '
+             'contact, deg/s | peak seat force, body weights |', '|---|---|---|---|---|---|---|']
+    for strategy, key, value, label in SENSITIVITY:
+        changed = dict(values)
+        for leg in ('left', 'right'):
+            changed[key.format(leg=leg)] = value
+        result = run(changed, trials, seed, stand_s, profiles, (strategy,), progress)[strategy]
+        base = nominal[strategy].end_velocity_deg_s
+        both = np.isfinite(base) & np.isfinite(result.end_velocity_deg_s)
+        delta = result.end_velocity_deg_s[both] - base[both]
+        p = float(stats.wilcoxon(delta).pvalue) if np.any(delta != 0.0) else 1.0
+        lines.append(f'| {label} | {result.valid.size}/{trials} | {_mean_sd(result.valid)} | '
+                     f'{delta.mean():+.1f} +- {delta.std(ddof=1):.1f} | {p:.2g} | '
+                     f'{_mean_sd(result.contact_velocity_deg_s)} | '
+                     f'{_mean_sd(result.peak_seat_body_weights, 2)} |')
     return lines
 
 
@@ -129,8 +197,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--params-file', action='append', default=None,
                         help='controller parameter YAML (default: config/controllers/'
                         'controllers.yaml); repeatable, later files override')
-    parser.add_argument('--profiles', nargs='+', default=['p1_paper002_female'],
+    parser.add_argument('--profiles', nargs='+',
+                        default=['p1_paper002_female', 'p2_paper002_male'],
                         help='patient profiles (config/patients), used in turn')
+    parser.add_argument('--sensitivity', action='store_true',
+                        help="also rerun the trials over 002's suggested parameter ranges")
     parser.add_argument('--quiet', action='store_true', help='no progress bars')
     args = parser.parse_args(argv)
     if args.trials < 2:
@@ -138,7 +209,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     values = read_parameter_files(args.params_file or [DEFAULT_CONFIG])
     results = run(values, args.trials, args.seed, args.stand_s, args.profiles,
                   progress=not args.quiet)
-    print('\n'.join(report(results, args.trials, args.seed)))
+    print('\n'.join(report(results, args.trials, args.seed)), flush=True)
+    if args.sensitivity:
+        print('\n'.join(sensitivity(values, args.trials, args.seed, args.stand_s,
+                                     args.profiles, results, not args.quiet)))
     return 0
 
 
