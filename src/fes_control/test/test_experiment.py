@@ -35,9 +35,11 @@ def test_same_patient_onzoff_below_onoff_below_open_loop() -> None:
         assert order[:4] == [STANDING, BUCKLE1, BUCKLE2, SIT_DOWN], order
         assert trace.seated_at_s is not None
         index = trace.phase.index(SIT_DOWN)
-        # Measured at the same knee angle for every controller: the shared seat angle.
-        assert math.degrees(trace.angles['knee_left'][index]) >= 80.0
-        assert math.degrees(trace.angles['knee_left'][index - 1]) < 80.0
+        # Measured at the same knee angle for every controller: the shared seat angle, which
+        # the supervisor waits for on both knees (each leg has its own).
+        knees = np.minimum(trace.angles['knee_left'], trace.angles['knee_right'])
+        assert math.degrees(knees[index]) >= 80.0
+        assert math.degrees(knees[index - 1]) < 80.0
 
 
 def test_knee_end_velocity_is_the_velocity_of_the_first_sit_down_period() -> None:

@@ -54,10 +54,16 @@ class Trace:
     wall_s: float = 0.0
     cpu_s: float = 0.0
 
-    def seat_contact_index(self, threshold_n: float = 1.0) -> Optional[int]:
-        """Return the first period at which the seat carries weight (after the first period)."""
-        index = np.flatnonzero(self.seat_force_n[1:, 1] > threshold_n)
-        return None if index.size == 0 else int(index[0]) + 1
+    def seat_contact_index(self, threshold_n: float = 1.0,
+                           off_seat_s: float = 0.2) -> Optional[int]:
+        """Return the period the seat starts carrying weight after the body was off it."""
+        loaded = self.seat_force_n[:, 1] > threshold_n
+        off = 0
+        for index, on in enumerate(loaded):
+            if on and off * CONTROL_PERIOD_S >= off_seat_s:
+                return index
+            off = 0 if on else off + 1
+        return None
 
     def at_seat_contact(self, name: str, threshold_n: float = 1.0) -> Optional[float]:
         """Return velocity ``name`` (rad/s) as the seat starts carrying weight."""

@@ -1,7 +1,10 @@
 """
 ``./fes bench plant``: real-time factors of the plant, a batch trial and the node in lockstep.
 
-* plant: ``Plant.advance`` only (P3, standing with the quadriceps on, then sitting down);
+* bare loop: Pinocchio's ABA and classical RK4 at 10 ms on the same 12-coordinate model with
+  no force at all (the floor the plant's cost is measured against);
+* plant: ``Plant.advance`` only (P3, standing with the quadriceps on, then sitting down), with
+  its integration stages counted, so the cost per stage and its ratio to the bare loop's show;
 * batch trial: ``batch.run_trial`` of a sit-down (hold 2 s, open-loop ramp of the quadriceps
   from 320 us to 0 in 2 s, paper 002 strategy 1) with a pass-through envelope, ended 0.5 s
   after seating as ``sit_down_trials`` does, and run for the full 8 s;
@@ -29,6 +32,7 @@ from fes_plant_sim import batch
 from fes_plant_sim.patient import load_named
 from fes_plant_sim.plant import Plant
 import numpy as np
+import pinocchio as pin
 import rclpy
 from rclpy.context import Context
 from rclpy.node import Node
@@ -38,7 +42,7 @@ from rosgraph_msgs.msg import Clock
 
 
 class SitDownRamp:
-    """Hold the quadriceps at 320 us for ``hold_s``, then ramp them to zero in ``ramp_s``."""
+    """Hold 002's standing pattern for ``hold_s``, then ramp it to zero in ``ramp_s``."""
 
     name = 'open_loop_ramp'
 
@@ -51,8 +55,10 @@ class SitDownRamp:
     def step(self, t_s: float, angles: Mapping[str, float],
              velocities: Mapping[str, float]) -> Tuple[np.ndarray, np.ndarray]:
         """Return the ramp's pulse widths and a constant 110 mA."""
-        level = 320.0 * min(1.0, max(0.0, 1.0 - (t_s - self.hold_s) / self.ramp_s))
-        return np.array([level, 0, 0, 0, level, 0, 0, 0], float), np.full(8, 110.0)
+        level = min(1.0, max(0.0, 1.0 - (t_s - self.hold_s) / self.ramp_s))
+        quadriceps, gluteal = 320.0 * level, 250.0 * level   # paper 002's standing pattern
+        return (np.array([quadriceps, 0, gluteal, 0, quadriceps, 0, gluteal, 0], float),
+                np.full(8, 110.0))
 
 
 class PassThrough:
@@ -70,8 +76,30 @@ class PassThrough:
         return self.last
 
 
-def bench_plant(seconds: float) -> Tuple[float, float]:
-    """Return the real-time factors (wall, CPU) of Plant.advance alone."""
+def bench_bare(seconds: float) -> Tuple[float, float]:
+    """Return the CPU real-time factor and the CPU time per stage (us) of ABA + RK4 alone."""
+    plant = Plant(load_named('p3_paper000'))
+    model, data = plant.model, plant.data
+    q, v, tau = plant.standing_posture(), np.zeros(plant.nv), np.zeros(plant.nv)
+    h = batch.CONTROL_PERIOD_S
+    steps = int(seconds / h)
+    cpu = time.process_time()
+    for _ in range(steps):
+        a1 = pin.aba(model, data, q, v, tau).copy()
+        v2 = v + 0.5 * h * a1
+        a2 = pin.aba(model, data, q + 0.5 * h * v, v2, tau).copy()
+        v3 = v + 0.5 * h * a2
+        a3 = pin.aba(model, data, q + 0.5 * h * v2, v3, tau).copy()
+        v4 = v + h * a3
+        a4 = pin.aba(model, data, q + h * v3, v4, tau).copy()
+        q = q + h / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4)
+        v = v + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+    spent = time.process_time() - cpu
+    return seconds / spent, spent / (4 * steps) * 1e6
+
+
+def bench_plant(seconds: float) -> Tuple[float, float, float, float]:
+    """Return wall and CPU real-time factors, CPU us per stage and stages per period."""
     plant = Plant(load_named('p3_paper000'))
     plant.reset('standing')
     controller = SitDownRamp()
@@ -83,7 +111,9 @@ def bench_plant(seconds: float) -> Tuple[float, float]:
         if k == 0:
             plant.muscles.settle()
         plant.advance(batch.CONTROL_PERIOD_S)
-    return (seconds / (time.perf_counter() - start), seconds / (time.process_time() - cpu))
+    wall, spent = time.perf_counter() - start, time.process_time() - cpu
+    return (seconds / wall, seconds / spent, spent / plant.evaluations * 1e6,
+            plant.evaluations / steps)
 
 
 def bench_batch(trials: int, stop_when_seated: bool) -> Tuple[List[float], List[float], float]:
@@ -174,9 +204,14 @@ def main() -> None:
     load = os.getloadavg()
     print(f'load average at start: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} '
           f'(figures drop when other work shares the cores)')
-    wall, cpu = bench_plant(20.0)
-    print(f'plant.advance alone (P3, 20 s simulated): real-time factor {wall:.0f}x wall, '
-          f'{cpu:.0f}x per CPU second')
+    bare, bare_stage = bench_bare(10.0)
+    print(f'bare Pinocchio ABA + RK4 at 10 ms, same model, no forces: {bare:.0f}x real time '
+          f'per CPU second, {bare_stage:.1f} us per stage')
+    wall, cpu, stage, stages = bench_plant(10.0)
+    print(f'plant.advance alone (P3, 10 s simulated: 2 s standing, ramp down, seated): '
+          f'real-time factor {wall:.0f}x wall, {cpu:.0f}x per CPU second; {stage:.0f} us per '
+          f'stage ({stage / bare_stage:.1f}x the bare stage), {stages:.1f} stages per 10 ms '
+          f'period; the bare loop is {bare / cpu:.1f}x faster per CPU second')
     for stop, what in ((True, 'ended 0.5 s after seating, as sit_down_trials runs it'),
                        (False, 'the full 8 s, 4 of them seated')):
         wall_f, cpu_f, length = bench_batch(args.trials, stop)

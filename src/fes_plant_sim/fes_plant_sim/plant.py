@@ -54,6 +54,11 @@ ARM_TETHER_STIFFNESS_N_M = 20000.0   # chosen: both straight arms and the should
 ARM_TETHER_DAMPING_N_S_M = 800.0     # chosen: near-critical for the body on the arms
 SEATED_TRUNK_LEAN_RAD = 0.15    # chosen: the seated trunk leans about 9 deg forward
 STANDING_TRUNK_LEAN_RAD = 0.03  # chosen: reference trunk lean of the arms when standing
+# Chosen: the patient starts to rise (leaning over the feet) once the quadriceps are a third
+# active while the hips are low, and stops at nine tenths of the standing hip height or when
+# the quadriceps let go.
+RISE_START_HEIGHT, RISE_START_DRIVE = 0.2, 0.3
+RISE_END_HEIGHT, RISE_ABANDON_DRIVE = 0.9, 0.1
 # The fine step is used when a range end is this deep (e^2: ~7 times its end moment) or a
 # seat contact point is within the margin of the cushion (a coarse step moves about 1 cm).
 STIFF_STOP_X = 2.0
@@ -63,7 +68,9 @@ STIFF_MARGIN_M = 0.03
 # on a straight leg whose feet the floor holds is a damper of several hundred per second.
 RK4_DAMPING_LIMIT = 2.2
 LANDING_TOLERANCE_M = 2e-4      # a landing sinks at most this deep before its step is split
-STOP_DAMPING_S_RAD = 1.5        # chosen: Hunt-Crossley factor of the range-end moments
+# Chosen: Hunt-Crossley factor of the range-end moments, 3 (1 - e) / (2 v) for a restitution e
+# of about 0.4 when a joint reaches its end at 2 rad/s.
+STOP_DAMPING_S_RAD = 0.5
 EXP_KNEE = 4.0                  # passive moments grow linearly past e^4 (bounded stiffness)
 # Insole cell positions along the foot from the heel, m (docs/contracts.md).
 HEEL_CELL_M, FORE_CELL_M = 0.02, 0.165
@@ -138,6 +145,7 @@ class Plant:
                                  f'{list(MUSCLES)} or {NO_MUSCLE}')
         self.profile = profile
         self.options = options
+        self.evaluations = 0     # integration stages (and other evaluations) so far
         self.conditions = conditions or TrialConditions.nominal(profile)
         self.body: Body = build_body(profile)
         self.urdf = to_urdf(self.body, profile.name)
@@ -252,6 +260,7 @@ class Plant:
         self.muscles.rest()
         self.spasm = [0.0, 0.0]
         self.arm_share = self.conditions.arm_share
+        self.rising = False
         self.arm_force = (0.0, 0.0)
         self.arm_moment = 0.0
         self._tau_slow = np.zeros(self.nv)
@@ -384,11 +393,17 @@ class Plant:
         up = min(1.0, max(0.0, (hip_z - self.seated_hip_z) /
                           (self.standing_hip_z - self.seated_hip_z)))
         # Off the seat the arms bring the shoulders over the ankles (x = 0); seated they hold
-        # them where the seated posture puts them, blended by the hip's height. While the
-        # quadriceps are driven the patient pulls the shoulders forward over the feet (the
-        # rise of a sit-to-stand needs the centre of mass over them before seat-off).
-        rise = float(np.mean(self.muscles.activation[self._quadriceps]))
-        x_ref = (1.0 - max(up, min(1.0, rise))) * self.seated_shoulder_x
+        # them where the seated posture puts them, blended by the hip's height. To rise, the
+        # patient pulls the shoulders forward over the feet as the quadriceps take over (a
+        # sit-to-stand needs the centre of mass over them before seat-off): from the moment
+        # the quadriceps are driven while seated until standing, or until they let go.
+        drive = float(np.mean(self.muscles.activation[self._quadriceps]))
+        if not self.rising and up < RISE_START_HEIGHT and drive > RISE_START_DRIVE:
+            self.rising = True
+        elif self.rising and (up > RISE_END_HEIGHT or drive < RISE_ABANDON_DRIVE):
+            self.rising = False
+        lean = max(up, min(1.0, drive)) if self.rising else up
+        x_ref = (1.0 - lean) * self.seated_shoulder_x
         fx = -arm.horizontal_stiffness_n_m * (sx - x_ref) - arm.horizontal_damping_n_s_m * vx
         fx = reach * max(-arm.horizontal_max_n, min(arm.horizontal_max_n, fx))
         lean_ref = (1.0 - up) * SEATED_TRUNK_LEAN_RAD + up * STANDING_TRUNK_LEAN_RAD
@@ -454,6 +469,7 @@ class Plant:
     # ------------------------------------------------------------------------ integration
     def _evaluate(self, q: np.ndarray, v: np.ndarray) -> Tuple[np.ndarray, tuple]:
         """Return the accelerations at (q, v) under the present contact set and held forces."""
+        self.evaluations += 1
         tau = self._tau_slow.copy()
         if self.options.passive or self.options.damping:
             self._passive(q, v, tau)
