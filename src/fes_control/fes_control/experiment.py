@@ -4,12 +4,13 @@ Paper 002's experiment in simulation: knee end velocity of the three sitting-dow
 ``python -m fes_control.experiment [--trials 30] [--seed 0]`` runs the same ``--trials``
 simulated sit-down trials (fes_plant_sim.batch.sit_down_trials: 002's two patients in turn, with
 the arm share, arm reaction, spasticity and muscle strengths of each trial drawn from the seed;
-``--profiles`` changes them) with each controller: open loop, On/Off, ONZOFF. Every trial starts standing under the standing controller,
-sitting down is requested after ``--stand-s`` and the supervisor moves through BUCKLE1, BUCKLE2
-and SIT_DOWN on the knee angles (fes_control.supervisor.session.SessionController). The knee end
-velocity is the knee angular velocity as SIT_DOWN is entered, at the same knee angle for every
-controller (sit_down.<leg>.seat_knee_deg), as 002 III.C measures it for ONZOFF; left side, as in
-002's figures. Beside it, where the outcome matters: the knee angular velocity as the seat
+``--profiles`` changes them) with each controller: open loop, On/Off, ONZOFF. Every trial starts
+standing under the standing controller, sitting down is requested after ``--stand-s`` and the
+supervisor moves through BUCKLE1, BUCKLE2 and SIT_DOWN on the knee angles
+(fes_control.supervisor.session.SessionController). The knee end velocity is the knee angular
+velocity as SIT_DOWN is entered, at the same knee angle for every controller
+(sit_down.<leg>.seat_knee_deg, reached by both knees), as 002 III.C measures it for ONZOFF; left
+side, as in 002's figures. Beside it, where the outcome matters: the knee angular velocity as the seat
 starts carrying weight and the peak seat force. Printed: mean and SD per controller, the
 Wilcoxon rank-sum p-value of ONZOFF against On/Off, and 002's figures beside them (67.6 +- 33.1
 against 106.9 +- 16.7 deg/s, p = 0.0002).
