@@ -9,11 +9,11 @@ standing under the standing controller, sitting down is requested after ``--stan
 supervisor moves through BUCKLE1, BUCKLE2 and SIT_DOWN on the knee angles
 (fes_control.supervisor.session.SessionController). The knee end velocity is the knee angular
 velocity as SIT_DOWN is entered, at the same knee angle for every controller
-(sit_down.<leg>.seat_knee_deg, reached by both knees), as 002 III.C measures it for ONZOFF; left
-side, as in 002's figures. Beside it, where the outcome matters: the knee angular velocity as the seat
-starts carrying weight and the peak seat force. Printed: mean and SD per controller, the
-Wilcoxon rank-sum p-value of ONZOFF against On/Off, and 002's figures beside them (67.6 +- 33.1
-against 106.9 +- 16.7 deg/s, p = 0.0002).
+(sit_down.<leg>.seat_knee_deg, reached by both knees), as 002 III.C measures it for ONZOFF;
+left side, as in 002's figures. Beside it, where the outcome matters: the knee angular velocity
+as the seat starts carrying weight and the peak seat force. Printed: mean and SD per controller,
+the Wilcoxon rank-sum p-value of ONZOFF against On/Off, and 002's figures beside them
+(67.6 +- 33.1 against 106.9 +- 16.7 deg/s, p = 0.0002).
 
 ``--sensitivity`` then reruns the same trials with one parameter of On/Off or ONZOFF at an end
 of the range 002 suggests (both legs), and gives each setting's change of the knee end velocity
