@@ -144,7 +144,8 @@ def report(results: Dict[str, Result], trials: int, seed: int) -> List[str]:
     lines = [f'paper 002 sit-down experiment: {trials} simulated trials per controller, '
              f'seed {seed}', f'machine: {describe_machine()}',
              '| controller | trials reaching SitDown | knee end velocity at SitDown, deg/s '
-             '| paper 002 | knee velocity at seat contact, deg/s | peak seat force, body weights |',
+             '| paper 002 | knee velocity at seat contact, deg/s '
+             '| peak seat force, body weights |',
              '|---|---|---|---|---|---|']
     for strategy, result in results.items():
         valid = result.valid
