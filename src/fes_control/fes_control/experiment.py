@@ -213,8 +213,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                   progress=not args.quiet)
     print('\n'.join(report(results, args.trials, args.seed)), flush=True)
     if args.sensitivity:
-        print('\n'.join(sensitivity(values, args.trials, args.seed, args.stand_s,
-                                     args.profiles, results, not args.quiet)))
+        table = sensitivity(values, args.trials, args.seed, args.stand_s, args.profiles,
+                            results, not args.quiet)
+        print('\n'.join(table))
     return 0
 
 
