@@ -129,10 +129,11 @@ def test_lockstep_frames_clock_and_stimulation(lockstep: Stimulator, tmp_path) -
     probe.nan_next = True
     assert wait_for(lambda: probe.sim_time() >= held + 0.3, TIMEOUT_S)
     assert probe.knee_at(probe.sim_time()) < 0.2
-    # Stimulation off: the knees buckle.
+    # Stimulation off: the knees buckle (once they have crept off the hyperextension stop,
+    # where the weight in front of them locks them, in about a second).
     probe.pulse_width = [0.0] * 8
     off = probe.sim_time()
-    assert wait_for(lambda: probe.sim_time() >= off + 1.0, TIMEOUT_S)
+    assert wait_for(lambda: probe.sim_time() >= off + 1.5, TIMEOUT_S)
     assert probe.knee_at(probe.sim_time()) > 0.6
     assert 'malformed message ignored' in (tmp_path / 'plant.log').read_text()
 
