@@ -19,7 +19,7 @@ import sys
 import time
 from typing import Any, Callable, Dict, List, Optional, Sequence, TextIO
 
-from fes_common.contract import JOINT_NAMES, MUSCLES
+from fes_common.contract import JOINT_NAMES, MUSCLES, SENSOR_BOARDS
 from fes_plant_sim import sensors
 from fes_plant_sim.patient import load_named, Profile
 from fes_plant_sim.plant import Plant, PlantOptions, TrialConditions
@@ -108,7 +108,7 @@ def run_trial(profile: Profile, controller: Any, duration_s: float, envelope: An
     plant = Plant(profile, options, conditions)
     plant.reset(posture)
     rng = np.random.default_rng(seed) if sensor_noise else None
-    board = sensors.BOARDS['goniometer']
+    board = sensors.BOARDS[SENSOR_BOARDS[0]]   # the goniometer
     controller.reset()
     steps = int(round(duration_s / CONTROL_PERIOD_S))
     # Rows are appended as plain lists (cheaper per period) and stacked at the end.

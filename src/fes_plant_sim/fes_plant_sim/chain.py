@@ -17,11 +17,11 @@ Jacobian and drift follow by differentiating those.
 from dataclasses import dataclass
 from typing import Mapping, Optional, Sequence, Tuple
 
-from fes_common.contract import SIDES
+from fes_common.contract import JOINTS, SIDES
 from fes_plant_sim.body import AXIS_SIGN, Body
 import numpy as np
 
-LINKS = ('thigh', 'shank', 'foot')   # the leg links a point can sit on
+LINKS = ('thigh', 'shank', 'foot')   # the leg links below contract.JOINTS (hip, knee, ankle)
 
 
 @dataclass
@@ -57,7 +57,7 @@ class Chain:
         self.angles[0, self.ip] = 1.0
         for leg, side in enumerate(SIDES):
             row = self.angles[0].copy()
-            for link, joint in enumerate(('hip', 'knee', 'ankle')):
+            for link, joint in enumerate(JOINTS):
                 row[index[f'{joint}_{side}']] = AXIS_SIGN[joint]
                 self.angles[1 + len(LINKS) * leg + link] = row.copy()
         n = len(points)

@@ -10,6 +10,7 @@ import pathlib
 import sys
 from typing import List, Optional
 
+from fes_common.contract import MUSCLE_GROUPS, SIDES
 from fes_plant_sim import muscles as mu
 from fes_plant_sim.patient import load_named
 import numpy as np
@@ -25,7 +26,7 @@ def draw(profile_name: str, directory: pathlib.Path) -> List[pathlib.Path]:
     directory.mkdir(parents=True, exist_ok=True)
     pw = np.linspace(0.0, 500.0, 501)
     fig, ax = plt.subplots(figsize=(6.0, 4.0))
-    for name in ('quadriceps_left', 'hamstrings_left', 'gluteal_left'):
+    for name in (f'{group}_{SIDES[0]}' for group in MUSCLE_GROUPS):
         m = profile.muscles[name]
         for current, style in ((profile.reference_current_ma, '-'),
                                (0.7 * profile.reference_current_ma, '--')):
@@ -50,7 +51,7 @@ def draw(profile_name: str, directory: pathlib.Path) -> List[pathlib.Path]:
     left.set_ylabel('torque-angle factor')
     left.legend(fontsize=8)
     left.grid(True, linewidth=0.3)
-    v_max = profile.muscles['quadriceps_left'].max_velocity_rad_s
+    v_max = profile.muscles[f'{MUSCLE_GROUPS[0]}_{SIDES[0]}'].max_velocity_rad_s
     velocity = np.linspace(-v_max, v_max, 200)
     right.plot(velocity, mu.torque_velocity(velocity, v_max))
     right.axvline(0.0, color='0.6', linewidth=0.5)

@@ -33,8 +33,8 @@ from dataclasses import dataclass, field
 import math
 from typing import Dict, Optional, Sequence, Tuple
 
-from fes_common.contract import (DEFAULT_CHANNEL_MUSCLES, JOINT_NAMES, MUSCLES, NO_MUSCLE,
-                                 NUM_CHANNELS, SIDES)
+from fes_common.contract import (DEFAULT_CHANNEL_MUSCLES, JOINT_NAMES, JOINTS, MUSCLES,
+                                 NO_MUSCLE, NUM_CHANNELS, SIDES)
 from fes_plant_sim import contact
 from fes_plant_sim.body import Body, build_body, HEEL_CONTACT_M, to_urdf
 from fes_plant_sim.chain import Chain
@@ -331,7 +331,7 @@ class Plant:
                                float(sz + seg.head_neck_m * math.cos(pitch + neck)))}
         n, m = self.joint_chain.count, self.chain.count
         for leg, side in enumerate(SIDES):
-            for k, name in enumerate(('hip', 'knee', 'ankle')):
+            for k, name in enumerate(JOINTS):
                 i = 3 * leg + k
                 result[f'{name}_{side}'] = (float(joints[i]), float(joints[n + i]))
             for k, name in enumerate(('heel', 'ball')):
