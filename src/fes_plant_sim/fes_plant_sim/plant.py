@@ -275,6 +275,7 @@ class Plant:
         self.delivered = (np.zeros(NUM_CHANNELS), np.zeros(NUM_CHANNELS))
         self._last_stimulation = None
         self._cache = None
+        self._points_cache = None
 
     def _zero_forces(self) -> Forces:
         count = 2 * len(SEAT_POINTS)
@@ -467,6 +468,15 @@ class Plant:
         return fx, fz
 
     # ------------------------------------------------------------------------ integration
+    def _points(self, q: np.ndarray, v: np.ndarray):
+        """Return the contact points at (q, v), evaluated once per state (arrays by identity)."""
+        cached = self._points_cache
+        if cached is not None and cached[0] is q and cached[1] is v:
+            return cached[2]
+        points = self.chain.evaluate(q, v)
+        self._points_cache = (q, v, points)
+        return points
+
     def _evaluate(self, q: np.ndarray, v: np.ndarray) -> Tuple[np.ndarray, tuple]:
         """Return the accelerations at (q, v) under the present contact set and held forces."""
         self.evaluations += 1
@@ -476,7 +486,7 @@ class Plant:
         if self.options.muscles:
             # At every stage: the eccentric torque-velocity slope is a stiff damper.
             tau += self.muscles.joint_torques(q, v)
-        points = self.chain.evaluate(q, v)
+        points = self._points(q, v)
         pos, vel = points.position, points.velocity
         seat = None
         if self.options.seat:
@@ -551,7 +561,7 @@ class Plant:
         inverse = pin.computeMinverse(self.model, self.data, q)
         inverse = np.triu(inverse) + np.triu(inverse, 1).T
         rows = self.soles.rows()
-        jac = self.chain.evaluate(q, v).jacobian[rows]
+        jac = self._points(q, v).jacobian[rows]
         through = inverse @ jac.T
         inverse = inverse - through @ np.linalg.solve(jac @ through, through.T)
         return float(np.max(np.linalg.eigvals(inverse * slopes).real))
@@ -567,7 +577,7 @@ class Plant:
             return True
         if not self.options.seat:
             return False
-        pos = self.chain.evaluate(self.q, self.v).position
+        pos = self._points(self.q, self.v).position
         return self.cushion.engaged(pos[self._seat_x], pos[self._seat_z], STIFF_MARGIN_M)
 
     def _rk4(self, h: float) -> None:
@@ -587,10 +597,10 @@ class Plant:
     def _rk4_step(self, h: float, splits: int = 3) -> None:
         """One RK4 step; a free sole point that would sink into the floor lands on time."""
         q, v = self.q, self.v
-        before = self.chain.evaluate(q, v).position[self._sole_z] if self.options.ground \
+        before = self._points(q, v).position[self._sole_z].copy() if self.options.ground \
             else None
         self._rk4(h)
-        points = self.chain.evaluate(self.q, self.v)
+        points = self._points(self.q, self.v)
         if before is not None and splits > 0:
             z = points.position[self._sole_z]
             sinking = (~self.soles.touching) & (z < -LANDING_TOLERANCE_M)
