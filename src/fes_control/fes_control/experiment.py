@@ -202,6 +202,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--profiles', nargs='+',
                         default=['p1_paper002_female', 'p2_paper002_male'],
                         help='patient profiles (config/patients), used in turn')
+    parser.add_argument('--strategies', nargs='+', default=list(STRATEGIES),
+                        choices=STRATEGIES, help='sitting-down controllers to run')
     parser.add_argument('--sensitivity', action='store_true',
                         help="also rerun the trials over 002's suggested parameter ranges")
     parser.add_argument('--quiet', action='store_true', help='no progress bars')
@@ -210,7 +212,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         parser.error('--trials must be at least 2 (a standard deviation needs two)')
     values = read_parameter_files(args.params_file or [DEFAULT_CONFIG])
     results = run(values, args.trials, args.seed, args.stand_s, args.profiles,
-                  progress=not args.quiet)
+                  args.strategies, progress=not args.quiet)
     print('\n'.join(report(results, args.trials, args.seed)), flush=True)
     if args.sensitivity:
         table = sensitivity(values, args.trials, args.seed, args.stand_s, args.profiles,
