@@ -17,7 +17,7 @@ command already established in the muscles, stop once seated).
 from dataclasses import dataclass, field
 import sys
 import time
-from typing import Any, Callable, Dict, List, Optional, Sequence, TextIO
+from typing import Any, Callable, Dict, List, Optional, Sequence, TextIO, Tuple
 
 from fes_common.contract import JOINT_NAMES, MUSCLES, SENSOR_BOARDS
 from fes_plant_sim import sensors
@@ -97,6 +97,19 @@ def vary_conditions(profile: Profile, rng: np.random.Generator) -> TrialConditio
         spasticity_scale=float(rng.uniform(0.5, 1.5)),
         strength_scale=tuple(float(s) for s in np.clip(rng.normal(1.0, 0.1, len(MUSCLES)),
                                                        0.7, 1.3)))
+
+
+def draw_trial(profile: Profile, child: np.random.SeedSequence,
+               vary: bool = True) -> Tuple[Optional[TrialConditions], int]:
+    """
+    Return one trial's conditions (None: the profile's means) and its sensor-noise seed.
+
+    ``child``: the trial's child of the run's seed (``SeedSequence(seed).spawn(n)[i]``); the
+    plant node draws its patient as trial 0 of its seed.
+    """
+    rng = np.random.default_rng(child)
+    conditions = vary_conditions(profile, rng) if vary else None
+    return conditions, int(rng.integers(2 ** 31))
 
 
 def run_trial(profile: Profile, controller: Any, duration_s: float, envelope: Any = None,
@@ -209,12 +222,10 @@ def run_trials(make_controller: Callable[[Profile], Any], count: int, seed: int,
     traces = []
     for index, child in enumerate(children):
         profile = loaded[index % len(loaded)]
-        rng = np.random.default_rng(child)
-        conditions = vary_conditions(profile, rng) if vary else None
+        conditions, noise_seed = draw_trial(profile, child, vary)
         envelope = make_envelope(profile) if make_envelope is not None else None
         traces.append(run_trial(profile, make_controller(profile), duration_s, envelope,
-                                posture, conditions, seed=int(rng.integers(2 ** 31)),
-                                **trial_options))
+                                posture, conditions, seed=noise_seed, **trial_options))
         if bar is not None:
             bar.update(index + 1)
     return traces

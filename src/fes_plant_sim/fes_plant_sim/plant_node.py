@@ -75,11 +75,10 @@ class PlantNode(Node):
                               'seed, or the profile mean)')
         channels = declare_string_list(self, 'channel_muscles', list(DEFAULT_CHANNEL_MUSCLES),
                                        'muscle per stimulation channel (or none)', length=8)
-        # The batch's draw for trial 0 of this seed: conditions first, then the noise seed.
-        rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
-        conditions = batch.vary_conditions(profile, rng) if vary else \
-            TrialConditions.nominal(profile)
-        noise_seed = int(rng.integers(2 ** 31))
+        # The batch's draw for trial 0 of this seed: conditions and the noise seed.
+        conditions, noise_seed = batch.draw_trial(
+            profile, np.random.SeedSequence(seed).spawn(1)[0], vary)
+        conditions = conditions or TrialConditions.nominal(profile)
         if share >= 0.0:
             conditions = replace(conditions, arm_share=share)
         try:

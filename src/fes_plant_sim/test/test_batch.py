@@ -140,3 +140,14 @@ def test_sit_down_trials_cycle_over_the_paper_002_patients() -> None:
     for trace in traces:
         assert trace.seated_at_s is not None
         assert trace.at_seat_contact('knee_right') > 0.0
+
+
+def test_the_plant_node_draws_its_patient_as_trial_0_of_its_seed(p3) -> None:
+    # The node calls draw_trial with the first child of its seed; a batch's trial 0 gets the
+    # same child, whatever the number of trials.
+    for seed in (0, 5):
+        conditions, noise = batch.draw_trial(p3, np.random.SeedSequence(seed).spawn(1)[0])
+        child = np.random.SeedSequence(seed).spawn(7)[0]
+        assert batch.draw_trial(p3, child) == (conditions, noise)
+        assert conditions != batch.draw_trial(p3, np.random.SeedSequence(seed).spawn(2)[1])[0]
+    assert batch.draw_trial(p3, np.random.SeedSequence(1), vary=False)[0] is None
