@@ -161,6 +161,11 @@ def report(results: Dict[str, Result], trials: int, seed: int) -> List[str]:
     if 'onoff' in results and 'open_loop' in results:
         p = rank_sum_p(results['onoff'].valid, results['open_loop'].valid)
         lines.append(f'Wilcoxon rank-sum On/Off vs open loop: p = {p:.2g}')
+    if 'onzoff' in results and 'onoff' in results:
+        seat = [results[s].contact_velocity_deg_s for s in ('onzoff', 'onoff')]
+        if all(v is not None for v in seat):
+            p = rank_sum_p(*(v[np.isfinite(v)] for v in seat))
+            lines.append(f'at seat contact, Wilcoxon rank-sum ONZOFF vs On/Off: p = {p:.2g}')
     lines.append('wall time per controller: ' + ', '.join(
         f'{LABELS[s]} {r.wall_s:.1f} s' for s, r in results.items()))
     return lines
