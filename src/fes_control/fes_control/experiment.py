@@ -173,12 +173,13 @@ def report(results: Dict[str, Result], trials: int, seed: int) -> List[str]:
 
 def sensitivity(values: Dict[str, object], trials: int, seed: int, stand_s: float,
                 profiles: Sequence[str], nominal: Dict[str, Result],
-                progress: bool = True) -> List[str]:
-    """Rerun the trials with each SENSITIVITY setting; return the table against the nominal."""
+                progress: bool = True, settings: Optional[Sequence[int]] = None) -> List[str]:
+    """Rerun the trials with SENSITIVITY settings (all, or these rows); return the table."""
     lines = ['| setting (both legs) | trials reaching SitDown | knee end velocity, deg/s | '
              'change against nominal, deg/s | paired Wilcoxon p | knee velocity at seat '
              'contact, deg/s | peak seat force, body weights |', '|---|---|---|---|---|---|---|']
-    for strategy, key, value, label in SENSITIVITY:
+    chosen = range(len(SENSITIVITY)) if settings is None else settings
+    for strategy, key, value, label in (SENSITIVITY[i] for i in chosen):
         changed = dict(values)
         for leg in ('left', 'right'):
             changed[key.format(leg=leg)] = value
@@ -211,6 +212,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         choices=STRATEGIES, help='sitting-down controllers to run')
     parser.add_argument('--sensitivity', action='store_true',
                         help="also rerun the trials over 002's suggested parameter ranges")
+    parser.add_argument('--settings', type=int, nargs='+', default=None,
+                        help='with --sensitivity: only these rows of the table (0-based)')
     parser.add_argument('--quiet', action='store_true', help='no progress bars')
     args = parser.parse_args(argv)
     if args.trials < 2:
@@ -221,7 +224,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     print('\n'.join(report(results, args.trials, args.seed)), flush=True)
     if args.sensitivity:
         table = sensitivity(values, args.trials, args.seed, args.stand_s, args.profiles,
-                            results, not args.quiet)
+                            results, not args.quiet, args.settings)
         print('\n'.join(table))
     return 0
 
