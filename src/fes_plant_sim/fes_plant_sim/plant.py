@@ -345,11 +345,6 @@ class Plant:
         angles, rates = self.q[self.joints].tolist(), self.v[self.joints].tolist()
         return dict(zip(JOINT_NAMES, angles)), dict(zip(JOINT_NAMES, rates))
 
-    def obliquity_rad(self) -> float:
-        """Return the pelvic obliquity (rad, left hip higher positive)."""
-        s = self.q[self.carriers]
-        return float(math.atan2(s[0] - s[1], self.body.hip_width_m))
-
     # --------------------------------------------------------------------- slow forces
     def _update_slow(self, dt: float) -> None:
         # Once per control period: muscle states, spasticity, voluntary arms.
