@@ -13,6 +13,8 @@ controller (sit_down.<leg>.seat_knee_deg), as 002 III.C measures it for ONZOFF; 
 002's figures. Printed: mean and SD per controller, the Wilcoxon rank-sum p-value of ONZOFF
 against On/Off, and 002's figures beside them (67.6 +- 33.1 against 106.9 +- 16.7 deg/s,
 p = 0.0002).
+The trials run on a local Ray on this machine's cores (fes_bringup.sweeps.runner), or on the
+cluster at ``--address``, with the same per-trial results.
 """
 
 import argparse
@@ -22,6 +24,7 @@ import sys
 import time
 from typing import Dict, List, Optional, Sequence
 
+from fes_bringup.sweeps import runner as trial_runner
 from fes_common.host import describe_machine
 from fes_control.controllers.factory import default_parameter_file, load_config
 from fes_control.controllers.factory import read_parameter_files
@@ -72,17 +75,30 @@ def knee_end_velocity_deg_s(trace: batch.Trace, knee: str = 'knee_left') -> floa
     return math.nan
 
 
+def end_velocity_outcome(trace: batch.Trace) -> Dict[str, float]:
+    """Return what the experiment takes from one trial (run in the worker)."""
+    return {'knee_end_velocity_deg_s': knee_end_velocity_deg_s(trace)}
+
+
 def run(values: Dict[str, object], trials: int, seed: int, stand_s: float = 1.0,
         profiles: Sequence[str] = ('p1_paper002_female',),
-        strategies: Sequence[str] = STRATEGIES, progress: bool = True) -> Dict[str, Result]:
-    """Run the same trials (patients and conditions from ``seed``) with each strategy."""
+        strategies: Sequence[str] = STRATEGIES, progress: bool = True,
+        runner: Optional[object] = None) -> Dict[str, Result]:
+    """
+    Run the same trials (patients and conditions from ``seed``) with each strategy.
+
+    ``runner``: a started fes_bringup.sweeps.runner.Runner (Ray); default: this process.
+    """
+    runner = runner if runner is not None else trial_runner.InProcessRunner()
     results = {}
     for strategy in strategies:
         start = time.perf_counter()
-        traces = batch.sit_down_trials(
-            lambda profile, s=strategy: make_session(values, s, stand_s), trials, seed,
-            profiles, progress=progress)
-        velocities = np.array([knee_end_velocity_deg_s(trace) for trace in traces])
+        trial_set = trial_runner.TrialSet(
+            lambda profile, s=strategy: make_session(values, s, stand_s), end_velocity_outcome,
+            trials, seed, tuple(profiles))
+        bar = batch.Progress(trials, f'{LABELS[strategy]} (seed {seed})') if progress else None
+        rows = runner.run([trial_set], bar)[0]
+        velocities = np.array([row['knee_end_velocity_deg_s'] for row in rows])
         results[strategy] = Result(strategy, velocities, time.perf_counter() - start)
     return results
 
@@ -130,13 +146,16 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--profiles', nargs='+', default=['p1_paper002_female'],
                         help='patient profiles (config/patients), used in turn')
     parser.add_argument('--quiet', action='store_true', help='no progress bars')
+    trial_runner.add_arguments(parser)
     args = parser.parse_args(argv)
     if args.trials < 2:
         parser.error('--trials must be at least 2 (a standard deviation needs two)')
     values = read_parameter_files(args.params_file or [default_parameter_file()])
-    results = run(values, args.trials, args.seed, args.stand_s, args.profiles,
-                  progress=not args.quiet)
-    print('\n'.join(report(results, args.trials, args.seed)))
+    with trial_runner.from_arguments(args) as runner:
+        results = run(values, args.trials, args.seed, args.stand_s, args.profiles,
+                      progress=not args.quiet, runner=runner)
+        print('\n'.join(report(results, args.trials, args.seed)))
+        print(f'trials ran on: {runner.description}')
     return 0
 
 

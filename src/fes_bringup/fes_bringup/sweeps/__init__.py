@@ -1,0 +1,1 @@
+"""Experiments and controller tuning over many simulated trials, on Ray (local by default)."""
