@@ -20,6 +20,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'tune_sit_down = fes_bringup.sweeps.tune:main',
         ],
     },
 )

@@ -26,6 +26,9 @@ BENCHMARKS: Dict[str, tuple] = {
              'whole graph in real time with injected faults (default 30 min)'),
     'quiet_standing': ('fes_bringup.quiet_standing',
                        'paper 003 section V run: figures and wall time'),
+    'sweep_workers': ('fes_bringup.sweeps.bench_workers',
+                      'batch trials in process, on local Ray with 1 and 2 workers: speed-up, '
+                      'identical results'),
 }
 
 
