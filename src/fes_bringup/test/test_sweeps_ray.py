@@ -1,7 +1,7 @@
 """
 The experiment runner on a local Ray that this module starts itself (two worker processes).
 
-A small sweep (two ONZOFF parameter sets, three trials each) gives the same per-trial results
+A small sweep (two ONZOFF parameter sets, two trials each) gives the same per-trial results
 on Ray as in this process, from both workers; nothing Ray starts listens beyond loopback; usage
 statistics are off; a trial's error reaches the caller.
 """
@@ -26,7 +26,8 @@ def onzoff(**changes: float) -> runner.TrialSet:
     for name, value in changes.items():
         values.update({f'onzoff.{leg}.{name}': value for leg in ('left', 'right')})
     session = SitDownSession(tuple(sorted(values.items())), 'onzoff', 1.0)
-    return runner.TrialSet(session, outcomes.sit_down_outcomes, count=3, seed=7)
+    # Seed 2: both trials end seated within about 3 s of simulated time.
+    return runner.TrialSet(session, outcomes.sit_down_outcomes, count=2, seed=2)
 
 
 SWEEP = [onzoff(), onzoff(zone_width_deg_s=40.0, max_velocity_deg_s=110.0)]
@@ -60,11 +61,11 @@ def descendants(root: int) -> Set[int]:
 def test_a_small_sweep_on_two_workers_equals_the_same_trials_in_this_process(
         local_ray: runner.Runner) -> None:
     results = list(local_ray.results(SWEEP))
-    on_ray = local_ray.run(SWEEP)
+    on_ray = runner.collect(SWEEP, iter(results), None)
     here = runner.InProcessRunner().run(SWEEP)
-    assert on_ray == here                      # exactly, every outcome of every trial
-    assert len({str(rows) for rows in here}) == 2   # the two parameter sets differ
-    assert all(row['seated'] == 1.0 for rows in here for row in rows[1:]), here
+    assert runner.identical(on_ray, here)      # bit for bit, every outcome of every trial
+    assert not runner.identical(on_ray[:1], on_ray[1:])   # and the two parameter sets differ
+    assert all(row['seated'] == 1.0 for rows in here for row in rows), here
     pids = {result.worker_pid for _, result in results}
     assert len(pids) == 2 and os.getpid() not in pids, pids
     assert not any(result.rclpy_loaded for _, result in results)

@@ -126,3 +126,13 @@ def test_the_yaml_writer_round_trips_the_controllers_file(tmp_path: pathlib.Path
         parameter_file.write(tmp_path / 'q.yaml', {'a.b': math.nan})
     with pytest.raises(ValueError, match='also a group'):
         parameter_file.nest({'a.b': 1.0, 'a': 2.0})
+
+
+def test_identical_tables_compare_bit_for_bit_with_nan_equal_to_nan() -> None:
+    from fes_bringup.sweeps.runner import identical
+    row = {'a': 1.0, 'b': math.nan}
+    assert identical([[row]], [[dict(row)]])
+    assert not identical([[row]], [[{**row, 'a': 1.0 + 2 ** -52}]])
+    assert not identical([[row]], [[{**row, 'b': 0.0}]])
+    assert not identical([[row]], [[row, row]])
+    assert not identical([[row]], [[{'a': 1.0}]])

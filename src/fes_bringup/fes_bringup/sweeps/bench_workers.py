@@ -1,16 +1,22 @@
 """
 Benchmark: the same trials in this process, on a local Ray of 1 worker and of 2 workers.
 
-``./fes bench sweep_workers [--trials 16] [--seed 0]`` runs paper 002's ONZOFF and On/Off
-sit-downs (``--trials`` each, drawn from ``--seed``) three ways, prints the wall time of each
-(Ray's start-up apart), the speed-up of 2 workers over 1, and whether every trial's outcomes
-are identical to the in-process run, bit for bit.
+``./fes bench sweep_workers [--trials 16] [--seed 0] [--repeats 2]`` runs paper 002's ONZOFF
+and On/Off sit-downs (``--trials`` each, drawn from ``--seed``) in this process once, then on a
+local Ray of 1 and of 2 workers in turn, ``--repeats`` times (1, 2, 1, 2, ...: pairs taken close
+together, as the machine's speed drifts). Printed per run: Ray's start-up, the wall time of the
+trials, the CPU seconds the trials themselves took (CPU / wall: the cores the trials got; near
+1 and 2 on an idle machine), the one-minute load average, and whether every trial's outcomes are
+identical to the in-process run, bit for bit; then the speed-up of 2 workers over 1 per pair
+and its median. On a machine shared with other jobs the speed-up is what the cores left give.
 """
 
 import argparse
+import os
+import statistics
 import sys
 import time
-from typing import List, Optional, Sequence
+from typing import List, Optional, Sequence, Tuple
 
 from fes_bringup.sweeps import outcomes, runner
 from fes_bringup.sweeps.tune import SitDownSession
@@ -25,36 +31,50 @@ def trial_sets(trials: int, seed: int) -> List[runner.TrialSet]:
                             trials, seed) for strategy in ('onzoff', 'onoff')]
 
 
+def timed(trial_runner: object, sets: Sequence[runner.TrialSet]
+          ) -> Tuple[List[List[runner.Outcomes]], float, float]:
+    """Return the outcome table, the wall seconds and the trials' summed CPU seconds."""
+    start = time.perf_counter()
+    results = list(trial_runner.results(sets))
+    wall = time.perf_counter() - start
+    table = runner.collect(sets, iter(results), None)
+    return table, wall, sum(result.cpu_s for _, result in results)
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run the comparison and print it."""
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     parser.add_argument('--trials', type=int, default=16, help='trials per strategy')
     parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--repeats', type=int, default=2, help='pairs of 1- and 2-worker runs')
     args = parser.parse_args(argv)
     sets = trial_sets(args.trials, args.seed)
     total = sum(s.count for s in sets)
     print(f'{total} sit-down trials (ONZOFF and On/Off, {args.trials} each, seed {args.seed})')
     print(f'machine: {describe_machine()}')
-    start = time.perf_counter()
-    reference = runner.InProcessRunner().run(sets)
-    wall = {'in process': time.perf_counter() - start}
-    rows = ['| runner | start-up, s | trials, wall s | trials per s | identical to in process |',
-            '|---|---|---|---|---|',
-            f'| this process, no Ray | - | {wall["in process"]:.1f} | '
-            f'{total / wall["in process"]:.2f} | (reference) |']
-    for workers in (1, 2):
-        began = time.perf_counter()
-        with runner.Runner(workers=workers) as ray_runner:
-            started = time.perf_counter()
-            results = ray_runner.run(sets)
-            wall[workers] = time.perf_counter() - started
-        same = 'yes' if results == reference else 'NO'
-        rows.append(f'| local Ray, {workers} worker{"s" if workers > 1 else ""} | '
-                    f'{started - began:.1f} | {wall[workers]:.1f} | {total / wall[workers]:.2f} '
-                    f'| {same} |')
+    reference, wall, cpu = timed(runner.InProcessRunner(), sets)
+    rows = ['| run | runner | Ray start-up, s | trials, wall s | trials, CPU s | CPU / wall | '
+            'load average | identical to in process |', '|---|---|---|---|---|---|---|---|',
+            f'| 0 | this process, no Ray | - | {wall:.1f} | {cpu:.1f} | {cpu / wall:.2f} | '
+            f'{os.getloadavg()[0]:.1f} | (reference) |']
+    walls = {1: [], 2: []}
+    for repeat in range(args.repeats):
+        for workers in (1, 2):
+            began = time.perf_counter()
+            with runner.Runner(workers=workers) as ray_runner:
+                started = time.perf_counter()
+                table, wall, cpu = timed(ray_runner, sets)
+            walls[workers].append(wall)
+            same = 'yes' if runner.identical(table, reference) else 'NO'
+            rows.append(f'| {repeat + 1} | local Ray, {workers} worker{"s" * (workers > 1)} | '
+                        f'{started - began:.1f} | {wall:.1f} | {cpu:.1f} | {cpu / wall:.2f} | '
+                        f'{os.getloadavg()[0]:.1f} | {same} |')
     print('\n'.join(rows))
-    print(f'speed-up of 2 workers over 1: {wall[1] / wall[2]:.2f}x (ideal on 2 cores: 2x; '
-          'the machine is shared, so compare in one run)')
+    ratios = [one / two for one, two in zip(walls[1], walls[2])]
+    print('wall-time speed-up of 2 workers over 1, per pair: '
+          + ', '.join(f'{r:.2f}x' for r in ratios)
+          + f'; median {statistics.median(ratios):.2f}x (2 cores: at most 2x, less while '
+          'other jobs share them)')
     return 0
 
 

@@ -17,8 +17,10 @@ statistics are off. Workers never import rclpy (checked on every result).
 
 import argparse
 from dataclasses import dataclass
+import math
 import os
 import shutil
+import struct
 import sys
 import tempfile
 from typing import Any, Callable, Dict, Iterator, List, Optional, Sequence, Tuple
@@ -61,11 +63,12 @@ class TrialSet:
 
 @dataclass(frozen=True)
 class TrialResult:
-    """The outcomes of one trial and where it ran."""
+    """The outcomes of one trial, where it ran and the CPU time it took there."""
 
     outcomes: Outcomes
     worker_pid: int
     rclpy_loaded: bool
+    cpu_s: float
 
 
 def trial_rng(seed: int, index: int) -> np.random.Generator:
@@ -85,9 +88,10 @@ def run_sit_down_trial(trial_set: TrialSet, index: int) -> batch.Trace:
 
 def measure_trial(trial_set: TrialSet, index: int) -> TrialResult:
     """Run and measure one trial (the task each worker runs)."""
-    outcomes = trial_set.measure(run_sit_down_trial(trial_set, index))
+    trace = run_sit_down_trial(trial_set, index)
+    outcomes = trial_set.measure(trace)
     return TrialResult({name: float(value) for name, value in outcomes.items()}, os.getpid(),
-                       'rclpy' in sys.modules)
+                       'rclpy' in sys.modules, trace.cpu_s)
 
 
 # A task: (position of its trial set in the list given to ``Runner.run``, trial index).
@@ -246,6 +250,17 @@ def collect(trial_sets: Sequence[TrialSet], results: Iterator[Tuple[Task, TrialR
         if progress is not None:
             progress.update(done)
     return table  # type: ignore[return-value]  (every slot is filled)
+
+
+def identical(a: Sequence[Sequence[Outcomes]], b: Sequence[Sequence[Outcomes]]) -> bool:
+    """Return whether two tables of outcomes are equal bit for bit (NaN equal to NaN)."""
+    def same(x: float, y: float) -> bool:
+        return struct.pack('<d', x) == struct.pack('<d', y) or (math.isnan(x) and math.isnan(y))
+    return len(a) == len(b) and all(
+        len(rows_a) == len(rows_b) and all(
+            row_a.keys() == row_b.keys() and all(same(row_a[k], row_b[k]) for k in row_a)
+            for row_a, row_b in zip(rows_a, rows_b))
+        for rows_a, rows_b in zip(a, b))
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -10,8 +10,8 @@ Objective: the mean knee angular velocity at seat contact (the faster knee; infi
 touched the seat), minimised subject to every trial ending seated with no knee re-extension
 above ``--re-extension-deg`` (fes_bringup.sweeps.outcomes). The first candidate is the parameter
 file's own values (002's Fig. 7 in config/controllers/controllers.yaml), so the result is
-compared with them on the same trials, and again on ``--trials`` other trials
-(``--validation-seed``).
+compared with them on the same trials, and again on other trials (``--validation-seed``,
+``--validation-trials``: a population drawn from the profile, also after ``--nominal``).
 
 The search is Optuna's TPE sampler with constraints (``Trial.set_constraint``): it
 proposes ``--batch`` candidates at a time from what is known, Ray runs their trials, and the
@@ -86,13 +86,21 @@ class Settings:
     re_extension_deg: float
     base: Tuple[Tuple[str, Any], ...]
 
-    def trial_set(self, values: Mapping[str, Any], seed: Optional[int] = None
-                  ) -> trial_runner.TrialSet:
+    def trial_set(self, values: Mapping[str, Any]) -> trial_runner.TrialSet:
         """Return the trials of one candidate: the same trials for every candidate."""
-        session = SitDownSession(tuple(sorted(values.items())), self.strategy, self.stand_s)
-        return trial_runner.TrialSet(session, outcomes.sit_down_outcomes, self.trials,
-                                     self.seed if seed is None else seed, self.profiles,
+        return trial_runner.TrialSet(self.session(values), outcomes.sit_down_outcomes,
+                                     self.trials, self.seed, self.profiles,
                                      vary=not self.nominal)
+
+    def other_trials(self, values: Mapping[str, Any], seed: int,
+                     count: int) -> trial_runner.TrialSet:
+        """Return ``count`` trials drawn from ``seed`` (a population, also after --nominal)."""
+        return trial_runner.TrialSet(self.session(values), outcomes.sit_down_outcomes, count,
+                                     seed, self.profiles)
+
+    def session(self, values: Mapping[str, Any]) -> SitDownSession:
+        """Return the controller factory of a candidate's parameters."""
+        return SitDownSession(tuple(sorted(values.items())), self.strategy, self.stand_s)
 
     def attrs(self, dimensions: Sequence[Dimension]) -> Dict[str, Any]:
         """Return the settings as JSON values (kept in the study, compared on resume)."""
@@ -212,7 +220,7 @@ def evaluate(study: optuna.Study, settings: Settings, dimensions: Sequence[Dimen
         values = candidate_values(dict(settings.base), dimensions, frozen.params)
         handle = optuna.trial.Trial(study, frozen._trial_id)  # a told-later trial, by its id
         try:
-            SitDownSession(tuple(values.items()), settings.strategy, settings.stand_s)(None)
+            settings.session(values)(None)
         except ControllerConfigError as error:
             handle.set_user_attr('error', str(error))
             study.tell(handle, state=optuna.trial.TrialState.FAIL)
@@ -303,22 +311,21 @@ def describe(summary: Mapping[str, float], trials: int) -> str:
 
 
 def validate(settings: Settings, dimensions: Sequence[Dimension],
-             chosen: Mapping[str, Mapping[str, float]], seed: int, runner: Any,
+             chosen: Mapping[str, Mapping[str, float]], seed: int, count: int, runner: Any,
              progress: bool) -> Dict[str, Dict[str, float]]:
-    """Return the summary of each named parameter set on the trials of ``seed``."""
+    """Return the summary of each named parameter set on ``count`` trials of ``seed``."""
     names = list(chosen)
-    sets = [settings.trial_set(candidate_values(dict(settings.base), dimensions, chosen[n]),
-                               seed) for n in names]
-    bar = batch.Progress(len(sets) * settings.trials, f'validation (seed {seed})') \
-        if progress else None
+    sets = [settings.other_trials(candidate_values(dict(settings.base), dimensions, chosen[n]),
+                                  seed, count) for n in names]
+    bar = batch.Progress(len(sets) * count, f'validation (seed {seed})') if progress else None
     table = runner.run(sets, bar)
     return {name: summarise(rows, settings.re_extension_deg) for name, rows in zip(names, table)}
 
 
 def report_lines(study: optuna.Study, settings: Settings, dimensions: Sequence[Dimension],
                  argv: Sequence[str], where: str,
-                 validation: Mapping[str, Mapping[str, float]], validation_seed: int
-                 ) -> List[str]:
+                 validation: Mapping[str, Mapping[str, float]], validation_seed: int,
+                 validation_trials: int) -> List[str]:
     """Return the self-describing report (the summary and the parameter file's header)."""
     identity = software_identity()
     best, baseline = best_feasible(study), baseline_trial(study)
@@ -349,8 +356,8 @@ def report_lines(study: optuna.Study, settings: Settings, dimensions: Sequence[D
                      + ('' if feasible(trial) else ' (fails the constraint)'))
         label = 'baseline' if trial is baseline else 'tuned'
         if label in validation:
-            lines.append(f'  {settings.trials} other trials (seed {validation_seed}): '
-                         f'{describe(validation[label], settings.trials)}')
+            lines.append(f'  {validation_trials} other trials (seed {validation_seed}): '
+                         f'{describe(validation[label], validation_trials)}')
     return lines
 
 
@@ -395,8 +402,10 @@ def parse(argv: Optional[Sequence[str]]) -> argparse.Namespace:
     parser.add_argument('--re-extension-deg', type=float, default=5.0,
                         help='largest knee re-extension a trial may show, deg')
     parser.add_argument('--validation-seed', type=int, default=None,
-                        help='seed of the other trials that check the result (default: '
-                        'seed + 1)')
+                        help='seed of the other trials that check the result, drawn as a '
+                        'population also after --nominal (default: seed + 1)')
+    parser.add_argument('--validation-trials', type=int, default=None,
+                        help='how many other trials (default: --trials; 20 after --nominal)')
     parser.add_argument('--no-validation', action='store_true',
                         help='skip the check on other trials')
     parser.add_argument('--stand-s', type=float, default=1.0,
@@ -411,6 +420,10 @@ def parse(argv: Optional[Sequence[str]]) -> argparse.Namespace:
     args = parser.parse_args(argv)
     if args.trials < 1 or args.candidates < 1 or args.batch < 1:
         parser.error('--trials, --candidates and --batch must be at least 1')
+    if args.validation_trials is None:
+        args.validation_trials = 20 if args.nominal else args.trials
+    if args.validation_seed is None:
+        args.validation_seed = args.seed + 1
     if args.nominal:
         args.trials = 1
     return args
@@ -445,11 +458,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         chosen = {'baseline': baseline.params} if baseline is not None else {}
         if best is not None:
             chosen['tuned'] = best.params
-        validation_seed = args.seed + 1 if args.validation_seed is None else args.validation_seed
-        validation = validate(settings, dimensions, chosen, validation_seed, runner,
-                              progress) if not (args.nominal or args.no_validation) else {}
+        validation = validate(settings, dimensions, chosen, args.validation_seed,
+                              args.validation_trials, runner, progress) \
+            if not args.no_validation else {}
         lines = report_lines(study, settings, dimensions, argv, runner.description,
-                             validation, validation_seed)
+                             validation, args.validation_seed, args.validation_trials)
     write_outputs(study, settings, dimensions, args.output, lines)
     print('\n'.join(lines))
     written = ['params.yaml'] if best is not None else []
