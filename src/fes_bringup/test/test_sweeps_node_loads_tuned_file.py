@@ -3,7 +3,8 @@ A parameter file written by the tuning command loads unchanged in the controller
 
 The node is built (not spun) with ``--ros-args --params-file params.yaml``, as
 ``./fes run fes_control controller`` would start it: every parameter the file sets is the
-node's declared value, and the sitting-down controller it runs is the tuned ONZOFF.
+node's declared value, and the sitting-down controller it runs is the tuned ONZOFF on both
+legs. Both a file written here and the tuned files kept under docs/sweeps/.
 """
 
 import pathlib
@@ -20,25 +21,43 @@ QUICK = ['--candidates', '2', '--trials', '2', '--batch', '2', '--seed', '4',
          '--re-extension-deg', '90', '--no-validation', '--in-process', '--quiet']
 
 
-def test_the_controller_node_loads_the_tuned_file(tmp_path: pathlib.Path,
-                                                  ros_domain_id: int) -> None:
-    assert tune.main(['--output', str(tmp_path)] + QUICK) == 0
-    path = tmp_path / 'params.yaml'
+# The tuned files kept in the repository (docs/sweeps/<run>/params.yaml).
+KEPT = sorted((pathlib.Path(__file__).resolve().parents[3] / 'docs' / 'sweeps').glob(
+    '*/params.yaml'))
+
+
+def check_node_loads(path: pathlib.Path, domain_id: int) -> dict:
+    """Build the controller node on ``path``; return the searched values it runs."""
     values = read_parameter_files([path])
-    rclpy.init(args=['--ros-args', '--params-file', str(path)], domain_id=ros_domain_id)
+    rclpy.init(args=['--ros-args', '--params-file', str(path)], domain_id=domain_id)
     try:
         node = ControllerNode()
         try:
             for key, value in values.items():
                 assert node.get_parameter(key).value == value, key
             assert node.switch.sit_down.name == 'onzoff'
-            best = tune.base_params(values, search_space.search_space('onzoff'))
-            # The tuned zone width differs from the file it started from (002's 70 deg/s).
-            assert best['onzoff.zone_width_deg_s'] != BASE['onzoff.left.zone_width_deg_s']
-            law = node.switch.sit_down.laws['left']
-            assert law.p['zone_width_deg_s'] == best['onzoff.zone_width_deg_s']
-            assert law.stages.seat_knee_deg == best['sit_down.seat_knee_deg']
+            tuned = tune.base_params(values, search_space.search_space('onzoff'))
+            for leg, law in node.switch.sit_down.laws.items():
+                assert law.p['zone_width_deg_s'] == tuned['onzoff.zone_width_deg_s'], leg
+                assert law.p['max_velocity_deg_s'] == tuned['onzoff.max_velocity_deg_s'], leg
+                assert law.stages.seat_knee_deg == tuned['sit_down.seat_knee_deg'], leg
+            return tuned
         finally:
             node.destroy_node()
     finally:
         rclpy.shutdown()
+
+
+def test_the_controller_node_loads_a_file_the_command_just_wrote(
+        tmp_path: pathlib.Path, ros_domain_id: int) -> None:
+    assert tune.main(['--output', str(tmp_path)] + QUICK) == 0
+    tuned = check_node_loads(tmp_path / 'params.yaml', ros_domain_id)
+    # The tuned zone width differs from the file it started from (002's 70 deg/s).
+    assert tuned['onzoff.zone_width_deg_s'] != BASE['onzoff.left.zone_width_deg_s']
+
+
+@pytest.mark.parametrize('path', KEPT, ids=[p.parent.name for p in KEPT])
+def test_the_controller_node_loads_the_kept_tuned_files(path: pathlib.Path,
+                                                        ros_domain_id: int) -> None:
+    check_node_loads(path, ros_domain_id)
+    assert 'command: ./fes run fes_bringup tune_sit_down' in path.read_text()

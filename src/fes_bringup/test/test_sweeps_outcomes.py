@@ -45,9 +45,10 @@ def test_seat_contact_velocity_is_the_faster_knee_at_the_first_loaded_period(
     expected = max(abs(trace.velocities[k][first]) for k in outcomes.KNEES)
     assert outcomes.seat_contact_velocity_deg_s(trace) == pytest.approx(math.degrees(expected))
     # Slow the right knee's reading at contact down, speed the left one up: the left counts.
-    left = trace.velocities['knee_left'].copy()
+    left_knee = outcomes.KNEES[0]
+    left = trace.velocities[left_knee].copy()
     left[first] = 3.0
-    edited = dataclasses.replace(trace, velocities={**trace.velocities, 'knee_left': left})
+    edited = dataclasses.replace(trace, velocities={**trace.velocities, left_knee: left})
     assert outcomes.seat_contact_velocity_deg_s(edited) == pytest.approx(math.degrees(3.0))
 
 
@@ -61,8 +62,8 @@ def test_no_seat_contact_gives_nan_and_no_force(trace: batch.Trace) -> None:
 def knee_path(trace: batch.Trace, degrees: np.ndarray) -> batch.Trace:
     """Return ``trace`` with both knees following ``degrees`` (same length as the trace)."""
     path = np.radians(degrees)
-    return dataclasses.replace(trace, angles={**trace.angles, 'knee_left': path,
-                                              'knee_right': path.copy()})
+    return dataclasses.replace(trace, angles={**trace.angles,
+                                              **{knee: path.copy() for knee in outcomes.KNEES}})
 
 
 def test_re_extension_is_the_largest_drop_below_the_flexion_reached(
@@ -85,7 +86,8 @@ def test_re_extension_is_the_largest_drop_below_the_flexion_reached(
     right = steady.copy()
     right[start + 30:start + 40] -= 7.0
     both = knee_path(trace, steady)
-    both = dataclasses.replace(both, angles={**both.angles, 'knee_right': np.radians(right)})
+    both = dataclasses.replace(both, angles={**both.angles,
+                                             outcomes.KNEES[1]: np.radians(right)})
     assert outcomes.re_extension_deg(both) == pytest.approx(7.0, abs=0.5)
 
 
@@ -93,6 +95,6 @@ def test_outcomes_of_the_real_trial_agree_with_its_trace(trace: batch.Trace) -> 
     measured = outcomes.sit_down_outcomes(trace)
     assert measured['seated'] == 1.0
     assert measured['knee_end_velocity_deg_s'] > 0.0
-    angle = np.degrees(trace.angles['knee_left'])
+    angle = np.degrees(trace.angles[outcomes.KNEES[0]])
     assert angle[-1] > 80.0    # ended near the seated knee angle
     assert 0.0 <= measured['re_extension_deg'] < angle.max() - angle.min()

@@ -113,6 +113,21 @@ def test_resuming_with_other_settings_fails_naming_them(tmp_path: pathlib.Path) 
         tune.main(['--candidates', '2', '--output', str(tmp_path)] + other)
 
 
+def test_a_study_begun_on_another_model_is_not_resumed(tmp_path: pathlib.Path,
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    tune.main(['--candidates', '1', '--output', str(tmp_path), '--no-validation'] + TINY)
+    # As if the plant, the controllers or the patient file had changed since.
+    monkeypatch.setattr(tune, 'model_fingerprint', lambda profiles: 'another model')
+    with pytest.raises(tune.SettingsMismatch, match='model'):
+        tune.main(['--candidates', '2', '--output', str(tmp_path), '--no-validation'] + TINY)
+
+
+def test_the_model_fingerprint_follows_the_patient() -> None:
+    one = tune.model_fingerprint(['p1_paper002_female'])
+    assert one == tune.model_fingerprint(['p1_paper002_female'])
+    assert one != tune.model_fingerprint(['p2_paper002_male'])
+
+
 def test_the_yaml_writer_round_trips_the_controllers_file(tmp_path: pathlib.Path) -> None:
     path = parameter_file.write(tmp_path / 'p.yaml', BASE, header=['a comment'],
                                 notes={'onzoff.left.ox_low_deg': 'a note'})

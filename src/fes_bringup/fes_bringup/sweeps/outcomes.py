@@ -20,11 +20,12 @@ import math
 from typing import Dict
 
 from fes_bringup.experiment import knee_end_velocity_deg_s
+from fes_common.contract import JOINT_NAMES
 from fes_control.controllers.phases import STANDING
 from fes_plant_sim import batch
 import numpy as np
 
-KNEES = ('knee_left', 'knee_right')
+KNEES = tuple(name for name in JOINT_NAMES if name.startswith('knee_'))
 
 
 def seat_contact_velocity_deg_s(trace: batch.Trace) -> float:

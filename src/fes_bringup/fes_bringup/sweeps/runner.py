@@ -157,7 +157,8 @@ class Runner:
         else:
             ray.init(address=self.address, logging_level='WARNING')
         self._ray = ray
-        self._task = ray.remote(num_cpus=1, max_retries=0)(measure_trial)
+        # A trial is a pure function of its set and index: rerun it if its worker died.
+        self._task = ray.remote(num_cpus=1, max_retries=2)(measure_trial)
 
     def close(self) -> None:
         """Shut Ray down in this process (a local Ray stops; a cluster keeps running)."""

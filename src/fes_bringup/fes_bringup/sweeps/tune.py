@@ -29,6 +29,7 @@ import argparse
 import csv
 from dataclasses import dataclass
 import datetime
+import hashlib
 import math
 import pathlib
 import shlex
@@ -41,11 +42,13 @@ from fes_bringup.sweeps import outcomes, parameter_file, runner as trial_runner
 from fes_bringup.sweeps.figure import plot_sweep
 from fes_bringup.sweeps.search_space import default_of, Dimension, search_space
 from fes_common.host import describe_machine
+import fes_control
 from fes_control.controllers.factory import default_parameter_file, read_parameter_files
 from fes_control.controllers.params import ControllerConfigError
 from fes_control.supervisor.session_controller import SessionController
+import fes_plant_sim
 from fes_plant_sim import batch
-from fes_plant_sim.patient import Profile
+from fes_plant_sim.patient import load_named, Profile
 from fes_recording.session_info import software_identity
 import numpy as np
 import optuna
@@ -104,11 +107,28 @@ class Settings:
 
     def attrs(self, dimensions: Sequence[Dimension]) -> Dict[str, Any]:
         """Return the settings as JSON values (kept in the study, compared on resume)."""
-        return {'strategy': self.strategy, 'profiles': list(self.profiles),
+        return {'model': model_fingerprint(self.profiles),
+                'strategy': self.strategy, 'profiles': list(self.profiles),
                 'trials': self.trials, 'seed': self.seed, 'nominal': self.nominal,
                 'stand_s': self.stand_s, 're_extension_deg': self.re_extension_deg,
                 'base': dict(self.base),
                 'space': [[d.key, d.low, d.high, d.step] for d in dimensions]}
+
+
+def model_fingerprint(profiles: Sequence[str]) -> str:
+    """
+    Return a digest of what decides a trial's outcome besides the parameters.
+
+    The plant and controller code and the patients: a study is resumed only on the model it
+    began with.
+    """
+    digest = hashlib.sha256()
+    for package in (fes_plant_sim, fes_control):
+        for path in sorted(pathlib.Path(package.__file__).parent.rglob('*.py')):
+            digest.update(path.name.encode() + path.read_bytes())
+    for name in profiles:
+        digest.update(repr(load_named(name)).encode())
+    return digest.hexdigest()[:16]
 
 
 def candidate_values(base: Mapping[str, Any], dimensions: Sequence[Dimension],
@@ -272,7 +292,8 @@ def baseline_trial(study: optuna.Study) -> Optional[optuna.trial.FrozenTrial]:
 
 
 SUMMARY_COLUMNS = (OBJECTIVE, 'sd_deg_s', 'worst_deg_s', 'violations', 'seated',
-                   'max_re_extension_deg', 'knee_end_velocity_deg_s', 'peak_seat_force_n')
+                   'unseated_trials', 'max_re_extension_deg', 're_extension_excess_deg',
+                   'knee_end_velocity_deg_s', 'peak_seat_force_n')
 
 
 def table_rows(study: optuna.Study, dimensions: Sequence[Dimension]) -> List[Dict[str, Any]]:
