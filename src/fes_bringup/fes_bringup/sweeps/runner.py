@@ -33,6 +33,7 @@ import numpy as np
 Outcomes = Dict[str, float]
 # The object store only carries trial sets and outcome dicts: its minimum size is plenty.
 OBJECT_STORE_BYTES = 100 * 1024 * 1024
+LOCAL_START_ATTEMPTS = 3
 LOCAL_RAY_ENVIRONMENT = {
     'RAY_USAGE_STATS_ENABLED': '0',
     # Ray's node address is the loopback address only when it is told this is no cluster.
@@ -150,15 +151,37 @@ class Runner:
         if ray.is_initialized():
             raise RuntimeError('Ray is already initialised in this process')
         if self.address is None:
-            self._temp_dir = tempfile.mkdtemp(prefix='fes-ray-')
-            ray.init(address='local', num_cpus=self.workers, include_dashboard=False,
-                     object_store_memory=OBJECT_STORE_BYTES, _temp_dir=self._temp_dir,
-                     _node_ip_address='127.0.0.1', logging_level='WARNING')
+            self._start_local(ray)
         else:
             ray.init(address=self.address, logging_level='WARNING')
         self._ray = ray
         # A trial is a pure function of its set and index: rerun it if its worker died.
         self._task = ray.remote(num_cpus=1, max_retries=2)(measure_trial)
+
+    def _start_local(self, ray: Any) -> None:
+        """
+        Start the local Ray, again if it timed out.
+
+        Ray gives its raylet a fixed 30 s to register; on a machine loaded several times over
+        (seen at a load average of 20 on 2 cores) that is not always enough.
+        """
+        for attempt in range(1, LOCAL_START_ATTEMPTS + 1):
+            self._temp_dir = tempfile.mkdtemp(prefix='fes-ray-')
+            try:
+                ray.init(address='local', num_cpus=self.workers, include_dashboard=False,
+                         object_store_memory=OBJECT_STORE_BYTES, _temp_dir=self._temp_dir,
+                         _node_ip_address='127.0.0.1', logging_level='WARNING')
+                return
+            except Exception as error:  # noqa: B902 (Ray raises a bare Exception for this)
+                ray.shutdown()
+                shutil.rmtree(self._temp_dir, ignore_errors=True)
+                self._temp_dir = None
+                if 'timed out during startup' not in str(error) or \
+                        attempt == LOCAL_START_ATTEMPTS:
+                    raise
+                print(f'local Ray did not start in time (attempt {attempt} of '
+                      f'{LOCAL_START_ATTEMPTS}, load average {os.getloadavg()[0]:.0f}); '
+                      'starting it again', file=sys.stderr)
 
     def close(self) -> None:
         """Shut Ray down in this process (a local Ray stops; a cluster keeps running)."""
