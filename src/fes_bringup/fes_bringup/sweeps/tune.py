@@ -37,6 +37,7 @@ import sys
 import textwrap
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
+from fes_bringup import experiment
 from fes_bringup.experiment import make_session
 from fes_bringup.sweeps import outcomes, parameter_file, runner as trial_runner
 from fes_bringup.sweeps.figure import plot_sweep
@@ -119,13 +120,15 @@ def model_fingerprint(profiles: Sequence[str]) -> str:
     """
     Return a digest of what decides a trial's outcome besides the parameters.
 
-    The plant and controller code and the patients: a study is resumed only on the model it
-    began with.
+    The plant and controller code, the session and outcome measures of a trial, and the
+    patients: a study is resumed only on the model it began with.
     """
     digest = hashlib.sha256()
-    for package in (fes_plant_sim, fes_control):
-        for path in sorted(pathlib.Path(package.__file__).parent.rglob('*.py')):
-            digest.update(path.name.encode() + path.read_bytes())
+    files = [path for package in (fes_plant_sim, fes_control)
+             for path in sorted(pathlib.Path(package.__file__).parent.rglob('*.py'))]
+    files += [pathlib.Path(module.__file__) for module in (outcomes, experiment)]
+    for path in files:
+        digest.update(path.name.encode() + path.read_bytes())
     for name in profiles:
         digest.update(repr(load_named(name)).encode())
     return digest.hexdigest()[:16]
@@ -346,9 +349,12 @@ def validate(settings: Settings, dimensions: Sequence[Dimension],
 def report_lines(study: optuna.Study, settings: Settings, dimensions: Sequence[Dimension],
                  argv: Sequence[str], where: str,
                  validation: Mapping[str, Mapping[str, float]], validation_seed: int,
-                 validation_trials: int) -> List[str]:
-    """Return the self-describing report (the summary and the parameter file's header)."""
-    identity = software_identity()
+                 validation_trials: int, identity: Mapping[str, str]) -> List[str]:
+    """
+    Return the self-describing report (the summary and the parameter file's header).
+
+    ``identity``: the software's git revision as the run started (fes_recording.session_info).
+    """
     best, baseline = best_feasible(study), baseline_trial(study)
     told = [t for t in study.get_trials(deepcopy=False) if t.state.is_finished()]
     population = ('the nominal conditions of' if settings.nominal else
@@ -460,6 +466,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         args.nominal, args.stand_s, args.re_extension_deg,
                         tuple(sorted(base.items())))
     args.output.mkdir(parents=True, exist_ok=True)
+    identity = software_identity()
     study = open_study(args.output, settings, dimensions)
     progress = not args.quiet
     with trial_runner.from_arguments(args) as runner:
@@ -483,7 +490,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                               args.validation_trials, runner, progress) \
             if not args.no_validation else {}
         lines = report_lines(study, settings, dimensions, argv, runner.description,
-                             validation, args.validation_seed, args.validation_trials)
+                             validation, args.validation_seed, args.validation_trials,
+                             identity)
     write_outputs(study, settings, dimensions, args.output, lines)
     print('\n'.join(lines))
     written = ['params.yaml'] if best is not None else []
