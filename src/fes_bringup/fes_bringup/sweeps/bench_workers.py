@@ -4,14 +4,15 @@ Benchmark: the same trials in this process, on a local Ray of 1 worker and of 2 
 ``./fes bench sweep_workers [--trials 16] [--seed 0] [--repeats 2]`` runs paper 002's ONZOFF
 and On/Off sit-downs (``--trials`` each, drawn from ``--seed``) in this process once, then on a
 local Ray of 1 and of 2 workers in turn, ``--repeats`` times (1, 2, 1, 2, ...: pairs taken close
-together, as the machine's speed drifts). Printed per run: Ray's start-up, the wall time of the
-trials, the CPU seconds the trials themselves took (CPU / wall: the cores the trials got; near
+together, as the machine's speed drifts). Printed per run: the start-up (Ray, and two trials
+per worker that make each worker import the plant), the wall time of the trials, the CPU seconds the trials themselves took (CPU / wall: the cores the trials got; near
 1 and 2 on an idle machine), the one-minute load average, and whether every trial's outcomes are
 identical to the in-process run, bit for bit; then the speed-up of 2 workers over 1 per pair
 and its median. On a machine shared with other jobs the speed-up is what the cores left give.
 """
 
 import argparse
+import dataclasses
 import os
 import statistics
 import sys
@@ -53,7 +54,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     print(f'{total} sit-down trials (ONZOFF and On/Off, {args.trials} each, seed {args.seed})')
     print(f'machine: {describe_machine()}')
     reference, wall, cpu = timed(runner.InProcessRunner(), sets)
-    rows = ['| run | runner | Ray start-up, s | trials, wall s | trials, CPU s | CPU / wall | '
+    rows = ['| run | runner | start-up, s | trials, wall s | trials, CPU s | CPU / wall | '
             'load average | identical to in process |', '|---|---|---|---|---|---|---|---|',
             f'| 0 | this process, no Ray | - | {wall:.1f} | {cpu:.1f} | {cpu / wall:.2f} | '
             f'{os.getloadavg()[0]:.1f} | (reference) |']
@@ -62,6 +63,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         for workers in (1, 2):
             began = time.perf_counter()
             with runner.Runner(workers=workers) as ray_runner:
+                # Each worker imports the stack (Pinocchio, the plant) with its first trial:
+                # start-up, not throughput.
+                ray_runner.run([dataclasses.replace(sets[0], count=2 * workers)])
                 started = time.perf_counter()
                 table, wall, cpu = timed(ray_runner, sets)
             walls[workers].append(wall)
