@@ -5,10 +5,11 @@ Benchmark: the same trials in this process, on a local Ray of 1 worker and of 2 
 and On/Off sit-downs (``--trials`` each, drawn from ``--seed``) in this process once, then on a
 local Ray of 1 and of 2 workers in turn, ``--repeats`` times (1, 2, 1, 2, ...: pairs taken close
 together, as the machine's speed drifts). Printed per run: the start-up (Ray, and two trials
-per worker that make each worker import the plant), the wall time of the trials, the CPU seconds the trials themselves took (CPU / wall: the cores the trials got; near
-1 and 2 on an idle machine), the one-minute load average, and whether every trial's outcomes are
-identical to the in-process run, bit for bit; then the speed-up of 2 workers over 1 per pair
-and its median. On a machine shared with other jobs the speed-up is what the cores left give.
+per worker that make each worker import the plant), the wall time of the trials, the CPU
+seconds the trials themselves took (CPU / wall: the cores the trials got; near 1 and 2 on an
+idle machine), the one-minute load average, and whether every trial's outcomes are identical
+to the in-process run, bit for bit; then the speed-up of 2 workers over 1 per pair and its
+median. On a machine shared with other jobs the speed-up is what the cores left give.
 """
 
 import argparse

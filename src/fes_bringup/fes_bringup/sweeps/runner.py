@@ -17,6 +17,7 @@ statistics are off. Workers never import rclpy (checked on every result).
 
 import argparse
 from dataclasses import dataclass
+import ipaddress
 import math
 import os
 import shutil
@@ -104,9 +105,9 @@ class Runner:
     Run trials on Ray (a local cluster of ``workers`` CPUs, or the cluster at ``address``).
 
     ``address=None`` starts a private local Ray, stopped again on ``close``; an address
-    (``HOST:6379`` or ``ray://HOST:10001``) connects to a running cluster, whose nodes must have
-    this workspace set up (``./fes setup``) and be started from its shell, and ``close`` only
-    disconnects. ``workers`` is for a local Ray (default: this machine's cores). Use as a
+    (``HOST:6379``, from a machine of the cluster) connects to a running cluster, whose nodes
+    must have this workspace set up (``./fes setup``) and be started from its shell, and
+    ``close`` only disconnects. ``workers`` is for a local Ray (default: this machine's cores). Use as a
     context manager.
     """
 
@@ -138,13 +139,15 @@ class Runner:
 
     def start(self) -> None:
         """Start a private local Ray on the loopback interface, or connect to ``address``."""
-        if self.address is None:
+        if self.address is None or on_loopback(self.address):
+            # Without it Ray also rewrites a loopback cluster address to the outward one.
             os.environ.update(LOCAL_RAY_ENVIRONMENT)
         else:
             os.environ['RAY_USAGE_STATS_ENABLED'] = '0'
         import ray  # noqa: I100 (imported here: the environment above must come first)
         from ray._private import ray_constants
-        if self.address is None and ray_constants.ENABLE_RAY_CLUSTER:
+        if (self.address is None or on_loopback(self.address)) and \
+                ray_constants.ENABLE_RAY_CLUSTER:
             raise RuntimeError('ray was imported before the runner set '
                                'RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0: a local Ray would listen '
                                'on the outward address; start the runner before importing ray')
@@ -251,6 +254,17 @@ class InProcessRunner:
         return collect(trial_sets, self.results(trial_sets), progress)
 
 
+def on_loopback(address: str) -> bool:
+    """Return whether a cluster address (``HOST:PORT``) names this machine's loopback."""
+    host = address.rsplit(':', 1)[0].strip('[]')
+    if host == 'localhost':
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
 def all_tasks(trial_sets: Sequence[TrialSet]) -> List[Task]:
     """Return every (set position, trial index) of the sets, set by set."""
     return [(position, index) for position, trial_set in enumerate(trial_sets)
@@ -291,8 +305,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add --address, --workers and --in-process to a command's arguments."""
     group = parser.add_argument_group('where the trials run (default: a local Ray)')
     group.add_argument('--address', default=None,
-                       help='address of a running Ray cluster (HOST:6379 or ray://HOST:10001); '
-                       'default: start a local Ray on this machine, loopback only')
+                       help='address of a running Ray cluster (HOST:6379; run the command on '
+                       'one of its machines); default: start a local Ray on this machine, '
+                       'loopback only')
     group.add_argument('--workers', type=int, default=None,
                        help='worker processes of the local Ray (default: the CPU count)')
     group.add_argument('--in-process', action='store_true',
