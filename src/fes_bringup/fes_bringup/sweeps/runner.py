@@ -107,8 +107,8 @@ class Runner:
     ``address=None`` starts a private local Ray, stopped again on ``close``; an address
     (``HOST:6379``, from a machine of the cluster) connects to a running cluster, whose nodes
     must have this workspace set up (``./fes setup``) and be started from its shell, and
-    ``close`` only disconnects. ``workers`` is for a local Ray (default: this machine's cores). Use as a
-    context manager.
+    ``close`` only disconnects. ``workers`` is for a local Ray (default: this machine's
+    cores). Use as a context manager.
     """
 
     def __init__(self, address: Optional[str] = None, workers: Optional[int] = None) -> None:
