@@ -8,6 +8,7 @@ and a parameter file is written.
 
 import csv
 import math
+import os
 import pathlib
 from typing import List
 
@@ -151,3 +152,22 @@ def test_identical_tables_compare_bit_for_bit_with_nan_equal_to_nan() -> None:
     assert not identical([[row]], [[{**row, 'b': 0.0}]])
     assert not identical([[row]], [[row, row]])
     assert not identical([[row]], [[{'a': 1.0}]])
+
+
+def test_runner_arguments_say_what_is_wrong() -> None:
+    import argparse
+    from fes_bringup.sweeps import runner
+    assert runner.on_loopback('127.0.0.1:6379') and runner.on_loopback('localhost:6379')
+    assert runner.on_loopback('[::1]:6379') and runner.on_loopback('127.0.0.2:6379')
+    assert not runner.on_loopback('192.0.2.7:6379') and not runner.on_loopback('head:6379')
+    with pytest.raises(ValueError, match='at least 1'):
+        runner.Runner(workers=0)
+    with pytest.raises(ValueError, match='local Ray'):
+        runner.Runner(address='head:6379', workers=2)
+    parser = argparse.ArgumentParser()
+    runner.add_arguments(parser)
+    with pytest.raises(ValueError, match='without Ray'):
+        runner.from_arguments(parser.parse_args(['--in-process', '--workers', '2']))
+    assert isinstance(runner.from_arguments(parser.parse_args(['--in-process'])),
+                      runner.InProcessRunner)
+    assert runner.from_arguments(parser.parse_args([])).workers == os.cpu_count()
