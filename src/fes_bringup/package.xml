@@ -23,6 +23,8 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- The sweeps and the tuning command also need ray and optuna, installed with pip
+       (requirements.in): Ray is not packaged for Debian or Ubuntu. -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
