@@ -97,6 +97,22 @@ def test_a_tiny_search_writes_a_parameter_file_the_controllers_load(
     assert (output / 'summary.md').read_text().startswith('# Sit-down tuning of onzoff')
 
 
+def test_an_onoff_search_runs_and_writes_values_on_the_step_grid(
+        tmp_path: pathlib.Path) -> None:
+    args = ['--strategy', 'onoff', '--candidates', '3', '--batch', '3', '--output',
+            str(tmp_path), '--no-validation'] + TINY[:2] + TINY[4:]
+    assert tune.main(args) == 0
+    table = rows(tmp_path)
+    assert [r['state'] for r in table] == ['COMPLETE'] * 3
+    # Proposed on a 0.01 grid, written without float residue (-1.89, not -1.8900000000000001).
+    assert all(len(r['onoff.gradient_1_s']) <= len('-1.85') for r in table), table
+    assert len({r['onoff.gradient_1_s'] for r in table}) == 3
+    text = (tmp_path / 'params.yaml').read_text().split('/**:')[1]
+    gradient = float(text.split('gradient_1_s: ')[1].split()[0])
+    assert -2.2 <= gradient <= -1.8 and len(repr(gradient)) <= len('-1.85'), gradient
+    assert 'sit_down_strategy: "onoff"' in text
+
+
 def test_a_stopped_search_resumes_to_the_same_result(tmp_path: pathlib.Path) -> None:
     straight, resumed = tmp_path / 'straight', tmp_path / 'resumed'
     quick = TINY + ['--no-validation']

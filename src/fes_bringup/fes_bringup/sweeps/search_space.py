@@ -38,7 +38,12 @@ class Dimension:
 
     def leg_values(self, value: float) -> Dict[str, float]:
         """Return the flat controller parameters that set ``value`` on both legs."""
-        return {leg_key(self.group, leg, self.name): float(value) for leg in LEGS}
+        return {leg_key(self.group, leg, self.name): on_grid(value) for leg in LEGS}
+
+
+def on_grid(value: float) -> float:
+    """Return a proposed value without the float residue of its step (-1.89, not -1.89...01)."""
+    return round(float(value), 9)
 
 
 SEARCH_SPACES: Mapping[str, Tuple[Dimension, ...]] = {

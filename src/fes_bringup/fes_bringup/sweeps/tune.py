@@ -41,7 +41,7 @@ from fes_bringup import experiment
 from fes_bringup.experiment import make_session
 from fes_bringup.sweeps import outcomes, parameter_file, runner as trial_runner
 from fes_bringup.sweeps.figure import plot_sweep
-from fes_bringup.sweeps.search_space import default_of, Dimension, search_space
+from fes_bringup.sweeps.search_space import default_of, Dimension, on_grid, search_space
 from fes_common.host import describe_machine
 import fes_control
 from fes_control.controllers.factory import default_parameter_file, read_parameter_files
@@ -306,7 +306,8 @@ def table_rows(study: optuna.Study, dimensions: Sequence[Dimension]) -> List[Dic
         row: Dict[str, Any] = {'number': trial.number, 'state': trial.state.name,
                                'feasible': feasible(trial)}
         row.update({key: trial.user_attrs.get(key, math.nan) for key in SUMMARY_COLUMNS})
-        row.update({d.key: trial.params.get(d.key, math.nan) for d in dimensions})
+        row.update({d.key: on_grid(trial.params[d.key]) if d.key in trial.params else math.nan
+                    for d in dimensions})
         row['error'] = trial.user_attrs.get('error', '')
         rows.append(row)
     return rows
@@ -378,7 +379,8 @@ def report_lines(study: optuna.Study, settings: Settings, dimensions: Sequence[D
                          f'{name}: not evaluated')
             continue
         lines.append(f'{name}, candidate {trial.number}: '
-                     + ', '.join(f'{d.key} {trial.params[d.key]:g}' for d in dimensions))
+                     + ', '.join(f'{d.key} {on_grid(trial.params[d.key]):g}'
+                                 for d in dimensions))
         lines.append(f'  same trials: {describe(trial.user_attrs, settings.trials)}'
                      + ('' if feasible(trial) else ' (fails the constraint)'))
         label = 'baseline' if trial is baseline else 'tuned'
