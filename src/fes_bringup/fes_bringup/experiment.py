@@ -11,7 +11,8 @@ supervisor moves through BUCKLE1, BUCKLE2 and SIT_DOWN on the knee angles
 velocity as SIT_DOWN is entered, at the same knee angle for every controller
 (sit_down.<leg>.seat_knee_deg, reached by both knees), as 002 III.C measures it for ONZOFF;
 left side, as in 002's figures. Beside it, where the outcome matters: the knee angular velocity
-as the seat starts carrying weight and the peak seat force. Printed: mean and SD per controller,
+as the seat starts carrying weight (the faster knee) and the peak seat force
+(fes_bringup.sweeps.outcomes). Printed: mean and SD per controller,
 the Wilcoxon rank-sum p-value of ONZOFF against On/Off, and 002's figures beside them
 (67.6 +- 33.1 against 106.9 +- 16.7 deg/s, p = 0.0002).
 
@@ -19,19 +20,21 @@ the Wilcoxon rank-sum p-value of ONZOFF against On/Off, and 002's figures beside
 of the range 002 suggests (both legs), and gives each setting's change of the knee end velocity
 against the nominal setting with the paired Wilcoxon signed-rank p-value (same patients, same
 conditions): whether the simulator can rank the settings.
+
+The trials run on a local Ray on this machine's cores (fes_bringup.sweeps.runner), or on the
+cluster at ``--address``, with the same per-trial results.
 """
 
 import argparse
 from dataclasses import dataclass
-import math
 import sys
 import time
 from typing import Dict, List, Optional, Sequence
 
+from fes_bringup.sweeps import outcomes, runner as trial_runner
 from fes_common.host import describe_machine
 from fes_control.controllers.factory import default_parameter_file, load_config
 from fes_control.controllers.factory import read_parameter_files
-from fes_control.controllers.phases import SIT_DOWN
 from fes_control.supervisor.session_controller import SessionController
 from fes_control.supervisor.state_machine import SupervisorConfig
 from fes_plant_sim import batch
@@ -44,6 +47,7 @@ LABELS = {'open_loop': 'open loop', 'onoff': 'On/Off', 'onzoff': 'ONZOFF'}
 # 002 III.C: knee end velocity, mean (SD), deg/s, and the rank-sum p of ONZOFF against On/Off.
 PAPER = {'onzoff': (67.6, 33.1), 'onoff': (106.9, 16.7)}
 PAPER_P = 0.0002
+GRAVITY = 9.81
 
 
 # 002's suggested ranges (II.D; DESIGN.md), one end each away from the nominal Fig. 4 / Fig. 7
@@ -89,37 +93,37 @@ def make_session(values: Dict[str, object], strategy: str,
                              start_standing=True)
 
 
-def knee_end_velocity_deg_s(trace: batch.Trace, knee: str = 'knee_left') -> float:
-    """Return the knee velocity (deg/s) of the first period in SIT_DOWN, or NaN if none."""
-    for index, phase in enumerate(trace.phase):
-        if phase == SIT_DOWN:
-            return math.degrees(float(trace.velocities[knee][index]))
-    return math.nan
-
-
-def seat_outcome(trace: batch.Trace, knee: str = 'knee_left') -> tuple:
-    """Return the knee velocity (deg/s) as the seat starts carrying and the peak seat force."""
-    contact = trace.at_seat_contact(knee)
-    return (math.nan if contact is None else math.degrees(contact)), trace.peak_seat_force_n()
+def experiment_outcomes(trace: batch.Trace) -> Dict[str, float]:
+    """Return what the experiment takes from one trial (run in the worker)."""
+    return {'knee_end_velocity_deg_s': outcomes.knee_end_velocity_deg_s(trace),
+            'seat_contact_velocity_deg_s': outcomes.seat_contact_velocity_deg_s(trace),
+            'peak_seat_force_n': outcomes.peak_seat_force_n(trace)}
 
 
 def run(values: Dict[str, object], trials: int, seed: int, stand_s: float = 1.0,
         profiles: Sequence[str] = ('p1_paper002_female', 'p2_paper002_male'),
-        strategies: Sequence[str] = STRATEGIES, progress: bool = True) -> Dict[str, Result]:
-    """Run the same trials (patients and conditions from ``seed``) with each strategy."""
-    weights = {name: load_named(name).mass_kg * 9.81 for name in profiles}
+        strategies: Sequence[str] = STRATEGIES, progress: bool = True,
+        runner: Optional[object] = None) -> Dict[str, Result]:
+    """
+    Run the same trials (patients and conditions from ``seed``) with each strategy.
+
+    ``runner``: a started fes_bringup.sweeps.runner.Runner (Ray); default: this process.
+    """
+    runner = runner if runner is not None else trial_runner.InProcessRunner()
+    weights = [load_named(profiles[i % len(profiles)]).mass_kg * GRAVITY for i in range(trials)]
     results = {}
     for strategy in strategies:
         start = time.perf_counter()
-        traces = batch.sit_down_trials(
-            lambda profile, s=strategy: make_session(values, s, stand_s), trials, seed,
-            profiles, progress=progress)
-        velocities = np.array([knee_end_velocity_deg_s(trace) for trace in traces])
-        outcomes = [seat_outcome(trace) for trace in traces]
+        trial_set = trial_runner.TrialSet(
+            lambda profile, s=strategy: make_session(values, s, stand_s), experiment_outcomes,
+            trials, seed, tuple(profiles))
+        bar = batch.Progress(trials, f'{LABELS[strategy]} (seed {seed})') if progress else None
+        rows = runner.run([trial_set], bar)[0]
         results[strategy] = Result(
-            strategy, velocities, time.perf_counter() - start,
-            np.array([o[0] for o in outcomes]),
-            np.array([o[1] / weights[t.profile] for o, t in zip(outcomes, traces)]))
+            strategy, np.array([row['knee_end_velocity_deg_s'] for row in rows]),
+            time.perf_counter() - start,
+            np.array([row['seat_contact_velocity_deg_s'] for row in rows]),
+            np.array([row['peak_seat_force_n'] / w for row, w in zip(rows, weights)]))
     return results
 
 
@@ -171,7 +175,8 @@ def report(results: Dict[str, Result], trials: int, seed: int) -> List[str]:
 
 def sensitivity(values: Dict[str, object], trials: int, seed: int, stand_s: float,
                 profiles: Sequence[str], nominal: Dict[str, Result],
-                progress: bool = True, settings: Optional[Sequence[int]] = None) -> List[str]:
+                progress: bool = True, settings: Optional[Sequence[int]] = None,
+                runner: Optional[object] = None) -> List[str]:
     """Rerun the trials with SENSITIVITY settings (all, or these rows); return the table."""
     lines = ['| setting (both legs) | trials reaching SitDown | knee end velocity, deg/s | '
              'change against nominal, deg/s | paired Wilcoxon p | knee velocity at seat '
@@ -181,7 +186,8 @@ def sensitivity(values: Dict[str, object], trials: int, seed: int, stand_s: floa
         changed = dict(values)
         for leg in ('left', 'right'):
             changed[key.format(leg=leg)] = value
-        result = run(changed, trials, seed, stand_s, profiles, (strategy,), progress)[strategy]
+        result = run(changed, trials, seed, stand_s, profiles, (strategy,), progress,
+                     runner)[strategy]
         base = nominal[strategy].end_velocity_deg_s
         both = np.isfinite(base) & np.isfinite(result.end_velocity_deg_s)
         delta = result.end_velocity_deg_s[both] - base[both]
@@ -213,17 +219,20 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--settings', type=int, nargs='+', default=None,
                         help='with --sensitivity: only these rows of the table (0-based)')
     parser.add_argument('--quiet', action='store_true', help='no progress bars')
+    trial_runner.add_arguments(parser)
     args = parser.parse_args(argv)
     if args.trials < 2:
         parser.error('--trials must be at least 2 (a standard deviation needs two)')
     values = read_parameter_files(args.params_file or [default_parameter_file()])
-    results = run(values, args.trials, args.seed, args.stand_s, args.profiles,
-                  args.strategies, progress=not args.quiet)
-    print('\n'.join(report(results, args.trials, args.seed)), flush=True)
-    if args.sensitivity:
-        table = sensitivity(values, args.trials, args.seed, args.stand_s, args.profiles,
-                            results, not args.quiet, args.settings)
-        print('\n'.join(table))
+    with trial_runner.from_arguments(args) as runner:
+        results = run(values, args.trials, args.seed, args.stand_s, args.profiles,
+                      args.strategies, progress=not args.quiet, runner=runner)
+        print('\n'.join(report(results, args.trials, args.seed)), flush=True)
+        if args.sensitivity:
+            table = sensitivity(values, args.trials, args.seed, args.stand_s, args.profiles,
+                                results, not args.quiet, args.settings, runner)
+            print('\n'.join(table))
+        print(f'trials ran on: {runner.description}')
     return 0
 
 

@@ -99,13 +99,18 @@ def vary_conditions(profile: Profile, rng: np.random.Generator) -> TrialConditio
                                                        0.7, 1.3)))
 
 
+def trial_seed(seed: int, index: int) -> np.random.SeedSequence:
+    """Return trial ``index``'s child of a run's seed (``SeedSequence(seed).spawn(n)[index]``)."""
+    return np.random.SeedSequence(seed, spawn_key=(index,))
+
+
 def draw_trial(profile: Profile, child: np.random.SeedSequence,
                vary: bool = True) -> Tuple[Optional[TrialConditions], int]:
     """
     Return one trial's conditions (None: the profile's means) and its sensor-noise seed.
 
-    ``child``: the trial's child of the run's seed (``SeedSequence(seed).spawn(n)[i]``); the
-    plant node draws its patient as trial 0 of its seed.
+    ``child``: the trial's child of the run's seed (``trial_seed``); the plant node draws its
+    patient as trial 0 of its seed.
     """
     rng = np.random.default_rng(child)
     conditions = vary_conditions(profile, rng) if vary else None
@@ -217,12 +222,11 @@ def run_trials(make_controller: Callable[[Profile], Any], count: int, seed: int,
     trial does not depend on how many others ran before it.
     """
     loaded = [load_named(name) for name in profiles]
-    children = np.random.SeedSequence(seed).spawn(count)
     bar = Progress(count, f'trials (seed {seed})') if progress else None
     traces = []
-    for index, child in enumerate(children):
+    for index in range(count):
         profile = loaded[index % len(loaded)]
-        conditions, noise_seed = draw_trial(profile, child, vary)
+        conditions, noise_seed = draw_trial(profile, trial_seed(seed, index), vary)
         envelope = make_envelope(profile) if make_envelope is not None else None
         traces.append(run_trial(profile, make_controller(profile), duration_s, envelope,
                                 posture, conditions, seed=noise_seed, **trial_options))

@@ -76,7 +76,7 @@ class PlantNode(Node):
                                        'muscle per stimulation channel (or none)', length=8)
         # The batch's draw for trial 0 of this seed: conditions and the noise seed.
         conditions, noise_seed = batch.draw_trial(
-            profile, np.random.SeedSequence(seed).spawn(1)[0], vary)
+            profile, batch.trial_seed(seed, 0), vary)
         conditions = conditions or TrialConditions.nominal(profile)
         if share >= 0.0:
             conditions = replace(conditions, arm_share=share)
