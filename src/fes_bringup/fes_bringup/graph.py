@@ -1,18 +1,36 @@
 """
-The node graph of a simulated closed-loop session, as node executables with their parameters.
+The node graph of a session, as node executables with their parameters.
 
-What a launch file would say on a full ROS 2 install, as data: the session command, the soak test
-and the graph tests start the same graph from here. Every node runs on the plant's /clock
-(lockstep) or on wall time (real time).
+What the launch files say on a full ROS 2 install, as data: the launch files (fes_bringup/launch),
+the session command, the soak test and the graph tests start the same graph from here. A
+simulated session runs every node on the plant's /clock (lockstep) or on wall time (real time);
+a hardware session drives the real stimulator and sensor boards on wall time.
 """
 
 import dataclasses
 import pathlib
+import re
 from typing import Dict, List, Optional, Sequence
 
 from fes_common.config import config_path
-from fes_common.contract import SENSOR_BOARDS
-from fes_control.controllers.factory import default_parameter_file
+from fes_common.contract import PROTOCOLS, SENSOR_BOARDS
+from fes_control.controllers.factory import default_parameter_file, load_config
+from fes_control.controllers.factory import read_parameter_files
+from fes_control.controllers.factory import SIT_DOWN_STRATEGIES, STANDING_STRATEGIES
+from fes_plant_sim.patient import load_named, ProfileError
+import yaml
+
+# The parts of a graph, each with a launch file of its own (fes_bringup/launch/<name>.launch.py).
+PLANT = 'plant'              # the simulated patient and the emulated stimulator device
+SENSORS = 'sensors'          # the four sensor nodes
+CONTROL = 'control'          # supervisor and controller
+STIMULATOR = 'stimulator'    # the stimulator driver
+RECORDING = 'recording'      # the recorder
+LIVE_VIEW = 'live_view'      # the Foxglove WebSocket server
+SUBSYSTEMS = (PLANT, SENSORS, CONTROL, STIMULATOR, RECORDING, LIVE_VIEW)
+# The port of the Foxglove live view (Foxglove's default), bound to 127.0.0.1 only.
+LIVE_VIEW_PORT = 8765
+
 # Ack timeout of the stimulator link to the emulated device, s (the device itself: 0.2 s).
 EMULATOR_ACK_TIMEOUT_S = 1.0
 
@@ -25,10 +43,12 @@ class NodeSpec:
     executable: str
     params_files: List[pathlib.Path] = dataclasses.field(default_factory=list)
     params: Dict[str, object] = dataclasses.field(default_factory=dict)
+    subsystem: str = ''
+    namespace: str = ''
 
     def ros_args(self) -> List[str]:
         """Return the --ros-args part of the command line."""
-        args: List[str] = []
+        args: List[str] = ['-r', f'__ns:={self.namespace}'] if self.namespace else []
         for path in self.params_files:
             args += ['--params-file', str(path)]
         for name, value in self.params.items():
@@ -51,6 +71,7 @@ def format_value(value: object) -> str:
 class GraphOptions:
     """The choices a session makes about its graph."""
 
+    hardware: bool = False
     patient: str = 'p1_paper002_female'
     sit_down_strategy: str = 'onzoff'
     standing_strategy: str = 'pid'
@@ -64,6 +85,60 @@ class GraphOptions:
     controller_params: Sequence[pathlib.Path] = dataclasses.field(
         default_factory=lambda: [default_parameter_file()])
     record: bool = True
+    namespace: str = ''
+    live_view: bool = False
+    live_view_port: int = LIVE_VIEW_PORT
+    # Hardware session: each sensor board's serial port (a board left out keeps the port of its
+    # parameter file), and whether the stimulator arms itself once its link is up (otherwise:
+    # the lifecycle commands). The stimulator's port is ``stimulator_link``.
+    sensor_ports: Dict[str, str] = dataclasses.field(default_factory=dict)
+    autostart: bool = False
+
+
+class GraphError(ValueError):
+    """Graph options that no node could start with; the message names the option."""
+
+
+# A ROS namespace: absolute, tokens of letters, digits and underscores, not starting with a digit.
+NAMESPACE_PATTERN = re.compile(r'(/[A-Za-z_][A-Za-z0-9_]*)+')
+
+
+def validate(options: GraphOptions) -> None:
+    """
+    Raise GraphError unless every node of the graph can start with ``options``.
+
+    Checked before any node starts, so that a bad patient, strategy or file fails at once and
+    leaves nothing behind. The nodes check their parameters again, in full, themselves.
+    """
+    if not options.hardware:
+        try:
+            load_named(options.patient)
+        except ProfileError as error:
+            raise GraphError(f'patient: {error}') from None
+    for name, value, choices in (('sit_down', options.sit_down_strategy, SIT_DOWN_STRATEGIES),
+                                 ('standing', options.standing_strategy, STANDING_STRATEGIES),
+                                 ('protocol', options.protocol, PROTOCOLS)):
+        if value not in choices:
+            raise GraphError(f"{name}: '{value}' is not one of {list(choices)}")
+    for path in options.controller_params:
+        if not pathlib.Path(path).is_file():
+            raise GraphError(f'controller parameters: no file {path}')
+    try:
+        load_config(read_parameter_files(options.controller_params))
+    except (ValueError, yaml.YAMLError) as error:
+        raise GraphError(f'controller parameters: {error}') from None
+    if options.namespace and not NAMESPACE_PATTERN.fullmatch(options.namespace):
+        raise GraphError(f"namespace: '{options.namespace}' is not an absolute ROS namespace "
+                         "such as '/patient1'")
+    if not 0 < options.live_view_port < 65536:
+        raise GraphError(f'live view port: {options.live_view_port} is not a TCP port')
+    if options.record and options.bags_dir.exists() and not options.bags_dir.is_dir():
+        raise GraphError(f'bags directory: {options.bags_dir} is not a directory')
+
+
+def graph_nodes(options: GraphOptions) -> List[NodeSpec]:
+    """Return the nodes of the session that ``options`` describe (hardware or simulated)."""
+    return hardware_graph(options) if options.hardware else session_graph(options)
 
 
 def stimulator_channels_file() -> pathlib.Path:
@@ -79,33 +154,78 @@ def session_graph(options: GraphOptions) -> List[NodeSpec]:
         'initial_posture': 'seated', 'seed': options.seed}
     if options.arm_share is not None:
         plant_params['arm_share'] = options.arm_share
-    nodes = [NodeSpec('fes_plant_sim', 'plant', params=plant_params)]
+    nodes = [NodeSpec('fes_plant_sim', 'plant', params=plant_params, subsystem=PLANT)]
     nodes.append(NodeSpec(
         'fes_stimulator', 'stimulator_emulator',
         params_files=[config_path('fes_stimulator', 'stimulator', 'emulator.yaml')],
-        params={**sim_time, 'protocol': options.protocol, 'link': options.stimulator_link}))
-    for board in SENSOR_BOARDS:
-        nodes.append(NodeSpec('fes_sensors', board,
-                              params_files=[config_path('fes_sensors', 'sensors',
-                                                        f'{board}.yaml')],
-                              params={**sim_time, 'source': 'sim'}))
+        params={**sim_time, 'protocol': options.protocol, 'link': options.stimulator_link},
+        subsystem=PLANT))
+    nodes += sensor_nodes({**sim_time, 'source': 'sim'}, {})
+    nodes += control_nodes(options, sim_time)
+    nodes.append(stimulator_node(options, sim_time, options.stimulator_link, autostart=True,
+                                 # The emulated device is a Python process sharing the
+                                 # machine: it may answer later than a RehaStim's 100 ms.
+                                 extra={'link.ack_timeout_s': EMULATOR_ACK_TIMEOUT_S}))
+    nodes += output_nodes(options, sim_time)
+    return in_namespace(nodes, options.namespace)
+
+
+def hardware_graph(options: GraphOptions) -> List[NodeSpec]:
+    """Return the nodes of a session with the real stimulator and sensor boards, in start order."""
+    nodes = sensor_nodes({'source': 'serial'}, options.sensor_ports)
+    nodes += control_nodes(options, {})
+    nodes.append(stimulator_node(options, {}, options.stimulator_link, options.autostart, {}))
+    nodes += output_nodes(options, {})
+    return in_namespace(nodes, options.namespace)
+
+
+def sensor_nodes(common: Dict[str, object], ports: Dict[str, str]) -> List[NodeSpec]:
+    """Return the sensor nodes, one per board, with ``common`` parameters and their ports."""
+    return [NodeSpec('fes_sensors', board,
+                     params_files=[config_path('fes_sensors', 'sensors', f'{board}.yaml')],
+                     params={**common, **({'port': ports[board]} if ports.get(board) else {})},
+                     subsystem=SENSORS)
+            for board in SENSOR_BOARDS]
+
+
+def control_nodes(options: GraphOptions, sim_time: Dict[str, object]) -> List[NodeSpec]:
+    """Return the supervisor and the controller, with the session's strategies."""
     controllers = list(options.controller_params)
     strategies = {'sit_down_strategy': options.sit_down_strategy,
                   'standing_strategy': options.standing_strategy}
-    nodes.append(NodeSpec('fes_control', 'supervisor',
-                          params_files=controllers + [default_parameter_file('supervisor.yaml')],
-                          params={**sim_time, **strategies}))
-    nodes.append(NodeSpec('fes_control', 'controller', params_files=controllers,
-                          params={**sim_time, **strategies}))
-    nodes.append(NodeSpec('fes_stimulator', 'stimulator',
-                          params_files=[stimulator_channels_file()],
-                          params={**sim_time, 'protocol': options.protocol,
-                                  'port': options.stimulator_link, 'autostart': True,
-                                  # The emulated device is a Python process sharing the
-                                  # machine: it may answer later than a RehaStim's 100 ms.
-                                  'link.ack_timeout_s': EMULATOR_ACK_TIMEOUT_S}))
+    return [NodeSpec('fes_control', 'supervisor',
+                     params_files=controllers + [default_parameter_file('supervisor.yaml')],
+                     params={**sim_time, **strategies}, subsystem=CONTROL),
+            NodeSpec('fes_control', 'controller', params_files=controllers,
+                     params={**sim_time, **strategies}, subsystem=CONTROL)]
+
+
+def stimulator_node(options: GraphOptions, sim_time: Dict[str, object], port: str,
+                    autostart: bool, extra: Dict[str, object]) -> NodeSpec:
+    """Return the stimulator driver on ``port`` with the installed channel map and limits."""
+    return NodeSpec('fes_stimulator', 'stimulator', params_files=[stimulator_channels_file()],
+                    params={**sim_time, 'protocol': options.protocol, 'port': port,
+                            'autostart': autostart, **extra},
+                    subsystem=STIMULATOR)
+
+
+def output_nodes(options: GraphOptions, sim_time: Dict[str, object]) -> List[NodeSpec]:
+    """Return the recorder and the live view, as the options ask."""
+    nodes = []
     if options.record:
         nodes.append(NodeSpec('fes_recording', 'recorder',
                               params={**sim_time, 'output_dir': str(options.bags_dir),
-                                      'session_name': options.session_name}))
+                                      'session_name': options.session_name},
+                              subsystem=RECORDING))
+    if options.live_view:
+        nodes.append(NodeSpec('fes_bringup', 'live_view',
+                              params={**sim_time, 'port': options.live_view_port},
+                              subsystem=LIVE_VIEW))
+    return nodes
+
+
+def in_namespace(nodes: List[NodeSpec], namespace: str) -> List[NodeSpec]:
+    """Return ``nodes`` placed under ``namespace`` ('' for the root)."""
+    for node in nodes:
+        node.namespace = namespace
     return nodes

@@ -3,20 +3,28 @@
 
 Starts every node of ``fes_bringup.graph`` as its own process (plant in lockstep on /clock,
 emulated stimulator on a pseudo-terminal, stimulator driver, sensor nodes, supervisor, controller,
-recorder), on a ROS domain of its own with loopback-only discovery, then plays the operator:
-sit, stand up, stand for ``--stand-s`` seconds, sit down. It writes the MCAP to bags/, prints the
-summary of ``fes_bringup.session_report`` and writes its plots.
+recorder; with ``--live-view`` the Foxglove server), on the user's ROS_DOMAIN_ID or, when it is
+unset, a domain of its own, then plays the operator: sit, stand up, stand for ``--stand-s``
+seconds, sit down. It writes the MCAP to bags/, prints the summary of
+``fes_bringup.session_report`` and writes its plots.
+
+Its arguments, the patient and the controller files are checked before any node starts. A first
+Ctrl-C sits the patient down and ends the session with its summary; a second stops the
+stimulation at once (emergency stop) and ends it.
 """
 
 import argparse
+import os
 import pathlib
+import signal
 import sys
 import tempfile
 import time
-from typing import Callable, Dict, List, Optional
+from typing import Callable, Dict, List, Optional, Union
 
 from fes_bringup import graph, session_report
-from fes_common.domains import DomainLease, isolated_ros_environment
+from fes_common.contract import phase_name, SIT_DOWN_PHASES, STANDING_PHASES
+from fes_common.domains import DomainLease, session_domain, session_environment, UserDomain
 from fes_common.processes import NodeProcess, stop_all
 from fes_common.qos import LATCHED_QOS
 from fes_common.ros_env import default_to_localhost_discovery
@@ -27,10 +35,16 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
+from std_srvs.srv import Trigger
 
-PHASE_NAMES = {getattr(Phase, name): name for name in (
-    'SITTING', 'STANDING_UP', 'STANDING', 'BUCKLE1', 'BUCKLE2', 'SIT_DOWN', 'FAULT', 'ESTOP')}
+# Exit status after a second Ctrl-C (the shell's convention for SIGINT).
+EXIT_STOPPED = 130
+# How long the emergency stop of a second Ctrl-C waits for the stimulator's answer, s.
+ESTOP_ANSWER_TIMEOUT_S = 2.0
+# The Foxglove layout that shows a session (in the repository).
+FOXGLOVE_LAYOUT = 'docs/foxglove/session_layout.json'
 
 
 # Topics the recorder must have joined before the operator asks to stand up.
@@ -42,11 +56,42 @@ class SessionError(RuntimeError):
     """The session could not complete; the message says at which step."""
 
 
+class SitDownRequested(Exception):
+    """The operator pressed Ctrl-C once: sit the patient down and finish."""
+
+
+class StopRequested(Exception):
+    """The operator pressed Ctrl-C again: stop the stimulation at once."""
+
+
+class CtrlC:
+    """SIGINT handler of the session: counts the presses; the operator's loop acts on them."""
+
+    def __init__(self) -> None:
+        self.presses = 0
+        self.raised = 0
+
+    def __call__(self, signum: int, frame: object) -> None:
+        self.presses += 1
+        if self.presses == 1:
+            print('\nCtrl-C: sitting the patient down, then the summary (Ctrl-C again stops the '
+                  'stimulation at once)', flush=True)
+        elif self.presses == 2:
+            print('\nCtrl-C again: emergency stop, stimulation off', flush=True)
+
+    def check(self) -> None:
+        """Raise once for each press not yet acted on."""
+        if self.presses > self.raised:
+            self.raised = self.presses
+            raise StopRequested() if self.presses >= 2 else SitDownRequested()
+
+
 class Operator:
     """The person at the controls: asks the supervisor for transitions and waits on the phase."""
 
-    def __init__(self, context: Context, wall_timeout_s: float) -> None:
+    def __init__(self, context: Context, wall_timeout_s: float, ctrl_c: CtrlC) -> None:
         self.node = Node('session_operator', context=context)
+        self.ctrl_c = ctrl_c
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
         self.phase: Optional[int] = None
@@ -59,10 +104,11 @@ class Operator:
                                       LATCHED_QOS)
         self.node.create_subscription(Clock, '/clock', self._on_clock, 10)
         self.client = self.node.create_client(RequestTransition, 'supervisor/request')
+        self.estop_client = self.node.create_client(Trigger, 'emergency_stop')
 
     def _on_phase(self, msg: Phase) -> None:
         if msg.phase != self.phase:
-            print(f'  t = {self.sim_time_s:6.2f} s  phase {PHASE_NAMES.get(msg.phase, msg.phase)}'
+            print(f'  t = {self.sim_time_s:6.2f} s  phase {phase_name(msg.phase)}'
                   f' ({msg.reason})', flush=True)
         self.phase = msg.phase
         self.reason = msg.reason
@@ -77,8 +123,9 @@ class Operator:
         """Spin until ``predicate`` holds; ``check`` raises if the graph died."""
         deadline = time.monotonic() + self.wall_timeout_s
         while not predicate():
+            self.ctrl_c.check()
             if self.phase in (Phase.FAULT, Phase.ESTOP):
-                raise SessionError(f'the supervisor entered {PHASE_NAMES[self.phase]} while '
+                raise SessionError(f'the supervisor entered {phase_name(self.phase)} while '
                                    f'waiting for {what}: {self.reason}')
             if time.monotonic() > deadline:
                 raise SessionError(f'timed out ({self.wall_timeout_s:.0f} s wall) waiting for '
@@ -106,6 +153,20 @@ class Operator:
         answer = future.result()
         if not answer.accepted:
             raise SessionError(f'the supervisor refused request {kind}: {answer.message}')
+
+    def emergency_stop(self) -> str:
+        """Call the stimulator's emergency_stop and wait briefly; return what happened."""
+        if not self.estop_client.service_is_ready():
+            return "the stimulator's emergency_stop service is not up; stopping every node"
+        future = self.estop_client.call_async(Trigger.Request())
+        deadline = time.monotonic() + ESTOP_ANSWER_TIMEOUT_S
+        while not future.done() and time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.05)
+        if not future.done():
+            return (f'the stimulator did not answer the emergency stop within '
+                    f'{ESTOP_ANSWER_TIMEOUT_S} s; stopping every node')
+        answer = future.result()
+        return f'emergency stop: {answer.message or ("done" if answer.success else "refused")}'
 
     def close(self) -> None:
         """Destroy the node."""
@@ -146,97 +207,214 @@ class Graph:
         stop_all([p for p in reversed(self.processes) if p not in recorders], timeout_s=10.0)
 
 
+def positive_seconds(text: str) -> float:
+    """Parse a duration in seconds that must be finite and above zero (argparse type)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a number of seconds") from None
+    if not 0.0 < value < float('inf'):
+        raise argparse.ArgumentTypeError(f'{text} s: must be a finite duration above zero')
+    return value
+
+
+def non_negative_int(text: str) -> int:
+    """Parse an integer of at least zero (argparse type)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f'{value}: must be zero or more')
+    return value
+
+
 def parse_args(argv: Optional[List[str]]) -> argparse.Namespace:
+    """Parse and check the command line (argparse exits with status 2 on a bad value)."""
     parser = argparse.ArgumentParser(prog='./fes session', description=__doc__.split('\n\n')[0])
     parser.add_argument('--patient', default='p1_paper002_female',
-                        help='patient profile in config/patients (default: %(default)s)')
+                        help='patient profile: a name in config/patients or a YAML path '
+                             '(default: %(default)s)')
     parser.add_argument('--sit-down', default='onzoff', choices=('open_loop', 'onoff', 'onzoff'),
                         help='sit-down controller (default: %(default)s)')
     parser.add_argument('--standing', default='pid', choices=('pid', 'kec'),
                         help='standing controller (default: %(default)s)')
     parser.add_argument('--protocol', default='sciencemode2',
                         choices=('sciencemode1', 'sciencemode2'))
-    parser.add_argument('--stand-s', type=float, default=10.0,
+    parser.add_argument('--stand-s', type=positive_seconds, default=10.0,
                         help='seconds of standing between stand-up and sit-down')
-    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--seed', type=non_negative_int, default=0)
     parser.add_argument('--name', default='', help='session name (default: timestamped)')
     parser.add_argument('--bags-dir', type=pathlib.Path, default=pathlib.Path('bags'))
     parser.add_argument('--plots-dir', type=pathlib.Path, default=None,
                         help='where the figures go (default: out/session_<name>/)')
-    parser.add_argument('--wall-timeout-s', type=float, default=120.0,
+    parser.add_argument('--wall-timeout-s', type=positive_seconds, default=120.0,
                         help='give up on a step after this much wall time')
-    return parser.parse_args(argv)
+    parser.add_argument('--live-view', action='store_true',
+                        help='serve the session to Foxglove over WebSocket on 127.0.0.1')
+    parser.add_argument('--live-view-port', type=int, default=graph.LIVE_VIEW_PORT,
+                        help='port of the live view (default: %(default)s)')
+    args = parser.parse_args(argv)
+    if args.name and ('/' in args.name or args.name.startswith('.')):
+        parser.error(f"--name '{args.name}': a file name, without '/' or a leading '.'")
+    return args
 
 
-def run(args: argparse.Namespace) -> pathlib.Path:
-    """Run one session; return the MCAP it recorded."""
-    name = args.name or time.strftime('session_%Y%m%d_%H%M%S')
-    work = pathlib.Path(tempfile.mkdtemp(prefix='fes_session_'))
-    options = graph.GraphOptions(
+def graph_options(args: argparse.Namespace, name: str, link: str) -> graph.GraphOptions:
+    """Return the graph of the session that ``args`` ask for."""
+    return graph.GraphOptions(
         patient=args.patient, sit_down_strategy=args.sit_down, standing_strategy=args.standing,
-        protocol=args.protocol, stimulator_link=str(work / 'stimulator'),
-        bags_dir=args.bags_dir, session_name=name, seed=args.seed)
-    lease = DomainLease()
-    env = isolated_ros_environment(lease.domain_id)
+        protocol=args.protocol, stimulator_link=link, bags_dir=args.bags_dir,
+        session_name=name, seed=args.seed, live_view=args.live_view,
+        live_view_port=args.live_view_port)
+
+
+def watch_hint(domain: Union[UserDomain, DomainLease], options: graph.GraphOptions) -> str:
+    """Return how to watch the session live from another terminal or from Foxglove."""
+    chosen = 'your ROS_DOMAIN_ID' if isinstance(domain, UserDomain) else \
+        'a free domain of its own (set ROS_DOMAIN_ID to choose it)'
+    lines = [f'watch it live: ROS domain {domain.domain_id}, {chosen}:',
+             f'  ROS_DOMAIN_ID={domain.domain_id} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST '
+             'ros2 topic echo /phase']
+    if options.live_view:
+        lines.append(f'  Foxglove: open a connection to ws://127.0.0.1:{options.live_view_port} '
+                     f'and the layout {FOXGLOVE_LAYOUT}')
+    else:
+        lines.append('  Foxglove: add --live-view')
+    return '\n'.join(lines)
+
+
+class Outcome:
+    """How a session ended: its recording (if any) and whether it ran to the end."""
+
+    def __init__(self) -> None:
+        self.bag: Optional[pathlib.Path] = None
+        self.stood_up = False          # the stand-up was requested: the recording is a session
+        self.completed = False         # seated again at the end (normally or after Ctrl-C)
+        self.stopped_at_once = False   # a second Ctrl-C
+
+
+def play_operator(operator: Operator, nodes: 'Graph', stand_s: float,
+                  outcome: Outcome) -> None:
+    """Sit, stand up, stand ``stand_s`` seconds of simulated time, sit down."""
+    check = nodes.check
+    operator.wait('the supervisor phase', lambda: operator.phase == Phase.SITTING, check)
+    operator.wait('the stimulator link', lambda: operator.stimulator is not None and
+                  operator.stimulator.device_state in (StimulatorState.DEVICE_READY,
+                                                       StimulatorState.DEVICE_STIMULATING),
+                  check)
+    # Sit until the recorder records the loop (it subscribes as it discovers topics), so the
+    # recording holds every sample and command from before the stand-up on.
+    operator.wait('the recorder', lambda: operator.recording(RECORDED_BEFORE_START), check)
+    operator.wait_sim(1.0, check)
+    outcome.stood_up = True
+    operator.request(RequestTransition.Request.STAND_UP, check)
+    operator.wait('standing', lambda: operator.phase == Phase.STANDING, check)
+    operator.wait_sim(stand_s, check)
+    operator.request(RequestTransition.Request.SIT_DOWN, check)
+    finish_seated(operator, nodes)
+
+
+def finish_seated(operator: Operator, nodes: 'Graph') -> None:
+    """Wait until the patient is seated again, then one more second."""
+    operator.wait('sitting', lambda: operator.phase == Phase.SITTING, nodes.check)
+    operator.wait_sim(1.0, nodes.check)
+
+
+def sit_down_after_ctrl_c(operator: Operator, nodes: 'Graph', outcome: Outcome) -> None:
+    """After the first Ctrl-C, ask for the sit-down if the patient is up, and finish seated."""
+    if operator.phase in STANDING_PHASES or operator.phase == Phase.FAULT:
+        operator.request(RequestTransition.Request.SIT_DOWN, nodes.check)
+    if operator.phase in STANDING_PHASES or operator.phase in SIT_DOWN_PHASES:
+        finish_seated(operator, nodes)
+    outcome.completed = operator.phase == Phase.SITTING
+
+
+def run(args: argparse.Namespace, outcome: Optional[Outcome] = None) -> pathlib.Path:
+    """Run one session; return the MCAP it recorded."""
+    outcome = outcome or Outcome()
+    name = args.name or time.strftime('session_%Y%m%d_%H%M%S')
+    # Everything is checked before a node starts, a domain is leased or a file is written.
+    check_options = graph_options(args, name, 'unused')
+    try:
+        graph.validate(check_options)
+        domain = session_domain(os.environ)
+    except ValueError as error:
+        raise SessionError(str(error)) from None
+    work = pathlib.Path(tempfile.mkdtemp(prefix='fes_session_'))
+    options = graph_options(args, name, str(work / 'stimulator'))
+    env = session_environment(domain)
     print(f'fes session {name}: patient {args.patient}, sit-down {args.sit_down}, standing '
-          f'{args.standing}, {args.protocol}, ROS domain {lease.domain_id}, logs in {work}',
+          f'{args.standing}, {args.protocol}, ROS domain {domain.domain_id}, logs in {work}',
           flush=True)
+    print(watch_hint(domain, options), flush=True)
     nodes = Graph(graph.session_graph(options), env, work)
     # The recorder never overwrites: it picks a free name, so look for the file it adds.
     existing = set(args.bags_dir.glob(f'{name}*.mcap'))
+    ctrl_c = CtrlC()
+    previous_handler = signal.signal(signal.SIGINT, ctrl_c)
     context = Context()
-    rclpy.init(context=context, domain_id=lease.domain_id)
-    operator = Operator(context, args.wall_timeout_s)
+    rclpy.init(context=context, domain_id=domain.domain_id,
+               signal_handler_options=SignalHandlerOptions.NO)
+    operator = Operator(context, args.wall_timeout_s, ctrl_c)
     started = time.monotonic()
     try:
         nodes.start()
-        check = nodes.check
-        operator.wait('the supervisor phase', lambda: operator.phase == Phase.SITTING, check)
-        operator.wait('the stimulator link', lambda: operator.stimulator is not None and
-                      operator.stimulator.device_state in (StimulatorState.DEVICE_READY,
-                                                           StimulatorState.DEVICE_STIMULATING),
-                      check)
-        # Sit until the recorder records the loop (it subscribes as it discovers topics), so the
-        # recording holds every sample and command from before the stand-up on.
-        operator.wait('the recorder', lambda: operator.recording(RECORDED_BEFORE_START), check)
-        operator.wait_sim(1.0, check)
-        operator.request(RequestTransition.Request.STAND_UP, check)
-        operator.wait('standing', lambda: operator.phase == Phase.STANDING, check)
-        operator.wait_sim(args.stand_s, check)
-        operator.request(RequestTransition.Request.SIT_DOWN, check)
-        operator.wait('sitting', lambda: operator.phase == Phase.SITTING, check)
-        operator.wait_sim(1.0, check)
+        try:
+            play_operator(operator, nodes, args.stand_s, outcome)
+            outcome.completed = True
+        except SitDownRequested:
+            sit_down_after_ctrl_c(operator, nodes, outcome)
+    except StopRequested:
+        outcome.stopped_at_once = True
+        print(operator.emergency_stop(), flush=True)
     finally:
         wall_s = time.monotonic() - started
         operator.close()
         rclpy.try_shutdown(context=context)
         nodes.stop()
-        lease.release()
-    written = sorted(set(args.bags_dir.glob(f'{name}*.mcap')) - existing,
-                     key=lambda path: path.stat().st_mtime)
+        domain.release()
+        signal.signal(signal.SIGINT, previous_handler)
+        written = sorted(set(args.bags_dir.glob(f'{name}*.mcap')) - existing,
+                         key=lambda path: path.stat().st_mtime)
+        if not outcome.stood_up:
+            # A start that never got to the stand-up recorded nothing worth keeping.
+            for path in written:
+                path.unlink()
+            written = []
     if not written:
+        if not outcome.stood_up:
+            raise SessionError('ended before the stand-up; nothing was recorded')
         raise SessionError(f'the recorder wrote no {name}*.mcap in {args.bags_dir}; see '
                            f'{work}/recorder.log')
-    bag = written[-1]
-    print(f'session done in {wall_s:.1f} s of wall time; recorded {bag}', flush=True)
-    return bag
+    outcome.bag = written[-1]
+    print(f'session done in {wall_s:.1f} s of wall time; recorded {outcome.bag}', flush=True)
+    return outcome.bag
 
 
 def main(argv: Optional[List[str]] = None) -> int:
     """Run the main job and print its summary."""
     default_to_localhost_discovery()
     args = parse_args(argv)
+    outcome = Outcome()
     try:
-        bag = run(args)
+        bag = run(args, outcome)
     except SessionError as error:
         print(f'fes session FAILED: {error}', file=sys.stderr)
-        return 1
-    plots = args.plots_dir or pathlib.Path('out') / bag.stem
-    report = session_report.analyse(str(bag))
-    print(session_report.format_summary(report))
-    params = read_parameter_files(graph.GraphOptions().controller_params)
-    for path in session_report.write_plots(report, plots, args.sit_down, params):
-        print(f'  figure: {path}')
+        return EXIT_STOPPED if outcome.stopped_at_once else 1
+    if outcome.stopped_at_once:
+        print(f'stopped at once; the recording so far is {bag}')
+        return EXIT_STOPPED
+    try:
+        plots = args.plots_dir or pathlib.Path('out') / bag.stem
+        report = session_report.analyse(str(bag))
+        print(session_report.format_summary(report))
+        params = read_parameter_files(graph.GraphOptions().controller_params)
+        for path in session_report.write_plots(report, plots, args.sit_down, params):
+            print(f'  figure: {path}')
+    except KeyboardInterrupt:
+        print(f'\nsummary interrupted; the recording is {bag}', file=sys.stderr)
+        return EXIT_STOPPED
     return 0
 
 

@@ -12,18 +12,11 @@ import math
 import pathlib
 from typing import Dict, List, Mapping, Optional, Tuple
 
+from fes_common.contract import DEFAULT_CHANNEL_MUSCLES, phase_name, PHASE_NAMES, SIDES
 from fes_control.controllers.onoff import switching_line_deg_s
 from fes_control.controllers.onzoff import switching_curve_deg_s, zone_bounds_deg_s
 from fes_recording import bag_reader
 import numpy as np
-
-PHASE_NAMES = ('SITTING', 'STANDING_UP', 'STANDING', 'BUCKLE1', 'BUCKLE2', 'SIT_DOWN', 'FAULT',
-               'ESTOP')
-SIT_DOWN_PHASE = 5
-SIDES = ('left', 'right')
-# The channel map of docs/contracts.md (config/stimulator/channels.yaml).
-CHANNEL_MUSCLES = ('quadriceps_left', 'hamstrings_left', 'gluteal_left', 'none',
-                   'quadriceps_right', 'hamstrings_right', 'gluteal_right', 'none')
 
 
 def _stamp_s(header: object) -> float:
@@ -86,7 +79,7 @@ def analyse(bag: str) -> SessionReport:
         if topic not in wanted:
             continue
         if name == 'phase':
-            label = PHASE_NAMES[msg.phase] if msg.phase < len(PHASE_NAMES) else str(msg.phase)
+            label = phase_name(msg.phase)
             if not phases or phases[-1][1] != label:
                 phases.append((_stamp_s(msg.header), label, msg.reason))
         elif name == 'joint_states':
@@ -110,7 +103,7 @@ def analyse(bag: str) -> SessionReport:
         knee_velocity_rad_s={s: np.array(v) for s, v in knee_velocities.items()},
         stim_time_s=np.array(stim_t),
         delivered_pulse_width_us=np.array(delivered).reshape(-1, 8),
-        channel_muscles=list(CHANNEL_MUSCLES),
+        channel_muscles=list(DEFAULT_CHANNEL_MUSCLES),
         hand_force_time_s={s: np.array(v) for s, v in hand_t.items()},
         hand_force_n={s: np.array(v) for s, v in hand_f.items()},
         knee_end_velocity_deg_s={}, metadata=metadata)

@@ -9,7 +9,7 @@ import fcntl
 import os
 import pathlib
 import tempfile
-from typing import Dict
+from typing import Dict, Mapping, Union
 
 # Domain IDs 0 and 1 are left to users; Fast DDS allows up to 232 with default ports.
 FIRST_DOMAIN = 2
@@ -56,5 +56,55 @@ def isolated_ros_environment(domain_id: int) -> Dict[str, str]:
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['ROS_DOMAIN_ID'] = str(domain_id)
     env.pop('ROS_STATIC_PEERS', None)
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+# The largest domain ID Fast DDS can use with its default port mapping (ROS 2 domain ID docs).
+MAX_DOMAIN_ID = 232
+DOMAIN_VARIABLE = 'ROS_DOMAIN_ID'
+
+
+class UserDomain:
+    """The domain the user chose with ROS_DOMAIN_ID: used as it is, nothing to release."""
+
+    def __init__(self, domain_id: int) -> None:
+        self.domain_id = domain_id
+
+    def release(self) -> None:
+        """Nothing to give back."""
+
+
+def session_domain(environ: Mapping[str, str]) -> Union[UserDomain, DomainLease]:
+    """
+    Return the domain of a session: the user's ROS_DOMAIN_ID when set, else a leased one.
+
+    A user who set ROS_DOMAIN_ID watches the graph from that domain (ros2 topic echo, rqt, a
+    bridge); only when it is unset does the session take a free domain of its own.
+    """
+    text = environ.get(DOMAIN_VARIABLE, '').strip()
+    if not text:
+        return DomainLease()
+    try:
+        domain = int(text)
+    except ValueError:
+        raise ValueError(f"{DOMAIN_VARIABLE}='{text}' is not an integer") from None
+    if not 0 <= domain <= MAX_DOMAIN_ID:
+        raise ValueError(f'{DOMAIN_VARIABLE}={domain} is outside [0, {MAX_DOMAIN_ID}]')
+    return UserDomain(domain)
+
+
+def session_environment(domain: Union[UserDomain, DomainLease]) -> Dict[str, str]:
+    """
+    Return the environment of a session's nodes on ``domain``.
+
+    A leased domain is isolated (loopback-only discovery, no static peers); on the user's own
+    domain the user's discovery settings stand, with loopback-only as the default.
+    """
+    if isinstance(domain, DomainLease):
+        return isolated_ros_environment(domain.domain_id)
+    env = dict(os.environ)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env[DOMAIN_VARIABLE] = str(domain.domain_id)
     env['PYTHONUNBUFFERED'] = '1'
     return env

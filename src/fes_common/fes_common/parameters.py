@@ -1,5 +1,6 @@
 """Parameter declaration with descriptors and ranges, so a bad YAML fails at start by name."""
 
+import difflib
 from typing import List, Optional, Sequence
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -75,3 +76,42 @@ def declare_string_list(node: Node, name: str, default: Sequence[str], descripti
     if length is not None and len(values) != length:
         raise ParameterError(name, f'expected {length} values, got {len(values)}')
     return values
+
+
+class UnknownParameterError(ParameterError):
+    """Overrides (a params file, ``-p``) that name parameters the node does not declare."""
+
+    def __init__(self, node_name: str, unknown: Sequence[str], declared: Sequence[str]) -> None:
+        hints = []
+        for name in unknown:
+            nearest = nearest_name(name, declared)
+            hints.append(f"'{name}'" + (f" (did you mean '{nearest}'?)" if nearest else ''))
+        ValueError.__init__(
+            self, f"node '{node_name}' does not declare {', '.join(hints)}: a misspelt "
+            'parameter would otherwise be ignored and its default used')
+        self.name = unknown[0]
+        self.unknown = list(unknown)
+
+
+def nearest_name(name: str, candidates: Sequence[str]) -> str:
+    """Return the candidate most similar to ``name`` ('' when there is none)."""
+    if not candidates:
+        return ''
+    return max(sorted(candidates),
+               key=lambda candidate: difflib.SequenceMatcher(None, name, candidate).ratio())
+
+
+def reject_undeclared_overrides(node: Node) -> None:
+    """
+    Raise UnknownParameterError if an override given to ``node`` names no declared parameter.
+
+    rclpy keeps every override it was given (params files, ``-p``), declared or not, and simply
+    ignores the rest: a misspelt safety limit would leave the node on its default. Call this once
+    the node has declared all its parameters (fes_common.node_main.run_node does).
+    """
+    # rclpy has no public accessor for the overrides a node was started with.
+    overrides = getattr(node, '_parameter_overrides')
+    unknown = sorted(name for name in overrides if not node.has_parameter(name))
+    if unknown:
+        declared = list(node.list_parameters([], 0).names)
+        raise UnknownParameterError(node.get_fully_qualified_name(), unknown, declared)

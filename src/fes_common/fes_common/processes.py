@@ -1,9 +1,14 @@
 """Start node executables as child processes, the way `ros2 run` would, and stop them."""
 
+import os
 import pathlib
 import signal
 import subprocess
 from typing import Dict, Iterable, List, Optional
+
+# Set in a node's environment: the process that started it. fes_common.node_main then asks the
+# kernel for SIGTERM should that process die first, so no node outlives its session or test.
+PARENT_PID_VARIABLE = 'FES_PARENT_PID'
 
 
 def node_executable(package: str, executable: str) -> str:
@@ -16,7 +21,13 @@ def node_executable(package: str, executable: str) -> str:
 
 
 class NodeProcess:
-    """A node executable started as a child process; always stop it (use as a context manager)."""
+    """
+    A node executable started as a child process; always stop it (use as a context manager).
+
+    The child runs in a process group of its own: Ctrl-C in a terminal signals the whole
+    foreground group, and the parent decides how its nodes stop (a session sits the patient down
+    first), so they must not get it directly.
+    """
 
     def __init__(self, package: str, executable: str, env: Dict[str, str],
                  ros_args: Optional[List[str]] = None, log_path: Optional[str] = None) -> None:
@@ -25,8 +36,9 @@ class NodeProcess:
             command += ['--ros-args'] + list(ros_args)
         self.command = command
         self._log = open(log_path, 'w') if log_path else subprocess.DEVNULL
+        env = {**env, PARENT_PID_VARIABLE: str(os.getpid())}
         self.process = subprocess.Popen(command, env=env, stdout=self._log,
-                                        stderr=subprocess.STDOUT)
+                                        stderr=subprocess.STDOUT, process_group=0)
         self._stop_requested = False
 
     def __enter__(self) -> 'NodeProcess':

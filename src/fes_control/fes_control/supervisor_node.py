@@ -16,9 +16,8 @@ from fes_common.node_main import run_node
 from fes_common.parameters import declare_bool, declare_float, declare_string
 from fes_common.parameters import declare_string_list
 from fes_common.qos import LATCHED_QOS, SENSOR_QOS
-from fes_control.controller_node import declare_specs
-from fes_control.controllers.factory import GROUPS, load_config, SCALAR_SPECS
-from fes_control.controllers.params import all_keys
+from fes_control.controller_node import declare_controller_parameters, declare_specs
+from fes_control.controllers.factory import load_config
 from fes_control.controllers.phases import ESTOP, FAULT, NAMES
 from fes_control.supervisor.state_machine import ACTION_CALIBRATE, ACTION_ESTOP, KNEES
 from fes_control.supervisor.state_machine import Supervisor, SUPERVISOR_SPECS, SupervisorConfig
@@ -35,8 +34,9 @@ class SupervisorNode(Node):
 
     def __init__(self) -> None:
         super().__init__('supervisor')
-        values = declare_specs(self, all_keys('sit_down', GROUPS['sit_down']))
-        values.update(declare_specs(self, {spec.name: spec for spec in SCALAR_SPECS}))
+        # All of the controllers' file it is given (it uses the sit-down thresholds), so that a
+        # misspelt name there is refused here too rather than mistaken for the controller's.
+        values = declare_controller_parameters(self)
         own = declare_specs(self, {spec.name: spec for spec in SUPERVISOR_SPECS})
         cfg = load_config(values)
         self.machine = Supervisor(SupervisorConfig(
