@@ -218,8 +218,11 @@ def output_nodes(options: GraphOptions, sim_time: Dict[str, object]) -> List[Nod
                                       'session_name': options.session_name},
                               subsystem=RECORDING))
     if options.live_view:
+        # In simulation the model moves with the plant's true angles; on hardware, as measured.
+        pose = 'joint_states' if options.hardware else 'plant/truth/joint_states'
         nodes.append(NodeSpec('fes_bringup', 'live_view',
-                              params={**sim_time, 'port': options.live_view_port},
+                              params={**sim_time, 'port': options.live_view_port,
+                                      'profile': options.patient, 'pose_topic': pose},
                               subsystem=LIVE_VIEW))
     return nodes
 

@@ -78,11 +78,8 @@ class LaunchArgumentError(ValueError):
 
 
 def _flag(values: Mapping[str, str], name: str) -> bool:
-    text = values[name].strip().lower()
-    if text not in BOOLEANS:
-        raise LaunchArgumentError(f"launch argument '{name}': '{values[name]}' is not true or "
-                                  'false')
-    return text == 'true'
+    # Checked against BOOLEANS (its choices) already.
+    return values[name] == 'true'
 
 
 def _integer(values: Mapping[str, str], name: str, low: int, high: int) -> int:
@@ -132,8 +129,15 @@ def options_from_arguments(given: Mapping[str, str]) -> graph.GraphOptions:
 def graph_nodes(given: Mapping[str, str], subsystems: Sequence[str]) -> List[graph.NodeSpec]:
     """Return the nodes of ``subsystems`` of the graph that the launch arguments describe."""
     options = options_from_arguments(given)
-    graph.validate(options)
-    return [node for node in graph.graph_nodes(options) if node.subsystem in subsystems]
+    try:
+        graph.validate(options)
+    except graph.GraphError as error:
+        raise LaunchArgumentError(str(error)) from None
+    nodes = [node for node in graph.graph_nodes(options) if node.subsystem in subsystems]
+    if not nodes:
+        raise LaunchArgumentError(f'these launch arguments start no node of {list(subsystems)} '
+                                  f"(hardware:={given.get('hardware', 'false')})")
+    return nodes
 
 
 def launch_parameters(node: graph.NodeSpec) -> List[object]:

@@ -1,0 +1,206 @@
+"""
+The live view, checked from a Foxglove client and against Pinocchio.
+
+A WebSocket client connects to the node, subscribes, and checks what it receives against what
+was published on the ROS side; the model's transforms are compared with Pinocchio's.
+"""
+
+import json
+import math
+import pathlib
+import socket
+import struct
+import time
+from typing import Dict, List
+
+from fes_bringup import live_view, patient_scene
+from fes_common.qos import LATCHED_QOS, SENSOR_QOS
+from fes_common.testing import NodeProcess
+from fes_msgs.msg import Phase, StimulatorState
+from fes_plant_sim.patient import load_named
+from fes_plant_sim.plant import Plant
+from geometry_msgs.msg import WrenchStamped
+import numpy as np
+import pinocchio as pin
+import pytest
+from rclpy.context import Context
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from websockets.sync.client import connect
+
+PROFILE = 'p1_paper002_female'
+# The WebSocket subprotocol of the Foxglove SDK's server (what the Foxglove app asks for).
+SUBPROTOCOL = 'foxglove.sdk.v1'
+MESSAGE_DATA = 0x01   # binary opcode of a message on a subscribed channel
+KNEE_RAD = 0.5
+TOPICS = ('/live/joints', '/live/stimulation', '/live/phase', '/live/hand_forces',
+          '/robot_description', '/tf')
+
+
+def free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(('127.0.0.1', 0))
+        return probe.getsockname()[1]
+
+
+def listening_addresses(port: int) -> List[str]:
+    """Return the local addresses (hex, as /proc/net/tcp{,6} has them) listening on ``port``."""
+    found = []
+    for table in ('/proc/net/tcp', '/proc/net/tcp6'):
+        for line in pathlib.Path(table).read_text().splitlines()[1:]:
+            local, state = line.split()[1], line.split()[3]
+            address, hex_port = local.split(':')
+            if state == '0A' and int(hex_port, 16) == port:
+                found.append(address)
+    return found
+
+
+def test_the_model_transforms_are_pinocchio_s() -> None:
+    plant = Plant(load_named(PROFILE))
+    joints = patient_scene.parse_joints(plant.urdf)
+    q = plant.seated_posture()
+    angles = dict(zip(('ankle_left', 'knee_left', 'hip_left'), q[:3]))
+    poses = patient_scene.world_poses(patient_scene.root_link(plant.urdf),
+                                      patient_scene.joint_transforms(joints, angles))
+    pin.forwardKinematics(plant.model, plant.data, q)
+    for joint in joints:
+        placement = plant.data.oMi[plant.model.getJointId(joint.name)]
+        pose = poses[joint.child]
+        np.testing.assert_allclose(pose.translation, placement.translation, atol=1e-12)
+        x, y, z, w = pose.rotation
+        np.testing.assert_allclose(pin.Quaternion(w, x, y, z).matrix(), placement.rotation,
+                                   atol=1e-12)
+
+
+def test_seated_the_hip_is_behind_the_knee_and_the_head_above_it() -> None:
+    plant = Plant(load_named(PROFILE))
+    urdf = plant.urdf
+    joints = {joint.name.split('_')[0]: joint for joint in patient_scene.parse_joints(urdf)}
+    q = plant.seated_posture()
+    poses = patient_scene.world_poses(
+        patient_scene.root_link(urdf), patient_scene.joint_transforms(
+            list(joints.values()), {'ankle_left': q[0], 'knee_left': q[1], 'hip_left': q[2]}))
+    knee = poses[joints['knee'].child].translation
+    hip = poses[joints['hip'].child].translation
+    shoulder = poses[joints['neck'].child].translation
+    # Knee flexed 90 deg with the shank vertical: the thigh is horizontal, pointing back (x
+    # forward), and the trunk rises from the hip, leaning forward.
+    assert hip[0] < knee[0] - 0.3 and hip[2] == pytest.approx(knee[2], abs=1e-9)
+    assert shoulder[2] > hip[2] + 0.4 and shoulder[0] > hip[0]
+
+
+def test_the_urdf_gets_a_shape_in_every_link() -> None:
+    urdf = live_view.patient_scene.with_visuals(Plant(load_named(PROFILE)).urdf)
+    assert urdf.count('<visual>') == urdf.count('<link ') == 5
+    assert urdf.count('<cylinder ') == 4 and urdf.count('<sphere ') == 1
+
+
+class RosSide:
+    """Publishes one of each message the live view forwards."""
+
+    def __init__(self, context: Context) -> None:
+        self.node = Node('live_view_test', context=context)
+        self.joints = self.node.create_publisher(JointState, 'joint_states', SENSOR_QOS)
+        self.phase = self.node.create_publisher(Phase, 'phase', LATCHED_QOS)
+        self.stim = self.node.create_publisher(StimulatorState, 'stim/state', LATCHED_QOS)
+        self.handles = {side: self.node.create_publisher(WrenchStamped, f'handles/{side}',
+                                                         SENSOR_QOS)
+                        for side in ('left', 'right')}
+        self.phase.publish(Phase(phase=Phase.STANDING, previous_phase=Phase.STANDING_UP,
+                                 reason='upright'))
+
+    def publish(self, sequence: int) -> None:
+        stamp = self.node.get_clock().now().to_msg()
+        joints = JointState(name=['hip_left', 'knee_left', 'knee_right'],
+                            position=[0.1, KNEE_RAD, 0.4], velocity=[0.0, -1.0, 0.0])
+        joints.header.stamp = stamp
+        self.joints.publish(joints)
+        state = StimulatorState(pulse_width_us=[320.0, 0, 250.0, 0, 300.0, 0, 0, 0],
+                                current_ma=[110.0] * 8, last_command_sequence=sequence)
+        state.header.stamp = stamp
+        self.stim.publish(state)
+        for side, force in (('left', 160.0), ('right', 150.0)):
+            wrench = WrenchStamped()
+            wrench.header.stamp = stamp
+            wrench.wrench.force.y = force
+            self.handles[side].publish(wrench)
+
+
+def test_a_foxglove_client_receives_the_session(ros_env: Dict[str, str],
+                                                rclpy_context: Context,
+                                                tmp_path: pathlib.Path) -> None:
+    port = free_port()
+    ros = RosSide(rclpy_context)
+    received: Dict[str, List[dict]] = {topic: [] for topic in TOPICS}
+    with NodeProcess('fes_bringup', 'live_view', ros_env,
+                     ros_args=['-p', f'port:={port}', '-p', f'profile:={PROFILE}',
+                               '-p', 'latched_period_s:=0.2'],
+                     log_path=str(tmp_path / 'live_view.log')) as process:
+        deadline = time.monotonic() + 30.0
+        while not listening_addresses(port):
+            assert process.process.poll() is None, (tmp_path / 'live_view.log').read_text()
+            assert time.monotonic() < deadline, 'the live view never listened'
+            time.sleep(0.1)
+        assert set(listening_addresses(port)) == {'0100007F'}   # 127.0.0.1 only
+        with connect(f'ws://127.0.0.1:{port}', subprotocols=[SUBPROTOCOL],
+                     open_timeout=10) as client:
+            assert client.subprotocol == SUBPROTOCOL
+            channels: Dict[int, dict] = {}
+            subscribed: Dict[int, str] = {}
+            sequence = 0
+            next_publish = time.monotonic()
+            while (time.monotonic() < deadline and
+                   not all(len(messages) >= 2 for messages in received.values())):
+                if time.monotonic() >= next_publish:   # 10 Hz: the client keeps up
+                    ros.publish(sequence)
+                    sequence += 1
+                    next_publish += 0.1
+                try:
+                    frame = client.recv(timeout=0.01)
+                except TimeoutError:
+                    continue
+                if isinstance(frame, str):
+                    control = json.loads(frame)
+                    if control['op'] == 'advertise':
+                        for channel in control['channels']:
+                            channels[channel['id']] = channel
+                            subscribed[len(subscribed) + 1] = channel['topic']
+                            client.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+                                {'id': len(subscribed), 'channelId': channel['id']}]}))
+                    continue
+                assert frame[0] == MESSAGE_DATA
+                subscription, _ = struct.unpack_from('<IQ', frame, 1)
+                received[subscribed[subscription]].append(json.loads(frame[13:]))
+    assert {channel['topic'] for channel in channels.values()} == set(TOPICS)
+    assert {channel['encoding'] for channel in channels.values()} == {'json'}
+    missing = [topic for topic, messages in received.items() if not messages]
+    assert not missing, f'nothing received on {missing}'
+
+    joints = received['/live/joints'][-1]
+    assert joints['knee_left_deg'] == pytest.approx(math.degrees(KNEE_RAD))
+    assert joints['knee_left_velocity_deg_s'] == pytest.approx(math.degrees(-1.0))
+    assert joints['hip_left_deg'] == pytest.approx(math.degrees(0.1))
+    stimulation = received['/live/stimulation'][-1]
+    assert stimulation['pulse_width_us'] == [320.0, 0, 250.0, 0, 300.0, 0, 0, 0]
+    assert stimulation['quadriceps_left_us'] == 320.0
+    assert stimulation['gluteal_left_us'] == 250.0
+    assert stimulation['quadriceps_right_us'] == 300.0
+    phase = received['/live/phase'][-1]
+    assert (phase['name'], phase['previous'], phase['reason']) == (
+        'STANDING', 'STANDING_UP', 'upright')
+    forces = received['/live/hand_forces'][-1]
+    assert forces['left']['y'] == 160.0 and forces['right']['y'] == 150.0
+    assert '<robot' in received['/robot_description'][0]['data']
+    assert '<visual>' in received['/robot_description'][0]['data']
+    transforms = {t['child_frame_id']: t for t in received['/tf'][-1]['transforms']}
+    assert transforms['foot']['parent_frame_id'] == patient_scene.WORLD_FRAME
+    knee = transforms['thigh']['rotation']   # the knee joint turns the thigh about -y
+    assert 2.0 * math.atan2(-knee['y'], knee['w']) == pytest.approx(KNEE_RAD)
+
+
+def test_a_nan_reading_is_sent_as_null_and_keeps_the_valid_values() -> None:
+    msg = JointState(name=['knee_left', 'knee_right'], position=[float('nan'), KNEE_RAD],
+                     velocity=[float('inf'), 0.0])
+    decoded = json.loads(live_view.encode(live_view.joints_message(msg)))
+    assert decoded['knee_left_deg'] is None and decoded['knee_left_velocity_deg_s'] is None
+    assert decoded['knee_right_deg'] == pytest.approx(math.degrees(KNEE_RAD))
