@@ -16,7 +16,6 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE_NAME]),
         ('share/' + PACKAGE_NAME, ['package.xml']),
         (f'share/{PACKAGE_NAME}/launch', sorted(glob.glob('launch/*.launch.py'))),
-        (f'share/{PACKAGE_NAME}/foxglove', sorted(glob.glob('../../docs/foxglove/*.json'))),
     ] + [
         (f'share/{PACKAGE_NAME}/config/{kind}', sorted(glob.glob(f'../../config/{kind}/*.yaml')))
         for kind in CONFIG_KINDS

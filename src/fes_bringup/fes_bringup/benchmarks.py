@@ -1,5 +1,6 @@
 """``./fes bench NAME``: the project's benchmarks, each a module that prints its figures."""
 
+import difflib
 import runpy
 import sys
 from typing import Dict
@@ -29,13 +30,23 @@ BENCHMARKS: Dict[str, tuple] = {
 }
 
 
+def listing() -> str:
+    """Return the list of benchmarks with what each measures."""
+    lines = ['benchmarks (./fes bench NAME [ARGS]):']
+    lines += [f'  {name:20s} {what}' for name, (_, what) in sorted(BENCHMARKS.items())]
+    return '\n'.join(lines)
+
+
 def main() -> int:
     """Run the named benchmark with the remaining arguments, or list them."""
-    if len(sys.argv) < 2 or sys.argv[1] not in BENCHMARKS:
-        print('benchmarks (./fes bench NAME [ARGS]):')
-        for name, (_, what) in sorted(BENCHMARKS.items()):
-            print(f'  {name:20s} {what}')
-        return 0 if len(sys.argv) < 2 else 2
+    if len(sys.argv) < 2:
+        print(listing())
+        return 0
+    if sys.argv[1] not in BENCHMARKS:
+        close = difflib.get_close_matches(sys.argv[1], BENCHMARKS, n=1)
+        hint = f" (did you mean '{close[0]}'?)" if close else ''
+        print(f"unknown benchmark '{sys.argv[1]}'{hint}\n{listing()}", file=sys.stderr)
+        return 2
     module, _ = BENCHMARKS[sys.argv[1]]
     sys.argv = [module] + sys.argv[2:]
     runpy.run_module(module, run_name='__main__')

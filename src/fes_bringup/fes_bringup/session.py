@@ -155,7 +155,11 @@ class Operator:
             raise SessionError(f'the supervisor refused request {kind}: {answer.message}')
 
     def emergency_stop(self) -> str:
-        """Call the stimulator's emergency_stop and wait briefly; return what happened."""
+        """
+        Call the stimulator's emergency_stop; wait until its state shows the stop; say how it went.
+
+        The nodes are stopped only afterwards, so the recording ends with the stop in effect.
+        """
         if not self.estop_client.service_is_ready():
             return "the stimulator's emergency_stop service is not up; stopping every node"
         future = self.estop_client.call_async(Trigger.Request())
@@ -166,7 +170,14 @@ class Operator:
             return (f'the stimulator did not answer the emergency stop within '
                     f'{ESTOP_ANSWER_TIMEOUT_S} s; stopping every node')
         answer = future.result()
-        return f'emergency stop: {answer.message or ("done" if answer.success else "refused")}'
+        while (time.monotonic() < deadline and (
+                self.stimulator is None or
+                self.stimulator.envelope_state != StimulatorState.ENVELOPE_ESTOP)):
+            self.executor.spin_once(timeout_sec=0.05)
+        confirmed = self.stimulator is not None and \
+            self.stimulator.envelope_state == StimulatorState.ENVELOPE_ESTOP
+        return (f'emergency stop: {answer.message or ("done" if answer.success else "refused")}; '
+                f"stimulator state {'ESTOP, output zero' if confirmed else 'not confirmed'}")
 
     def close(self) -> None:
         """Destroy the node."""

@@ -204,3 +204,47 @@ def test_a_nan_reading_is_sent_as_null_and_keeps_the_valid_values() -> None:
     decoded = json.loads(live_view.encode(live_view.joints_message(msg)))
     assert decoded['knee_left_deg'] is None and decoded['knee_left_velocity_deg_s'] is None
     assert decoded['knee_right_deg'] == pytest.approx(math.degrees(KNEE_RAD))
+
+
+def layout_paths(node: object) -> List[str]:
+    """Return every message path (``value``, ``xValuePath``, ``topic``) in a layout's JSON."""
+    found: List[str] = []
+    if isinstance(node, dict):
+        for key, value in node.items():
+            if key in ('value', 'xValuePath', 'topic') and isinstance(value, str):
+                found.append(value)
+            else:
+                found += layout_paths(value)
+    elif isinstance(node, list):
+        for item in node:
+            found += layout_paths(item)
+    return found
+
+
+def test_the_layout_in_the_repository_shows_what_the_live_view_sends() -> None:
+    from fes_bringup import foxglove_layout
+    from fes_common.contract import JOINT_NAMES
+    committed = pathlib.Path(__file__).resolve().parents[3] / 'docs' / 'foxglove' / \
+        'session_layout.json'
+    assert committed.read_text() == foxglove_layout.layout_json(), \
+        'regenerate: python -m fes_bringup.foxglove_layout docs/foxglove/session_layout.json'
+    # One message of each channel, as the live view builds it.
+    samples = {
+        '/live/joints': live_view.joints_message(JointState(
+            name=list(JOINT_NAMES), position=[0.1] * 6, velocity=[0.2] * 6)),
+        '/live/stimulation': live_view.stimulation_message(
+            StimulatorState(), list(live_view.DEFAULT_CHANNEL_MUSCLES)),
+        '/live/phase': live_view.phase_message(Phase(), 0),
+        '/live/hand_forces': {side: {'x': 0.0, 'y': 0.0, 'z': 0.0} for side in ('left', 'right')},
+    }
+    paths = layout_paths(json.loads(committed.read_text()))
+    assert len(paths) > 20
+    for path in paths:
+        if path == foxglove_layout.DESCRIPTION_TOPIC:
+            continue
+        topic, *fields = path.split('.')
+        value = samples[topic]
+        for field in fields:
+            assert field in value, f'{path}: the live view sends no {field}'
+            value = value[field]
+        assert isinstance(value, (int, float, str)), path

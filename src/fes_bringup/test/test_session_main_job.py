@@ -1,21 +1,31 @@
 """
 The main job end to end: every node of the graph as a process, a whole session, its recording.
 
-``./fes session`` with a short stand: the plant in lockstep, the emulated stimulator on a pty, the
-real stimulator driver, the sensor nodes, supervisor, controller and recorder. The session must go
-through every phase in order, never deliver above the configured limits, and its recording,
-replayed through the recorded controller and parameters, must reproduce the recorded commands.
+``./fes session``: the plant in lockstep, the emulated stimulator on a pty, the real stimulator
+driver, the sensor nodes, supervisor, controller and recorder, on the ROS_DOMAIN_ID the user set.
+The operator presses Ctrl-C after 2 s of standing: the session must sit the patient down, go
+through every phase in order, never deliver above the configured limits, print its summary,
+and its recording, replayed through the recorded controller and parameters, must reproduce the
+recorded commands. Every diagnostic status it recorded has a group in the aggregator's
+configuration.
 """
 
-import argparse
 import math
+import os
 import pathlib
+import signal
 
 from fes_bringup import graph, session, session_report
+from fes_common.config import config_path
+from fes_msgs.msg import Phase
+from fes_recording import bag_reader
 from fes_recording.replay import open_loop
 from fes_recording.replay.cli import DEFAULT_FACTORY, run_replay
 import pytest
 import yaml
+
+# The stand the operator interrupts with Ctrl-C, s of simulated time.
+STAND_BEFORE_CTRL_C_S = 2.0
 
 EXPECTED_PHASES = ['SITTING', 'STANDING_UP', 'STANDING', 'BUCKLE1', 'BUCKLE2', 'SIT_DOWN',
                    'SITTING']
@@ -26,19 +36,62 @@ def stimulator_limits() -> list:
     return config['stimulator']['ros__parameters']['max_pulse_width_us']
 
 
+def aggregator_groups() -> list:
+    config = yaml.safe_load(config_path('fes_bringup', 'bringup',
+                                        'diagnostic_aggregator.yaml').read_text())
+    analyzers = config['analyzers']['ros__parameters']
+    return [group['contains'] for group in analyzers.values() if isinstance(group, dict)]
+
+
+class CtrlCWhileStanding:
+    """Presses Ctrl-C once, after the patient has stood for STAND_BEFORE_CTRL_C_S."""
+
+    def __init__(self, monkeypatch: pytest.MonkeyPatch) -> None:
+        self.standing_since = None
+        self.pressed = False
+        on_clock = session.Operator._on_clock
+
+        def watch(operator: session.Operator, msg: object) -> None:
+            on_clock(operator, msg)
+            if operator.phase == Phase.STANDING and self.standing_since is None:
+                self.standing_since = operator.sim_time_s
+            if (self.standing_since is not None and not self.pressed and
+                    operator.sim_time_s >= self.standing_since + STAND_BEFORE_CTRL_C_S):
+                self.pressed = True
+                os.kill(os.getpid(), signal.SIGINT)
+
+        monkeypatch.setattr(session.Operator, '_on_clock', watch)
+
+
 @pytest.mark.graph
 @pytest.mark.slow
-def test_a_whole_session_of_the_graph(ros_domain_id: int, tmp_path: pathlib.Path) -> None:
-    args = session.parse_args(['--stand-s', '2', '--name', 'main_job_test',
-                               '--bags-dir', str(tmp_path), '--wall-timeout-s', '120'])
-    assert isinstance(args, argparse.Namespace)
-    bag = session.run(args)
-    report = session_report.analyse(str(bag))
+def test_a_whole_session_of_the_graph(ros_domain_id: int, tmp_path: pathlib.Path,
+                                      monkeypatch: pytest.MonkeyPatch,
+                                      capsys: pytest.CaptureFixture) -> None:
+    ctrl_c = CtrlCWhileStanding(monkeypatch)
+    reports = []   # the summary's own analysis of the recording, not done twice
+    analyse = session_report.analyse
+    monkeypatch.setattr(session_report, 'analyse',
+                        lambda path: reports.append(analyse(path)) or reports[-1])
+    # A stand far longer than the test: only the Ctrl-C can end it.
+    status = session.main(['--stand-s', '600', '--name', 'main_job_test', '--bags-dir',
+                           str(tmp_path), '--plots-dir', str(tmp_path / 'plots'),
+                           '--wall-timeout-s', '120'])
+    output = capsys.readouterr().out
+    assert status == 0 and ctrl_c.pressed
+    assert f'ROS domain {ros_domain_id}, your ROS_DOMAIN_ID' in output
+    assert 'Ctrl-C: sitting the patient down' in output
+    assert 'Knee end velocity (entering SIT_DOWN)' in output   # the summary
+    assert (tmp_path / 'plots' / 'knee_and_pulse_width.png').stat().st_size > 0
+    bag = tmp_path / 'main_job_test.mcap'
+    [report] = reports
+    assert report.bag == str(bag)
 
     assert [name for _, name, _ in report.phases] == EXPECTED_PHASES, report.phases
     standing = report.phase_start('STANDING')
     buckle = report.phase_start('BUCKLE1')
-    assert buckle - standing == pytest.approx(2.0, abs=0.05)   # the operator's stand, sim time
+    # The sit-down came with the Ctrl-C, within a few control periods.
+    assert buckle - standing == pytest.approx(STAND_BEFORE_CTRL_C_S, abs=0.1)
     for side in session_report.SIDES:
         end_velocity = report.knee_end_velocity_deg_s[side]
         assert end_velocity is not None and math.isfinite(end_velocity) and end_velocity > 0.0
@@ -51,8 +104,56 @@ def test_a_whole_session_of_the_graph(ros_domain_id: int, tmp_path: pathlib.Path
     assert report.delivered_pulse_width_us[-1].max() == 0.0
     assert math.degrees(report.knee_rad['left'][-1]) > 70.0
 
+    # Every node's diagnostic status falls in a group of the aggregator's configuration.
+    names = {status.name for _, _, msg in bag_reader.iter_decoded(str(bag), ['/diagnostics'])
+             for status in msg.status}
+    assert names, 'no /diagnostics recorded'
+    groups = aggregator_groups()
+    unmatched = [name for name in names
+                 if not any(any(word in name for word in group) for group in groups)]
+    assert not unmatched, unmatched
+
     # Replayed through the recorded controller and parameters: the same commands.
     outcome = run_replay(str(bag))
     assert outcome.factory == DEFAULT_FACTORY
     assert outcome.comparison.matched > 500
     assert outcome.comparison.identical, open_loop.format_comparison(outcome.comparison)
+
+
+@pytest.mark.graph
+@pytest.mark.slow
+def test_a_second_ctrl_c_stops_the_stimulation_at_once(ros_domain_id: int,
+                                                       tmp_path: pathlib.Path,
+                                                       monkeypatch: pytest.MonkeyPatch,
+                                                       capsys: pytest.CaptureFixture) -> None:
+    # Twice, 0.5 s into the stand-up, while the quadriceps are being ramped up.
+    pressed_at = []
+    on_clock = session.Operator._on_clock
+
+    def watch(operator: session.Operator, msg: object) -> None:
+        on_clock(operator, msg)
+        if operator.phase == Phase.STANDING_UP and not pressed_at:
+            pressed_at.append(operator.sim_time_s + 0.5)
+        if pressed_at and len(pressed_at) < 3 and operator.sim_time_s >= pressed_at[0]:
+            pressed_at.append(operator.sim_time_s)
+            os.kill(os.getpid(), signal.SIGINT)
+
+    monkeypatch.setattr(session.Operator, '_on_clock', watch)
+    status = session.main(['--stand-s', '600', '--name', 'stopped', '--bags-dir', str(tmp_path),
+                           '--wall-timeout-s', '120'])
+    output = capsys.readouterr()
+    assert status == session.EXIT_STOPPED, output
+    assert 'emergency stop' in output.out and 'stopped at once' in output.out
+    assert 'Traceback' not in output.out + output.err
+    assert 'stimulator state ESTOP, output zero' in output.out
+    stop_s = pressed_at[-1]
+    # What the emulated device delivered: stimulation up to the stop, none at the end of the
+    # recording, which the session stops only once the stimulator reports the stop.
+    bag = str(tmp_path / 'stopped.mcap')
+    delivered = [(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9,
+                  max(msg.pulse_width_us))
+                 for _, _, msg in bag_reader.iter_decoded(bag, ['/stim/delivered'])]
+    assert any(width > 0.0 for t, width in delivered if t < stop_s)
+    assert delivered[-1][1] == 0.0, delivered[-5:]
+    after = [width for t, width in delivered if t > stop_s + 0.02]
+    assert not after or max(after) == 0.0

@@ -1,0 +1,123 @@
+"""
+``./fes session`` refuses bad input before any node starts, honours ROS_DOMAIN_ID, and leaves
+nothing behind when its start fails.
+"""
+
+import pathlib
+from typing import List
+
+from fes_bringup import session
+from fes_common import domains
+import pytest
+
+
+class NoNodeMayStart:
+    """Stands in for NodeProcess: records any attempt to start a node."""
+
+    started: List[str] = []
+
+    def __init__(self, package: str, executable: str, *args: object, **kwargs: object) -> None:
+        NoNodeMayStart.started.append(executable)
+        raise AssertionError(f'{executable} was started')
+
+
+@pytest.fixture
+def no_node_may_start(monkeypatch: pytest.MonkeyPatch) -> List[str]:
+    NoNodeMayStart.started = []
+    monkeypatch.setattr(session, 'NodeProcess', NoNodeMayStart)
+    monkeypatch.setattr(session, 'DomainLease', None)   # nor a domain be leased
+    return NoNodeMayStart.started
+
+
+@pytest.mark.parametrize('argv, message', [
+    (['--patient', 'does_not_exist'], "no patient profile named 'does_not_exist'"),
+    (['--patient', '/nowhere/patient.yaml'], '/nowhere/patient.yaml'),
+])
+def test_a_bad_patient_fails_before_any_node_starts(no_node_may_start: List[str],
+                                                    tmp_path: pathlib.Path,
+                                                    capsys: pytest.CaptureFixture,
+                                                    argv: List[str], message: str) -> None:
+    assert session.main(argv + ['--bags-dir', str(tmp_path)]) == 1
+    assert message in capsys.readouterr().err
+    assert no_node_may_start == []
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize('argv, message', [
+    (['--stand-s', '-5'], '--stand-s: -5 s: must be a finite duration above zero'),
+    (['--stand-s', 'nan'], '--stand-s: nan s: must be a finite duration above zero'),
+    (['--wall-timeout-s', '0'], '--wall-timeout-s: 0 s'),
+    (['--seed', '-1'], '--seed: -1: must be zero or more'),
+    (['--sit-down', 'onzof'], "invalid choice: 'onzof'"),
+    (['--name', '../escape'], "--name '../escape': a file name"),
+])
+def test_bad_arguments_are_refused(no_node_may_start: List[str], capsys: pytest.CaptureFixture,
+                                   argv: List[str], message: str) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        session.main(argv)
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err
+    assert no_node_may_start == []
+
+
+def test_a_bad_user_domain_is_refused_before_any_node(no_node_may_start: List[str],
+                                                      monkeypatch: pytest.MonkeyPatch,
+                                                      capsys: pytest.CaptureFixture) -> None:
+    monkeypatch.setenv('ROS_DOMAIN_ID', '300')
+    assert session.main([]) == 1
+    assert 'ROS_DOMAIN_ID=300 is outside [0, 232]' in capsys.readouterr().err
+    assert no_node_may_start == []
+
+
+def test_the_user_s_domain_is_used_and_only_an_unset_one_leased(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET')
+    chosen = domains.session_domain({'ROS_DOMAIN_ID': '65'})
+    assert isinstance(chosen, domains.UserDomain) and chosen.domain_id == 65
+    env = domains.session_environment(chosen)
+    assert env['ROS_DOMAIN_ID'] == '65'
+    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'   # the user's choice stands
+    leased = domains.session_domain({'ROS_DOMAIN_ID': ' '})
+    try:
+        assert isinstance(leased, domains.DomainLease)
+        assert domains.FIRST_DOMAIN <= leased.domain_id <= domains.LAST_DOMAIN
+        isolated = domains.session_environment(leased)
+        assert isolated['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+        assert isolated['ROS_DOMAIN_ID'] == str(leased.domain_id)
+    finally:
+        leased.release()
+    with pytest.raises(ValueError, match="ROS_DOMAIN_ID='abc' is not an integer"):
+        domains.session_domain({'ROS_DOMAIN_ID': 'abc'})
+
+
+def test_ctrl_c_asks_for_the_sit_down_first_then_the_stop() -> None:
+    ctrl_c = session.CtrlC()
+    ctrl_c.check()                       # nothing pressed: nothing to do
+    ctrl_c(2, None)
+    with pytest.raises(session.SitDownRequested):
+        ctrl_c.check()
+    ctrl_c.check()                       # acted on once only
+    ctrl_c(2, None)
+    with pytest.raises(session.StopRequested):
+        ctrl_c.check()
+
+
+@pytest.mark.graph
+def test_a_failed_start_leaves_no_recording_and_uses_the_user_s_domain(
+        ros_domain_id: int, tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture) -> None:
+    # A node that dies at start, after the recorder opened its file: the run fails, names the
+    # node and its log, and takes the junk recording away.
+    def start_then_fail(graph: session.Graph) -> None:
+        (tmp_path / 'bags' / 'failed_start.mcap').write_bytes(b'\x89MCAP0\r\n')
+        raise session.SessionError('node plant exited with code 2; see plant.log')
+
+    (tmp_path / 'bags').mkdir()
+    monkeypatch.setattr(session.Graph, 'start', start_then_fail)
+    status = session.main(['--name', 'failed_start', '--bags-dir', str(tmp_path / 'bags')])
+    output = capsys.readouterr()
+    assert status == 1
+    assert 'node plant exited with code 2' in output.err
+    assert list((tmp_path / 'bags').iterdir()) == []
+    # ros_domain_id set ROS_DOMAIN_ID: the session used it rather than a domain of its own.
+    assert f'ROS domain {ros_domain_id}, your ROS_DOMAIN_ID' in output.out
