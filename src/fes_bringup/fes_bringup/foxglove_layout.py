@@ -1,7 +1,7 @@
 """
-The Foxglove layout of a session, as paper 002's figures show one, built from the live view's
-channels.
+The Foxglove layout of a session, as paper 002's figures show one.
 
+Built from the live view's channels;
 ``python -m fes_bringup.foxglove_layout docs/foxglove/session_layout.json`` writes it (a test
 checks the file in the repository is this layout). In Foxglove: Layouts, Import from file.
 

@@ -89,9 +89,10 @@ class CtrlC:
 class Operator:
     """The person at the controls: asks the supervisor for transitions and waits on the phase."""
 
-    def __init__(self, context: Context, wall_timeout_s: float, ctrl_c: CtrlC) -> None:
+    def __init__(self, context: Context, wall_timeout_s: float,
+                 ctrl_c: Optional[CtrlC] = None) -> None:
         self.node = Node('session_operator', context=context)
-        self.ctrl_c = ctrl_c
+        self.ctrl_c = ctrl_c or CtrlC()
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
         self.phase: Optional[int] = None

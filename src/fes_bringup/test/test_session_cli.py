@@ -1,6 +1,7 @@
 """
-``./fes session`` refuses bad input before any node starts, honours ROS_DOMAIN_ID, and leaves
-nothing behind when its start fails.
+``./fes session``: bad input refused before any node starts; ROS_DOMAIN_ID honoured.
+
+A start that fails leaves nothing behind; Ctrl-C sits the patient down before it stops.
 """
 
 import pathlib

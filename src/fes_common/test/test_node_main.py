@@ -138,7 +138,7 @@ def test_declared_overrides_and_other_nodes_sections_are_accepted(
 
 # A node that logs and publishes while it is destroyed, as the stimulator's last Stop and the
 # recorder's end of file do; stopped with SIGINT as `ros2 run` and the session stop nodes.
-STOPPED_BY_SIGNAL = '''
+STOPPED_BY_SIGNAL = """
 import sys
 from fes_common.node_main import run_node
 from rclpy.node import Node
@@ -160,7 +160,7 @@ class LastWords(Node):
 
 run_node(LastWords)
 print('returned', flush=True)
-'''
+"""
 
 
 def start_probe(env: dict) -> subprocess.Popen:

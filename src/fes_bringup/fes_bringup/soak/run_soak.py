@@ -22,13 +22,14 @@ import time
 from typing import Dict, List, Optional, Set, Tuple
 
 from fes_bringup import graph
-from fes_bringup.session import Graph, Operator, PHASE_NAMES
+from fes_bringup.session import Graph, Operator
 from fes_bringup.soak.gaps import find_gaps, Gap, published_from_sequences, sequence_gaps
 from fes_bringup.soak.gaps import unexcused
 from fes_bringup.soak.memory import MemoryTrace, summary
 from fes_bringup.soak.safety import EnvelopeTiming, SafetyChecker
 from fes_bringup.soak.schedule import FAULT_KINDS, fault_schedule, ScheduledFault
 from fes_bringup.timing.proc_stats import rss_bytes
+from fes_common.contract import phase_name
 from fes_common.domains import DomainLease, isolated_ros_environment
 from fes_common.processes import NodeProcess
 from fes_common.qos import COMMAND_QOS, LATCHED_QOS
@@ -144,7 +145,7 @@ class SoakReport:
         """Return the soak report."""
         lines = [f'soak report ({self.duration_s:.0f} s of the real-time graph, {self.bag})',
                  f'  cycles completed (sit-stand-sit): {self.cycles}; phases seen: '
-                 f'{", ".join(PHASE_NAMES[p] for p in sorted(self.phases_seen))}; peak '
+                 f'{", ".join(phase_name(p) for p in sorted(self.phases_seen))}; peak '
                  f'delivered pulse width {self.peak_pulse_width_us:.0f} us',
                  f'  FAULT entries: {self.fault_entries} (injected faults and spurious ones: '
                  'late acks and stale samples when the machine stalls)',
@@ -245,7 +246,7 @@ class SoakOperator(Operator):
             self.fault_entries += 1
         if msg.phase != self.phase:
             print(f'  t = {time.monotonic() - self.t0:7.1f} s  phase '
-                  f'{PHASE_NAMES.get(msg.phase, msg.phase)} ({msg.reason})', flush=True)
+                  f'{phase_name(msg.phase)} ({msg.reason})', flush=True)
         self.phase = msg.phase
 
 
@@ -469,7 +470,7 @@ class Soak:
             return
         scheduled = self.schedule.pop(0)
         fault = FaultRecord(now, scheduled.kind,
-                            PHASE_NAMES.get(self.operator.phase, str(self.operator.phase)))
+                            phase_name(self.operator.phase))
         self.faults.append(fault)
         self.active = fault
         fault.settle_s = now + 0.5
