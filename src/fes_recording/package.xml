@@ -18,13 +18,13 @@
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-mcap</exec_depend>
+  <exec_depend>mcap-ros2-support</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
-  <test_depend>python3-rosbags</test_depend>
+  <test_depend>python3-rosbags-pip</test_depend>
   <test_depend>std_msgs</test_depend>
   <test_depend>fes_sensors</test_depend>
   <test_depend>fes_stimulator</test_depend>
