@@ -49,6 +49,7 @@ class CtrlCWhileStanding:
     def __init__(self, monkeypatch: pytest.MonkeyPatch) -> None:
         self.standing_since = None
         self.pressed = False
+        self.pressed_at_s = None
         on_clock = session.Operator._on_clock
 
         def watch(operator: session.Operator, msg: object) -> None:
@@ -58,6 +59,7 @@ class CtrlCWhileStanding:
             if (self.standing_since is not None and not self.pressed and
                     operator.sim_time_s >= self.standing_since + STAND_BEFORE_CTRL_C_S):
                 self.pressed = True
+                self.pressed_at_s = operator.sim_time_s
                 os.kill(os.getpid(), signal.SIGINT)
 
         monkeypatch.setattr(session.Operator, '_on_clock', watch)
@@ -78,7 +80,7 @@ def test_a_whole_session_of_the_graph(ros_domain_id: int, tmp_path: pathlib.Path
                            str(tmp_path), '--plots-dir', str(tmp_path / 'plots'),
                            '--wall-timeout-s', '120'])
     output = capsys.readouterr().out
-    assert status == 0 and ctrl_c.pressed
+    assert status == 0 and ctrl_c.pressed, output
     assert f'ROS domain {ros_domain_id}, your ROS_DOMAIN_ID' in output
     assert 'Ctrl-C: sitting the patient down' in output
     assert 'Knee end velocity (entering SIT_DOWN)' in output   # the summary
@@ -90,8 +92,10 @@ def test_a_whole_session_of_the_graph(ros_domain_id: int, tmp_path: pathlib.Path
     assert [name for _, name, _ in report.phases] == EXPECTED_PHASES, report.phases
     standing = report.phase_start('STANDING')
     buckle = report.phase_start('BUCKLE1')
-    # The sit-down came with the Ctrl-C, within a few control periods.
-    assert buckle - standing == pytest.approx(STAND_BEFORE_CTRL_C_S, abs=0.1)
+    assert buckle - standing >= STAND_BEFORE_CTRL_C_S   # not before the Ctrl-C
+    # The sit-down came with the Ctrl-C: the request is a service call in wall time, while the
+    # lockstep graph runs faster than real time, so allow a few control periods.
+    assert 0.0 <= buckle - ctrl_c.pressed_at_s < 0.3, (buckle, ctrl_c.pressed_at_s, output)
     for side in session_report.SIDES:
         end_velocity = report.knee_end_velocity_deg_s[side]
         assert end_velocity is not None and math.isfinite(end_velocity) and end_velocity > 0.0
