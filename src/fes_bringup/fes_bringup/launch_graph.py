@@ -167,7 +167,7 @@ def launch_description(subsystems: Sequence[str] = graph.SUBSYSTEMS,
         given = {name: context.launch_configurations[name] for name in ARGUMENT_NAMES
                  if name in context.launch_configurations}
         return [Node(package=node.package, executable=node.executable,
-                     namespace=node.namespace, parameters=launch_parameters(node),
+                     namespace=node.namespace or None, parameters=launch_parameters(node),
                      output='screen', emulate_tty=True)
                 for node in graph_nodes(given, subsystems)]
 

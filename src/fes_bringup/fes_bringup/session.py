@@ -17,6 +17,7 @@ import argparse
 import os
 import pathlib
 import signal
+import socket
 import sys
 import tempfile
 import time
@@ -281,6 +282,16 @@ def graph_options(args: argparse.Namespace, name: str, link: str) -> graph.Graph
         live_view_port=args.live_view_port)
 
 
+def check_port_free(port: int) -> None:
+    """Raise SessionError if the live view could not listen on 127.0.0.1:``port``."""
+    with socket.socket() as probe:
+        try:
+            probe.bind(('127.0.0.1', port))
+        except OSError as error:
+            raise SessionError(f'live view: 127.0.0.1:{port} is not free ({error.strerror}); '
+                               'choose another --live-view-port') from None
+
+
 def watch_hint(domain: Union[UserDomain, DomainLease], options: graph.GraphOptions) -> str:
     """Return how to watch the session live from another terminal or from Foxglove."""
     chosen = 'your ROS_DOMAIN_ID' if isinstance(domain, UserDomain) else \
@@ -350,6 +361,11 @@ def run(args: argparse.Namespace, outcome: Optional[Outcome] = None) -> pathlib.
     check_options = graph_options(args, name, 'unused')
     try:
         graph.validate(check_options)
+    except ValueError as error:
+        raise SessionError(str(error)) from None
+    if args.live_view:
+        check_port_free(args.live_view_port)
+    try:
         domain = session_domain(os.environ)
     except ValueError as error:
         raise SessionError(str(error)) from None

@@ -84,7 +84,7 @@ def launched(node: Recorded) -> Tuple[str, str, str, tuple]:
     parameters = []
     for item in node.kwargs['parameters']:
         parameters.append(tuple(sorted(item.items())) if isinstance(item, dict) else item)
-    return (node.kwargs['package'], node.kwargs['executable'], node.kwargs['namespace'],
+    return (node.kwargs['package'], node.kwargs['executable'], node.kwargs['namespace'] or '',
             tuple(parameters))
 
 

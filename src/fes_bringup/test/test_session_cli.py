@@ -5,6 +5,7 @@ A start that fails leaves nothing behind; Ctrl-C sits the patient down before it
 """
 
 import pathlib
+import socket
 from typing import List
 
 from fes_bringup import session
@@ -67,6 +68,17 @@ def test_a_bad_user_domain_is_refused_before_any_node(no_node_may_start: List[st
     monkeypatch.setenv('ROS_DOMAIN_ID', '300')
     assert session.main([]) == 1
     assert 'ROS_DOMAIN_ID=300 is outside [0, 232]' in capsys.readouterr().err
+    assert no_node_may_start == []
+
+
+def test_a_live_view_port_in_use_is_refused_before_any_node(
+        no_node_may_start: List[str], capsys: pytest.CaptureFixture) -> None:
+    with socket.socket() as taken:
+        taken.bind(('127.0.0.1', 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        assert session.main(['--live-view', '--live-view-port', str(port)]) == 1
+    assert f'live view: 127.0.0.1:{port} is not free' in capsys.readouterr().err
     assert no_node_may_start == []
 
 

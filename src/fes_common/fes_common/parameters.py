@@ -85,20 +85,28 @@ class UnknownParameterError(ParameterError):
         hints = []
         for name in unknown:
             nearest = nearest_name(name, declared)
-            hints.append(f"'{name}'" + (f" (did you mean '{nearest}'?)" if nearest else ''))
+            if nearest:
+                hints.append(f"'{name}' (did you mean '{nearest}'?)")
+            else:
+                hints.append(f"'{name}' (no declared name is like it; the nearest is "
+                             f"'{nearest_name(name, declared, cutoff=0.0)}')")
         ValueError.__init__(
             self, f"node '{node_name}' does not declare {', '.join(hints)}: a misspelt "
-            'parameter would otherwise be ignored and its default used')
+            'parameter would otherwise be ignored and its default used (`ros2 param list` '
+            'lists the declared ones)')
         self.name = unknown[0]
         self.unknown = list(unknown)
 
 
-def nearest_name(name: str, candidates: Sequence[str]) -> str:
-    """Return the candidate most similar to ``name`` ('' when there is none)."""
-    if not candidates:
-        return ''
-    return max(sorted(candidates),
-               key=lambda candidate: difflib.SequenceMatcher(None, name, candidate).ratio())
+# How alike (difflib ratio) a declared name must be to be offered as the one meant.
+NEAREST_NAME_CUTOFF = 0.6
+
+
+def nearest_name(name: str, candidates: Sequence[str],
+                 cutoff: float = NEAREST_NAME_CUTOFF) -> str:
+    """Return the candidate most like ``name``, or '' when none is as alike as ``cutoff``."""
+    matches = difflib.get_close_matches(name, sorted(candidates), n=1, cutoff=cutoff)
+    return matches[0] if matches else ''
 
 
 def reject_undeclared_overrides(node: Node) -> None:

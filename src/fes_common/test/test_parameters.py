@@ -73,3 +73,11 @@ def test_string_list_default_and_length(rclpy_context: Context) -> None:
             parameters.declare_string_list(node, 'muscles', ['a'], 'x', length=8)
     finally:
         node.destroy_node()
+
+
+def test_an_unknown_name_like_no_declared_one_still_names_the_nearest() -> None:
+    error = parameters.UnknownParameterError('/stimulator', ['bogus'],
+                                             ['max_pulse_width_us', 'port', 'protocol'])
+    assert "'bogus' (no declared name is like it; the nearest is 'port')" in str(error)
+    close = parameters.UnknownParameterError('/stimulator', ['protocl'], ['port', 'protocol'])
+    assert "'protocl' (did you mean 'protocol'?)" in str(close)

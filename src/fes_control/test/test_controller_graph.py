@@ -130,7 +130,7 @@ def graph(rclpy_context: Context, ros_env: Dict[str, str], tmp_path) -> Iterator
               '-p', 'stand_up.right.gluteal_ramp_start_s:=0.2',
               '-p', 'fallback_ramp_down_s:=1.0',
               # A loaded 2-core machine delays wall-clock samples: a wider stale window.
-              '-p', 'sensor_timeout_s:=1.0']
+              '-p', 'supervisor:sensor_timeout_s:=1.0']
     with SpinningExecutor(rclpy_context, [probe]), \
             NodeProcess('fes_control', 'supervisor', ros_env, params,
                         str(tmp_path / 'supervisor.log')), \

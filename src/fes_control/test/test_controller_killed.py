@@ -72,7 +72,7 @@ def test_controller_killed_while_standing_ramps_down(rclpy_context: object, ros_
                                                      tmp_path: object) -> None:
     link = str(tmp_path / 'stimulator_pty')
     probe = Goniometer(rclpy_context)
-    timing = ['-p', 'sensor_timeout_s:=1.0', '-p', 'stand_up.left.ramp_time_s:=0.5',
+    timing = ['-p', 'supervisor:sensor_timeout_s:=1.0', '-p', 'stand_up.left.ramp_time_s:=0.5',
               '-p', 'stand_up.right.ramp_time_s:=0.5',
               '-p', 'stand_up.left.gluteal_ramp_start_s:=0.2',
               '-p', 'stand_up.right.gluteal_ramp_start_s:=0.2']
