@@ -21,7 +21,7 @@ import socket
 import sys
 import tempfile
 import time
-from typing import Callable, Dict, List, Optional, Union
+from typing import Callable, Dict, List, Optional, TextIO, Union
 
 from fes_bringup import graph, session_report
 from fes_common.contract import phase_name, SIT_DOWN_PHASES, STANDING_PHASES
@@ -53,6 +53,21 @@ RECORDED_BEFORE_START = ['/joint_states', '/phase', '/stim/command', '/stim/stat
                          '/stim/delivered', '/plant/truth/joint_states']
 
 
+def say(text: str, stream: Optional[TextIO] = None) -> None:
+    """
+    Print a line for the operator; never fail because the terminal or pipe went away.
+
+    ``./fes session | tee log`` and Ctrl-C: the terminal signals tee too, and the session's
+    next print would raise BrokenPipeError out of the sit-down it is running.
+    """
+    stream = stream or sys.stdout
+    try:
+        print(text, file=stream, flush=True)
+    except (OSError, ValueError):
+        if stream is sys.stdout:   # and nothing more, not even at exit
+            sys.stdout = open(os.devnull, 'w')
+
+
 class SessionError(RuntimeError):
     """The session could not complete; the message says at which step."""
 
@@ -75,10 +90,10 @@ class CtrlC:
     def __call__(self, signum: int, frame: object) -> None:
         self.presses += 1
         if self.presses == 1:
-            print('\nCtrl-C: sitting the patient down, then the summary (Ctrl-C again stops the '
-                  'stimulation at once)', flush=True)
+            say('\nCtrl-C: sitting the patient down, then the summary (Ctrl-C again stops the '
+                'stimulation at once)')
         elif self.presses == 2:
-            print('\nCtrl-C again: emergency stop, stimulation off', flush=True)
+            say('\nCtrl-C again: emergency stop, stimulation off')
 
     def check(self) -> None:
         """Raise once for each press not yet acted on."""
@@ -110,8 +125,7 @@ class Operator:
 
     def _on_phase(self, msg: Phase) -> None:
         if msg.phase != self.phase:
-            print(f'  t = {self.sim_time_s:6.2f} s  phase {phase_name(msg.phase)}'
-                  f' ({msg.reason})', flush=True)
+            say(f'  t = {self.sim_time_s:6.2f} s  phase {phase_name(msg.phase)} ({msg.reason})')
         self.phase = msg.phase
         self.reason = msg.reason
 
@@ -372,10 +386,9 @@ def run(args: argparse.Namespace, outcome: Optional[Outcome] = None) -> pathlib.
     work = pathlib.Path(tempfile.mkdtemp(prefix='fes_session_'))
     options = graph_options(args, name, str(work / 'stimulator'))
     env = session_environment(domain)
-    print(f'fes session {name}: patient {args.patient}, sit-down {args.sit_down}, standing '
-          f'{args.standing}, {args.protocol}, ROS domain {domain.domain_id}, logs in {work}',
-          flush=True)
-    print(watch_hint(domain, options), flush=True)
+    say(f'fes session {name}: patient {args.patient}, sit-down {args.sit_down}, standing '
+        f'{args.standing}, {args.protocol}, ROS domain {domain.domain_id}, logs in {work}')
+    say(watch_hint(domain, options))
     nodes = Graph(graph.session_graph(options), env, work)
     # The recorder never overwrites: it picks a free name, so look for the file it adds.
     existing = set(args.bags_dir.glob(f'{name}*.mcap'))
@@ -395,7 +408,7 @@ def run(args: argparse.Namespace, outcome: Optional[Outcome] = None) -> pathlib.
             sit_down_after_ctrl_c(operator, nodes, outcome)
     except StopRequested:
         outcome.stopped_at_once = True
-        print(operator.emergency_stop(), flush=True)
+        say(operator.emergency_stop())
     finally:
         wall_s = time.monotonic() - started
         operator.close()
@@ -416,7 +429,7 @@ def run(args: argparse.Namespace, outcome: Optional[Outcome] = None) -> pathlib.
         raise SessionError(f'the recorder wrote no {name}*.mcap in {args.bags_dir}; see '
                            f'{work}/recorder.log')
     outcome.bag = written[-1]
-    print(f'session done in {wall_s:.1f} s of wall time; recorded {outcome.bag}', flush=True)
+    say(f'session done in {wall_s:.1f} s of wall time; recorded {outcome.bag}')
     return outcome.bag
 
 
@@ -428,20 +441,20 @@ def main(argv: Optional[List[str]] = None) -> int:
     try:
         bag = run(args, outcome)
     except SessionError as error:
-        print(f'fes session FAILED: {error}', file=sys.stderr)
+        say(f'fes session FAILED: {error}', sys.stderr)
         return EXIT_STOPPED if outcome.stopped_at_once else 1
     if outcome.stopped_at_once:
-        print(f'stopped at once; the recording so far is {bag}')
+        say(f'stopped at once; the recording so far is {bag}')
         return EXIT_STOPPED
     try:
         plots = args.plots_dir or pathlib.Path('out') / bag.stem
         report = session_report.analyse(str(bag))
-        print(session_report.format_summary(report))
+        say(session_report.format_summary(report))
         params = read_parameter_files(graph.GraphOptions().controller_params)
         for path in session_report.write_plots(report, plots, args.sit_down, params):
-            print(f'  figure: {path}')
+            say(f'  figure: {path}')
     except KeyboardInterrupt:
-        print(f'\nsummary interrupted; the recording is {bag}', file=sys.stderr)
+        say(f'\nsummary interrupted; the recording is {bag}', sys.stderr)
         return EXIT_STOPPED
     return 0
 

@@ -6,6 +6,7 @@ A start that fails leaves nothing behind; Ctrl-C sits the patient down before it
 
 import pathlib
 import socket
+import sys
 from typing import List
 
 from fes_bringup import session
@@ -112,6 +113,25 @@ def test_ctrl_c_asks_for_the_sit_down_first_then_the_stop() -> None:
     ctrl_c.check()                       # acted on once only
     ctrl_c(2, None)
     with pytest.raises(session.StopRequested):
+        ctrl_c.check()
+
+
+class GonePipe:
+    """A stdout whose reader has gone (``./fes session | tee`` after Ctrl-C killed tee)."""
+
+    def write(self, text: str) -> int:
+        raise BrokenPipeError(32, 'Broken pipe')
+
+    def flush(self) -> None:
+        raise BrokenPipeError(32, 'Broken pipe')
+
+
+def test_a_gone_terminal_does_not_stop_the_sit_down(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(sys, 'stdout', GonePipe())
+    ctrl_c = session.CtrlC()
+    ctrl_c(2, None)                      # prints its notice: must not raise
+    session.say('  t = 1.00 s  phase STANDING')
+    with pytest.raises(session.SitDownRequested):
         ctrl_c.check()
 
 
