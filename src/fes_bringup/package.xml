@@ -16,6 +16,9 @@
   <exec_depend>fes_stimulator</exec_depend>
   <exec_depend>fes_recording</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
@@ -23,12 +26,13 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- The sweeps and the tuning command also need ray and optuna, installed with pip
-       (requirements.in): Ray is not packaged for Debian or Ubuntu. -->
+  <!-- Not packaged for Debian or Ubuntu, so no rosdep keys: the sweeps and the tuning command
+       need ray and optuna, the live view foxglove-sdk; pip install them (requirements.in). -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-websockets</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

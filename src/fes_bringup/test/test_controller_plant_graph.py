@@ -8,8 +8,10 @@ delivered pulses (stim/delivered, stamped with the command's sample stamp), whic
 ideal stimulator would deliver. The test asks the supervisor to stand up, waits for STANDING,
 stands 2 s, asks it to sit down, and waits for SITTING; it reads the knee end velocity from the
 plant's ground truth at the instant the supervisor enters SIT_DOWN. The same simulated patient
-(same profile, arm share and noise seed) sits down once with each strategy: ONZOFF must end
-slower than On/Off, and On/Off slower than open loop.
+(same profile, arm share and noise seed) sits down once with each strategy: ONZOFF must end at
+less than half the knee velocity of either On/Off or open loop. (Whether On/Off ends slower than
+open loop depends on the patient: it does over paper 002's population, which the experiment's
+test checks, but not for every one of them.)
 """
 
 import bisect
@@ -130,4 +132,4 @@ def test_sessions_of_the_whole_graph_order_the_knee_end_velocities(
         phases, end[strategy] = run_session(strategy, ros_env, rclpy_context, tmp_path)
         assert phases == [SITTING, STANDING_UP, STANDING, BUCKLE1, BUCKLE2, SIT_DOWN, SITTING]
     print('knee end velocity, deg/s:', {s: round(v, 1) for s, v in end.items()})
-    assert end['onzoff'] < end['onoff'] < end['open_loop'], end
+    assert end['onzoff'] < 0.5 * min(end['onoff'], end['open_loop']), end

@@ -48,12 +48,36 @@ def check_node_loads(path: pathlib.Path, domain_id: int) -> dict:
         rclpy.shutdown()
 
 
+# A value the search leaves alone, away from the node's default (002's 0.5 s): the written file
+# must carry it and the node must run it, whichever candidate wins.
+START = """/**:
+  ros__parameters:
+    onzoff:
+      left: {buckle1_ramp_s: 0.4}
+      right: {buckle1_ramp_s: 0.4}
+"""
+
+
 def test_the_controller_node_loads_a_file_the_command_just_wrote(
         tmp_path: pathlib.Path, ros_domain_id: int) -> None:
-    assert tune.main(['--output', str(tmp_path)] + QUICK) == 0
-    tuned = check_node_loads(tmp_path / 'params.yaml', ros_domain_id)
-    # The tuned zone width differs from the file it started from (002's 70 deg/s).
-    assert tuned['onzoff.zone_width_deg_s'] != BASE['onzoff.left.zone_width_deg_s']
+    start = tmp_path / 'start.yaml'
+    start.write_text(START)
+    output = tmp_path / 'tuned'
+    assert tune.main(['--output', str(output), '--params-file', str(default_parameter_file()),
+                      '--params-file', str(start)] + QUICK) == 0
+    assert BASE['onzoff.left.buckle1_ramp_s'] == 0.5
+    check_node_loads(output / 'params.yaml', ros_domain_id)
+    rclpy.init(args=['--ros-args', '--params-file', str(output / 'params.yaml')],
+               domain_id=ros_domain_id)
+    try:
+        node = ControllerNode()
+        try:
+            assert [law.p['buckle1_ramp_s'] for law in node.switch.sit_down.laws.values()] \
+                == [0.4, 0.4]
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.shutdown()
 
 
 @pytest.mark.parametrize('path', KEPT, ids=[p.parent.name for p in KEPT])

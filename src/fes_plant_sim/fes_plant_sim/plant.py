@@ -345,6 +345,11 @@ class Plant:
         angles, rates = self.q[self.joints].tolist(), self.v[self.joints].tolist()
         return dict(zip(JOINT_NAMES, angles)), dict(zip(JOINT_NAMES, rates))
 
+    def body_pose(self) -> Dict[str, float]:
+        """Return every coordinate of the model by URDF joint name (m or rad): the body's pose."""
+        return {self.model.names[j]: float(self.q[self.model.joints[j].idx_q])
+                for j in range(1, self.model.njoints)}
+
     # --------------------------------------------------------------------- slow forces
     def _update_slow(self, dt: float) -> None:
         # Once per control period: muscle states, spasticity, voluntary arms.
