@@ -1,8 +1,12 @@
 """Install fes_control (ament_python): the package, its marker, manifest and executables."""
 
+import glob
+
 from setuptools import find_packages, setup
 
 PACKAGE_NAME = 'fes_control'
+# The parts of the repository's config/ this package installs (fes_common.config finds them).
+CONFIG_KINDS = ('controllers',)
 
 setup(
     name=PACKAGE_NAME,
@@ -11,19 +15,20 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE_NAME]),
         ('share/' + PACKAGE_NAME, ['package.xml']),
+    ] + [
+        (f'share/{PACKAGE_NAME}/config/{kind}', sorted(glob.glob(f'../../config/{kind}/*.yaml')))
+        for kind in CONFIG_KINDS
     ],
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='FES ROS maintainers',
     maintainer_email='maintainers@fes-ros.org',
-    description='Phase supervisor, sit-stand-sit controllers, MCAP recording and replay.',
+    description='Phase supervisor and the sit-stand-sit controllers of the FES literature.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'supervisor = fes_control.supervisor_node:main',
             'controller = fes_control.controller_node:main',
-            'recorder = fes_control.recorder_node:main',
-            'bag_player = fes_control.bag_player_node:main',
         ],
     },
 )

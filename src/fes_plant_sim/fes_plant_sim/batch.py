@@ -17,11 +17,12 @@ command already established in the muscles, stop once seated).
 from dataclasses import dataclass, field
 import sys
 import time
-from typing import Any, Callable, Dict, List, Optional, Sequence, TextIO
+from typing import Any, Callable, Dict, List, Optional, Sequence, TextIO, Tuple
 
+from fes_common.contract import JOINT_NAMES, MUSCLES, SENSOR_BOARDS
 from fes_plant_sim import sensors
-from fes_plant_sim.patient import load_named, MUSCLES, Profile
-from fes_plant_sim.plant import JOINT_NAMES, Plant, PlantOptions, TrialConditions
+from fes_plant_sim.patient import load_named, Profile
+from fes_plant_sim.plant import Plant, PlantOptions, TrialConditions
 import numpy as np
 
 CONTROL_PERIOD_S = 0.01   # the goniometer's 100 Hz (docs/contracts.md)
@@ -45,15 +46,33 @@ class Trace:
     delivered_current_ma: np.ndarray  # (N, 8)
     hand_forces_n: np.ndarray         # (N, 6): left x, y, z, right x, y, z on the patient
     seat_force_n: np.ndarray          # (N, 2): x, z on the patient
+    seat_side_n: np.ndarray           # (N, 2): the seat's vertical force under each thigh
+    sole_normal_n: np.ndarray         # (N, 4): floor under heel, ball left, heel, ball right
+    ground_horizontal_n: np.ndarray   # (N, 2): the floor's horizontal force per foot
     phase: List[Any] = field(default_factory=list)
     seated_at_s: Optional[float] = None
     wall_s: float = 0.0
     cpu_s: float = 0.0
 
+    def seat_contact_index(self, threshold_n: float = 1.0,
+                           off_seat_s: float = 0.2) -> Optional[int]:
+        """Return the period the seat starts carrying weight after the body was off it."""
+        loaded = self.seat_force_n[:, 1] > threshold_n
+        off = 0
+        for index, on in enumerate(loaded):
+            if on and off * CONTROL_PERIOD_S >= off_seat_s:
+                return index
+            off = 0 if on else off + 1
+        return None
+
     def at_seat_contact(self, name: str, threshold_n: float = 1.0) -> Optional[float]:
-        """Return velocity ``name`` (rad/s) at the first period the seat carries weight."""
-        index = np.flatnonzero(self.seat_force_n[:, 1] > threshold_n)
-        return None if index.size == 0 else float(self.velocities[name][index[0]])
+        """Return velocity ``name`` (rad/s) as the seat starts carrying weight."""
+        index = self.seat_contact_index(threshold_n)
+        return None if index is None else float(self.velocities[name][index])
+
+    def peak_seat_force_n(self) -> float:
+        """Return the largest vertical seat force of the trial (N)."""
+        return float(np.max(self.seat_force_n[:, 1])) if len(self.t) else 0.0
 
     def real_time_factor(self, cpu: bool = False) -> float:
         """Return simulated seconds per wall (or this process's CPU) second of this trial."""
@@ -80,6 +99,24 @@ def vary_conditions(profile: Profile, rng: np.random.Generator) -> TrialConditio
                                                        0.7, 1.3)))
 
 
+def trial_seed(seed: int, index: int) -> np.random.SeedSequence:
+    """Return trial ``index``'s child of a run's seed (``SeedSequence(seed).spawn(n)[index]``)."""
+    return np.random.SeedSequence(seed, spawn_key=(index,))
+
+
+def draw_trial(profile: Profile, child: np.random.SeedSequence,
+               vary: bool = True) -> Tuple[Optional[TrialConditions], int]:
+    """
+    Return one trial's conditions (None: the profile's means) and its sensor-noise seed.
+
+    ``child``: the trial's child of the run's seed (``trial_seed``); the plant node draws its
+    patient as trial 0 of its seed.
+    """
+    rng = np.random.default_rng(child)
+    conditions = vary_conditions(profile, rng) if vary else None
+    return conditions, int(rng.integers(2 ** 31))
+
+
 def run_trial(profile: Profile, controller: Any, duration_s: float, envelope: Any = None,
               posture: str = 'standing', conditions: Optional[TrialConditions] = None,
               sensor_noise: bool = False, seed: int = 0, stop_when_seated: bool = False,
@@ -89,11 +126,12 @@ def run_trial(profile: Profile, controller: Any, duration_s: float, envelope: An
     plant = Plant(profile, options, conditions)
     plant.reset(posture)
     rng = np.random.default_rng(seed) if sensor_noise else None
-    board = sensors.BOARDS['goniometer']
+    board = sensors.BOARDS[SENSOR_BOARDS[0]]   # the goniometer
     controller.reset()
     steps = int(round(duration_s / CONTROL_PERIOD_S))
     # Rows are appended as plain lists (cheaper per period) and stacked at the end.
-    names = ('t', 'ang', 'vel', 'cmd', 'pw', 'cur', 'hands', 'seat')
+    names = ('t', 'ang', 'vel', 'cmd', 'pw', 'cur', 'hands', 'seat', 'sides', 'soles',
+             'ground')
     rows: Dict[str, list] = {name: [] for name in names}
     phases: List[Any] = []
     previous = None
@@ -127,10 +165,14 @@ def run_trial(profile: Profile, controller: Any, duration_s: float, envelope: An
         rows['cmd'].append(list(pw))
         rows['pw'].append(list(out_pw))
         rows['cur'].append(list(out_cur))
-        rows['hands'].append(plant.handle_forces())
-        rows['seat'].append(plant.seat_force)
         phases.append(getattr(controller, 'phase', None))
         plant.advance(CONTROL_PERIOD_S)
+        # The forces at the period's start (the first stage of its integration).
+        rows['hands'].append(plant.handle_forces())
+        rows['seat'].append(plant.seat_force)
+        rows['sides'].append(plant.seat_forces_per_side().tolist())
+        rows['soles'].append(plant.forces.sole_normal.tolist())
+        rows['ground'].append(plant.forces.sole_horizontal.tolist())
         if seated_at is None and plant.seat_force[1] > SEATED_WEIGHT_SHARE * weight and \
                 abs(plant.v[1]) < SEATED_KNEE_SPEED_RAD_S:
             seated_at = plant.t
@@ -141,8 +183,9 @@ def run_trial(profile: Profile, controller: Any, duration_s: float, envelope: An
                                                              type(controller).__name__)),
                  arrays['t'], {j: arrays['ang'][:, i] for i, j in enumerate(JOINT_NAMES)},
                  {j: arrays['vel'][:, i] for i, j in enumerate(JOINT_NAMES)}, arrays['cmd'],
-                 arrays['pw'], arrays['cur'], arrays['hands'], arrays['seat'], phases,
-                 seated_at, time.perf_counter() - start_wall, time.process_time() - start_cpu)
+                 arrays['pw'], arrays['cur'], arrays['hands'], arrays['seat'], arrays['sides'],
+                 arrays['soles'], arrays['ground'], phases, seated_at,
+                 time.perf_counter() - start_wall, time.process_time() - start_cpu)
 
 
 class Progress:
@@ -179,17 +222,14 @@ def run_trials(make_controller: Callable[[Profile], Any], count: int, seed: int,
     trial does not depend on how many others ran before it.
     """
     loaded = [load_named(name) for name in profiles]
-    children = np.random.SeedSequence(seed).spawn(count)
     bar = Progress(count, f'trials (seed {seed})') if progress else None
     traces = []
-    for index, child in enumerate(children):
+    for index in range(count):
         profile = loaded[index % len(loaded)]
-        rng = np.random.default_rng(child)
-        conditions = vary_conditions(profile, rng) if vary else None
+        conditions, noise_seed = draw_trial(profile, trial_seed(seed, index), vary)
         envelope = make_envelope(profile) if make_envelope is not None else None
         traces.append(run_trial(profile, make_controller(profile), duration_s, envelope,
-                                posture, conditions, seed=int(rng.integers(2 ** 31)),
-                                **trial_options))
+                                posture, conditions, seed=noise_seed, **trial_options))
         if bar is not None:
             bar.update(index + 1)
     return traces

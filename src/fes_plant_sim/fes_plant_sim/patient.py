@@ -12,12 +12,14 @@ import math
 import pathlib
 from typing import Any, Dict, Mapping, Tuple, Union
 
+from fes_common.config import config_path, ConfigNotFound
+from fes_common.contract import JOINTS, MUSCLES, SIDES
 import yaml
 
-GROUPS = ('quadriceps', 'hamstrings', 'gluteal')
-SIDES = ('left', 'right')
-MUSCLES = tuple(f'{g}_{s}' for s in SIDES for g in GROUPS)
-PASSIVE_JOINTS = ('knee', 'hip', 'ankle')
+PASSIVE_JOINTS = JOINTS
+# Passive moments of the pelvis and neck, given as plain stiffness and damping.
+PASSIVE_EXTRAS = ('neck_stiffness_nm_rad', 'neck_damping_nm_s_rad',
+                  'obliquity_stiffness_nm_rad', 'obliquity_damping_nm_s_rad')
 
 
 class ProfileError(ValueError):
@@ -36,6 +38,7 @@ class Segments:
     foot_length_m: float
     upper_arm_m: float
     forearm_m: float
+    hip_joint_width_m: float    # between the hip joint centres
 
 
 @dataclass(frozen=True)
@@ -46,8 +49,9 @@ class Environment:
     handle_height_m: float
     seat_height_m: float
     seat_front_m: float
-    seat_stiffness_n_m: float
-    seat_damping_n_s_m: float
+    seat_stiffness_n_m: float   # per thigh
+    seat_damping_s_m: float     # Hunt-Crossley factor: force k d (1 + c v_in)
+    ground_friction: float      # Coulomb coefficient of the soles on the floor
 
 
 @dataclass(frozen=True)
@@ -123,6 +127,8 @@ class Profile:
     passive: Mapping[str, PassiveJoint]
     neck_stiffness_nm_rad: float
     neck_damping_nm_s_rad: float
+    obliquity_stiffness_nm_rad: float    # pelvic obliquity (lumbar spine, hip ab/adductors)
+    obliquity_damping_nm_s_rad: float
     spasticity: Mapping[str, Spasticity]   # per side
     arm_effort: ArmEffort
 
@@ -195,10 +201,9 @@ def _muscles(data: Dict[str, Any]) -> Dict[str, Muscle]:
     return result
 
 
-def _passive(data: Dict[str, Any]) -> Tuple[Dict[str, PassiveJoint], float, float]:
+def _passive(data: Dict[str, Any]) -> Tuple[Dict[str, PassiveJoint], Dict[str, float]]:
     table = dict(_section('passive', data.get('passive')))
-    neck = tuple(_number(f'passive.{k}', table.pop(k, None))
-                 for k in ('neck_stiffness_nm_rad', 'neck_damping_nm_s_rad'))
+    extras = {k: _number(f'passive.{k}', table.pop(k, None)) for k in PASSIVE_EXTRAS}
     joints = {}
     for joint in PASSIVE_JOINTS:
         if joint not in table:
@@ -210,7 +215,7 @@ def _passive(data: Dict[str, Any]) -> Tuple[Dict[str, PassiveJoint], float, floa
     unknown = sorted(set(table) - set(PASSIVE_JOINTS))
     if unknown:
         raise ProfileError(f'passive: unknown key(s) {unknown}')
-    return joints, neck[0], neck[1]
+    return joints, extras
 
 
 def _per_side(cls: type, where: str, data: Any) -> Dict[str, Any]:
@@ -242,7 +247,7 @@ def profile_from_dict(data: Mapping[str, Any]) -> Profile:
         raise ProfileError(f'segments: ankle_height+shank+thigh+trunk+head_neck = {stacked:.3f} m '
                            f'differs from height_m = {height:.3f} m by more than 1 cm')
     stimulation = _section('stimulation', data.get('stimulation'))
-    joints, neck_k, neck_d = _passive(data)
+    joints, extras = _passive(data)
     return Profile(
         name=data['name'], source=data['source'], sex=data['sex'], height_m=height,
         mass_kg=_number('mass_kg', data.get('mass_kg')), segments=segments,
@@ -250,8 +255,7 @@ def profile_from_dict(data: Mapping[str, Any]) -> Profile:
                            _section('environment', data.get('environment'))),
         reference_current_ma=_number('stimulation.reference_current_ma',
                                      stimulation.get('reference_current_ma')),
-        muscles=_muscles(data), passive=joints, neck_stiffness_nm_rad=neck_k,
-        neck_damping_nm_s_rad=neck_d,
+        muscles=_muscles(data), passive=joints, **extras,
         spasticity=_per_side(Spasticity, 'spasticity', data.get('spasticity')),
         arm_effort=_build(ArmEffort, 'arm_effort', _section('arm_effort',
                                                             data.get('arm_effort'))))
@@ -273,18 +277,28 @@ def load_profile(path: Union[str, pathlib.Path]) -> Profile:
 
 
 def profiles_dir() -> pathlib.Path:
-    """Return config/patients of the source tree (the package is installed with symlinks)."""
-    here = pathlib.Path(__file__).resolve()
-    for parent in here.parents:
-        candidate = parent / 'config' / 'patients'
-        if candidate.is_dir():
-            return candidate
-    raise ProfileError(f'config/patients not found above {here}')
+    """Return the installed config/patients (fes_common.config)."""
+    try:
+        return config_path('fes_plant_sim', 'patients')
+    except ConfigNotFound as error:
+        raise ProfileError(str(error)) from None
 
 
-def load_named(name: str) -> Profile:
-    """Load config/patients/<name>.yaml."""
-    return load_profile(profiles_dir() / f'{name}.yaml')
+def load_named(spec: Union[str, pathlib.Path]) -> Profile:
+    """
+    Load a profile given as a name in config/patients or as a path to a YAML file.
+
+    The one resolver of patient names: anything with a directory part or a .yaml suffix is a
+    path; anything else is a name, and an unknown name is an error that lists the known ones.
+    """
+    text = str(spec)
+    if pathlib.Path(text).suffix in ('.yaml', '.yml') or '/' in text:
+        return load_profile(text)
+    path = profiles_dir() / f'{text}.yaml'
+    if not path.is_file():
+        raise ProfileError(f"no patient profile named '{text}' in {profiles_dir()} (known: "
+                           f"{', '.join(available_profiles())}; or give a path to a YAML file)")
+    return load_profile(path)
 
 
 def available_profiles() -> Tuple[str, ...]:

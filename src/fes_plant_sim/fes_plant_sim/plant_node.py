@@ -3,7 +3,7 @@ The ``plant`` node: the simulated patient between the emulated stimulator and th
 
 Subscribes ``stim/delivered`` (fes_msgs/StimulationPulses); publishes ``plant/raw/<board>``
 (fes_msgs/AcquisitionFrame: noisy, quantised counts per docs/contracts.md),
-``plant/truth/joint_states`` and ``plant/truth/handles/<side>``. Two modes:
+``plant/truth/joint_states``, ``plant/truth/body_pose`` and ``plant/truth/handles/<side>``. Two modes:
 
 * ``realtime``: a wall timer integrates one control period per tick;
 * ``lockstep``: the node owns ``/clock``. For each period it publishes ``/clock`` at the
@@ -14,17 +14,19 @@ Subscribes ``stim/delivered`` (fes_msgs/StimulationPulses); publishes ``plant/ra
 The physics is fes_plant_sim.plant.Plant; this node only moves messages.
 """
 
+from dataclasses import replace
 import math
 import time
 from typing import List, Optional
 
+from fes_common.contract import DEFAULT_CHANNEL_MUSCLES, JOINT_NAMES, SIDES
 from fes_common.node_main import run_node
 from fes_common.parameters import (declare_bool, declare_float, declare_int, declare_string,
                                    declare_string_list, ParameterError)
 from fes_common.qos import COMMAND_QOS, SENSOR_QOS
 from fes_msgs.msg import AcquisitionFrame, StimulationPulses
-from fes_plant_sim import patient, sensors
-from fes_plant_sim.plant import DEFAULT_CHANNEL_MUSCLES, JOINT_NAMES, Plant, TrialConditions
+from fes_plant_sim import batch, patient, sensors
+from fes_plant_sim.plant import Plant, TrialConditions
 from geometry_msgs.msg import WrenchStamped
 import numpy as np
 from rclpy.clock import Clock, ClockType
@@ -50,8 +52,7 @@ class PlantNode(Node):
         name = declare_string(self, 'profile', 'p3_paper000',
                               'patient profile: a name in config/patients or a YAML path')
         try:
-            profile = patient.load_profile(name) if name.endswith('.yaml') else \
-                patient.load_named(name)
+            profile = patient.load_named(name)
         except patient.ProfileError as error:
             raise ParameterError('profile', str(error)) from None
         self.mode = declare_string(self, 'mode', 'realtime', 'stepping mode',
@@ -62,19 +63,29 @@ class PlantNode(Node):
                                           'lockstep: wall time to wait for stim/delivered (s)')
         posture = declare_string(self, 'initial_posture', 'seated', 'posture at start',
                                  choices=('seated', 'standing'))
-        seed = declare_int(self, 'seed', 0, 0, 2 ** 31 - 1, 'seed of the sensor noise')
+        seed = declare_int(self, 'seed', 0, 0, 2 ** 31 - 1,
+                           'seed of the patient variation and the sensor noise')
+        vary = declare_bool(self, 'vary_patient', True,
+                            'draw arm share, arm reaction, spasticity and strengths from the seed '
+                            '(as trial 0 of a batch with this seed), else the profile means')
         noise = declare_bool(self, 'noise', True, 'add sensor noise before quantisation')
-        share = declare_float(self, 'arm_share', profile.arm_effort.share_mean, 0.0, 1.0,
-                              'share of body weight the arms carry at rest')
+        share = declare_float(self, 'arm_share', -1.0, -1.0, 1.0,
+                              'share of body weight the arms carry at rest (-1: drawn from the '
+                              'seed, or the profile mean)')
         channels = declare_string_list(self, 'channel_muscles', list(DEFAULT_CHANNEL_MUSCLES),
                                        'muscle per stimulation channel (or none)', length=8)
+        # The batch's draw for trial 0 of this seed: conditions and the noise seed.
+        conditions, noise_seed = batch.draw_trial(
+            profile, batch.trial_seed(seed, 0), vary)
+        conditions = conditions or TrialConditions.nominal(profile)
+        if share >= 0.0:
+            conditions = replace(conditions, arm_share=share)
         try:
-            self.plant = Plant(profile, conditions=TrialConditions(arm_share=share),
-                               channel_muscles=channels)
+            self.plant = Plant(profile, conditions=conditions, channel_muscles=channels)
         except ValueError as error:
             raise ParameterError('channel_muscles', str(error)) from None
         self.plant.reset(posture)
-        self.rng = np.random.default_rng(seed) if noise else None
+        self.rng = np.random.default_rng(noise_seed) if noise else None
         lockstep = self.mode == 'lockstep'
         # Lockstep: reliable and deep enough that a subscriber a second behind loses nothing.
         raw_qos = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE) if lockstep \
@@ -83,8 +94,10 @@ class PlantNode(Node):
                          for b in sensors.BOARDS}
         self.sequence = dict.fromkeys(sensors.BOARDS, 0)
         self.truth_pub = self.create_publisher(JointState, 'plant/truth/joint_states', SENSOR_QOS)
+        # Every coordinate of the model (pelvis position and pitch too): what a viewer draws.
+        self.pose_pub = self.create_publisher(JointState, 'plant/truth/body_pose', SENSOR_QOS)
         self.handle_pubs = {s: self.create_publisher(WrenchStamped, f'plant/truth/handles/{s}',
-                                                     SENSOR_QOS) for s in ('left', 'right')}
+                                                     SENSOR_QOS) for s in SIDES}
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', 10) if lockstep else None
         self.create_subscription(StimulationPulses, 'stim/delivered', self._on_pulses,
                                  COMMAND_QOS)
@@ -104,7 +117,9 @@ class PlantNode(Node):
             self.timer = self.create_timer(self.period, self._realtime_tick, clock=wall)
         self.get_logger().info(
             f"plant '{profile.name}' in {self.mode} mode, period {self.period} s, "
-            f'{posture}, arm share {share:.2f}')
+            f'{posture}, seed {seed}: arm share {conditions.arm_share:.2f}, spasticity x'
+            f'{conditions.spasticity_scale:.2f}, strengths x'
+            f'{", ".join(f"{x:.2f}" for x in conditions.strength_scale)}')
 
     # ------------------------------------------------------------------------- callbacks
     def _on_pulses(self, msg: StimulationPulses) -> None:
@@ -189,8 +204,12 @@ class PlantNode(Node):
         truth.position = [angles[n] for n in JOINT_NAMES]
         truth.velocity = [rates[n] for n in JOINT_NAMES]
         self.truth_pub.publish(truth)
+        pose = self.plant.body_pose()
+        body = JointState(name=list(pose), position=list(pose.values()))
+        body.header.stamp = stamp
+        self.pose_pub.publish(body)
         forces = self.plant.handle_forces()
-        for index, side in enumerate(('left', 'right')):
+        for index, side in enumerate(SIDES):
             wrench = WrenchStamped()
             wrench.header.stamp = stamp
             wrench.header.frame_id = f'handle_{side}'

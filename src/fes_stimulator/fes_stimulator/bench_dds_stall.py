@@ -21,7 +21,7 @@ import threading
 import time
 from typing import Dict, List, Optional
 
-from fes_common.machine import describe_machine
+from fes_common.host import describe_machine
 
 BLOCKED_S = 0.05
 STALL_S = 0.5          # the Fast DDS stall: 1 or 2 s (a loaded machine gives tens of ms)

@@ -21,7 +21,7 @@ import tempfile
 import time
 from typing import Dict, List
 
-from fes_common.machine import describe_machine
+from fes_common.host import describe_machine
 from fes_common.ros_env import default_to_localhost_discovery
 
 PERIOD_S = 0.01   # 100 Hz, the controllers' rate (paper 002: sampled at 100 Hz)
@@ -86,7 +86,7 @@ def main() -> None:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
-    from fes_common.testing import DomainLease, isolated_ros_environment
+    from fes_common.domains import DomainLease, isolated_ros_environment
     from fes_stimulator.pty_device import PtyDevice
     from fes_stimulator.stimulator_node import StimulatorNode
 

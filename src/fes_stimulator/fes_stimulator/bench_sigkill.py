@@ -26,7 +26,7 @@ import tempfile
 import time
 from typing import Dict, List, Optional
 
-from fes_common.machine import describe_machine
+from fes_common.host import describe_machine
 from fes_stimulator.pty_device import PtyDevice
 
 PERIOD_S = 0.01

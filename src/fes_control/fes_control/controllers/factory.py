@@ -9,6 +9,8 @@ from dataclasses import dataclass
 import pathlib
 from typing import Dict, Iterable, List, Mapping, Sequence, Union
 
+from fes_common.config import config_path
+from fes_common.parameter_files import node_parameters
 from fes_control.controllers.bilateral import BilateralController
 from fes_control.controllers.channels import ChannelMap, CURRENT_SPECS, DEFAULT_CHANNEL_MUSCLES
 from fes_control.controllers.onoff import ONOFF_SPECS, OnOffSitDown
@@ -21,7 +23,6 @@ from fes_control.controllers.phases import BUCKLE1, FAULT, SITTING, STANDING, ST
 from fes_control.controllers.sit_down import OpenLoopSitDown, SIT_DOWN_SPECS
 from fes_control.controllers.standing import KEC_SPECS, KneeExtensionController, KneePid
 from fes_control.controllers.standing import PID_SPECS
-from fes_control.recording.parameter_files import node_parameters
 
 # Per-leg parameter groups: ``<group>.<leg>.<name>``.
 GROUPS: Dict[str, Sequence[ParamSpec]] = {
@@ -37,7 +38,7 @@ GROUPS: Dict[str, Sequence[ParamSpec]] = {
 SCALAR_SPECS = (
     ParamSpec('fallback_ramp_down_s', 1.5, 0.1, 10.0,
               'sensor fault while sitting down: time of the open-loop ramp of every channel to '
-              'zero, s (DESIGN.md Safety behaviour; chosen)'),
+              'zero, s (chosen)'),
 )
 STANDING_STRATEGIES = ('pid', 'kec')
 SIT_DOWN_STRATEGIES = ('open_loop', 'onoff', 'onzoff')
@@ -74,6 +75,11 @@ def load_config(values: Mapping[str, object]) -> ControllerConfig:
         standing_strategy=choice(values, 'standing_strategy', 'pid', STANDING_STRATEGIES),
         sit_down_strategy=choice(values, 'sit_down_strategy', 'onzoff', SIT_DOWN_STRATEGIES),
         fallback_ramp_down_s=scalars['fallback_ramp_down_s'])
+
+
+def default_parameter_file(name: str = 'controllers.yaml') -> pathlib.Path:
+    """Return an installed parameter file of fes_control (config/controllers/<name>)."""
+    return config_path('fes_control', 'controllers', name)
 
 
 def read_parameter_files(paths: Iterable[Union[str, pathlib.Path]],

@@ -5,13 +5,14 @@ Standing up: "stimulation of the quadriceps muscles in open-loop control with a 
 until standing upright is achieved"; the gluteals are "ramped from zero to maximum towards the end
 of the standing up phase". Sitting down, strategy /1/: "simple ramping down of the pulsewidth of
 the stimulated muscle groups". The hold keeps the hand-over levels unchanged: the standing pattern
-run open-loop when the knee angles cannot be trusted (DESIGN.md, Safety behaviour).
+run open-loop when the knee angles cannot be trusted (the README's safety table).
 """
 
 from typing import Dict, Mapping
 
+from fes_common.contract import ANY_DEVICE_MAX_PULSE_WIDTH_US as MAX_PULSE_WIDTH_US
 from fes_control.controllers.bilateral import LegLaw, LegLevels
-from fes_control.controllers.channels import MAX_PULSE_WIDTH_US, MUSCLES
+from fes_control.controllers.channels import MUSCLES
 from fes_control.controllers.params import ControllerConfigError, leg_key, ParamSpec
 from fes_control.controllers.ramp import ramp
 
