@@ -149,7 +149,7 @@ def main() -> None:
                         help="Fast DDS XML profile for every process ('none': shared memory)")
     parser.add_argument('--realtime', type=int, default=None,
                         help='SCHED_FIFO priority of the guardian and of the emulated device '
-                        '(default: the config\'s for the guardian, none for the device)')
+                        "(default: the config's for the guardian, none for the device)")
     parser.add_argument('--commander', action='store_true', help=argparse.SUPPRESS)
     parser.add_argument('--victim', action='store_true', help=argparse.SUPPRESS)
     parser.add_argument('--device', default=None, help=argparse.SUPPRESS)

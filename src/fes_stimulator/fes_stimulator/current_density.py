@@ -2,7 +2,7 @@
 Root-mean-square current density of a biphasic pulse train over the electrode area.
 
 Derivation. The RehaStim delivers charge-balanced rectangular biphasic pulses
-(docs/sciencemode.md): each pulse is +I for the pulse width ``pw`` then -I for ``pw`` (the
+(docs/protocols.md): each pulse is +I for the pulse width ``pw`` then -I for ``pw`` (the
 pulse width is that of each phase), and ``n`` pulses (1 single, 2 doublet, 3 triplet) are given
 per period T = 1/f. The current is +-I during a total time 2 n pw of each period and zero
 otherwise, so its mean square is I^2 * 2 n pw / T and

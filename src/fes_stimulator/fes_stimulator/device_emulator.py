@@ -5,7 +5,7 @@ Pure classes, no ROS, no I/O: ``receive(data, now_s)`` takes the bytes the host 
 the device's immediate replies, ``poll(now_s)`` returns what the device sends on its own (Init
 every 500 ms, the watchdog reset, late acks), and ``pop_deliveries()`` returns a ``Delivery`` for
 every packet that changed what the device delivers (start, update, stop, error, reset). Device
-behaviour is that of docs/sciencemode.md. Faults are injected through ``faults``, in both
+behaviour is that of docs/protocols.md. Faults are injected through ``faults``, in both
 directions: on the device's replies (dropped, late or corrupted) and on the host's commands
 before the device reads them (the next commands of a kind lost, corrupted on the line, or
 refused), and through ``stimulation_error`` (electrode, emergency switch, module).

@@ -18,7 +18,6 @@ import os
 import select
 import threading
 import time
-import tty
 from typing import List, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -29,6 +28,7 @@ from fes_common.qos import COMMAND_QOS
 from fes_msgs.msg import StimulationPulses
 from fes_stimulator import sciencemode2
 from fes_stimulator.device_emulator import COMMAND_KINDS, Delivery, make_device
+from fes_stimulator.pty_device import DeviceTerminal
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -36,43 +36,9 @@ from std_srvs.srv import Trigger
 
 READ_SIZE = 4096
 SELECT_TIMEOUT_S = 0.005   # device's own timing (Init every 500 ms, watchdog) at 5 ms steps
-WRITE_GIVE_UP_S = 1.0      # a host that reads nothing for this long loses the device's output
 COUNTERS = ('watchdog_resets', 'commands_received', 'bad_commands', 'commands_dropped',
             'commands_corrupted', 'commands_refused', 'replies_dropped')
 HOST_FAULTS = ('drop_commands', 'corrupt_commands', 'refuse_commands')
-
-
-class PseudoTerminal:
-    """A raw pty pair with a symlink to its slave side."""
-
-    def __init__(self, link: str) -> None:
-        self.master, self.slave = os.openpty()
-        tty.setraw(self.slave)
-        tty.setraw(self.master)
-        os.set_blocking(self.master, False)
-        self.link = link
-        temporary = f'{link}.{os.getpid()}.tmp'
-        if os.path.lexists(temporary):
-            os.remove(temporary)
-        os.symlink(os.ttyname(self.slave), temporary)
-        os.replace(temporary, link)
-
-    def write(self, data: bytes) -> None:
-        """Write all bytes to the host side (what a host not reading for 1 s misses is lost)."""
-        view = memoryview(data)
-        give_up = time.monotonic() + WRITE_GIVE_UP_S
-        while view and time.monotonic() < give_up:
-            try:
-                view = view[os.write(self.master, view):]
-            except BlockingIOError:
-                select.select([], [self.master], [], 0.01)
-
-    def close(self) -> None:
-        """Close both sides and remove the link."""
-        if os.path.islink(self.link) and os.readlink(self.link) == os.ttyname(self.slave):
-            os.remove(self.link)
-        os.close(self.master)
-        os.close(self.slave)
 
 
 class EmulatorNode(Node):
@@ -103,7 +69,7 @@ class EmulatorNode(Node):
         self._lock = threading.Lock()
         self._publisher = self.create_publisher(StimulationPulses, 'stim/delivered', COMMAND_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self._pty: Optional[PseudoTerminal] = None
+        self._pty: Optional[DeviceTerminal] = None
         self._reconnect_at = 0.0
         self._totals = dict.fromkeys(COUNTERS, 0)   # of the devices before this power-up
         self.device = None
@@ -128,7 +94,7 @@ class EmulatorNode(Node):
                 self._totals[name] += getattr(self.device, name)
         self.device = make_device(self.protocol, time.monotonic())
         self._apply_faults()
-        self._pty = PseudoTerminal(self.link)
+        self._pty = DeviceTerminal(self.link)
 
     def _apply_faults(self) -> None:
         faults = self.device.faults
@@ -194,7 +160,7 @@ class EmulatorNode(Node):
                 continue
             try:
                 ready, _, _ = select.select([pty.master], [], [], SELECT_TIMEOUT_S)
-            except (OSError, ValueError):
+            except (OSError, ValueError, TypeError):   # closed meanwhile (master None)
                 continue
             with self._lock:
                 if self._pty is not pty:

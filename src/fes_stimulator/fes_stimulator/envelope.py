@@ -3,7 +3,7 @@ The safety envelope: what may reach the patient, whatever the controller asks fo
 
 A pure class (no ROS) with the API of docs/contracts.md: ``command(t_s, pulse_width_us,
 current_ma)`` for each command received and ``output(t_s)`` for what may be delivered at ``t_s``.
-It applies, in this order (DESIGN.md, "Safety behaviour"): NaN/inf replaced by zero, negative
+It applies, in this order (docs/architecture.md, "Safety"): NaN/inf replaced by zero, negative
 values raised to zero, the per-channel patient limits under the device's absolute limits, a
 bounded rate of increase, the command timeout (hold, then a linear ramp-down of the pulse width),
 and the emergency-stop and fault latches, which only ``rearm`` clears. Outputs are whole numbers

@@ -20,6 +20,7 @@ import threading
 import time
 from typing import Callable, Dict, Optional
 
+from fes_common.backoff import Backoff
 from fes_stimulator.guardian import GuardianConfig, IoStatus, process_stopped
 
 HEARTBEAT_S = 0.05
@@ -53,9 +54,7 @@ class GuardianProcess:
                  backoff_max_s: float = 4.0, log: Callable[[str], None] = print) -> None:
         self.config = config
         self._log = log
-        self._backoff_initial_s = backoff_initial_s
-        self._backoff_max_s = backoff_max_s
-        self._backoff_s = backoff_initial_s
+        self._backoff = Backoff(backoff_initial_s, backoff_max_s)
         self._next_start_s = 0.0
         self._send_lock = threading.Lock()
         self._status = IoStatus()
@@ -183,14 +182,13 @@ class GuardianProcess:
         """Start a new guardian if this one died and the back-off allows; True if started."""
         if self._alive or self._closing or now_s < self._next_start_s:
             return False
-        self._next_start_s = now_s + self._backoff_s
-        self._backoff_s = min(2.0 * self._backoff_s, self._backoff_max_s)
+        self._next_start_s = now_s + self._backoff.next_delay()
         self.start()
         return True
 
     def reset_backoff(self) -> None:
         """Let the next restart come without delay again (the link came up)."""
-        self._backoff_s = self._backoff_initial_s
+        self._backoff.reset()
 
     def close(self, timeout_s: float = 2.0) -> None:
         """Ask the guardian to Stop and exit; wait for it (then terminate, then kill)."""

@@ -25,6 +25,7 @@ import enum
 import termios
 from typing import Callable, List, Optional, Sequence
 
+from fes_common.backoff import Backoff
 from fes_stimulator.protocols import (Answer, DeviceEvent, LineError, make_protocol, Missing,
                                       Output, Sent, STOPPED)
 from fes_stimulator.transport import Transport
@@ -98,7 +99,7 @@ class StimulatorLink:
         self.last_open_error = ''
         self.protocol = make_protocol(config.protocol, config.active_channels,
                                       config.frequency_hz)
-        self._backoff_s = config.backoff_initial_s
+        self._backoff = Backoff(config.backoff_initial_s, config.backoff_max_s)
         self._next_attempt_s = float('-inf')
         self._handshake_deadline_s = 0.0
         self._last_sent_s = float('-inf')
@@ -459,8 +460,7 @@ class StimulatorLink:
         self._latch(event.text)
 
     def _retry_later(self, now_s: float) -> None:
-        self._next_attempt_s = now_s + self._backoff_s
-        self._backoff_s = min(2.0 * self._backoff_s, self.config.backoff_max_s)
+        self._next_attempt_s = now_s + self._backoff.next_delay()
 
     def _open(self, now_s: float) -> None:
         try:
@@ -482,7 +482,7 @@ class StimulatorLink:
     def _connected(self) -> None:
         self.state = LinkState.READY
         self._consecutive_errors = 0
-        self._backoff_s = self.config.backoff_initial_s
+        self._backoff.reset()
         if self._ever_connected:
             self.counters.reconnects += 1
         self._ever_connected = True

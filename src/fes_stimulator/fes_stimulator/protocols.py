@@ -4,7 +4,8 @@ The two RehaStim protocols as the link sees them: packets, answers and their boo
 Plain Python, no I/O. Each protocol object encodes the packets the link asks for, keeps the
 packets still waiting for an answer, matches the device's replies to them and reports what it
 learnt as events (``Answer``, ``Missing``, ``LineError``, ``DeviceEvent``). What an answer
-proves is decided here, per protocol (docs/sciencemode.md):
+proves is decided here, per protocol (docs/protocols.md, "What the stimulator counts as
+confirmed"):
 
 - ScienceMode1 answers every command with one byte: the Ident of the command (Init, Update,
   Stop, Single pulse) and an OK bit, but no packet number. Replies come in order, so a reply

@@ -10,22 +10,34 @@ import os
 import select
 import threading
 import time
-import tty
 from typing import List, Tuple
 
+from fes_common.pty_link import PtyLink
 from fes_stimulator.device_emulator import Delivery, make_device
+
+WRITE_GIVE_UP_S = 1.0      # a host that reads nothing for this long loses the device's output
+
+
+class DeviceTerminal(PtyLink):
+    """The device's pty; what it writes to a host that reads nothing for 1 s is lost."""
+
+    def write(self, data: bytes) -> None:
+        """Write all bytes to the host side, giving up after ``WRITE_GIVE_UP_S``."""
+        view = memoryview(data)
+        give_up = time.monotonic() + WRITE_GIVE_UP_S
+        while view and time.monotonic() < give_up:
+            try:
+                view = view[os.write(self.master, view):]
+            except BlockingIOError:
+                select.select([], [self.master], [], 0.01)
 
 
 class PtyDevice:
     """An emulated device on a pty whose slave is reachable through the symlink ``link``."""
 
     def __init__(self, protocol: str, link: str, realtime_priority: int = 0) -> None:
-        self.master, self._slave = os.openpty()
-        tty.setraw(self._slave)
-        tty.setraw(self.master)
-        if os.path.lexists(link):
-            os.remove(link)
-        os.symlink(os.ttyname(self._slave), link)
+        self._pty = DeviceTerminal(link)
+        self.master = self._pty.master
         self.link = link
         self.lock = threading.Lock()
         self.device = make_device(protocol, time.monotonic())
@@ -57,7 +69,7 @@ class PtyDevice:
                 if self.device.watchdog_resets != resets:
                     self.resets.append(now)
                 if out:
-                    os.write(self.master, out)
+                    self._pty.write(out)
                 self.deliveries += [(now, wall, d) for d in self.device.pop_deliveries()]
 
     @property
@@ -70,7 +82,4 @@ class PtyDevice:
         """Stop serving and remove the pty and its link."""
         self._running = False
         self._thread.join(2.0)
-        if os.path.islink(self.link):
-            os.remove(self.link)
-        os.close(self.master)
-        os.close(self._slave)
+        self._pty.close()

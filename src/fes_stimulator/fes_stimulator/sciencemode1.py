@@ -1,7 +1,7 @@
 """
 ScienceMode1 (RehaStim 1) codec: host command encoders, reply parsing, host command parsing.
 
-Every fact here is from docs/sciencemode.md, section "ScienceMode1". Commands are bit-packed:
+Every fact here is from docs/protocols.md, section "ScienceMode1". Commands are bit-packed:
 their fields are concatenated MSB-first and cut into 7-bit groups; the first byte of a command
 has bit 7 set, every following byte has bit 7 clear. The device answers every command with one
 byte: bits 7..6 = the Ident of the acknowledged command, bit 0 = 1 OK / 0 error.
@@ -17,7 +17,7 @@ IDENT_UPDATE = 1
 IDENT_STOP = 2
 IDENT_SINGLE_PULSE = 3
 
-STOP_BYTE = 0xC0            # the whole Stop command (sciencemode.md, Stop)
+STOP_BYTE = 0xC0            # the whole Stop command (docs/protocols.md, Stop)
 INIT_LENGTH = 6             # bytes of an Init (42 bits in 7-bit groups)
 SINGLE_PULSE_LENGTH = 4     # bytes of a Single pulse (28 bits)
 UPDATE_CHANNEL_LENGTH = 3   # bytes per channel field of an Update (21 bits)

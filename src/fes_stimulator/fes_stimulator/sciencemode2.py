@@ -1,7 +1,7 @@
 """
 ScienceMode2 (RehaStim 2) codec: packet framing, command encoders and an incremental parser.
 
-Every fact here is from docs/sciencemode.md, section "ScienceMode2". A packet is
+Every fact here is from docs/protocols.md, section "ScienceMode2". A packet is
 ``F0 | 81 CRC^55 | 81 LEN^55 | packet number | command | data ... | 0F``; any F0, 0F or 81 in the
 number, command or data is sent as 81 followed by the byte XOR 55; CRC-8 (polynomial 0x07, init 0)
 and LEN cover the stuffed bytes from the packet number up to the stop byte. Multi-byte fields are
@@ -23,7 +23,7 @@ MAX_DATA = 60               # command data < 61 bytes
 # Longest frame between start and stop: CRC and LEN (2 bytes each) and a fully stuffed body.
 MAX_FRAME = 4 + 2 * (2 + MAX_DATA)
 
-# Command numbers (sciencemode.md, command table)
+# Command numbers (docs/protocols.md, command table)
 INIT = 1
 INIT_ACK = 2
 UNKNOWN_COMMAND = 3

@@ -16,13 +16,12 @@ from dataclasses import dataclass
 import math
 from typing import Dict, List, Optional, Protocol, Sequence, Tuple
 
-from fes_common.contract import NUM_CHANNELS, PHASE
+from fes_common.contract import ESTOP, NUM_CHANNELS
 from fes_stimulator.current_density import current_density_ma_cm2
 from fes_stimulator.envelope import LATCHED, SafetyEnvelope
 from fes_stimulator.guardian import IoStatus
 from fes_stimulator.link import LinkState
 
-PHASE_ESTOP = PHASE['ESTOP']
 SEQUENCE_MODULUS = 2 ** 32
 
 
@@ -192,7 +191,7 @@ class StimulatorCore:
 
     def set_phase(self, t_s: float, phase: int) -> None:
         """Take the supervisor's phase; entering ESTOP acts as an emergency stop."""
-        entering = phase == PHASE_ESTOP and self.filter.phase != PHASE_ESTOP
+        entering = phase == ESTOP and self.filter.phase != ESTOP
         self.filter.phase = phase
         if entering:
             # Only entering ESTOP latches: a repeated ESTOP message must not undo a re-arm.
@@ -214,7 +213,7 @@ class StimulatorCore:
         self.commands_received += 1
         if not self.active:
             reason = 'stimulator is not active'
-        elif self.filter.phase == PHASE_ESTOP:
+        elif self.filter.phase == ESTOP:
             # Re-arming is allowed in ESTOP (the supervisor waits for it before its RESET), but
             # nothing is stimulated until the supervisor has left ESTOP.
             reason = 'phase is ESTOP: output zero until the supervisor leaves it'

@@ -164,6 +164,11 @@ class StimulatorNode(Node):
                                               0.01, 10.0, 'first reconnect delay, s', True),
             backoff_max_s=p.declare_float(self, 'link.reconnect_backoff_max_s', 4.0, 0.01, 60.0,
                                           'longest reconnect delay (doubling), s', True))
+        if self.link_config.backoff_max_s < self.link_config.backoff_initial_s:
+            raise p.ParameterError('link.reconnect_backoff_max_s',
+                                   f'{self.link_config.backoff_max_s} is below '
+                                   'link.reconnect_backoff_initial_s '
+                                   f'({self.link_config.backoff_initial_s})')
         try:
             make_protocol(self.protocol, self.link_config.active_channels,
                           self.frequency_hz)   # checks t1/t2 of the frequency and channels

@@ -30,7 +30,7 @@ class Transport(Protocol):
 
 class SerialTransport:
     """
-    A pyserial port with the serial settings of the protocol (docs/sciencemode.md).
+    A pyserial port with the serial settings of the protocol (docs/protocols.md).
 
     pyserial configures the port (baud rate, parity, stop bits, flow control); writes go
     straight to its non-blocking file descriptor, so a write never waits (a blocking write with

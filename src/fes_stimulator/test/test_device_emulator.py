@@ -1,4 +1,4 @@
-"""The emulated devices behave as docs/sciencemode.md describes the RehaStim 1 and 2."""
+"""The emulated devices behave as docs/protocols.md describes the RehaStim 1 and 2."""
 
 from fes_stimulator import sciencemode1 as sm1
 from fes_stimulator import sciencemode2 as sm2

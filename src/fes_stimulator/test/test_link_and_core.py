@@ -1,7 +1,7 @@
 """
 Link, command filter, core and guardian logic against the in-process emulated device (no ROS).
 
-Each safety row of DESIGN.md is shown here on the logic, and again over a real pty by
+Each row of the safety table (README.md) is shown here on the logic, and again over a real pty by
 test_graph.py.
 """
 

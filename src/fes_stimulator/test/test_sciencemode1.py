@@ -1,11 +1,11 @@
-"""ScienceMode1 codec: the test vectors of docs/sciencemode.md, round trips, garbage, limits."""
+"""ScienceMode1 codec: the test vectors of docs/protocols.md, round trips, garbage, limits."""
 
 import random
 
 from fes_stimulator import sciencemode1 as sm1
 import pytest
 
-# docs/sciencemode.md, "ScienceMode1", test vectors.
+# docs/protocols.md, "ScienceMode1", test vectors.
 VECTORS = [
     ('single pulse ch3 200 us 120 mA', lambda: sm1.encode_single_pulse(2, 200, 120),
      'E2 21 48 78'),

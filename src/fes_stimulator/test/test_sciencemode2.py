@@ -1,11 +1,11 @@
-"""ScienceMode2 codec: the test vectors of docs/sciencemode.md, stuffing, CRC, resynchronising."""
+"""ScienceMode2 codec: the test vectors of docs/protocols.md, stuffing, CRC, resynchronising."""
 
 import random
 
 from fes_stimulator import sciencemode2 as sm2
 import pytest
 
-# docs/sciencemode.md, "ScienceMode2", test vectors: (name, encoder, hex, number, command, data)
+# docs/protocols.md, "ScienceMode2", test vectors: (name, encoder, hex, number, command, data)
 VECTORS = [
     ('InitAck', lambda: sm2.encode_init_ack(0, 0), 'f0 81 7f 81 56 00 02 00 0f', 0, 2, '00'),
     ('GetStimulationMode', lambda: sm2.encode_get_stimulation_mode(1),
