@@ -13,7 +13,8 @@ CURRENT_LIMITS = [110.0, 100.0, 90.0, 0.0, 120.0, 80.0, 60.0, 0.0]
 def make(protocol: str = 'sciencemode2', **overrides) -> SafetyEnvelope:
     settings = {'max_pulse_width_us': WIDTH_LIMITS, 'max_current_ma': CURRENT_LIMITS,
                 'device': DEVICE_LIMITS[protocol], 'rise_pulse_width_us_s': 1e6,
-                'rise_current_ma_s': 1e6, 'command_timeout_s': 0.125, 'hold_s': 0.5,
+                'rise_current_ma_s': 1e6, 'rise_charge_nc_s': 1e9, 'command_timeout_s': 0.125,
+                'hold_s': 0.5,
                 'ramp_down_s': 2.0}
     settings.update(overrides)
     envelope = SafetyEnvelope(EnvelopeConfig(**settings))

@@ -1,0 +1,167 @@
+"""
+Who may command the stimulator: the configured controller and supervisor, alone, and alive.
+
+Plain Python. The rmw here gives no publisher GID in a message's info (rclpy's MessageInfo has
+timestamps and sequence numbers only), so no message can be traced to its publisher. What can
+be known is the graph: the publishers of ``stim/command`` and ``phase``, with their node names
+and endpoint GIDs, and the publishers each subscription has matched. ``PublisherWatch`` keeps
+that per topic and says whether the configured node publishes alone (docs/contracts.md,
+"Command authority"):
+
+- ``sole``: one publisher, of the configured node; nothing to say;
+- ``absent``: none (or none the subscription matched yet): commands are refused, no alarm;
+- ``contested``: another publisher too (another node, a second endpoint with the configured
+  node's name, or one whose name the graph does not know yet, after a grace for the rmw's
+  discovery of names): an alarm, and the reaction of ``Authority`` below.
+
+``Authority`` joins the two watches and the supervisor's liveliness into what the core does:
+whether the output may rise (not while either topic is contested, nor while the supervisor
+is not seen alive in a live session), whether to latch FAULT (the ``fault`` reaction), and the
+alarm text for /diagnostics and stim/state.
+"""
+
+from dataclasses import dataclass, field
+from typing import List, Optional, Sequence
+
+REACTIONS = ('refuse', 'fault')
+UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'   # what the graph shows before the rmw learns the name
+NAME_GRACE_S = 1.0      # a publisher without a known node name is tolerated this long
+
+
+@dataclass(frozen=True)
+class Endpoint:
+    """A publisher in the graph: its node's fully qualified name and its endpoint GID."""
+
+    node: str
+    gid: str
+
+
+def fully_qualified(name: str, namespace: str) -> str:
+    """Return ``name`` resolved in ``namespace`` ('/ns/name'); an absolute name is kept."""
+    if name.startswith('/'):
+        return name
+    return f"{namespace.rstrip('/')}/{name}"
+
+
+@dataclass
+class PublisherWatch:
+    """The publishers of one topic, judged against the node allowed to publish it."""
+
+    topic: str
+    allowed_node: str
+    endpoints: List[Endpoint] = field(default_factory=list)
+    matched: int = 0
+    foreign_seen: int = 0                  # distinct foreign endpoints seen since start
+    _unknown_since_s: Optional[float] = None
+    _foreign_gids: set = field(default_factory=set)
+
+    def update(self, now_s: float, endpoints: Sequence[Endpoint], matched: int) -> None:
+        """Take the graph's publishers of the topic and the subscription's matched count."""
+        self.endpoints = list(endpoints)
+        self.matched = matched
+        if any(e.node == UNKNOWN_NODE for e in self.endpoints):
+            if self._unknown_since_s is None:
+                self._unknown_since_s = now_s
+        else:
+            self._unknown_since_s = None
+        for endpoint in self.foreign(now_s):
+            if endpoint.gid not in self._foreign_gids:
+                self._foreign_gids.add(endpoint.gid)
+                self.foreign_seen += 1
+
+    def _unknown_tolerated(self, now_s: float) -> bool:
+        return self._unknown_since_s is not None and now_s - self._unknown_since_s < NAME_GRACE_S
+
+    def foreign(self, now_s: float) -> List[Endpoint]:
+        """Return the publishers that are not the allowed one (a second of its name included)."""
+        allowed = [e for e in self.endpoints if e.node == self.allowed_node]
+        others = [e for e in self.endpoints if e.node != self.allowed_node and
+                  not (e.node == UNKNOWN_NODE and self._unknown_tolerated(now_s))]
+        return others + (allowed[1:] if len(allowed) > 1 else [])
+
+    def sole(self) -> bool:
+        """Whether the allowed node is the one publisher, and the subscription matched only it."""
+        return (len(self.endpoints) == 1 and self.endpoints[0].node == self.allowed_node
+                and self.matched == 1)
+
+    def contested(self, now_s: float) -> bool:
+        """Whether a publisher other than the allowed one is (or may be) in the graph."""
+        return bool(self.foreign(now_s)) or self.matched > max(1, len(self.endpoints))
+
+    def describe(self, now_s: float) -> str:
+        """Return the alarm text, '' when not contested."""
+        if not self.contested(now_s):
+            return ''
+        foreign = self.foreign(now_s)
+        names = ', '.join(sorted({e.node for e in foreign})) or 'one the graph does not show'
+        return (f'{len(self.endpoints)} publishers of {self.topic} (allowed: '
+                f'{self.allowed_node} alone); foreign: {names}')
+
+
+@dataclass(frozen=True)
+class AuthorityConfig:
+    """Who may command, and what a contested topic does."""
+
+    controller_node: str
+    supervisor_node: str
+    reaction: str = 'refuse'
+    lockstep: bool = False        # a lapse of the supervisor's liveliness is then only reported
+
+    def __post_init__(self) -> None:
+        """Check the reaction."""
+        if self.reaction not in REACTIONS:
+            raise ValueError(f"reaction '{self.reaction}' is not one of {list(REACTIONS)}")
+
+
+class Authority:
+    """The graph's verdict on the command and phase publishers, and the supervisor's liveliness."""
+
+    def __init__(self, config: AuthorityConfig) -> None:
+        self.config = config
+        self.commands = PublisherWatch('stim/command', config.controller_node)
+        self.phases = PublisherWatch('phase', config.supervisor_node)
+        self.supervisor_alive = False
+        self.supervisor_seen_alive = False
+        self.liveliness_lapses = 0
+
+    def on_liveliness(self, alive_count: int) -> None:
+        """Take a liveliness change of the phase publishers (DDS, wall clock)."""
+        alive = alive_count > 0
+        if self.supervisor_alive and not alive:
+            self.liveliness_lapses += 1
+        self.supervisor_alive = alive
+        self.supervisor_seen_alive |= alive
+
+    def contested(self, now_s: float) -> bool:
+        """Whether either topic has a publisher besides the allowed one."""
+        return self.commands.contested(now_s) or self.phases.contested(now_s)
+
+    def supervisor_lost(self) -> bool:
+        """Whether the supervisor's liveliness is not seen and that restricts the output."""
+        if not self.supervisor_seen_alive:
+            return True
+        return not self.supervisor_alive and not self.config.lockstep
+
+    def may_rise(self, now_s: float) -> bool:
+        """Whether the output may rise above what it is (no contest, a live supervisor)."""
+        return not self.contested(now_s) and not self.supervisor_lost()
+
+    def latch_fault(self, now_s: float) -> str:
+        """Return the fault to latch under the ``fault`` reaction, or ''."""
+        if self.config.reaction != 'fault' or not self.contested(now_s):
+            return ''
+        return 'command authority: ' + (self.commands.describe(now_s) or
+                                        self.phases.describe(now_s))
+
+    def phase_allowed(self, now_s: float, phase: int, lowering_phases: Sequence[int]) -> bool:
+        """Whether a phase message is followed: always ESTOP/FAULT, others unless contested."""
+        return phase in lowering_phases or not self.phases.contested(now_s)
+
+    def alarm(self, now_s: float) -> str:
+        """Return the alarm text ('' if none): a contested topic or a lost supervisor."""
+        texts = [t for t in (self.commands.describe(now_s), self.phases.describe(now_s)) if t]
+        if self.supervisor_seen_alive and not self.supervisor_alive:
+            texts.append('supervisor liveliness lost' +
+                         (' (lockstep: reported only)' if self.config.lockstep else
+                          ': output may not rise'))
+        return '; '.join(texts)
