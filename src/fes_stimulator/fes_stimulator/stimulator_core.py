@@ -222,22 +222,24 @@ class StimulatorCore:
 
     # --- inputs ---------------------------------------------------------------------------
 
-    def set_phase(self, t_s: float, phase: int) -> None:
+    def set_phase(self, t_s: float, phase: int) -> bool:
         """
         Take the supervisor's phase; entering ESTOP acts as an emergency stop.
 
         While the phase publishers are contested only ESTOP and FAULT (which never raise the
-        output) are followed; other phases are refused and counted.
+        output) are followed; other phases are refused and counted. Return whether it was
+        followed.
         """
         if self.authority is not None and \
                 not self.authority.phase_allowed(t_s, phase, (ESTOP, FAULT)):
             self.phases_refused += 1
-            return
+            return False
         entering = phase == ESTOP and self.filter.phase != ESTOP
         self.filter.phase = phase
         if entering:
             # Only entering ESTOP latches: a repeated ESTOP message must not undo a re-arm.
             self.emergency_stop(t_s, 'phase ESTOP')
+        return True
 
     def command(self, t_s: float, stamp_s: float, source: str, phase: int, sequence: int,
                 pulse_width_us: Sequence[float], current_ma: Sequence[float],
@@ -286,11 +288,18 @@ class StimulatorCore:
         return self._send({'op': 'stop'})
 
     def rearm(self, t_s: float) -> Tuple[bool, str]:
-        """Clear e-stop and fault latches if it is safe; restart the channel list at zero."""
+        """
+        Clear e-stop and fault latches if it is safe; restart the channel list at zero.
+
+        Armed already (nothing latched): nothing changes, so a re-arm neither cuts the output
+        of a standing patient nor lets it jump back from a restarted channel list.
+        """
         if not self.active:
             return False, 'stimulator is not active'
         if not self.port.alive() or not self.io.connected:
             return False, 'device link is not up'
+        if self.envelope.armed and self._arm_id > 0:
+            return True, 'already armed: nothing latched'
         self.envelope.rearm()
         self._arm_id += 1
         self._sent_output = None
