@@ -11,8 +11,9 @@ that per topic and says whether the configured node publishes alone (docs/contra
 - ``sole``: one publisher, of the configured node; nothing to say;
 - ``absent``: none (or none the subscription matched yet): commands are refused, no alarm;
 - ``contested``: another publisher too (another node, a second endpoint with the configured
-  node's name, or one whose name the graph does not know yet, after a grace for the rmw's
-  discovery of names): an alarm, and the reaction of ``Authority`` below.
+  node's name, one whose name the graph does not know yet, or more matched than the graph
+  shows): the reaction of ``Authority`` below, and an alarm (for a publisher without a known
+  name only after a grace, the time the rmw takes to learn names).
 
 ``Authority`` joins the two watches and the supervisor's liveliness into what the core does:
 whether the output may rise (not while either topic is contested, nor while the supervisor
@@ -72,30 +73,36 @@ class PublisherWatch:
     def _unknown_tolerated(self, now_s: float) -> bool:
         return self._unknown_since_s is not None and now_s - self._unknown_since_s < NAME_GRACE_S
 
-    def foreign(self, now_s: float) -> List[Endpoint]:
+    def others(self) -> List[Endpoint]:
         """Return the publishers that are not the allowed one (a second of its name included)."""
         allowed = [e for e in self.endpoints if e.node == self.allowed_node]
-        others = [e for e in self.endpoints if e.node != self.allowed_node and
-                  not (e.node == UNKNOWN_NODE and self._unknown_tolerated(now_s))]
-        return others + (allowed[1:] if len(allowed) > 1 else [])
+        return [e for e in self.endpoints if e.node != self.allowed_node] + allowed[1:]
+
+    def foreign(self, now_s: float) -> List[Endpoint]:
+        """Return the other publishers, but not one whose name the rmw may still be learning."""
+        tolerated = self._unknown_tolerated(now_s)
+        return [e for e in self.others() if not (tolerated and e.node == UNKNOWN_NODE)]
 
     def sole(self) -> bool:
         """Whether the allowed node is the one publisher, and the subscription matched only it."""
         return (len(self.endpoints) == 1 and self.endpoints[0].node == self.allowed_node
                 and self.matched == 1)
 
+    def _hidden(self) -> bool:
+        return self.matched > max(1, len(self.endpoints))
+
     def contested(self, now_s: float) -> bool:
         """Whether a publisher other than the allowed one is (or may be) in the graph."""
-        return bool(self.foreign(now_s)) or self.matched > max(1, len(self.endpoints))
+        return bool(self.others()) or self._hidden()
 
     def describe(self, now_s: float) -> str:
-        """Return the alarm text, '' when not contested."""
-        if not self.contested(now_s):
-            return ''
+        """Return the alarm text: '' unless a foreign publisher is known (past the name grace)."""
         foreign = self.foreign(now_s)
+        if not foreign and not self._hidden():
+            return ''
         names = ', '.join(sorted({e.node for e in foreign})) or 'one the graph does not show'
-        return (f'{len(self.endpoints)} publishers of {self.topic} (allowed: '
-                f'{self.allowed_node} alone); foreign: {names}')
+        return (f'{max(len(self.endpoints), self.matched)} publishers of {self.topic} '
+                f'(allowed: {self.allowed_node} alone); foreign: {names}')
 
 
 @dataclass(frozen=True)
@@ -148,10 +155,10 @@ class Authority:
 
     def latch_fault(self, now_s: float) -> str:
         """Return the fault to latch under the ``fault`` reaction, or ''."""
-        if self.config.reaction != 'fault' or not self.contested(now_s):
+        if self.config.reaction != 'fault':
             return ''
-        return 'command authority: ' + (self.commands.describe(now_s) or
-                                        self.phases.describe(now_s))
+        alarm = self.commands.describe(now_s) or self.phases.describe(now_s)
+        return f'command authority: {alarm}' if alarm else ''
 
     def phase_allowed(self, now_s: float, phase: int, lowering_phases: Sequence[int]) -> bool:
         """Whether a phase message is followed: always ESTOP/FAULT, others unless contested."""

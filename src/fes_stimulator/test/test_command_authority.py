@@ -61,9 +61,11 @@ def test_an_unknown_name_gets_a_grace_then_is_foreign() -> None:
     auth = authority()
     unknown = Endpoint(UNKNOWN_NODE, 'cc')
     auth.commands.update(1.0, [CONTROLLER, unknown], 2)
-    assert not auth.commands.foreign(1.0)
+    assert not auth.commands.foreign(1.0) and auth.alarm(1.0) == ''
+    assert auth.contested(1.0)                    # but nothing rises meanwhile
     auth.commands.update(1.0 + NAME_GRACE_S, [CONTROLLER, unknown], 2)
     assert auth.commands.foreign(1.0 + NAME_GRACE_S) == [unknown]
+    assert 'stim/command' in auth.alarm(1.0 + NAME_GRACE_S)
 
 
 def test_contested_phases_follow_only_estop_and_fault() -> None:
