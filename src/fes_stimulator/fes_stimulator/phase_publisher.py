@@ -4,6 +4,7 @@ from typing import Tuple
 
 from fes_common.contract import PHASE_LIVELINESS_ASSERT_S
 from fes_common.qos import PHASE_QOS
+from fes_msgs.msg import Phase
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.publisher import Publisher

@@ -132,6 +132,7 @@ class StimulatorNode(Node):
                                                'envelope update and state period, s', True)
         self.diagnostics_period_s = p.declare_float(self, 'diagnostics_period_s', 1.0, 0.1,
                                                     10.0, '/diagnostics period, s', True)
+        parameter_checks.check_finite(self)    # before the envelope's own checks, by name
         self.envelope_config = EnvelopeConfig(
             max_pulse_width_us=[w if m != NO_MUSCLE else 0.0
                                 for w, m in zip(self.max_width, self.muscles)],

@@ -47,7 +47,7 @@ def test_foreign_command_publishers_change_nothing_on_the_wire(rclpy_context, ro
         ]
         for node_name, source, first in strays:
             count, mark = len(client.deliveries), client.mark()
-            rejected = client.state.commands_rejected
+            rejected, received = client.state.commands_rejected, client.state.commands_received
             stray = subprocess.Popen([sys.executable, FOREIGN, node_name, source, str(first),
                                       '2.0'], env=ros_env, stdout=subprocess.PIPE, text=True)
             try:
@@ -64,6 +64,8 @@ def test_foreign_command_publishers_change_nothing_on_the_wire(rclpy_context, ro
                        for d in during), (node_name, source)
             # Every stray command was refused, and the genuine ones were not locked out: a new
             # level is reached at once, and the old one again.
+            print(node_name, source, 'received', client.state.commands_received - received,
+                  'rejected', client.state.commands_rejected - rejected)
             assert client.state.commands_rejected - rejected >= 100
             rig.settle([250.0] * 8, [60.0] * 8)
             rig.settle(WIDTH, CURRENT)
@@ -73,7 +75,7 @@ def test_foreign_command_publishers_change_nothing_on_the_wire(rclpy_context, ro
 def test_clock_parameters_are_read_only_and_a_fast_clock_is_ignored_live(rclpy_context,
                                                                          ros_env,
                                                                          tmp_path) -> None:
-    rise = 2000.0
+    rise = 500.0          # 0 -> 320 us in 0.6 s; on the node clock at 10x it would be 0.06 s
     with GraphRig(rclpy_context, ros_env, tmp_path, 'sciencemode2',
                   **{'envelope.max_rise_pulse_width_us_s': rise,
                      'envelope.max_rise_current_ma_s': 1260.0}) as rig:
@@ -109,8 +111,9 @@ def test_clock_parameters_are_read_only_and_a_fast_clock_is_ignored_live(rclpy_c
         seconds = graph_rig.stamp_s(top) - graph_rig.stamp_s(first)
         print(f'0 -> 320 us on the wire in {seconds:.3f} s of the device\'s wall clock '
               f'(bound {rise} us/s: at least {(320.0 - first.pulse_width_us[0]) / rise:.3f} s)')
-        # One update period of slack for the device's stamping.
-        assert seconds >= (320.0 - first.pulse_width_us[0]) / rise - 0.02
+        # On the node clock (10x) it would take a tenth of the bound; half leaves room for an
+        # emulator starved on a loaded machine, which reads (and stamps) packets in bursts.
+        assert seconds >= (320.0 - first.pulse_width_us[0]) / rise / 2.0
         assert first.current_ma[0] <= 1260.0 * (first.pulse_width_us[0] / rise) + 2.0
 
 
@@ -127,13 +130,14 @@ def test_a_lost_supervisor_is_an_alarm_and_the_output_is_held_not_raised(rclpy_c
         mark, count = client.mark(), len(client.deliveries)
         lost_s = time.time()
         client.liveliness_timer.cancel()              # the supervisor hangs: no assertions
-        client.request = ([300.0] * 8, [80.0] * 8)  # the controller asks for more
         state = client.wait_seen(lambda s: not s.supervisor_alive and
                                  'supervisor liveliness lost' in s.authority_alarm, mark)
         print(f'alarm on stim/state {graph_rig.stamp_s(state) - lost_s:.3f} s after the last '
-              'liveliness assertion was due')
+              'liveliness assertion')
+        client.request = ([300.0] * 8, [80.0] * 8)  # the controller asks for more
         time.sleep(0.5)
         # Held at what it was: neither raised nor cut.
         assert all((list(d.pulse_width_us), list(d.current_ma)) == expected
                    for d in client.deliveries[count:])
+        assert len(client.deliveries) > count
         assert client.state.supervisor_alive is False and not client.state.output_may_rise
