@@ -14,3 +14,7 @@ supervisor:
     # time in STANDING before the automatic calibration, s (the knees are straight when STANDING
     # starts, the hips and trunk still settling; chosen)
     calibration_delay_s: 1.0
+    # standing up that has not straightened both knees within this time is abandoned: alarm and
+    # closed-loop sit-down, s (chosen: the 2 s ramp and 3 s more at its maximum; must exceed the
+    # stand-up ramp time)
+    stand_up_timeout_s: 5.0

@@ -3,6 +3,7 @@ project(fes_msgs)
 
 find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
+find_package(builtin_interfaces REQUIRED)
 find_package(std_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
@@ -16,7 +17,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/StimulationPulses.msg"
   "msg/StimulatorState.msg"
   "srv/RequestTransition.srv"
-  DEPENDENCIES std_msgs
+  DEPENDENCIES builtin_interfaces std_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

@@ -44,6 +44,13 @@ SIT_DOWN_PHASES: Tuple[int, ...] = (BUCKLE1, BUCKLE2, SIT_DOWN)
 STANDING_PHASES: Tuple[int, ...] = (STANDING_UP, STANDING)
 
 
+# The supervisor asserts the liveliness of its `phase` publisher (DDS MANUAL_BY_TOPIC) every
+# PHASE_LIVELINESS_ASSERT_S on a steady clock, offering this lease; a reader that requests the
+# same lease learns within it, in wall time, that the supervisor died or stalled.
+PHASE_LIVELINESS_LEASE_S = 0.3
+PHASE_LIVELINESS_ASSERT_S = 0.05
+
+
 def phase_name(value: int) -> str:
     """Return the name of a phase value, or the number itself for an unknown value."""
     return PHASE_NAMES[value] if 0 <= value < len(PHASE_NAMES) else str(value)

@@ -1,7 +1,9 @@
 """The QoS profiles of the graph: sensor streams, commands, and latched state."""
 
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.qos import qos_profile_sensor_data
+from fes_common.contract import PHASE_LIVELINESS_LEASE_S
+from rclpy.duration import Duration
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile
+from rclpy.qos import qos_profile_sensor_data, ReliabilityPolicy
 
 # Sensor streams: best effort, keep last 5 (a late sample is worth less than the next one).
 SENSOR_QOS: QoSProfile = qos_profile_sensor_data
@@ -20,4 +22,26 @@ LATCHED_QOS = QoSProfile(
     depth=1,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+# The supervisor's `phase`: latched, and alive only while the supervisor asserts it (DDS
+# MANUAL_BY_TOPIC, fes_common.contract.PHASE_LIVELINESS_LEASE_S). The supervisor offers it; a
+# subscriber that must notice a dead supervisor requests it (and then matches no publisher that
+# does not offer it); one that need not (recorder, operator) may keep LATCHED_QOS.
+PHASE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    liveliness=LivelinessPolicy.MANUAL_BY_TOPIC,
+    liveliness_lease_duration=Duration(seconds=PHASE_LIVELINESS_LEASE_S),
+)
+
+# `phase/per_sample`: the supervisor's phase after each joint_states sample, every one of them
+# (reliable, deep enough for a subscriber some samples behind).
+PER_SAMPLE_PHASE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
 )

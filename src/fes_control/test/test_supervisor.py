@@ -2,11 +2,14 @@
 
 import math
 
-from fes_control.controllers.factory import load_config
+from fes_control.controllers.factory import load_config, SCALAR_SPECS
+from fes_control.controllers.params import ControllerConfigError
 from fes_control.controllers.phases import BUCKLE1, BUCKLE2, ESTOP, FAULT, SIT_DOWN, SITTING
 from fes_control.controllers.phases import STANDING, STANDING_UP
 from fes_control.supervisor.state_machine import ACTION_CALIBRATE, ACTION_ESTOP, REQUEST_RESET
 from fes_control.supervisor.state_machine import REQUEST_SIT_DOWN, REQUEST_STAND_UP, Supervisor
+from fes_control.supervisor.state_machine import MAX_SCHEDULE_AHEAD_S, MAX_SCHEDULED_REQUESTS
+from fes_control.supervisor.state_machine import SUPERVISOR_SPECS, supervisor_config
 from fes_control.supervisor.state_machine import SupervisorConfig
 import pytest
 
@@ -195,3 +198,98 @@ def test_a_supervisor_starts_only_sitting_or_standing() -> None:
     assert supervisor.phase == STANDING and supervisor.transitions == []
     with pytest.raises(ValueError, match='BUCKLE2'):
         supervisor.reset(BUCKLE2)
+
+
+def standing_up(supervisor: Supervisor, knee_deg: float = 90.0) -> Supervisor:
+    supervisor.sample(0.0, knees(knee_deg, knee_deg))
+    assert supervisor.request(0.0, REQUEST_STAND_UP)[0]
+    return supervisor
+
+
+def test_stand_up_that_does_not_straighten_the_knees_times_out_into_a_sit_down() -> None:
+    supervisor = standing_up(make_supervisor(stand_up_timeout_s=4.0))
+    for i in range(1, 400):                  # stuck half-way up, 45 deg, until 3.99 s
+        supervisor.sample(i * 0.01, knees(45.0, 47.0))
+    assert supervisor.phase == STANDING_UP and not supervisor.alarms
+    supervisor.sample(4.0, knees(45.0, 47.0))
+    assert supervisor.phase == BUCKLE1 and supervisor.previous_phase == STANDING_UP
+    assert 'stand-up timeout' in supervisor.reason and 'left 45 deg' in supervisor.reason
+    assert supervisor.alarms == [supervisor.reason]
+    assert supervisor.counters['stand_up_timeouts'] == 1
+    # The knees are already past their unlock angles: the controlled descent follows at once.
+    supervisor.sample(4.01, knees(45.0, 47.0))
+    assert supervisor.phase == BUCKLE2
+    supervisor.sample(4.5, knees(86.0, 86.0))
+    assert supervisor.phase == SIT_DOWN
+    supervisor.sample(5.0, knees(88.0, 88.0))
+    assert supervisor.phase == SITTING
+    # A new attempt is allowed, with its own timeout.
+    assert supervisor.request(5.1, REQUEST_STAND_UP)[0]
+    supervisor.sample(6.0, knees(3.0, 3.0))
+    assert supervisor.phase == STANDING and supervisor.counters['stand_up_timeouts'] == 1
+
+
+def test_a_stand_up_that_ends_in_time_has_no_timeout() -> None:
+    supervisor = standing_up(make_supervisor(stand_up_timeout_s=4.0))
+    supervisor.sample(3.99, knees(9.0, 9.0))
+    assert supervisor.phase == STANDING
+    for i in range(400, 1000):
+        supervisor.sample(i * 0.01, knees(4.0, 4.0))
+    assert supervisor.phase == STANDING and not supervisor.alarms
+
+
+@pytest.mark.parametrize('value', [float('nan'), float('inf'), float('-inf')])
+@pytest.mark.parametrize('name', [spec.name for spec in SUPERVISOR_SPECS + SCALAR_SPECS])
+def test_non_finite_supervisor_parameters_are_refused_by_name(name: str, value: float) -> None:
+    with pytest.raises(ControllerConfigError) as error:
+        make_supervisor(**{name: value})
+    assert error.value.name == name and 'finite' in str(error.value)
+
+
+def test_the_stand_up_timeout_must_leave_the_ramp_time_to_finish() -> None:
+    cfg = load_config({'stand_up.left.ramp_time_s': 3.0})
+    supervisor_config(cfg, stand_up_timeout_s=3.5)
+    with pytest.raises(ControllerConfigError) as error:
+        supervisor_config(cfg, stand_up_timeout_s=3.0)
+    assert error.value.name == 'stand_up_timeout_s'
+
+
+def test_a_scheduled_request_applies_at_its_sample_before_the_knee_transitions() -> None:
+    supervisor = make_supervisor()
+    supervisor.sample(0.99, knees(90.0, 90.0))
+    ticket, refused = supervisor.schedule(0.99, 1.0, REQUEST_STAND_UP)
+    assert refused is None and supervisor.phase == SITTING
+    supervisor.watchdog(1.05)                      # between samples: not applied yet
+    assert supervisor.phase == SITTING and ticket not in supervisor.outcomes
+    supervisor.sample(1.0, knees(9.0, 9.0))        # stamped at its time: up, then upright
+    assert supervisor.outcomes[ticket] == (True, STANDING_UP, 'standing up: open-loop ramp')
+    assert [t.phase for t in supervisor.transitions] == [STANDING_UP, STANDING]
+    assert all(t.t_s == 1.0 for t in supervisor.transitions)
+
+
+def test_a_scheduled_request_without_samples_is_applied_by_the_watchdog() -> None:
+    supervisor = standing(make_supervisor(sensor_timeout_s=0.1))
+    ticket, _ = supervisor.schedule(1.0, 1.5, REQUEST_SIT_DOWN)
+    supervisor.watchdog(1.55)
+    assert ticket not in supervisor.outcomes
+    supervisor.watchdog(1.61)                      # samples stale: FAULT, then the request
+    assert supervisor.outcomes[ticket][0] and 'open-loop' in supervisor.outcomes[ticket][2]
+    assert supervisor.phase == FAULT and supervisor.previous_phase == FAULT
+
+
+def test_schedules_that_are_not_finite_too_far_ahead_or_too_many_are_refused() -> None:
+    supervisor = make_supervisor()
+    assert 'not finite' in supervisor.schedule(0.0, float('nan'), REQUEST_STAND_UP)[1]
+    assert 'ahead' in supervisor.schedule(0.0, MAX_SCHEDULE_AHEAD_S + 1.0, REQUEST_STAND_UP)[1]
+    for _ in range(MAX_SCHEDULED_REQUESTS):
+        assert supervisor.schedule(0.0, 1.0, REQUEST_STAND_UP)[1] is None
+    assert 'pending' in supervisor.schedule(0.0, 1.0, REQUEST_STAND_UP)[1]
+    assert supervisor.counters['requests_refused'] == 3
+
+
+def test_a_sample_not_later_than_the_last_is_ignored_and_a_flagged_one_is_a_fault() -> None:
+    supervisor = standing(make_supervisor())
+    supervisor.sample(0.5, knees(3.0, 3.0))        # older than the sample at 1.0 s
+    assert supervisor.counters['samples_out_of_order'] == 1 and supervisor.phase == STANDING
+    supervisor.sample(1.1, knees(3.0, 3.0), problem='sample stamped 5 s ahead of the clock')
+    assert supervisor.phase == FAULT and 'ahead of the clock' in supervisor.reason

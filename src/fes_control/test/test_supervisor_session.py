@@ -6,7 +6,8 @@ from fes_control.controllers.factory import load_config
 from fes_control.controllers.phases import BUCKLE1, BUCKLE2, SIT_DOWN, SITTING, STANDING
 from fes_control.controllers.phases import STANDING_UP
 from fes_control.supervisor.session_controller import ScriptedRequest, SessionController
-from fes_control.supervisor.state_machine import REQUEST_STAND_UP, SupervisorConfig
+from fes_control.supervisor.state_machine import REQUEST_STAND_UP, supervisor_config
+from fes_control.supervisor.state_machine import SupervisorConfig
 import numpy as np
 
 
@@ -36,7 +37,8 @@ def test_a_scripted_session_runs_through_every_phase_with_one_source_per_phase()
         velocities = {'knee_left': math.radians(velocity), 'knee_right': math.radians(velocity)}
         pulse_width, _ = session.step(t, angles, velocities)
         peak = np.maximum(peak, pulse_width)
-        sources.setdefault(session.phase, set()).add(session.source)
+        # The output was computed in the phase of the previous sample (the graph's order).
+        sources.setdefault(session.switch.phase, set()).add(session.source)
     phases = [item.phase for item in session.supervisor.transitions]
     assert phases == [STANDING_UP, STANDING, BUCKLE1, BUCKLE2, SIT_DOWN, SITTING]
     assert sources[STANDING_UP] == {'stand_up_ramp'}
@@ -64,3 +66,30 @@ def test_a_session_can_start_standing_with_the_end_of_the_stand_up_ramp() -> Non
     assert session.phase == BUCKLE1
     session.reset()
     assert session.phase == STANDING and session.source == 'pid'
+
+
+def test_the_phase_decided_on_a_sample_applies_from_the_next_sample() -> None:
+    cfg = load_config({})
+    session = SessionController(cfg, SupervisorConfig(sit_down=cfg.groups['sit_down']),
+                                [ScriptedRequest(1.0, REQUEST_STAND_UP)])
+    seated = {'knee_left': math.radians(90.0), 'knee_right': math.radians(90.0)}
+    still = {'knee_left': 0.0, 'knee_right': 0.0}
+    session.step(0.99, seated, still)
+    session.step(1.0, seated, still)             # the request is applied on this sample ...
+    assert session.phase == STANDING_UP and session.source == 'idle'
+    session.step(1.01, seated, still)            # ... and its controller runs from the next
+    assert session.source == 'stand_up_ramp'
+
+
+def test_a_stand_up_that_times_out_sits_the_patient_down_closed_loop() -> None:
+    cfg = load_config({})
+    session = SessionController(cfg, supervisor_config(cfg, stand_up_timeout_s=3.0),
+                                [ScriptedRequest(0.1, REQUEST_STAND_UP)])
+    stuck = {'knee_left': math.radians(50.0), 'knee_right': math.radians(50.0)}
+    still = {'knee_left': 0.0, 'knee_right': 0.0}
+    for i in range(320):
+        pulse_width, _ = session.step(i * 0.01, stuck, still)
+    assert session.phase == BUCKLE2 and session.source == 'onzoff'
+    assert 'stand-up timeout' in session.supervisor.transitions[-2].reason
+    # ONZOFF brakes a still knee half-way down (below its switching curve: OFF, hamstrings).
+    assert pulse_width[0] < 320.0

@@ -6,7 +6,8 @@ without ROS.
 
 Requests come from a script of (time, request) pairs, and optionally SIT_DOWN a set time after
 STANDING is reached; everything else (thresholds, faults, bumpless switching) is the same code the
-supervisor and controller nodes run.
+supervisor and controller nodes run, in the same order as the lockstep graph (docs/contracts.md):
+the phase the supervisor decides on a sample applies from the next sample on.
 """
 
 from dataclasses import dataclass
@@ -62,7 +63,10 @@ class SessionController:
             self.supervisor.reset()
             self.switch.reset()
         self.supervisor.on_stimulator_state(0.0, None, False, True)
-        self._pending = list(self.script)
+        self._tickets = {}
+        for item in self.script:
+            ticket, _ = self.supervisor.schedule(item.t_s, item.t_s, item.request)
+            self._tickets[ticket] = item
         self._standing_since: Optional[float] = None
         self._sat = False
         self.log: List[Tuple[float, str, str]] = []
@@ -73,18 +77,18 @@ class SessionController:
 
     def step(self, t_s: float, angles_rad: Mapping[str, float],
              velocities_rad_s: Mapping[str, float]) -> Tuple[np.ndarray, np.ndarray]:
-        """Feed the sample to the supervisor, then run the controller of its phase."""
-        while self._pending and self._pending[0].t_s <= t_s:
-            item = self._pending.pop(0)
-            accepted, _, message = self.supervisor.request(t_s, item.request)
-            self.log.append((t_s, 'request', f'{item.request}: {accepted}, {message}'))
-        self.supervisor.on_joint_sample(t_s, angles_rad)
-        self.supervisor.tick(t_s)
-        self._auto_sit(t_s)
-        self.supervisor.drain_actions()  # calibration and e-stop forwarding need a graph
+        """Run the controller of the phase decided on the previous sample, then the supervisor."""
         self.switch.set_phase(self.supervisor.phase, self.supervisor.previous_phase,
                               self.supervisor.stimulator_blocked)
-        return self.switch.step(t_s, angles_rad, velocities_rad_s)
+        output = self.switch.step(t_s, angles_rad, velocities_rad_s)
+        self.supervisor.sample(t_s, angles_rad)
+        for ticket in sorted(set(self._tickets) & set(self.supervisor.outcomes)):
+            item = self._tickets.pop(ticket)
+            accepted, _, message = self.supervisor.outcomes.pop(ticket)
+            self.log.append((t_s, 'request', f'{item.request}: {accepted}, {message}'))
+        self._auto_sit(t_s)
+        self.supervisor.drain_actions()  # calibration and e-stop forwarding need a graph
+        return output
 
     def _auto_sit(self, t_s: float) -> None:
         if self.supervisor.phase != STANDING:

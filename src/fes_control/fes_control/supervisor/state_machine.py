@@ -4,11 +4,14 @@ The phase supervisor as a pure state machine (no ROS).
 The phases of fes_msgs/Phase, the transitions of 002's application program, and the fault
 behaviour of the README's safety table.
 
-Transitions (t is the caller's clock, seconds):
+Transitions (t is the caller's clock, seconds; the nodes pass a sample's stamp):
 - SITTING --STAND_UP request (knee signals valid, stimulator neither faulted nor e-stopped)-->
   STANDING_UP --both knees at or below ``upright_knee_deg``--> STANDING, with a calibration
   request ``calibration_delay_s`` later, once the hips and trunk have settled too (002 II.D:
   "Once the subject reaches the standing position an automatic calibration is made").
+- STANDING_UP --knees not upright within ``stand_up_timeout_s``--> BUCKLE1 with an alarm: the
+  stand-up has failed and the patient, part-way up, is sat down by the closed-loop sit-down
+  controller rather than held at the full stand-up pattern or dropped.
 - STANDING or STANDING_UP --SIT_DOWN request--> BUCKLE1 --each leg at its unlock angle--> BUCKLE2
   --each leg at its seat angle--> SIT_DOWN --after the SitDown ramp time--> SITTING. Each leg
   moves through the stages on its own knee (sit_down.SitDownStages, shared with the controllers);
@@ -23,13 +26,19 @@ Transitions (t is the caller's clock, seconds):
   holding the standing pattern, a SIT_DOWN request starts the closed-loop sit-down if the knee
   signals are valid again, and the open-loop ramp-down (FAULT after FAULT) if not. RESET leaves
   FAULT for SITTING only once no standing pattern is held and the ramp-down is over.
+
+Order within one sample (``sample``): the requests scheduled at or before the sample's time, then
+the knee transitions, then the timed ones (stand-up timeout, SitDown ramp end, calibration). So
+the phase after a sample depends only on the samples and the schedule, never on when a message
+happened to arrive; docs/contracts.md says from which sample the controller applies it.
 """
 
 from dataclasses import dataclass, field
 import math
 from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
-from fes_control.controllers.params import LEGS, ParamSpec
+from fes_control.controllers.factory import ControllerConfig, SCALAR_SPECS
+from fes_control.controllers.params import check_value, ControllerConfigError, LEGS, ParamSpec
 from fes_control.controllers.phases import BUCKLE1, BUCKLE2, ESTOP, FAULT, NAMES, SIT_DOWN
 from fes_control.controllers.phases import SITTING, STANDING
 from fes_control.controllers.phases import STANDING_PHASES, STANDING_UP
@@ -58,7 +67,14 @@ SUPERVISOR_SPECS = (
     ParamSpec('calibration_delay_s', 1.0, 0.0, 10.0,
               'time in STANDING before the automatic calibration, s (the knees are straight '
               'when STANDING starts, the hips and trunk still settling; chosen)'),
+    ParamSpec('stand_up_timeout_s', 5.0, 1.0, 30.0,
+              'standing up that has not straightened both knees within this time is abandoned: '
+              'alarm and closed-loop sit-down, s (chosen: the 2 s ramp and 3 s more at its '
+              'maximum; must exceed the stand-up ramp time)'),
 )
+# Pending scheduled requests a supervisor keeps at most, and how far ahead one may be scheduled.
+MAX_SCHEDULED_REQUESTS = 8
+MAX_SCHEDULE_AHEAD_S = 60.0
 KNEES = tuple(f'knee_{leg}' for leg in LEGS)
 
 
@@ -72,9 +88,36 @@ class SupervisorConfig:
     knee_min_deg: float = -20.0
     knee_max_deg: float = 140.0
     calibration_delay_s: float = 1.0
+    stand_up_timeout_s: float = 5.0
     fallback_ramp_down_s: float = 1.5
+    stand_up_ramp_s: float = 2.0
     calibrate_on_standing: bool = True
     monitored_signals: Sequence[str] = KNEES
+
+    def __post_init__(self) -> None:
+        """Refuse NaN, infinity and out-of-range values, naming the parameter."""
+        specs = {spec.name: spec for spec in SUPERVISOR_SPECS + SCALAR_SPECS}
+        for name, spec in specs.items():
+            setattr(self, name, check_value(name, getattr(self, name), spec))
+        ramp = self.stand_up_ramp_s
+        if isinstance(ramp, bool) or not isinstance(ramp, (int, float)) \
+                or not math.isfinite(ramp) or ramp <= 0.0:
+            raise ControllerConfigError('stand_up.ramp_time_s', f'expected a positive number, '
+                                        f'got {ramp!r}')
+        if self.stand_up_timeout_s <= ramp:
+            raise ControllerConfigError(
+                'stand_up_timeout_s', f'{self.stand_up_timeout_s} s must exceed the stand-up '
+                f'ramp time ({ramp} s): the ramp must be allowed to finish')
+        if self.knee_min_deg >= self.upright_knee_deg:
+            raise ControllerConfigError('knee_min_deg', f'{self.knee_min_deg} must be below '
+                                        f'upright_knee_deg ({self.upright_knee_deg})')
+
+
+def supervisor_config(controllers: ControllerConfig, **values: object) -> SupervisorConfig:
+    """Return the supervisor's configuration from the controllers' and its own parameters."""
+    ramp = max(controllers.groups['stand_up'][leg]['ramp_time_s'] for leg in LEGS)
+    return SupervisorConfig(sit_down=controllers.groups['sit_down'], stand_up_ramp_s=ramp,
+                            fallback_ramp_down_s=controllers.fallback_ramp_down_s, **values)
 
 
 @dataclass
@@ -85,6 +128,15 @@ class Transition:
     phase: int
     previous_phase: int
     reason: str
+
+
+@dataclass
+class ScheduledRequest:
+    """A RequestTransition to apply at the first sample stamped at or after ``at_s``."""
+
+    at_s: float
+    kind: int
+    ticket: int
 
 
 @dataclass
@@ -141,6 +193,14 @@ class Supervisor:
         self.transitions: List[Transition] = []
         self.actions: List[str] = []
         self.alarms: List[str] = []
+        self.scheduled: List[ScheduledRequest] = []
+        self.outcomes: Dict[int, Tuple[bool, int, str]] = {}
+        self._tickets = 0
+        self.last_knees_deg: Dict[str, float] = {}
+        self.counters = dict.fromkeys(
+            ('samples', 'samples_out_of_order', 'requests_accepted', 'requests_refused',
+             'stand_up_timeouts'), 0)
+        self.last_refusal = ''
 
     # -- state -----------------------------------------------------------------------------
     @property
@@ -176,7 +236,46 @@ class Supervisor:
 
     # -- inputs ----------------------------------------------------------------------------
     def request(self, t_s: float, kind: int) -> Tuple[bool, int, str]:
-        """Handle a RequestTransition; return (accepted, phase after, message)."""
+        """Handle a RequestTransition now; return (accepted, phase after, message)."""
+        outcome = self._request(t_s, kind)
+        if outcome[0]:
+            self.counters['requests_accepted'] += 1
+        else:
+            self.counters['requests_refused'] += 1
+            self.last_refusal = outcome[2]
+        return outcome
+
+    def schedule(self, now_s: float, at_s: float, kind: int) -> Tuple[int, Optional[str]]:
+        """
+        Queue a request for the first sample stamped at or after ``at_s``.
+
+        Return (ticket, None), the outcome appearing in ``outcomes[ticket]`` once applied, or
+        (ticket, why it was refused at once: too many pending, too far ahead, not finite).
+        """
+        self._tickets += 1
+        ticket = self._tickets
+        problem = None
+        if not math.isfinite(at_s):
+            problem = f'request time {at_s} is not finite'
+        elif at_s - now_s > MAX_SCHEDULE_AHEAD_S:
+            problem = f'request time {at_s - now_s:.1f} s ahead (at most {MAX_SCHEDULE_AHEAD_S} s)'
+        elif len(self.scheduled) >= MAX_SCHEDULED_REQUESTS:
+            problem = f'{len(self.scheduled)} requests already pending'
+        if problem is not None:
+            self.counters['requests_refused'] += 1
+            self.last_refusal = f'{REQUEST_NAMES.get(kind, kind)} refused: {problem}'
+            return ticket, self.last_refusal
+        self.scheduled.append(ScheduledRequest(at_s, kind, ticket))
+        return ticket, None
+
+    def _apply_scheduled(self, t_s: float, due_s: float) -> None:
+        """Apply, in order, every scheduled request whose time is at or before ``due_s``."""
+        due = [item for item in self.scheduled if item.at_s <= due_s]
+        self.scheduled = [item for item in self.scheduled if item.at_s > due_s]
+        for item in due:
+            self.outcomes[item.ticket] = self.request(t_s, item.kind)
+
+    def _request(self, t_s: float, kind: int) -> Tuple[bool, int, str]:
         name = REQUEST_NAMES.get(kind)
         if name is None:
             return False, self.phase, f'unknown request {kind}'
@@ -238,9 +337,39 @@ class Supervisor:
         if self.phase != ESTOP:
             self._enter(t_s, ESTOP, reason)
 
-    def on_joint_sample(self, t_s: float, angles_rad: Mapping[str, float]) -> None:
+    def sample(self, t_s: float, angles_rad: Mapping[str, float],
+               problem: Optional[str] = None) -> None:
+        """
+        Take one joint_states sample stamped ``t_s``: what the nodes and a batch call per sample.
+
+        The scheduled requests due by ``t_s``, then the knee transitions, then the timed ones. A
+        sample not later than the previous one is ignored (counted); ``problem`` marks a sample
+        the caller found unusable (e.g. stamped in the future).
+        """
+        if self.last_sample_t is not None and t_s <= self.last_sample_t:
+            self.counters['samples_out_of_order'] += 1
+            return
+        self.counters['samples'] += 1
+        self._apply_scheduled(t_s, t_s)
+        self.on_joint_sample(t_s, angles_rad, problem)
+        self.tick(t_s)
+
+    def watchdog(self, t_s: float) -> None:
+        """
+        Between samples (a timer): the stale check, and requests overdue for want of a sample.
+
+        A scheduled request whose time passed more than ``sensor_timeout_s`` ago without a
+        sample is applied now (the samples have stopped: it meets the sensor fault).
+        """
+        self._check_stale(t_s)
+        self._apply_scheduled(t_s, t_s - self.cfg.sensor_timeout_s)
+
+    def on_joint_sample(self, t_s: float, angles_rad: Mapping[str, float],
+                        problem: Optional[str] = None) -> None:
         """Take one joint_states sample: validity, then the knee-angle transitions."""
-        problem = knee_sample_problem(angles_rad, self.cfg.knee_min_deg, self.cfg.knee_max_deg)
+        if problem is None:
+            problem = knee_sample_problem(angles_rad, self.cfg.knee_min_deg,
+                                          self.cfg.knee_max_deg)
         self.faults.sample_problem = problem
         if problem is not None:
             self._check_sensor_fault(t_s)
@@ -250,6 +379,7 @@ class Supervisor:
             self._check_sensor_fault(t_s)
             return
         knees = {leg: math.degrees(float(angles_rad[f'knee_{leg}'])) for leg in LEGS}
+        self.last_knees_deg = knees
         if self.phase == STANDING_UP and all(
                 knee <= self.cfg.upright_knee_deg for knee in knees.values()):
             self._enter(t_s, STANDING, 'upright: both knees at or below '
@@ -285,12 +415,11 @@ class Supervisor:
             self.alarms.append(f'stimulator fault while holding the standing pattern: {fault}')
 
     def tick(self, t_s: float) -> None:
-        """Check for a stale knee signal and end the SitDown ramp; call periodically."""
-        if self.last_sample_t is not None and self.faults.sample_problem is None \
-                and t_s - self.last_sample_t > self.cfg.sensor_timeout_s:
-            self.faults.sample_problem = \
-                f'knee samples stale ({t_s - self.last_sample_t:.3f} s since the last)'
-        self._check_sensor_fault(t_s)
+        """Run the timed checks: stale signal, stand-up timeout, SitDown ramp end, calibration."""
+        self._check_stale(t_s)
+        if self.phase == STANDING_UP and self.entered_t is not None \
+                and t_s - self.entered_t >= self.cfg.stand_up_timeout_s:
+            self._stand_up_timed_out(t_s)
         if self.calibration_due and self.phase == STANDING and self.entered_t is not None \
                 and t_s - self.entered_t >= self.cfg.calibration_delay_s:
             self.calibration_due = False
@@ -298,6 +427,22 @@ class Supervisor:
         if self.phase == SIT_DOWN and self.entered_t is not None \
                 and t_s - self.entered_t >= self.sit_down_ramp_s:
             self._enter(t_s, SITTING, 'SitDown ramp complete')
+
+    def _check_stale(self, t_s: float) -> None:
+        if self.last_sample_t is not None and self.faults.sample_problem is None \
+                and t_s - self.last_sample_t > self.cfg.sensor_timeout_s:
+            self.faults.sample_problem = \
+                f'knee samples stale ({t_s - self.last_sample_t:.3f} s since the last)'
+        self._check_sensor_fault(t_s)
+
+    def _stand_up_timed_out(self, t_s: float) -> None:
+        knees = ', '.join(f'{leg} {self.last_knees_deg[leg]:.0f} deg'
+                          for leg in LEGS if leg in self.last_knees_deg)
+        message = f'stand-up timeout: knees not upright after ' \
+            f'{self.cfg.stand_up_timeout_s:g} s ({knees}): closed-loop sit-down, alarm'
+        self.counters['stand_up_timeouts'] += 1
+        self.alarms.append(message)
+        self._enter(t_s, BUCKLE1, message)
 
     def _check_sensor_fault(self, t_s: float) -> None:
         problem = self.sensor_fault

@@ -1,0 +1,20 @@
+"""The /diagnostics status of the supervisor and controller nodes (diagnostic_msgs, no rclpy)."""
+
+from typing import Mapping
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+OK = DiagnosticStatus.OK
+WARN = DiagnosticStatus.WARN
+ERROR = DiagnosticStatus.ERROR
+
+
+def diagnostic_array(stamp: Time, name: str, level: bytes, message: str,
+                     values: Mapping[str, object]) -> DiagnosticArray:
+    """Return a DiagnosticArray with one status: ``values`` as key/value strings, in order."""
+    status = DiagnosticStatus(level=level, name=name, message=message, hardware_id='')
+    status.values = [KeyValue(key=key, value=str(value)) for key, value in values.items()]
+    array = DiagnosticArray(status=[status])
+    array.header.stamp = stamp
+    return array

@@ -1,0 +1,167 @@
+"""
+How the controller follows the supervisor; plain Python, no ROS (docs/contracts.md).
+
+Which phase applies to a sample, and what to do when the supervisor is lost.
+
+Order. The supervisor publishes, for every joint_states sample it processes, the phase in force
+after that sample (``phase/per_sample``, stamped with the sample's stamp). In lockstep the phase
+decided on sample k applies from the first later sample on: before running a sample the
+controller waits until the supervisor has answered the sample it ran before, then applies the
+newest answer stamped before this sample. So the phase a sample runs in depends on the samples
+alone, not on which message happened to arrive first. In real time nothing waits: each
+transition on ``phase`` applies on arrival.
+
+Loss. The supervisor asserts the liveliness of ``phase`` (DDS MANUAL_BY_TOPIC); a dead or stalled
+supervisor is lost within the lease. The reaction is that of a sensor fault in the same phase,
+the supervisor's plausibility checks being gone with it:
+- standing up, standing, or FAULT holding the standing pattern: hold the standing pattern
+  open-loop for ``lost_hold_s``, then ramp every channel to zero over ``ramp_down_s`` (nobody
+  is left to ask for a sit-down);
+- sitting down, or FAULT ramping down: the open-loop ramp of every channel to zero;
+- sitting, ESTOP, or a stimulator fault: zero; nothing new starts.
+The supervisor is followed again once it is alive: at once if the reaction was zero; while
+holding, unless it says SITTING (a restarted supervisor that does not know the patient stands);
+once ramping, when the ramp is over (ESTOP at any time).
+"""
+
+from collections import deque
+from dataclasses import dataclass
+from typing import Deque, Dict, Optional, Tuple
+
+from fes_control.controllers.phases import ESTOP, FAULT, NAMES, SIT_DOWN_PHASES, SITTING
+from fes_control.controllers.phases import STANDING_PHASES
+
+# The newest per-sample answers kept: the lockstep graph runs the supervisor at most a few
+# samples ahead of the controller.
+VERDICT_HISTORY = 200
+
+REACTION_HOLD = 'hold'
+REACTION_RAMP_DOWN = 'ramp_down'
+REACTION_ZERO = 'zero'
+
+
+@dataclass
+class Verdict:
+    """The supervisor's phase after one sample (``phase/per_sample``)."""
+
+    stamp_ns: int
+    phase: int
+    previous_phase: int
+
+
+@dataclass
+class Loss:
+    """The reaction to a lost supervisor, from the phase it was lost in."""
+
+    reaction: str
+    since_s: float
+    interrupted: int                 # the phase whose fallback runs (the one FAULT interrupted)
+    ramp_since_s: Optional[float] = None
+
+
+def interrupted_phase(phase: int, previous_phase: int) -> int:
+    """Return the phase a loss interrupts: in FAULT, the phase the fault interrupted."""
+    return previous_phase if phase == FAULT else phase
+
+
+def loss_reaction(interrupted: int) -> str:
+    """Return the reaction to losing the supervisor while in phase ``interrupted``."""
+    if interrupted in STANDING_PHASES:
+        return REACTION_HOLD
+    if interrupted in SIT_DOWN_PHASES or interrupted == FAULT:
+        return REACTION_RAMP_DOWN
+    return REACTION_ZERO
+
+
+class PhaseFollower:
+    """The phase the controller runs, from ``phase``, ``phase/per_sample`` and liveliness."""
+
+    def __init__(self, lockstep: bool, lost_hold_s: float, ramp_down_s: float) -> None:
+        self.lockstep = lockstep
+        self.lost_hold_s = lost_hold_s
+        self.ramp_down_s = ramp_down_s
+        self.phase = SITTING            # the supervisor's phase, as it applies to the samples
+        self.previous_phase = SITTING
+        self.verdicts: Deque[Verdict] = deque(maxlen=VERDICT_HISTORY)
+        self.newest_verdict_ns: Optional[int] = None
+        self.last_sample_ns: Optional[int] = None
+        self.alive = False
+        self.seen_alive = False
+        self.loss: Optional[Loss] = None
+        self.last_loss = ''
+        self.counters: Dict[str, int] = dict.fromkeys(
+            ('supervisor_losses', 'supervisor_returns', 'verdicts', 'verdicts_out_of_order'), 0)
+
+    # -- inputs ----------------------------------------------------------------------------
+    def on_phase(self, phase: int, previous_phase: int) -> None:
+        """Take a transition from ``phase`` (in lockstep only until the first per-sample one)."""
+        if not self.lockstep or self.newest_verdict_ns is None:
+            self.phase, self.previous_phase = phase, previous_phase
+
+    def on_verdict(self, stamp_ns: int, phase: int, previous_phase: int) -> None:
+        """Take the supervisor's phase after the sample stamped ``stamp_ns``."""
+        if self.newest_verdict_ns is not None and stamp_ns <= self.newest_verdict_ns:
+            self.counters['verdicts_out_of_order'] += 1
+            return
+        self.counters['verdicts'] += 1
+        self.newest_verdict_ns = stamp_ns
+        self.verdicts.append(Verdict(stamp_ns, phase, previous_phase))
+
+    def on_liveliness(self, t_s: float, alive: bool) -> None:
+        """Take a liveliness change of the supervisor's ``phase`` publisher."""
+        if alive:
+            if self.loss is not None and not self.alive:
+                self.counters['supervisor_returns'] += 1
+            self.alive = self.seen_alive = True
+            return
+        if self.alive and self.loss is None:
+            interrupted = interrupted_phase(self.phase, self.previous_phase)
+            self.loss = Loss(loss_reaction(interrupted), t_s, interrupted)
+            self.counters['supervisor_losses'] += 1
+            self.last_loss = f'supervisor lost in {NAMES.get(self.phase, self.phase)}: ' \
+                f'{self.loss.reaction.replace("_", " ")}'
+        self.alive = False
+
+    # -- sequencing ------------------------------------------------------------------------
+    def ready(self) -> bool:
+        """Return False while a lockstep sample must wait for the supervisor's answer."""
+        if not self.lockstep or not self.alive or self.loss is not None:
+            return True
+        if self.last_sample_ns is None:
+            return True
+        newest = self.newest_verdict_ns
+        return newest is not None and newest >= self.last_sample_ns
+
+    def for_sample(self, stamp_ns: int, t_s: float) -> Tuple[int, int]:
+        """Return the (phase, previous) the controller runs the sample stamped ``stamp_ns`` in."""
+        self.last_sample_ns = stamp_ns
+        if self.lockstep:
+            while self.verdicts and self.verdicts[0].stamp_ns < stamp_ns:
+                verdict = self.verdicts.popleft()
+                self.phase, self.previous_phase = verdict.phase, verdict.previous_phase
+        return self.effective(t_s)
+
+    def effective(self, t_s: float) -> Tuple[int, int]:
+        """Return the (phase, previous) the switch runs at ``t_s``, loss reaction included."""
+        loss = self.loss
+        if loss is None:
+            return self.phase, self.previous_phase
+        if loss.reaction == REACTION_HOLD and t_s - loss.since_s >= self.lost_hold_s:
+            loss.reaction, loss.ramp_since_s = REACTION_RAMP_DOWN, t_s
+        if loss.reaction == REACTION_RAMP_DOWN and loss.ramp_since_s is None:
+            loss.ramp_since_s = t_s
+        if self.alive and self._may_follow_again(loss, t_s):
+            self.loss = None
+            return self.phase, self.previous_phase
+        if loss.reaction == REACTION_HOLD:
+            return FAULT, loss.interrupted
+        if loss.reaction == REACTION_RAMP_DOWN:
+            return FAULT, FAULT
+        return SITTING, SITTING
+
+    def _may_follow_again(self, loss: Loss, t_s: float) -> bool:
+        if loss.reaction == REACTION_ZERO or self.phase == ESTOP:
+            return True
+        if loss.reaction == REACTION_HOLD:
+            return self.phase != SITTING
+        return t_s - loss.ramp_since_s >= self.ramp_down_s
