@@ -335,6 +335,7 @@ class ControllerNode(Node):
             'controller_phase': NAMES[self.switch.phase],
             'previous_phase': NAMES[self.switch.previous_phase],
             'supervisor_alive': follower.alive, 'phase_publishers': self.phase_publishers,
+            'per_sample_publishers': self.count_publishers('phase/per_sample'),
             'loss_reaction': loss.reaction if loss is not None else '',
             'last_loss': follower.last_loss, 'stimulator_blocked': self.stimulator_blocked,
             'lockstep': self.lockstep, 'last_rejection': self.last_rejection,

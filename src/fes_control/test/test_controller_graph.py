@@ -22,6 +22,8 @@ import pytest
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -44,6 +46,8 @@ class Probe(Node):
         self.knee_deg = 90.0
         self.knee_velocity_deg_s = 0.0
         self.publishing = True
+        self.sim_stamp_ns: Optional[int] = None    # stamp samples on sim time from here
+        self.clock: Optional[object] = None        # ... and publish /clock before each
         self.phases: List[Phase] = []
         self.commands: List[StimulationCommand] = []
         self.sample_stamps: List[int] = []
@@ -66,6 +70,11 @@ class Probe(Node):
             return
         msg = JointState(name=JOINTS)
         msg.header.stamp = self.get_clock().now().to_msg()
+        if self.sim_stamp_ns is not None:
+            self.sim_stamp_ns += 10_000_000
+            msg.header.stamp = Time(nanoseconds=self.sim_stamp_ns).to_msg()
+            if self.clock is not None:
+                self.clock.publish(Clock(clock=msg.header.stamp))
         angle = math.radians(self.knee_deg)
         velocity = math.radians(self.knee_velocity_deg_s)
         msg.position = [0.0, angle, 0.0, 0.0, angle, 0.0]
@@ -220,7 +229,8 @@ def test_goniometer_stale_while_sitting_down_ramps_down(graph: Probe) -> None:
     assert wait_for(lambda: graph.last_command().pulse_width_us[0] == pytest.approx(160.0),
                     TIMEOUT_S)
     assert graph.last_command().source == 'onzoff'
-    assert graph.phases[-2].phase == BUCKLE1
+    # (A reader may miss BUCKLE1 on the latched, depth-1 phase: BUCKLE2 names it.)
+    assert graph.phases[-1].phase == BUCKLE2 and graph.phases[-1].previous_phase == BUCKLE1
     graph.publishing = False
     assert wait_for(lambda: graph.phase() == FAULT, TIMEOUT_S)
     assert graph.phases[-1].previous_phase == BUCKLE2
@@ -248,10 +258,8 @@ def test_bad_parameter_stops_the_controller_with_its_name(ros_env: Dict[str, str
 def test_supervisor_on_sim_time_waits_for_the_clock(rclpy_context: Context,
                                                     ros_env: Dict[str, str], tmp_path) -> None:
     """Samples before the first /clock are not timed at zero (no false stale fault later)."""
-    from rosgraph_msgs.msg import Clock
-
     probe = Probe(rclpy_context)
-    clock = probe.create_publisher(Clock, '/clock', 10)
+    probe.sim_stamp_ns = 100 * 10**9           # samples on sim time, /clock not yet running
     with SpinningExecutor(rclpy_context, [probe]), \
             NodeProcess('fes_control', 'supervisor', ros_env,
                         ['-p', 'use_sim_time:=true', '-p', 'sensor_timeout_s:=0.5'],
@@ -260,10 +268,8 @@ def test_supervisor_on_sim_time_waits_for_the_clock(rclpy_context: Context,
         assert wait_for(lambda: probe.phase() == SITTING, TIMEOUT_S)
         refused = probe.request(RequestTransition.Request.STAND_UP)
         assert not refused.accepted and 'no knee sample' in refused.message
-        sim = Clock()
-        sim.clock.sec = 100
-        clock.publish(sim)
-        # Sim time now runs (held at 100 s): samples count, and none is stale at 100 s.
+        probe.clock = probe.create_publisher(Clock, '/clock', 10)
+        # Sim time now runs with the samples: they count, and none is stale.
         assert wait_for(lambda: probe.request(RequestTransition.Request.STAND_UP).accepted,
                         TIMEOUT_S)
         assert wait_for(lambda: probe.phase() == STANDING_UP, TIMEOUT_S)
