@@ -59,3 +59,13 @@ def test_a_bad_strategy_fails_by_name() -> None:
     with pytest.raises(ControllerConfigError) as error:
         load_config({'sit_down_strategy': 'onzof'})
     assert error.value.name == 'sit_down_strategy'
+
+
+def test_every_controller_parameter_refuses_nan_and_infinity_by_name() -> None:
+    keys = [key for group, specs in GROUPS.items() for key in all_keys(group, specs)]
+    keys += [spec.name for spec in SCALAR_SPECS]
+    for key in keys:
+        for value in (float('nan'), float('inf'), float('-inf')):
+            with pytest.raises(ControllerConfigError) as error:
+                load_config({key: value})
+            assert error.value.name == key and 'finite' in str(error.value)

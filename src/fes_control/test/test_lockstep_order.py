@@ -203,7 +203,7 @@ def phase_row(msg: Phase) -> tuple:
 
 
 def batch_run() -> Tuple[List[np.ndarray], List[str]]:
-    """The same scenario through the batch SessionController (no ROS)."""
+    """Run the same scenario through the batch SessionController (no ROS)."""
     cfg = load_config(PARAMS)
     session = SessionController(
         cfg, supervisor_config(cfg, stand_up_timeout_s=STAND_UP_TIMEOUT_S),

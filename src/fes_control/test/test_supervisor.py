@@ -6,10 +6,11 @@ from fes_control.controllers.factory import load_config, SCALAR_SPECS
 from fes_control.controllers.params import ControllerConfigError
 from fes_control.controllers.phases import BUCKLE1, BUCKLE2, ESTOP, FAULT, SIT_DOWN, SITTING
 from fes_control.controllers.phases import STANDING, STANDING_UP
-from fes_control.supervisor.state_machine import ACTION_CALIBRATE, ACTION_ESTOP, REQUEST_RESET
-from fes_control.supervisor.state_machine import REQUEST_SIT_DOWN, REQUEST_STAND_UP, Supervisor
+from fes_control.supervisor.state_machine import ACTION_CALIBRATE, ACTION_ESTOP
 from fes_control.supervisor.state_machine import MAX_SCHEDULE_AHEAD_S, MAX_SCHEDULED_REQUESTS
-from fes_control.supervisor.state_machine import SUPERVISOR_SPECS, supervisor_config
+from fes_control.supervisor.state_machine import REQUEST_RESET, REQUEST_SIT_DOWN
+from fes_control.supervisor.state_machine import REQUEST_STAND_UP, Supervisor
+from fes_control.supervisor.state_machine import supervisor_config, SUPERVISOR_SPECS
 from fes_control.supervisor.state_machine import SupervisorConfig
 import pytest
 

@@ -83,8 +83,8 @@ def test_a_dead_supervisor_is_not_waited_for() -> None:
     (FAULT, SITTING, 'idle'),
     (ESTOP, STANDING, 'idle'),
 ])
-def test_losing_the_supervisor_runs_the_fallback_of_its_phase(phase: int, previous: int,
-                                                             source: str) -> None:
+def test_losing_the_supervisor_runs_the_fallback_of_its_phase(
+        phase: int, previous: int, source: str) -> None:
     f = follower(phase=phase, previous=previous)
     switch = PhaseSwitch(load_config({}))
     f.on_liveliness(1.0, False)

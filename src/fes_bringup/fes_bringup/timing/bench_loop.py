@@ -32,16 +32,18 @@ from fes_bringup.timing.proc_stats import cpu_seconds
 from fes_bringup.timing.pty_device import TimedDevice, TimedReader
 from fes_bringup.timing.sample_matching import LatencyFigures, SampleMatcher
 from fes_common.config import config_path
+from fes_common.contract import PHASE_LIVELINESS_ASSERT_S
 from fes_common.domains import DomainLease, isolated_ros_environment
 from fes_common.host import describe_machine
 from fes_common.processes import NodeProcess, stop_all
 from fes_common.pty_link import PtyLink
-from fes_common.qos import LATCHED_QOS
+from fes_common.qos import LATCHED_QOS, PHASE_QOS
 from fes_control.controllers.factory import default_parameter_file
 from fes_msgs.msg import Phase, StimulatorState
 from fes_sensors.boards import board
 from fes_sensors.pty_board import PtyBoard
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -192,7 +194,10 @@ def run_project(rate_hz: float, seconds: float, env: Dict[str, str], context: Co
     executor.add_node(node)
     states: List[StimulatorState] = []
     node.create_subscription(StimulatorState, 'stim/state', states.append, LATCHED_QOS)
-    publisher = node.create_publisher(Phase, 'phase', LATCHED_QOS)
+    # The controller follows only a phase publisher that asserts its liveliness (PHASE_QOS).
+    publisher = node.create_publisher(Phase, 'phase', PHASE_QOS)
+    node.create_timer(PHASE_LIVELINESS_ASSERT_S, publisher.assert_liveliness,
+                      clock=Clock(clock_type=ClockType.STEADY_TIME))
     phase = Phase(phase=Phase.STANDING, previous_phase=Phase.STANDING_UP, reason='benchmark')
     phase.header.stamp = node.get_clock().now().to_msg()
     publisher.publish(phase)
