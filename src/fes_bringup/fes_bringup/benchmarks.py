@@ -26,6 +26,8 @@ BENCHMARKS: Dict[str, tuple] = {
              'whole graph in real time with injected faults (default 30 min)'),
     'quiet_standing': ('fes_bringup.quiet_standing',
                        'paper 003 section V run: figures and wall time'),
+    'supervisor_loss': ('fes_control.bench_supervisor_loss',
+                        'supervisor killed or stalled -> controller alarm and fallback command'),
 }
 
 

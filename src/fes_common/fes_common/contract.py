@@ -47,7 +47,7 @@ STANDING_PHASES: Tuple[int, ...] = (STANDING_UP, STANDING)
 # The supervisor asserts the liveliness of its `phase` publisher (DDS MANUAL_BY_TOPIC) every
 # PHASE_LIVELINESS_ASSERT_S on a steady clock, offering this lease; a reader that requests the
 # same lease learns within it, in wall time, that the supervisor died or stalled.
-PHASE_LIVELINESS_LEASE_S = 0.3
+PHASE_LIVELINESS_LEASE_S = 0.25
 PHASE_LIVELINESS_ASSERT_S = 0.05
 
 
