@@ -41,8 +41,9 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 DIAGNOSTICS_PERIOD_S = 1.0
-# Lockstep: a live supervisor that has not answered a sample within this wall time is not
-# waited for any longer (the plant's own wait for the stimulator is 0.5 s too).
+# Lockstep: a sample the supervisor has not answered within this wall time is not waited for
+# any longer; if the supervisor's liveliness has lapsed too, it is lost (the plant's own wait for
+# the stimulator is 0.5 s too).
 VERDICT_WAIT_S = 0.5
 VERDICT_CHECK_PERIOD_S = 0.05
 # Samples queued while waiting for the supervisor, at most (lockstep runs one at a time).
@@ -178,6 +179,10 @@ class ControllerNode(Node):
         if self.follower.loss is not None and not was_lost:
             self.get_logger().error(f'ALARM: {self.follower.last_loss}')
             self.publish_diagnostics()
+        elif info.alive_count == 0 and self.follower.seen_alive and self.follower.loss is None:
+            self.get_logger().warning('the liveliness of the supervisor lapsed: it is lost if '
+                                      f'it leaves a sample unanswered for {VERDICT_WAIT_S} s')
+            self.publish_diagnostics()
         elif was_lost and info.alive_count > 0:
             self.get_logger().warning('the supervisor is alive again')
         if not self.lockstep or self.follower.loss is not None:
@@ -216,14 +221,19 @@ class ControllerNode(Node):
             self.process(self.pending.popleft()[0])
 
     def on_verdict_check(self) -> None:
-        """Stop waiting for a live supervisor that leaves a sample unanswered for long."""
-        if self.pending and time.monotonic() - self.pending[0][1] > VERDICT_WAIT_S:
+        """Stop waiting for a supervisor that leaves a sample unanswered for long (lockstep)."""
+        if not (self.pending and time.monotonic() - self.pending[0][1] > VERDICT_WAIT_S):
+            return
+        if self.follower.unanswered(self.now_s()):
+            self.get_logger().error(f'ALARM: {self.follower.last_loss}')
+            self.publish_diagnostics()
+        else:
             self.counters['verdict_wait_timeouts'] += 1
             self.get_logger().warning(
-                f'lockstep: no phase/per_sample answer within {VERDICT_WAIT_S} s; running the '
-                'sample with the phase known', throttle_duration_sec=1.0)
-            self.process(self.pending.popleft()[0])
-            self.drain()
+                f'lockstep: no phase/per_sample answer within {VERDICT_WAIT_S} s from a live '
+                'supervisor; running the sample with the phase known', throttle_duration_sec=1.0)
+        self.process(self.pending.popleft()[0])
+        self.drain()
 
     def process(self, msg: JointState) -> None:
         """Run the controller of the sample's phase on it and publish the command."""
@@ -323,6 +333,8 @@ class ControllerNode(Node):
         loss = follower.loss
         if loss is not None:
             level, message = diagnostics.ERROR, f'{follower.last_loss} ({self.switch.active.name})'
+        elif follower.seen_alive and not follower.alive:
+            level, message = diagnostics.WARN, 'supervisor liveliness lapsed'
         elif self.phase_publishers > 1 or self.counters['incompatible_phase_publishers']:
             level, message = diagnostics.WARN, f'{self.phase_publishers} phase publishers'
         elif not follower.seen_alive:

@@ -61,12 +61,29 @@ def test_a_supervisor_that_missed_a_sample_does_not_block_the_next() -> None:
     assert f.counters['verdicts_out_of_order'] == 1
 
 
-def test_a_dead_supervisor_is_not_waited_for() -> None:
-    f = follower()
+def test_in_lockstep_a_lapse_alone_is_no_loss_but_an_unanswered_sample_is() -> None:
+    f = follower(phase=STANDING, previous=STANDING_UP)
     f.for_sample(10 * MS, 0.01)
     assert not f.ready()
+    f.on_liveliness(0.3, False)                 # a loaded machine ran its timer late
+    assert f.loss is None and not f.ready() and f.counters['liveliness_lapses'] == 1
+    f.on_liveliness(0.4, True)
+    f.on_verdict(10 * MS, STANDING, STANDING_UP)
+    assert f.ready() and f.for_sample(20 * MS, 0.02) == (STANDING, STANDING_UP)
+    # Alive but silent: the sample runs in the phase known, no loss.
+    assert not f.unanswered(0.6) and f.loss is None
+    f.for_sample(30 * MS, 0.03)
+    # Lapsed and silent: lost; nothing waits any more.
+    f.on_liveliness(1.0, False)
+    assert f.unanswered(1.2) and f.ready()
+    assert f.for_sample(40 * MS, 1.2) == (FAULT, STANDING)
+    assert f.counters['unanswered_samples'] == 2 and f.counters['supervisor_losses'] == 1
+
+
+def test_in_real_time_a_lapse_is_a_loss_at_once() -> None:
+    f = follower(lockstep=False, phase=STANDING, previous=STANDING_UP)
     f.on_liveliness(0.3, False)
-    assert f.ready()
+    assert f.loss is not None and f.effective(0.3) == (FAULT, STANDING)
 
 
 # The reaction to a lost supervisor in every phase: the controller the phase switch then runs.
@@ -85,7 +102,7 @@ def test_a_dead_supervisor_is_not_waited_for() -> None:
 ])
 def test_losing_the_supervisor_runs_the_fallback_of_its_phase(
         phase: int, previous: int, source: str) -> None:
-    f = follower(phase=phase, previous=previous)
+    f = follower(lockstep=False, phase=phase, previous=previous)
     switch = PhaseSwitch(load_config({}))
     f.on_liveliness(1.0, False)
     assert f.loss is not None and f.counters['supervisor_losses'] == 1
@@ -116,7 +133,7 @@ def test_standing_without_a_supervisor_holds_then_ramps_down_and_a_restart_waits
     switch = PhaseSwitch(load_config({'fallback_ramp_down_s': RAMP_S}))
     standing = standing_levels(switch)
     assert standing[0] > 0.0
-    f = follower(phase=STANDING, previous=STANDING_UP)
+    f = follower(lockstep=False, phase=STANDING, previous=STANDING_UP)
     f.on_liveliness(10.0, False)
     assert list(run(f, switch, 10.0)) == list(standing)
     assert list(run(f, switch, 11.99)) == list(standing)       # held for HOLD_S
@@ -136,7 +153,7 @@ def test_standing_without_a_supervisor_holds_then_ramps_down_and_a_restart_waits
 def test_a_stalled_supervisor_that_resumes_standing_is_followed_again() -> None:
     switch = PhaseSwitch(load_config({}))
     standing_levels(switch)
-    f = follower(phase=STANDING, previous=STANDING_UP)
+    f = follower(lockstep=False, phase=STANDING, previous=STANDING_UP)
     f.on_liveliness(10.0, False)
     run(f, switch, 10.1)
     assert switch.active.name == 'fault_hold'
@@ -145,15 +162,20 @@ def test_a_stalled_supervisor_that_resumes_standing_is_followed_again() -> None:
     assert f.loss is None and switch.active.name == 'pid'
 
 
-def test_a_ramp_down_once_started_runs_to_its_end_unless_estop() -> None:
-    f = follower(phase=BUCKLE2, previous=BUCKLE1)
+def test_a_ramp_down_gives_way_to_a_resumed_supervisor_but_not_to_a_restarted_one() -> None:
+    resumed = follower(lockstep=False, phase=BUCKLE2, previous=BUCKLE1)
+    resumed.on_liveliness(1.0, False)
+    assert resumed.effective(1.0) == (FAULT, FAULT)
+    resumed.on_liveliness(1.2, True)             # the same supervisor, still sitting down
+    assert resumed.effective(1.25) == (BUCKLE2, BUCKLE1) and resumed.loss is None
+    f = follower(lockstep=False, phase=BUCKLE2, previous=BUCKLE1)
     f.on_liveliness(1.0, False)
     assert f.effective(1.0) == (FAULT, FAULT)
     f.on_liveliness(1.2, True)
-    f.on_verdict(1, BUCKLE2, BUCKLE1)
+    f.on_phase(SITTING, SITTING)                 # a new supervisor: the ramp runs to its end
     assert f.effective(1.5) == (FAULT, FAULT) and f.loss is not None
-    assert f.effective(2.0) == (BUCKLE2, BUCKLE1) and f.loss is None
-    g = follower(phase=BUCKLE2, previous=BUCKLE1)
+    assert f.effective(2.0) == (SITTING, SITTING) and f.loss is None
+    g = follower(lockstep=False, phase=BUCKLE2, previous=BUCKLE1)
     g.on_liveliness(1.0, False)
     g.effective(1.0)
     g.on_liveliness(1.1, True)
@@ -162,6 +184,9 @@ def test_a_ramp_down_once_started_runs_to_its_end_unless_estop() -> None:
 
 
 def test_a_supervisor_never_seen_is_not_lost() -> None:
-    f = follower(alive=False)
+    f = follower(lockstep=False, alive=False)
     f.on_liveliness(1.0, False)
     assert f.loss is None and f.effective(1.0) == (SITTING, SITTING)
+    g = follower(alive=False)
+    g.for_sample(10 * MS, 0.01)
+    assert g.ready() and not g.unanswered(0.5)   # nothing to wait for, nothing lost

@@ -11,24 +11,31 @@ newest answer stamped before this sample. So the phase a sample runs in depends 
 alone, not on which message happened to arrive first. In real time nothing waits: each
 transition on ``phase`` applies on arrival.
 
-Loss. The supervisor asserts the liveliness of ``phase`` (DDS MANUAL_BY_TOPIC); a dead or stalled
-supervisor is lost within the lease. The reaction is that of a sensor fault in the same phase,
-the supervisor's plausibility checks being gone with it:
+Loss. The supervisor asserts the liveliness of ``phase`` (DDS MANUAL_BY_TOPIC). In real time a
+supervisor whose liveliness lapses is lost at once (within the lease). In lockstep a lapse alone
+is only reported: the supervisor is lost when it also leaves a sample unanswered for the
+controller's answer wait (0.5 s of wall time), since a supervisor that answers every sample is
+working, however late a loaded machine runs its liveliness timer (a false loss would change the
+run). The
+reaction is that of a sensor fault in the same phase, the supervisor's plausibility checks being
+gone with it:
 - standing up, standing, or FAULT holding the standing pattern: hold the standing pattern
   open-loop for ``lost_hold_s``, then ramp every channel to zero over ``ramp_down_s`` (nobody
   is left to ask for a sit-down);
 - sitting down, or FAULT ramping down: the open-loop ramp of every channel to zero;
 - sitting, ESTOP, or a stimulator fault: zero; nothing new starts.
-The supervisor is followed again once it is alive: at once if the reaction was zero; while
-holding, unless it says SITTING (a restarted supervisor that does not know the patient stands);
-once ramping, when the ramp is over (ESTOP at any time).
+The supervisor is followed again as soon as it is alive and says anything but SITTING (a stalled
+supervisor resuming: on an overloaded machine a healthy one can miss its lease, and its return
+must cost no more than the hold); one that says SITTING has been restarted and does not know
+the patient stands: it is followed once the reaction's output is zero (at once if it was zero,
+else at the end of the ramp). ESTOP is followed at once.
 """
 
 from collections import deque
 from dataclasses import dataclass
 from typing import Deque, Dict, Optional, Tuple
 
-from fes_control.controllers.phases import ESTOP, FAULT, NAMES, SIT_DOWN_PHASES, SITTING
+from fes_control.controllers.phases import FAULT, NAMES, SIT_DOWN_PHASES, SITTING
 from fes_control.controllers.phases import STANDING_PHASES
 
 # The newest per-sample answers kept: the lockstep graph runs the supervisor at most a few
@@ -90,7 +97,8 @@ class PhaseFollower:
         self.loss: Optional[Loss] = None
         self.last_loss = ''
         self.counters: Dict[str, int] = dict.fromkeys(
-            ('supervisor_losses', 'supervisor_returns', 'verdicts', 'verdicts_out_of_order'), 0)
+            ('supervisor_losses', 'supervisor_returns', 'liveliness_lapses',
+             'unanswered_samples', 'verdicts', 'verdicts_out_of_order'), 0)
 
     # -- inputs ----------------------------------------------------------------------------
     def on_phase(self, phase: int, previous_phase: int) -> None:
@@ -114,18 +122,36 @@ class PhaseFollower:
                 self.counters['supervisor_returns'] += 1
             self.alive = self.seen_alive = True
             return
-        if self.alive and self.loss is None:
-            interrupted = interrupted_phase(self.phase, self.previous_phase)
-            self.loss = Loss(loss_reaction(interrupted), t_s, interrupted)
-            self.counters['supervisor_losses'] += 1
-            self.last_loss = f'supervisor lost in {NAMES.get(self.phase, self.phase)}: ' \
-                f'{self.loss.reaction.replace("_", " ")}'
+        if self.alive:
+            self.counters['liveliness_lapses'] += 1
         self.alive = False
+        if not self.lockstep:
+            self._lose(t_s)
+
+    def unanswered(self, t_s: float) -> bool:
+        """
+        Take a lockstep sample left unanswered too long; return True if the supervisor is lost.
+
+        Lost if its liveliness has lapsed too; otherwise the sample runs in the phase known.
+        """
+        self.counters['unanswered_samples'] += 1
+        if not self.alive:
+            self._lose(t_s)
+        return self.loss is not None
+
+    def _lose(self, t_s: float) -> None:
+        if self.loss is not None or not self.seen_alive:
+            return
+        interrupted = interrupted_phase(self.phase, self.previous_phase)
+        self.loss = Loss(loss_reaction(interrupted), t_s, interrupted)
+        self.counters['supervisor_losses'] += 1
+        self.last_loss = f'supervisor lost in {NAMES.get(self.phase, self.phase)}: ' \
+            f'{self.loss.reaction.replace("_", " ")}'
 
     # -- sequencing ------------------------------------------------------------------------
     def ready(self) -> bool:
         """Return False while a lockstep sample must wait for the supervisor's answer."""
-        if not self.lockstep or not self.alive or self.loss is not None:
+        if not self.lockstep or not self.seen_alive or self.loss is not None:
             return True
         if self.last_sample_ns is None:
             return True
@@ -160,8 +186,6 @@ class PhaseFollower:
         return SITTING, SITTING
 
     def _may_follow_again(self, loss: Loss, t_s: float) -> bool:
-        if loss.reaction == REACTION_ZERO or self.phase == ESTOP:
+        if loss.reaction == REACTION_ZERO or self.phase != SITTING:
             return True
-        if loss.reaction == REACTION_HOLD:
-            return self.phase != SITTING
-        return t_s - loss.ramp_since_s >= self.ramp_down_s
+        return loss.reaction == REACTION_RAMP_DOWN and t_s - loss.ramp_since_s >= self.ramp_down_s
