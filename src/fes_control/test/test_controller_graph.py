@@ -5,7 +5,7 @@ A probe node plays the goniometer (joint_states at 100 Hz, knee angles set by th
 stimulator (its ``emergency_stop`` service and ``stim/state``) and the goniometer's ``zero``
 service, and checks what the two nodes publish: the phase, and stim/command with the sample's
 stamp. Fault rows of the README: e-stop while standing; goniometer stale while standing and
-while sitting down.
+while sitting down (one graph for both).
 """
 
 import math
@@ -198,7 +198,8 @@ def test_stand_calibrate_and_estop_with_rearm(graph: Probe) -> None:
     assert wait_for(lambda: graph.phase() == SITTING, TIMEOUT_S)
 
 
-def test_goniometer_stale_while_standing_holds_the_standing_pattern(graph: Probe) -> None:
+def test_goniometer_stale_while_standing_then_while_sitting_down(graph: Probe) -> None:
+    """One graph for both rows: stale while standing (hold), then while sitting down (ramp)."""
     stand(graph)
     assert wait_for(lambda: len(graph.commands_since(0)) > 0, TIMEOUT_S)
     graph.publishing = False
@@ -220,8 +221,11 @@ def test_goniometer_stale_while_standing_holds_the_standing_pattern(graph: Probe
     assert all(b <= a for a, b in zip(ramp, ramp[1:]))
     assert any(0.0 < value < standing.pulse_width_us[0] for value in ramp)  # a ramp, not a cut
 
-
-def test_goniometer_stale_while_sitting_down_ramps_down(graph: Probe) -> None:
+    # Seated again (the signal back, RESET once the ramp is over); now stale while sitting down.
+    graph.knee_deg = 90.0
+    graph.publishing = True
+    assert wait_for(lambda: graph.request(RequestTransition.Request.RESET).accepted, TIMEOUT_S)
+    assert wait_for(lambda: graph.phase() == SITTING, TIMEOUT_S)
     stand(graph)
     assert graph.request(RequestTransition.Request.SIT_DOWN).accepted
     graph.knee_deg, graph.knee_velocity_deg_s = 45.0, 85.0     # ONZOFF ZONE, s = 0.5
@@ -231,11 +235,13 @@ def test_goniometer_stale_while_sitting_down_ramps_down(graph: Probe) -> None:
     assert graph.last_command().source == 'onzoff'
     # (A reader may miss BUCKLE1 on the latched, depth-1 phase: BUCKLE2 names it.)
     assert graph.phases[-1].phase == BUCKLE2 and graph.phases[-1].previous_phase == BUCKLE1
+    count = len(graph.commands)
     graph.publishing = False
     assert wait_for(lambda: graph.phase() == FAULT, TIMEOUT_S)
     assert graph.phases[-1].previous_phase == BUCKLE2
     assert wait_for(lambda: not any(graph.last_command().pulse_width_us), TIMEOUT_S)
-    ramp = [c.pulse_width_us for c in graph.commands if c.source == 'fault_ramp_down']
+    ramp = [c.pulse_width_us for c in graph.commands_since(count)
+            if c.source == 'fault_ramp_down']
     assert ramp[0][0] == pytest.approx(160.0, abs=1.0) and ramp[0][1] == pytest.approx(125.0,
                                                                                        abs=1.0)
     assert all(b[0] <= a[0] for a, b in zip(ramp, ramp[1:]))
