@@ -157,7 +157,7 @@ class ControllerNode(Node):
             self.get_logger().error(f'unknown phase {msg.phase} ignored')
             return
         self.phase_received = True
-        self.follower.on_phase(msg.phase, msg.previous_phase)
+        self.follower.on_phase(msg.phase, msg.previous_phase, self.sole_publisher('phase'))
         if not self.lockstep:
             self._select(*self.follower.effective(self.now_s()))
 
@@ -165,8 +165,25 @@ class ControllerNode(Node):
         """Take the supervisor's phase after one sample; run the samples waiting for it."""
         if msg.phase not in NAMES or msg.previous_phase not in NAMES:
             return
-        self.follower.on_verdict(stamp_ns(msg.header.stamp), msg.phase, msg.previous_phase)
+        self.follower.on_verdict(stamp_ns(msg.header.stamp), msg.phase, msg.previous_phase,
+                                 self.sole_publisher('phase/per_sample'))
         self.drain()
+
+    def sole_publisher(self, topic: str) -> bool:
+        """
+        Return False (and alarm) while ``topic`` has more than one publisher.
+
+        The graph knows of a publisher before its first message arrives, and the liveliness
+        count catches one the graph has not shown yet.
+        """
+        count = self.count_publishers(topic)
+        if topic == 'phase':
+            count = max(count, self.phase_publishers)
+        if count > 1:
+            self.get_logger().error(
+                f'{count} publishers of {topic}: only FAULT and ESTOP are followed until one '
+                'is left', throttle_duration_sec=1.0)
+        return count <= 1
 
     def on_liveliness(self, info: QoSLivelinessChangedInfo) -> None:
         """Take a liveliness change of the supervisor's phase publisher (came, went, stalled)."""
@@ -335,8 +352,11 @@ class ControllerNode(Node):
             level, message = diagnostics.ERROR, f'{follower.last_loss} ({self.switch.active.name})'
         elif follower.seen_alive and not follower.alive:
             level, message = diagnostics.WARN, 'supervisor liveliness lapsed'
-        elif self.phase_publishers > 1 or self.counters['incompatible_phase_publishers']:
-            level, message = diagnostics.WARN, f'{self.phase_publishers} phase publishers'
+        elif max(self.phase_publishers, self.count_publishers('phase')) > 1 \
+                or self.counters['incompatible_phase_publishers']:
+            level = diagnostics.ERROR
+            message = f"{self.count_publishers('phase')} phase publishers: only FAULT and " \
+                'ESTOP followed'
         elif not follower.seen_alive:
             level, message = diagnostics.WARN, 'no supervisor yet: commanding zero'
         else:

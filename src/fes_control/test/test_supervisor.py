@@ -294,3 +294,15 @@ def test_a_sample_not_later_than_the_last_is_ignored_and_a_flagged_one_is_a_faul
     assert supervisor.counters['samples_out_of_order'] == 1 and supervisor.phase == STANDING
     supervisor.sample(1.1, knees(3.0, 3.0), problem='sample stamped 5 s ahead of the clock')
     assert supervisor.phase == FAULT and 'ahead of the clock' in supervisor.reason
+
+
+def test_a_fault_cancels_scheduled_stand_ups_and_resets_but_not_a_sit_down() -> None:
+    supervisor = standing(make_supervisor())
+    stand_up, _ = supervisor.schedule(1.0, 5.0, REQUEST_STAND_UP)
+    reset, _ = supervisor.schedule(1.0, 5.0, REQUEST_RESET)
+    sit_down, _ = supervisor.schedule(1.0, 5.0, REQUEST_SIT_DOWN)
+    supervisor.emergency_stop(1.5)
+    assert supervisor.outcomes[stand_up] == (False, ESTOP, 'cancelled: the supervisor entered '
+                                             'ESTOP')
+    assert not supervisor.outcomes[reset][0] and sit_down not in supervisor.outcomes
+    assert [item.ticket for item in supervisor.scheduled] == [sit_down]

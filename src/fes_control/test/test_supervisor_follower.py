@@ -190,3 +190,16 @@ def test_a_supervisor_never_seen_is_not_lost() -> None:
     g = follower(alive=False)
     g.for_sample(10 * MS, 0.01)
     assert g.ready() and not g.unanswered(0.5)   # nothing to wait for, nothing lost
+
+
+def test_with_two_phase_publishers_only_fault_and_estop_are_followed() -> None:
+    live = follower(lockstep=False)
+    live.on_phase(STANDING_UP, SITTING, sole=False)      # a stray publisher says stand up
+    assert live.effective(0.1) == (SITTING, SITTING) and live.counters['phases_refused'] == 1
+    live.on_phase(ESTOP, SITTING, sole=False)
+    assert live.effective(0.2) == (ESTOP, SITTING)
+    lockstep = follower()
+    lockstep.for_sample(10 * MS, 0.01)
+    lockstep.on_verdict(10 * MS, STANDING_UP, SITTING, sole=False)
+    assert lockstep.ready()                              # answered, so lockstep goes on ...
+    assert lockstep.for_sample(20 * MS, 0.02) == (SITTING, SITTING)   # ... in the old phase

@@ -35,7 +35,7 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Deque, Dict, Optional, Tuple
 
-from fes_control.controllers.phases import FAULT, NAMES, SIT_DOWN_PHASES, SITTING
+from fes_control.controllers.phases import ESTOP, FAULT, NAMES, SIT_DOWN_PHASES, SITTING
 from fes_control.controllers.phases import STANDING_PHASES
 
 # The newest per-sample answers kept: the lockstep graph runs the supervisor at most a few
@@ -98,19 +98,43 @@ class PhaseFollower:
         self.last_loss = ''
         self.counters: Dict[str, int] = dict.fromkeys(
             ('supervisor_losses', 'supervisor_returns', 'liveliness_lapses',
-             'unanswered_samples', 'verdicts', 'verdicts_out_of_order'), 0)
+             'unanswered_samples', 'verdicts', 'verdicts_out_of_order', 'phases_refused'), 0)
 
     # -- inputs ----------------------------------------------------------------------------
-    def on_phase(self, phase: int, previous_phase: int) -> None:
-        """Take a transition from ``phase`` (in lockstep only until the first per-sample one)."""
+    def _refused(self, phase: int, previous_phase: int, sole: bool) -> bool:
+        """
+        Return True if a phase from one of several publishers must not be followed.
+
+        With more than one publisher nobody can tell the supervisor from the other; only FAULT
+        and ESTOP, which never raise the stimulation, are followed then (the rest is counted).
+        """
+        if sole or phase in (FAULT, ESTOP):
+            return False
+        self.counters['phases_refused'] += 1
+        return True
+
+    def on_phase(self, phase: int, previous_phase: int, sole: bool = True) -> None:
+        """
+        Take a transition from ``phase`` (in lockstep only until the first per-sample one).
+
+        ``sole``: it comes from the only publisher of ``phase``.
+        """
+        if self._refused(phase, previous_phase, sole):
+            return
         if not self.lockstep or self.newest_verdict_ns is None:
             self.phase, self.previous_phase = phase, previous_phase
 
-    def on_verdict(self, stamp_ns: int, phase: int, previous_phase: int) -> None:
+    def on_verdict(self, stamp_ns: int, phase: int, previous_phase: int,
+                   sole: bool = True) -> None:
         """Take the supervisor's phase after the sample stamped ``stamp_ns``."""
         if self.newest_verdict_ns is not None and stamp_ns <= self.newest_verdict_ns:
             self.counters['verdicts_out_of_order'] += 1
             return
+        if self._refused(phase, previous_phase, sole):
+            # The sample counts as answered (lockstep goes on); its phase is not followed.
+            last = self.verdicts[-1] if self.verdicts else Verdict(0, self.phase,
+                                                                   self.previous_phase)
+            phase, previous_phase = last.phase, last.previous_phase
         self.counters['verdicts'] += 1
         self.newest_verdict_ns = stamp_ns
         self.verdicts.append(Verdict(stamp_ns, phase, previous_phase))

@@ -27,6 +27,9 @@ Transitions (t is the caller's clock, seconds; the nodes pass a sample's stamp):
   signals are valid again, and the open-loop ramp-down (FAULT after FAULT) if not. RESET leaves
   FAULT for SITTING only once no standing pattern is held and the ramp-down is over.
 
+Entering FAULT or ESTOP cancels the scheduled STAND_UP and RESET requests (a fault needs a fresh
+decision); a scheduled SIT_DOWN stays.
+
 Order within one sample (``sample``): the requests scheduled at or before the sample's time, then
 the knee transitions, then the timed ones (stand-up timeout, SitDown ramp end, calibration). So
 the phase after a sample depends only on the samples and the schedule, never on when a message
@@ -233,6 +236,15 @@ class Supervisor:
             for stages in self.stages.values():
                 stages.reset()
         self.calibration_due = phase == STANDING and self.cfg.calibrate_on_standing
+        if phase in (FAULT, ESTOP):
+            self._cancel_scheduled(f'cancelled: the supervisor entered {NAMES[phase]}')
+
+    def _cancel_scheduled(self, why: str) -> None:
+        """Refuse the scheduled requests that would raise the stimulation or leave a fault."""
+        for item in [item for item in self.scheduled if item.kind != REQUEST_SIT_DOWN]:
+            self.scheduled.remove(item)
+            self.outcomes[item.ticket] = (False, self.phase, why)
+            self.counters['requests_refused'] += 1
 
     # -- inputs ----------------------------------------------------------------------------
     def request(self, t_s: float, kind: int) -> Tuple[bool, int, str]:
