@@ -129,10 +129,11 @@ class LossProbe(Node):
             return next((when for when, msg in self.commands
                          if when >= t and msg.source == source), None)
 
-    def alarm_since(self, t: float) -> Optional[Tuple[float, str]]:
-        """Return the first alarm at or after ``t``."""
+    def alarm_since(self, t: float, text: str = '') -> Optional[Tuple[float, str]]:
+        """Return the first alarm at or after ``t`` whose message contains ``text``."""
         with self.lock:
-            return next(((when, text) for when, text in self.alarms if when >= t), None)
+            return next(((when, message) for when, message in self.alarms
+                         if when >= t and text in message), None)
 
     def last(self) -> StimulationCommand:
         """Return the last command."""
@@ -185,10 +186,8 @@ def lose(probe: LossProbe, process: NodeProcess, how: int) -> Tuple[float, float
     """Kill or stop the supervisor; return (when, seconds until the controller's alarm)."""
     lost_at = time.monotonic()
     os.kill(process.process.pid, how)
-    require(lambda: probe.alarm_since(lost_at) is not None, 'the alarm')
-    when, text = probe.alarm_since(lost_at)
-    if 'supervisor lost' not in text:
-        raise RuntimeError(f'unexpected alarm: {text}')
+    require(lambda: probe.alarm_since(lost_at, 'supervisor lost') is not None, 'the alarm')
+    when, _ = probe.alarm_since(lost_at, 'supervisor lost')
     return lost_at, when - lost_at
 
 

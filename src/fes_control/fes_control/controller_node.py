@@ -118,6 +118,7 @@ class ControllerNode(Node):
         self.last_step_s = -math.inf
         self.last_command_s: Optional[float] = None
         self.phase_publishers = 0
+        self.dead_phase_publishers = 0
         self.last_rejection = ''
         self.counters = dict.fromkeys(
             ('samples', 'samples_rejected', 'samples_waited', 'verdict_wait_timeouts',
@@ -173,12 +174,14 @@ class ControllerNode(Node):
         """
         Return False (and alarm) while ``topic`` has more than one publisher.
 
-        The graph knows of a publisher before its first message arrives, and the liveliness
-        count catches one the graph has not shown yet.
+        The graph knows of a publisher before its first message arrives; the liveliness counts
+        tell a dead publisher still in the graph from a live one, and catch one the graph has
+        not shown yet.
         """
-        count = self.count_publishers(topic)
-        if topic == 'phase':
-            count = max(count, self.phase_publishers)
+        # A killed supervisor's endpoints stay in the graph until DDS drops its participant
+        # (tens of seconds): not alive, they do not count.
+        count = max(self.count_publishers(topic) - self.dead_phase_publishers,
+                    self.phase_publishers)
         if count > 1:
             self.get_logger().error(
                 f'{count} publishers of {topic}: only FAULT and ESTOP are followed until one '
@@ -189,6 +192,7 @@ class ControllerNode(Node):
         """Take a liveliness change of the supervisor's phase publisher (came, went, stalled)."""
         was_lost = self.follower.loss is not None
         self.phase_publishers = info.alive_count
+        self.dead_phase_publishers = info.not_alive_count
         self.follower.on_liveliness(self.now_s(), info.alive_count > 0)
         if info.alive_count > 1:
             self.get_logger().error(f'{info.alive_count} publishers of phase: only one '
@@ -350,13 +354,14 @@ class ControllerNode(Node):
         loss = follower.loss
         if loss is not None:
             level, message = diagnostics.ERROR, f'{follower.last_loss} ({self.switch.active.name})'
+        elif not self.sole_publisher('phase'):
+            level = diagnostics.ERROR
+            message = 'several phase publishers: only FAULT and ESTOP followed'
         elif follower.seen_alive and not follower.alive:
             level, message = diagnostics.WARN, 'supervisor liveliness lapsed'
-        elif max(self.phase_publishers, self.count_publishers('phase')) > 1 \
-                or self.counters['incompatible_phase_publishers']:
-            level = diagnostics.ERROR
-            message = f"{self.count_publishers('phase')} phase publishers: only FAULT and " \
-                'ESTOP followed'
+        elif self.counters['incompatible_phase_publishers']:
+            level = diagnostics.WARN
+            message = 'a phase publisher without the liveliness contract was ignored'
         elif not follower.seen_alive:
             level, message = diagnostics.WARN, 'no supervisor yet: commanding zero'
         else:

@@ -7,6 +7,7 @@ its e-stop service) and the operator, and records stim/command and the controlle
 the controller can learn that it is gone: the controller must raise its alarm and run the
 reaction of docs/contracts.md on its output, in each phase tried here (the pure tests of
 test_supervisor_follower.py take every phase):
+- SITTING, a second phase publisher saying STANDING_UP: alarm, refused, zero;
 - SITTING: alarm, zero; a new supervisor is followed at once;
 - STANDING, stalled (SIGSTOP) and resumed: the standing pattern is held, then the standing
   controller runs again;
@@ -21,10 +22,12 @@ import signal
 import time
 from typing import Dict, List
 
+from fes_common.qos import PHASE_QOS
 from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
 from fes_control.bench_supervisor_loss import following, lose, LossProbe, ROS_ARGS
 from fes_control.bench_supervisor_loss import stand, start_supervisor, TIMEOUT_S
-from fes_control.controllers.phases import BUCKLE2, STANDING
+from fes_control.controllers.phases import BUCKLE2, SITTING, STANDING, STANDING_UP
+from fes_msgs.msg import Phase
 from fes_msgs.srv import RequestTransition
 import pytest
 from rclpy.context import Context
@@ -49,6 +52,19 @@ def test_losing_the_supervisor_in_each_phase(rclpy_context: Context, ros_env: Di
             assert probe.request_client.wait_for_service(timeout_sec=TIMEOUT_S)
             assert wait_for(lambda: bool(probe.since(0.0)), TIMEOUT_S)
             time.sleep(1.0)                      # the controller has heard the supervisor
+
+            # A second phase publisher that does assert liveliness says STANDING_UP: refused.
+            stray = probe.create_publisher(Phase, 'phase', PHASE_QOS)
+            assert wait_for(lambda: probe.count_publishers('phase') == 2, TIMEOUT_S)
+            strayed_at = time.monotonic()
+            for _ in range(20):
+                stray.publish(Phase(phase=STANDING_UP, previous_phase=SITTING, reason='stray'))
+                stray.assert_liveliness()
+                time.sleep(0.02)
+            assert wait_for(lambda: probe.alarm_since(strayed_at, 'phase publishers'), TIMEOUT_S)
+            assert all(c.source == 'idle' for c in probe.since(strayed_at))
+            probe.destroy_publisher(stray)
+            assert wait_for(lambda: probe.count_publishers('phase') == 1, TIMEOUT_S)
 
             # SITTING: alarm, zero; a new supervisor is followed at once.
             lost_at, latencies['SITTING'] = lose(probe, supervisors[-1], signal.SIGKILL)
