@@ -41,6 +41,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 DIAGNOSTICS_PERIOD_S = 1.0
+# An alarm raised between the periodic statuses is published at once, at most this often.
+ALARM_REPEAT_S = 0.2
 # Lockstep: a sample the supervisor has not answered within this wall time is not waited for
 # any longer; if the supervisor's liveliness has lapsed too, it is lost (the plant's own wait for
 # the stimulator is 0.5 s too).
@@ -119,6 +121,7 @@ class ControllerNode(Node):
         self.last_command_s: Optional[float] = None
         self.phase_publishers = 0
         self.dead_phase_publishers = 0
+        self.last_diagnostics_s = -math.inf
         self.last_rejection = ''
         self.counters = dict.fromkeys(
             ('samples', 'samples_rejected', 'samples_waited', 'verdict_wait_timeouts',
@@ -170,22 +173,27 @@ class ControllerNode(Node):
                                  self.sole_publisher('phase/per_sample'))
         self.drain()
 
-    def sole_publisher(self, topic: str) -> bool:
+    def publisher_count(self, topic: str) -> int:
         """
-        Return False (and alarm) while ``topic`` has more than one publisher.
+        Return how many live publishers ``topic`` has (``phase`` or ``phase/per_sample``).
 
         The graph knows of a publisher before its first message arrives; the liveliness counts
         tell a dead publisher still in the graph from a live one, and catch one the graph has
-        not shown yet.
+        not shown yet. (A killed supervisor's endpoints stay in the graph until DDS drops its
+        participant, tens of seconds later.)
         """
-        # A killed supervisor's endpoints stay in the graph until DDS drops its participant
-        # (tens of seconds): not alive, they do not count.
-        count = max(self.count_publishers(topic) - self.dead_phase_publishers,
-                    self.phase_publishers)
+        return max(self.count_publishers(topic) - self.dead_phase_publishers,
+                   self.phase_publishers)
+
+    def sole_publisher(self, topic: str) -> bool:
+        """Return False, with an alarm at once, while ``topic`` has more than one publisher."""
+        count = self.publisher_count(topic)
         if count > 1:
             self.get_logger().error(
                 f'{count} publishers of {topic}: only FAULT and ESTOP are followed until one '
                 'is left', throttle_duration_sec=1.0)
+            if time.monotonic() - self.last_diagnostics_s > ALARM_REPEAT_S:
+                self.publish_diagnostics()
         return count <= 1
 
     def on_liveliness(self, info: QoSLivelinessChangedInfo) -> None:
@@ -195,8 +203,7 @@ class ControllerNode(Node):
         self.dead_phase_publishers = info.not_alive_count
         self.follower.on_liveliness(self.now_s(), info.alive_count > 0)
         if info.alive_count > 1:
-            self.get_logger().error(f'{info.alive_count} publishers of phase: only one '
-                                    'supervisor may run')
+            self.sole_publisher('phase')
         if self.follower.loss is not None and not was_lost:
             self.get_logger().error(f'ALARM: {self.follower.last_loss}')
             self.publish_diagnostics()
@@ -350,11 +357,12 @@ class ControllerNode(Node):
 
     def publish_diagnostics(self) -> None:
         """Publish the controller in charge, the supervisor's liveliness and the counters."""
+        self.last_diagnostics_s = time.monotonic()
         follower = self.follower
         loss = follower.loss
         if loss is not None:
             level, message = diagnostics.ERROR, f'{follower.last_loss} ({self.switch.active.name})'
-        elif not self.sole_publisher('phase'):
+        elif self.publisher_count('phase') > 1:
             level = diagnostics.ERROR
             message = 'several phase publishers: only FAULT and ESTOP followed'
         elif follower.seen_alive and not follower.alive:

@@ -19,7 +19,7 @@ called (calibration). Callbacks never block.
 
 from typing import Dict, List, Optional
 
-from builtin_interfaces.msg import Time
+from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray
 from fes_common.contract import PHASE_LIVELINESS_ASSERT_S
 from fes_common.node_main import run_node
@@ -40,6 +40,7 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.task import Future
+from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -81,6 +82,7 @@ class SupervisorNode(Node):
         self.published = 0
         self.initial_published = False
         self.request_futures: Dict[int, Future] = {}
+        self.last_sample_ns = 0
         self.counters = dict.fromkeys(('samples_ignored_before_clock', 'samples_in_future'), 0)
         self.create_subscription(JointState, 'joint_states', self.on_joint_states, SENSOR_QOS)
         self.create_subscription(SensorHealth, 'sensors/health', self.on_health, LATCHED_QOS)
@@ -102,14 +104,18 @@ class SupervisorNode(Node):
         """Return the node clock (sim time in lockstep) in seconds."""
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def publish_phase(self, stamp: Optional[Time] = None) -> None:
+    def publish_phase(self, stamp: Optional[TimeMsg] = None) -> None:
         """
         Publish every transition not yet published, in order (the last one stays latched).
 
-        ``stamp`` is the sample the transitions were decided on; None: the node clock.
+        ``stamp`` is the sample the transitions were decided on; None: the node clock, but never
+        before the last sample (in lockstep /clock may reach this node after the sample), so the
+        stamps on ``phase`` never go back.
         """
         if stamp is None:
-            stamp = self.get_clock().now().to_msg()
+            now = self.get_clock().now()
+            stamp = now.to_msg() if now.nanoseconds >= self.last_sample_ns else \
+                Time(nanoseconds=self.last_sample_ns).to_msg()
         transitions = self.machine.transitions[self.published:]
         if not self.initial_published:
             self.initial_published = True
@@ -192,6 +198,8 @@ class SupervisorNode(Node):
             problem = f'sample stamped {lead_s:.3f} s ahead of the clock'
         processed = self.machine.counters['samples']
         self.machine.sample(t_s, dict(zip(msg.name, msg.position)), problem)
+        if self.machine.counters['samples'] > processed:
+            self.last_sample_ns = max(self.last_sample_ns, stamp_ns(msg.header.stamp))
         self.publish_phase(msg.header.stamp)
         if self.machine.counters['samples'] > processed:
             verdict = Phase(phase=self.machine.phase, previous_phase=self.machine.previous_phase)

@@ -11,6 +11,7 @@ from rcl_interfaces.msg import ParameterType
 import rclpy
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 NODES = {'controller': ControllerNode, 'supervisor': SupervisorNode}
 
@@ -21,7 +22,8 @@ def started(name: str, domain_id: int, overrides: List[Tuple[str, str]]) -> Iter
     args = ['--ros-args']
     for parameter, value in overrides:
         args += ['-p', f'{parameter}:={value}']
-    rclpy.init(args=args, domain_id=domain_id)
+    # No signal handlers: they would outlive this test in the pytest process.
+    rclpy.init(args=args, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = NODES[name]()
         try:
