@@ -120,7 +120,6 @@ class ControllerNode(Node):
         self.last_step_s = -math.inf
         self.last_command_s: Optional[float] = None
         self.phase_publishers = 0
-        self.dead_phase_publishers = 0
         self.last_diagnostics_s = -math.inf
         self.last_rejection = ''
         self.counters = dict.fromkeys(
@@ -175,15 +174,16 @@ class ControllerNode(Node):
 
     def publisher_count(self, topic: str) -> int:
         """
-        Return how many live publishers ``topic`` has (``phase`` or ``phase/per_sample``).
+        Return how many publishers ``topic`` has (``phase`` or ``phase/per_sample``).
 
-        The graph knows of a publisher before its first message arrives; the liveliness counts
-        tell a dead publisher still in the graph from a live one, and catch one the graph has
-        not shown yet. (A killed supervisor's endpoints stay in the graph until DDS drops its
-        participant, tens of seconds later.)
+        The graph knows of a publisher before its first message arrives, and the liveliness
+        count catches one the graph has not shown yet. A publisher whose liveliness lapsed
+        still counts: it may be a stalled supervisor that comes back, and the other one may
+        be the stray. So a crashed supervisor's endpoints, which stay in the graph until DDS
+        drops its participant (about 20 s here), keep a restarted one from being followed
+        until then; the reaction to the loss runs meanwhile.
         """
-        return max(self.count_publishers(topic) - self.dead_phase_publishers,
-                   self.phase_publishers)
+        return max(self.count_publishers(topic), self.phase_publishers)
 
     def sole_publisher(self, topic: str) -> bool:
         """Return False, with an alarm at once, while ``topic`` has more than one publisher."""
@@ -200,7 +200,6 @@ class ControllerNode(Node):
         """Take a liveliness change of the supervisor's phase publisher (came, went, stalled)."""
         was_lost = self.follower.loss is not None
         self.phase_publishers = info.alive_count
-        self.dead_phase_publishers = info.not_alive_count
         self.follower.on_liveliness(self.now_s(), info.alive_count > 0)
         if info.alive_count > 1:
             self.sole_publisher('phase')

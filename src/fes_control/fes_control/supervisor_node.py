@@ -237,6 +237,7 @@ class SupervisorNode(Node):
                 self.request_futures[ticket] = future
                 self.get_logger().info(f'{REQUEST_NAMES.get(request.request, request.request)} '
                                        f'scheduled for t = {at_ns * 1e-9:.3f} s')
+                self.publish_diagnostics()      # the schedule is visible at once
                 outcome = await future
         response.accepted, response.phase, response.message = outcome
         self.publish_phase()

@@ -205,7 +205,10 @@ def test_goniometer_stale_while_standing_then_while_sitting_down(graph: Probe) -
     graph.publishing = False
     assert wait_for(lambda: graph.phase() == FAULT, TIMEOUT_S)
     assert graph.phases[-1].previous_phase == STANDING and 'stale' in graph.phases[-1].reason
-    assert wait_for(lambda: graph.last_command().source == 'fault_hold', TIMEOUT_S)
+    # (phase FAULT: the supervisor's fault, not a hold for a supervisor a loaded machine
+    # stalled past its liveliness lease, which keeps the phase it was lost in.)
+    assert wait_for(lambda: graph.last_command().source == 'fault_hold'
+                    and graph.last_command().phase == FAULT, TIMEOUT_S)
     standing = [c for c in graph.commands if c.source == 'pid'][-1]
     count = len(graph.commands)
     assert wait_for(lambda: len(graph.commands_since(count)) >= 20, TIMEOUT_S)
@@ -217,7 +220,8 @@ def test_goniometer_stale_while_standing_then_while_sitting_down(graph: Probe) -
     assert response.accepted and 'open-loop' in response.message
     assert wait_for(lambda: graph.last_command().source == 'fault_ramp_down', TIMEOUT_S)
     assert wait_for(lambda: not any(graph.last_command().pulse_width_us), TIMEOUT_S)
-    ramp = [c.pulse_width_us[0] for c in graph.commands if c.source == 'fault_ramp_down']
+    ramp = [c.pulse_width_us[0] for c in graph.commands
+            if c.source == 'fault_ramp_down' and c.phase == FAULT]
     assert all(b <= a for a, b in zip(ramp, ramp[1:]))
     assert any(0.0 < value < standing.pulse_width_us[0] for value in ramp)  # a ramp, not a cut
 
@@ -241,7 +245,7 @@ def test_goniometer_stale_while_standing_then_while_sitting_down(graph: Probe) -
     assert graph.phases[-1].previous_phase == BUCKLE2
     assert wait_for(lambda: not any(graph.last_command().pulse_width_us), TIMEOUT_S)
     ramp = [c.pulse_width_us for c in graph.commands_since(count)
-            if c.source == 'fault_ramp_down']
+            if c.source == 'fault_ramp_down' and c.phase == FAULT]
     assert ramp[0][0] == pytest.approx(160.0, abs=1.0) and ramp[0][1] == pytest.approx(125.0,
                                                                                        abs=1.0)
     assert all(b[0] <= a[0] for a, b in zip(ramp, ramp[1:]))

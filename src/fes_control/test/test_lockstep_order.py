@@ -100,6 +100,7 @@ class LockstepWorld(Node):
         self.commands: Dict[int, StimulationCommand] = {}
         self.phases: List[Phase] = []
         self.controller_status: Dict[str, str] = {}
+        self.supervisor_status: Dict[str, str] = {}
         self.clock = self.create_publisher(Clock, '/clock', 10)
         self.joints = self.create_publisher(JointState, 'joint_states', SENSOR_QOS)
         self.stim_state = self.create_publisher(StimulatorState, 'stim/state', LATCHED_QOS)
@@ -132,9 +133,12 @@ class LockstepWorld(Node):
 
     def on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
-            if status.name.endswith('controller: output'):
-                with self.lock:
-                    self.controller_status = {kv.key: kv.value for kv in status.values}
+            values = {kv.key: kv.value for kv in status.values}
+            with self.lock:
+                if status.name.endswith('controller: output'):
+                    self.controller_status = values
+                elif status.name.endswith('supervisor: phase'):
+                    self.supervisor_status = values
 
     def status(self) -> Dict[str, str]:
         with self.lock:
@@ -176,6 +180,9 @@ def run_graph(context: Context, env: Dict[str, str], log_dir) -> Tuple[list, lis
             request = RequestTransition.Request(request=kind)
             request.apply_at = Time(nanoseconds=START_NS + int(at_s * 1e9)).to_msg()
             futures.append(world.requests.call_async(request))
+        # Every request must be pending at the supervisor before its sample comes.
+        assert wait_for(lambda: world.supervisor_status.get('scheduled_requests') == '3',
+                        TIMEOUT_S)
         started = time.monotonic()
         world.start()
         assert world.done.wait(TIMEOUT_S * 3), f'stuck at sample {world.next_k - 1}'
@@ -186,6 +193,7 @@ def run_graph(context: Context, env: Dict[str, str], log_dir) -> Tuple[list, lis
         seen = world.status().get('commands')
         assert wait_for(lambda: world.status().get('commands') != seen, TIMEOUT_S)
         status = world.status()
+        assert world.supervisor_status.get('requests_late') == '0'
     commands = [world.commands[START_NS + k * PERIOD_NS] for k in range(SAMPLES)]
     phases = list(world.phases)
     world.destroy_node()

@@ -157,7 +157,10 @@ def test_a_stalled_supervisor_that_resumes_standing_is_followed_again() -> None:
     f.on_liveliness(10.0, False)
     run(f, switch, 10.1)
     assert switch.active.name == 'fault_hold'
-    f.on_liveliness(10.4, True)                                # same supervisor, same phase
+    f.on_liveliness(10.4, True)                                # same supervisor, ...
+    run(f, switch, 10.45)
+    assert f.loss is not None                                  # ... not heard from yet
+    f.on_verdict(10_450 * MS, STANDING, STANDING_UP)           # its answer: still standing
     run(f, switch, 10.5)
     assert f.loss is None and switch.active.name == 'pid'
 
@@ -167,6 +170,7 @@ def test_a_ramp_down_gives_way_to_a_resumed_supervisor_but_not_to_a_restarted_on
     resumed.on_liveliness(1.0, False)
     assert resumed.effective(1.0) == (FAULT, FAULT)
     resumed.on_liveliness(1.2, True)             # the same supervisor, still sitting down
+    resumed.on_verdict(1_200 * MS, BUCKLE2, BUCKLE1)
     assert resumed.effective(1.25) == (BUCKLE2, BUCKLE1) and resumed.loss is None
     f = follower(lockstep=False, phase=BUCKLE2, previous=BUCKLE1)
     f.on_liveliness(1.0, False)
@@ -203,3 +207,26 @@ def test_with_two_phase_publishers_only_fault_and_estop_are_followed() -> None:
     lockstep.on_verdict(10 * MS, STANDING_UP, SITTING, sole=False)
     assert lockstep.ready()                              # answered, so lockstep goes on ...
     assert lockstep.for_sample(20 * MS, 0.02) == (SITTING, SITTING)   # ... in the old phase
+
+
+def test_a_return_is_judged_on_a_phase_heard_after_it_not_on_the_last_one_before() -> None:
+    """A restarted supervisor whose SITTING was refused must not bring back STANDING."""
+    f = follower(lockstep=False, phase=STANDING, previous=STANDING_UP)
+    f.on_liveliness(1.0, False)
+    f.on_phase(SITTING, SITTING, sole=False)   # the new one, the dead one still in the graph
+    f.on_liveliness(1.5, True)
+    assert f.effective(1.6) == (FAULT, STANDING) and f.loss is not None
+    f.on_verdict(1_600 * MS, SITTING, SITTING, sole=False)
+    assert f.effective(1.7) == (FAULT, STANDING)
+    f.on_verdict(1_700 * MS, SITTING, SITTING)  # the dead one has left the graph
+    assert f.effective(1.8) == (FAULT, STANDING)  # SITTING: held until the ramp ends
+    assert f.effective(1.0 + HOLD_S) == (FAULT, FAULT)
+    assert f.effective(1.0 + HOLD_S + RAMP_S) == (SITTING, SITTING) and f.loss is None
+    lockstep = follower(phase=STANDING, previous=STANDING_UP)
+    lockstep.on_verdict(10 * MS, STANDING, STANDING_UP)
+    lockstep.for_sample(20 * MS, 0.02)
+    lockstep.on_liveliness(0.3, False)
+    assert lockstep.unanswered(0.6)
+    lockstep.on_liveliness(0.7, True)
+    lockstep.on_verdict(20 * MS, SITTING, SITTING, sole=False)   # refused: no return
+    assert lockstep.for_sample(30 * MS, 0.8) == (FAULT, STANDING)

@@ -54,6 +54,8 @@ class Verdict:
     stamp_ns: int
     phase: int
     previous_phase: int
+    index: int = 0                   # how many answers had come before this one
+    trusted: bool = True             # False: refused (several publishers), the phase kept
 
 
 @dataclass
@@ -64,6 +66,8 @@ class Loss:
     since_s: float
     interrupted: int                 # the phase whose fallback runs (the one FAULT interrupted)
     ramp_since_s: Optional[float] = None
+    heard: bool = False              # a phase has come from the supervisor since
+    answers_before: int = 0          # answers (phase/per_sample) received before the loss
 
 
 def interrupted_phase(phase: int, previous_phase: int) -> int:
@@ -123,6 +127,8 @@ class PhaseFollower:
             return
         if not self.lockstep or self.newest_verdict_ns is None:
             self.phase, self.previous_phase = phase, previous_phase
+            if self.loss is not None:
+                self.loss.heard = True
 
     def on_verdict(self, stamp_ns: int, phase: int, previous_phase: int,
                    sole: bool = True) -> None:
@@ -135,9 +141,18 @@ class PhaseFollower:
             last = self.verdicts[-1] if self.verdicts else Verdict(0, self.phase,
                                                                    self.previous_phase)
             phase, previous_phase = last.phase, last.previous_phase
+            refused = True
+        else:
+            refused = False
+        if not refused and self.loss is not None and not self.lockstep:
+            # Real time follows `phase`; after a loss the answers say what the returned
+            # supervisor's phase is (a stalled one publishes no transition on its return).
+            self.phase, self.previous_phase = phase, previous_phase
+            self.loss.heard = True
+        self.verdicts.append(Verdict(stamp_ns, phase, previous_phase, self.counters['verdicts'],
+                                     not refused))
         self.counters['verdicts'] += 1
         self.newest_verdict_ns = stamp_ns
-        self.verdicts.append(Verdict(stamp_ns, phase, previous_phase))
 
     def on_liveliness(self, t_s: float, alive: bool) -> None:
         """Take a liveliness change of the supervisor's ``phase`` publisher."""
@@ -167,7 +182,8 @@ class PhaseFollower:
         if self.loss is not None or not self.seen_alive:
             return
         interrupted = interrupted_phase(self.phase, self.previous_phase)
-        self.loss = Loss(loss_reaction(interrupted), t_s, interrupted)
+        self.loss = Loss(loss_reaction(interrupted), t_s, interrupted,
+                         answers_before=self.counters['verdicts'])
         self.counters['supervisor_losses'] += 1
         self.last_loss = f'supervisor lost in {NAMES.get(self.phase, self.phase)}: ' \
             f'{self.loss.reaction.replace("_", " ")}'
@@ -189,6 +205,9 @@ class PhaseFollower:
             while self.verdicts and self.verdicts[0].stamp_ns < stamp_ns:
                 verdict = self.verdicts.popleft()
                 self.phase, self.previous_phase = verdict.phase, verdict.previous_phase
+                if self.loss is not None and verdict.trusted \
+                        and verdict.index >= self.loss.answers_before:
+                    self.loss.heard = True
         return self.effective(t_s)
 
     def effective(self, t_s: float) -> Tuple[int, int]:
@@ -200,7 +219,7 @@ class PhaseFollower:
             loss.reaction, loss.ramp_since_s = REACTION_RAMP_DOWN, t_s
         if loss.reaction == REACTION_RAMP_DOWN and loss.ramp_since_s is None:
             loss.ramp_since_s = t_s
-        if self.alive and self._may_follow_again(loss, t_s):
+        if self.alive and loss.heard and self._may_follow_again(loss, t_s):
             self.loss = None
             return self.phase, self.previous_phase
         if loss.reaction == REACTION_HOLD:

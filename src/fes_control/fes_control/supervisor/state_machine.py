@@ -202,7 +202,7 @@ class Supervisor:
         self.last_knees_deg: Dict[str, float] = {}
         self.counters = dict.fromkeys(
             ('samples', 'samples_out_of_order', 'requests_accepted', 'requests_refused',
-             'stand_up_timeouts'), 0)
+             'requests_late', 'stand_up_timeouts'), 0)
         self.last_refusal = ''
 
     # -- state -----------------------------------------------------------------------------
@@ -277,6 +277,9 @@ class Supervisor:
             self.counters['requests_refused'] += 1
             self.last_refusal = f'{REQUEST_NAMES.get(kind, kind)} refused: {problem}'
             return ticket, self.last_refusal
+        if self.last_sample_t is not None and at_s <= self.last_sample_t:
+            # Its sample has passed: applied at the next one (a lockstep run would not repeat).
+            self.counters['requests_late'] += 1
         self.scheduled.append(ScheduledRequest(at_s, kind, ticket))
         return ticket, None
 
