@@ -284,8 +284,9 @@ class ControllerNode(Node):
         self.step_and_publish(msg.header.stamp, t_s, positions, velocities)
 
     def _stamp_problem(self, stamp: int) -> Optional[str]:
-        if self.last_stamp_ns is not None and stamp <= self.last_stamp_ns:
-            return 'stamped at or before the previous sample'
+        # Equal stamps are fine: a sensor node stamps the frames of one serial read alike.
+        if self.last_stamp_ns is not None and stamp < self.last_stamp_ns:
+            return 'stamped before the previous sample'
         now_ns = self.get_clock().now().nanoseconds
         lead_s = (stamp - now_ns) * 1e-9
         if now_ns > 0 and lead_s > self.max_sample_lead_s:

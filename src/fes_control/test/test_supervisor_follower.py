@@ -57,7 +57,7 @@ def test_a_supervisor_that_missed_a_sample_does_not_block_the_next() -> None:
     assert f.ready()
     assert f.for_sample(20 * MS, 0.02) == (SITTING, SITTING)
     assert f.for_sample(30 * MS, 0.03) == (STANDING_UP, SITTING)
-    f.on_verdict(20 * MS, BUCKLE1, STANDING)       # out of order: counted, not applied
+    f.on_verdict(10 * MS, BUCKLE1, STANDING)       # out of order: counted, not applied
     assert f.counters['verdicts_out_of_order'] == 1
 
 

@@ -133,7 +133,7 @@ class PhaseFollower:
     def on_verdict(self, stamp_ns: int, phase: int, previous_phase: int,
                    sole: bool = True) -> None:
         """Take the supervisor's phase after the sample stamped ``stamp_ns``."""
-        if self.newest_verdict_ns is not None and stamp_ns <= self.newest_verdict_ns:
+        if self.newest_verdict_ns is not None and stamp_ns < self.newest_verdict_ns:
             self.counters['verdicts_out_of_order'] += 1
             return
         if self._refused(phase, previous_phase, sole):

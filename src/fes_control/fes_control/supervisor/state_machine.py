@@ -358,10 +358,11 @@ class Supervisor:
         Take one joint_states sample stamped ``t_s``: what the nodes and a batch call per sample.
 
         The scheduled requests due by ``t_s``, then the knee transitions, then the timed ones. A
-        sample not later than the previous one is ignored (counted); ``problem`` marks a sample
-        the caller found unusable (e.g. stamped in the future).
+        sample stamped before the previous one is ignored (counted; equal stamps are fine: a
+        sensor node stamps the frames of one serial read alike); ``problem`` marks a sample the
+        caller found unusable (e.g. stamped in the future).
         """
-        if self.last_sample_t is not None and t_s <= self.last_sample_t:
+        if self.last_sample_t is not None and t_s < self.last_sample_t:
             self.counters['samples_out_of_order'] += 1
             return
         self.counters['samples'] += 1
