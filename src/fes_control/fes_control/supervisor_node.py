@@ -65,6 +65,7 @@ class SupervisorNode(Node):
                 self, 'monitored_signals', list(KNEES),
                 'signals whose sensors/health flags are a sensor fault', read_only=True),
             **own))
+        self.lockstep = bool(self.get_parameter('use_sim_time').value)
         tick = declare_float(self, 'tick_period_s', 0.01, 0.001, 0.5,
                              'period of the stale-signal check between samples, s',
                              read_only=True)
@@ -185,12 +186,20 @@ class SupervisorNode(Node):
         return self.get_clock().now().nanoseconds > 0
 
     def on_joint_states(self, msg: JointState) -> None:
-        """Run the machine on one sample, at the sample's stamp; publish its phase after it."""
+        """
+        Run the machine on one sample and publish the phase after it.
+
+        The machine's time for the sample: in lockstep its stamp (the node clock races with the
+        samples there, the stamps do not); in real time its arrival on the node clock, as the
+        stale check needs (a steady latency of a loaded machine is not a silent goniometer).
+        """
         if not self.clock_started():
             self.counters['samples_ignored_before_clock'] += 1
             return
-        t_s = stamp_seconds(msg.header.stamp)
-        lead_s = t_s - self.now_s()
+        stamp_s = stamp_seconds(msg.header.stamp)
+        now_s = self.now_s()
+        t_s = stamp_s if self.lockstep else now_s
+        lead_s = stamp_s - now_s
         problem = None
         if lead_s > self.machine.cfg.sensor_timeout_s:
             # A sample from the future would hide every later one (and a stale signal).
