@@ -23,7 +23,10 @@ reported (``check_deadlines``, ``finish``), and the excused ones are counted.
 
 Deliveries are judged by their stamps (the device's clock), not by when this checker sees them,
 so a monitor that lags behind does not move the reference: the level the silence rules start
-from is the last delivery stamped before the dead controller's last commands could arrive.
+from is the last delivery stamped before the dead controller's last commands could arrive. The
+silence starts at the controller's last command (``command``), not at its death: a controller
+that a loaded machine starved of samples before it was killed fell silent earlier, and the
+stimulator rightly began its hold and ramp from that silence.
 """
 
 from dataclasses import dataclass, field
@@ -77,6 +80,7 @@ class SafetyChecker:
     _dead_t: Optional[float] = None
     _dead_width: List[float] = field(default_factory=lambda: [0.0] * 8)
     excused_cuts: int = 0
+    _last_command_t: Optional[float] = None
     _latches: List[float] = field(default_factory=list)
     _pending_cuts: List[Tuple[float, Violation]] = field(default_factory=list)  # (dead_t, cut)
 
@@ -175,8 +179,18 @@ class SafetyChecker:
         self.check_deadlines(t_s)
         self._estop_t = None
 
+    def command(self, t_s: float) -> None:
+        """Record a command of the live controller, stamped ``t_s``."""
+        self._last_command_t = t_s
+
     def controller_stopped(self, t_s: float) -> None:
-        """Record the controller dying at ``t_s``: the envelope alone shapes the output now."""
+        """
+        Record the controller dying at ``t_s``: the envelope alone shapes the output now.
+
+        Its silence began with its last command, if that was earlier.
+        """
+        if self._last_command_t is not None:
+            t_s = min(t_s, self._last_command_t)
         self._dead_t = t_s
         # Until a delivery stamped later arrives, the last one seen is the reference.
         self._dead_width = list(self.last_width)
@@ -184,3 +198,4 @@ class SafetyChecker:
     def controller_back(self, t_s: float) -> None:
         """Record the restarted controller's first command, seen at ``t_s``."""
         self._dead_t = None
+        self._last_command_t = None
