@@ -1,30 +1,40 @@
 """
-Read recorded MCAP files: raw or decoded messages, metadata, and recovery of a killed recording.
+Read recorded sessions: raw or decoded messages, channels and metadata, from MCAP files.
 
-A recording cut short (SIGKILL, power loss) has no summary and may end inside a record.
-``recover()`` reads it record by record, as far as its records are complete and their chunk
-CRCs valid, and writes those records again as a complete, indexed MCAP.
+A recording is one ``.mcap`` file or a rosbag2 bag directory of split files (``<name>_0.mcap``,
+``<name>_1.mcap``, ...). Messages come in log-time order across chunks and files. Only the
+chunks that hold a wanted topic are decompressed, and in them only the wanted messages are read
+(the message indexes after each chunk say where they are), so reading four topics of 28 costs
+little more than those four.
+
+A file that is not a complete MCAP (cut by a crash, or damaged) raises BagError, which names
+the problem (fes_recording.bag_recovery.diagnose) and the command that recovers what is left.
 """
 
 import contextlib
-import dataclasses
+import heapq
+import mmap
 import os
+import pathlib
 import tempfile
-from typing import Dict, Iterable, Iterator, List, Optional, Tuple
+from typing import Dict, Iterable, Iterator, List, NamedTuple, Optional, Sequence, Tuple
+import zlib
 
-from fes_recording.bag_writer import LIBRARY, PROFILE
-from mcap.reader import make_reader
-from mcap.records import Channel, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
-from mcap.writer import CompressionType, Writer
+from fes_recording import mcap_format as fmt
+from fes_recording import rosbag2_metadata
+import lz4.frame
+from mcap.records import Schema
 from mcap_ros2.decoder import DecoderFactory
+import zstandard
+
+RECOVERY_COMMAND = 'python -m fes_recording.bag_reader'
 
 
-MAGIC = b'\x89MCAP0\r\n'
+class BagError(Exception):
+    """A recording that cannot be read as it is: the message says why and what to do."""
 
 
-@dataclasses.dataclass
-class RawMessage:
+class RawMessage(NamedTuple):
     """One recorded message, undecoded."""
 
     topic: str
@@ -35,54 +45,7 @@ class RawMessage:
     data: bytes
 
 
-@dataclasses.dataclass
-class RecoveryReport:
-    """What ``recover()`` found in a recording."""
-
-    messages: int
-    channels: int
-    metadata: int
-    complete: bool          # the source already had its footer (a clean finish)
-    stop_reason: str        # why reading stopped ('' at a clean end)
-
-
-def is_complete(path: str) -> bool:
-    """Return whether the file ends with the MCAP footer magic (finished cleanly)."""
-    with open(path, 'rb') as stream:
-        stream.seek(0, 2)
-        if stream.tell() < 2 * len(MAGIC):
-            return False
-        stream.seek(-len(MAGIC), 2)
-        return stream.read() == MAGIC
-
-
-def iter_raw(path: str, topics: Optional[Iterable[str]] = None) -> Iterator[RawMessage]:
-    """Yield the messages of a complete MCAP in log-time order, undecoded."""
-    with open(path, 'rb') as stream:
-        reader = make_reader(stream)
-        for schema, channel, message in reader.iter_messages(topics=topics):
-            yield RawMessage(channel.topic, schema.name if schema else '', message.log_time,
-                             message.publish_time, message.sequence, message.data)
-
-
-def iter_decoded(path: str, topics: Optional[Iterable[str]] = None
-                 ) -> Iterator[Tuple[str, int, object]]:
-    """Yield (topic, log time ns, decoded message) with the mcap_ros2 decoder of each schema."""
-    with open(path, 'rb') as stream:
-        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
-        for _, channel, message, decoded in reader.iter_decoded_messages(topics=topics):
-            yield channel.topic, message.log_time, decoded
-
-
-def read_metadata(path: str) -> Dict[str, Dict[str, str]]:
-    """Return every metadata record of a complete MCAP, by name."""
-    with open(path, 'rb') as stream:
-        reader = make_reader(stream)
-        return {record.name: dict(record.metadata) for record in reader.iter_metadata()}
-
-
-@dataclasses.dataclass
-class TopicInfo:
+class TopicInfo(NamedTuple):
     """A recorded channel: its type, schema and channel metadata."""
 
     type_name: str
@@ -91,67 +54,334 @@ class TopicInfo:
     metadata: Dict[str, str]
 
 
-def read_channels(path: str) -> Dict[str, TopicInfo]:
-    """Return the channels of a complete MCAP by topic."""
-    with open(path, 'rb') as stream:
-        summary = make_reader(stream).get_summary()
-    if summary is None:
-        raise ValueError(f'{path} has no summary (not finished; recover it first)')
-    channels = {}
-    for channel in summary.channels.values():
-        schema = summary.schemas.get(channel.schema_id)
-        channels[channel.topic] = TopicInfo(
-            schema.name if schema else '', schema.encoding if schema else '',
-            schema.data.decode() if schema else None, dict(channel.metadata))
-    return channels
+def recovery_hint(path: str) -> str:
+    """Return the command that recovers a damaged or cut recording."""
+    source = pathlib.Path(path)
+    fixed = source.with_name(source.stem + '_recovered.mcap')
+    return f'recover what it holds with: {RECOVERY_COMMAND} {source} {fixed}'
 
 
-def _complete_records(path: str) -> Tuple[List[object], str]:
-    """Read records in file order up to the first incomplete or corrupt one."""
-    records: List[object] = []
-    with open(path, 'rb') as stream:
-        reader = StreamReader(stream, validate_crcs=True)
+def bag_error(path: str, problem: str) -> BagError:
+    """Return the BagError of ``path``: the problem, the diagnosis, the recovery command."""
+    from fes_recording.bag_recovery import diagnose
+    try:
+        found = diagnose(path)
+    except OSError as error:
+        found = str(error)
+    return BagError(f'{path}: {problem}. {found}; {recovery_hint(path)}')
+
+
+def bag_files(path: str) -> List[str]:
+    """
+    Return the MCAP files of a recording: the file itself, or a bag directory's files in order.
+
+    A directory's order is its ``metadata.yaml`` (``relative_file_paths``) if it has one, else
+    the split index in ``<name>_<index>.mcap``.
+    """
+    root = pathlib.Path(path)
+    if not root.is_dir():
+        if not root.exists():
+            raise FileNotFoundError(f'{path} does not exist')
+        return [str(root)]
+    listed = root / rosbag2_metadata.METADATA_FILE
+    if listed.exists():
+        import yaml
+        info = (yaml.safe_load(listed.read_text()) or {}).get(rosbag2_metadata.BAG_FILE_KEY, {})
+        names = [pathlib.PurePath(p).name for p in info.get('relative_file_paths', [])]
+        files = [root / name for name in names if (root / name).exists()]
+    else:
+        def index(file: pathlib.Path) -> int:
+            tail = file.stem.rsplit('_', 1)[-1]
+            return int(tail) if tail.isdigit() else -1
+        files = sorted(root.glob('*.mcap'), key=lambda f: (index(f), f.name))
+    if not files:
+        raise FileNotFoundError(f'{path} is a directory without MCAP files')
+    return [str(f) for f in files]
+
+
+def is_complete(path: str) -> bool:
+    """Return whether every file of the recording ends with the MCAP magic (finished cleanly)."""
+    for file in bag_files(path):
+        with open(file, 'rb') as stream:
+            stream.seek(0, 2)
+            if stream.tell() < 2 * len(fmt.MAGIC):
+                return False
+            stream.seek(-len(fmt.MAGIC), 2)
+            if stream.read() != fmt.MAGIC:
+                return False
+    return True
+
+
+class McapFile:
+    """One complete MCAP file: its summary (schemas, channels, chunk indexes) and its data."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+        with open(path, 'rb') as stream:
+            size = os.fstat(stream.fileno()).st_size
+            if size < 2 * len(fmt.MAGIC) + fmt.FOOTER_SIZE:
+                raise bag_error(path, 'too short to be a finished MCAP file')
+            self.data = mmap.mmap(stream.fileno(), 0, access=mmap.ACCESS_READ)
         try:
-            for record in reader.records:
-                records.append(record)
-        except Exception as error:  # noqa: B902 - a cut record fails in struct, zstd, lz4 or mcap
-            return records, f'{type(error).__name__}: {error}'
-    return records, ''
+            self._read_summary(size)
+        except (fmt.FormatError, IndexError) as error:
+            raise bag_error(path, f'its summary is not readable ({error})') from None
+
+    def _read_summary(self, size: int) -> None:
+        data = self.data
+        if data[:len(fmt.MAGIC)] != fmt.MAGIC:
+            raise bag_error(self.path, 'it does not start with the MCAP magic')
+        if data[size - len(fmt.MAGIC):] != fmt.MAGIC:
+            raise bag_error(self.path, 'it does not end with the MCAP magic (not finished)')
+        footer_at = size - len(fmt.MAGIC) - fmt.FOOTER_SIZE
+        opcode, length = fmt.RECORD_PREFIX.unpack_from(data, footer_at)
+        if opcode != fmt.OP_FOOTER or length != fmt.FOOTER_CONTENT.size:
+            raise bag_error(self.path, 'its footer is damaged')
+        summary_start, _, summary_crc = fmt.FOOTER_CONTENT.unpack_from(
+            data, footer_at + fmt.RECORD_PREFIX.size)
+        if summary_start == 0:
+            raise bag_error(self.path, 'it has no summary (no chunk index to read it by)')
+        if summary_crc and zlib.crc32(data[summary_start:footer_at + fmt.RECORD_PREFIX.size
+                                           + 16]) != summary_crc:
+            raise bag_error(self.path, 'its summary fails its CRC')
+        self.schemas: Dict[int, fmt.SchemaRecord] = {}
+        self.channels: Dict[int, fmt.ChannelRecord] = {}
+        self.chunk_indexes: List[fmt.ChunkIndexRecord] = []
+        self.metadata_indexes: List[Tuple[int, int, str]] = []
+        self.statistics: Optional[fmt.StatisticsRecord] = None
+        position = summary_start
+        while position < footer_at:
+            opcode, length = fmt.RECORD_PREFIX.unpack_from(data, position)
+            start = position + fmt.RECORD_PREFIX.size
+            cursor = fmt.Cursor(data, start, start + length)
+            if opcode == fmt.OP_SCHEMA:
+                schema = fmt.read_schema(cursor)
+                self.schemas[schema.schema_id] = schema
+            elif opcode == fmt.OP_CHANNEL:
+                channel = fmt.read_channel(cursor)
+                self.channels[channel.channel_id] = channel
+            elif opcode == fmt.OP_CHUNK_INDEX:
+                self.chunk_indexes.append(fmt.read_chunk_index(cursor))
+            elif opcode == fmt.OP_METADATA_INDEX:
+                self.metadata_indexes.append(fmt.read_metadata_index(cursor))
+            elif opcode == fmt.OP_STATISTICS:
+                self.statistics = fmt.read_statistics(cursor)
+            position = start + length
+
+    def type_name(self, channel_id: int) -> str:
+        schema = self.schemas.get(self.channels[channel_id].schema_id)
+        return schema.name if schema else ''
+
+    def metadata(self) -> Dict[str, Dict[str, str]]:
+        """Return every metadata record by name (a later record of a name wins)."""
+        records: Dict[str, Dict[str, str]] = {}
+        for offset, length, _ in self.metadata_indexes:
+            opcode, content = fmt.RECORD_PREFIX.unpack_from(self.data, offset)
+            if opcode != fmt.OP_METADATA:
+                raise bag_error(self.path, f'its metadata index points at no metadata ({offset})')
+            start = offset + fmt.RECORD_PREFIX.size
+            name, entries = fmt.read_metadata(fmt.Cursor(self.data, start, start + content))
+            records[name] = entries
+        return records
+
+    def chunk_records(self, index: fmt.ChunkIndexRecord) -> bytes:
+        """Return the uncompressed records of one chunk, checked against its CRC."""
+        start = index.chunk_start_offset + fmt.RECORD_PREFIX.size
+        try:
+            header = fmt.read_chunk_header(fmt.Cursor(self.data, start,
+                                                      start + index.chunk_length))
+            compressed = self.data[header.records_start:
+                                   header.records_start + header.records_length]
+            if header.compression == 'zstd':
+                records = zstandard.ZstdDecompressor().decompress(
+                    compressed, max_output_size=header.uncompressed_size)
+            elif header.compression == 'lz4':
+                records = lz4.frame.decompress(compressed)
+            elif header.compression == '':
+                records = compressed
+            else:
+                raise fmt.FormatError(f"unknown compression '{header.compression}'")
+        except (fmt.FormatError, zstandard.ZstdError, RuntimeError) as error:
+            raise bag_error(self.path, f'the chunk at byte {index.chunk_start_offset} is '
+                            f'damaged ({error})') from None
+        if len(records) != header.uncompressed_size or (
+                header.uncompressed_crc and zlib.crc32(records) != header.uncompressed_crc):
+            raise bag_error(self.path, f'the chunk at byte {index.chunk_start_offset} fails its '
+                            'CRC')
+        return records
+
+    def message_offsets(self, index: fmt.ChunkIndexRecord,
+                        channel_ids: Iterable[int]) -> Optional[List[int]]:
+        """Return the offsets of the chunk's messages of ``channel_ids`` (None: no index)."""
+        if not index.message_index_offsets:
+            return None
+        offsets: List[int] = []
+        for channel_id in channel_ids:
+            at = index.message_index_offsets.get(channel_id)
+            if at is None:
+                continue
+            opcode, length = fmt.RECORD_PREFIX.unpack_from(self.data, at)
+            start = at + fmt.RECORD_PREFIX.size
+            if opcode != fmt.OP_MESSAGE_INDEX:
+                raise bag_error(self.path, f'the message index at byte {at} is damaged')
+            _, entries = fmt.read_message_index(fmt.Cursor(self.data, start, start + length))
+            offsets.extend(offset for _, offset in entries)
+        return offsets
+
+    def close(self) -> None:
+        self.data.close()
 
 
-def recover(source: str, destination: str) -> RecoveryReport:
+def _chunk_messages(file: McapFile, index: fmt.ChunkIndexRecord, channel_ids: Dict[int, str],
+                    order: int) -> List[tuple]:
+    """Return (log time, order, offset, message) of the wanted messages of one chunk."""
+    offsets = file.message_offsets(index, channel_ids)
+    if offsets is not None and not offsets:
+        return []
+    records = file.chunk_records(index)
+    if offsets is None:         # no message index: walk every record of the chunk
+        offsets, position = [], 0
+        while position < len(records):
+            opcode, length = fmt.RECORD_PREFIX.unpack_from(records, position)
+            if opcode == fmt.OP_MESSAGE:
+                offsets.append(position)
+            position += fmt.RECORD_PREFIX.size + length
+    found = []
+    unpack = fmt.MESSAGE_PREFIX.unpack_from
+    header = fmt.MESSAGE_PREFIX.size
+    for offset in offsets:
+        opcode, length, channel_id, sequence, log_time, publish_time = unpack(records, offset)
+        topic = channel_ids.get(channel_id)
+        if opcode != fmt.OP_MESSAGE:
+            raise bag_error(file.path, f'a message index of the chunk at byte '
+                            f'{index.chunk_start_offset} points at no message')
+        if topic is not None:
+            found.append((log_time, order, offset, RawMessage(
+                topic, file.type_name(channel_id), log_time, publish_time, sequence,
+                records[offset + header:offset + fmt.RECORD_PREFIX.size + length])))
+    return found
+
+
+class Recording:
     """
-    Write the complete records of ``source`` (a possibly cut recording) as a finished MCAP.
+    A recording opened for reading: its files, channels and metadata, and its messages.
 
-    A chunk is read whole or not at all (its length and CRC are checked), so what is lost is
-    what had not reached the file: at most the chunk being filled when the writer died.
+    Use as a context manager (the files are memory-mapped until it closes).
     """
-    complete = is_complete(source)
-    records, stop_reason = _complete_records(source)
-    schemas: Dict[int, int] = {}
-    channels: Dict[int, int] = {}
-    counts = {'messages': 0, 'metadata': 0}
-    with open(destination, 'wb') as stream:
-        writer = Writer(stream, compression=CompressionType.ZSTD)
-        writer.start(profile=PROFILE, library=LIBRARY)
-        for record in records:
-            if isinstance(record, Schema) and record.id not in schemas:
-                schemas[record.id] = writer.register_schema(record.name, record.encoding,
-                                                            record.data)
-            elif isinstance(record, Channel) and record.id not in channels:
-                channels[record.id] = writer.register_channel(
-                    record.topic, record.message_encoding, schemas.get(record.schema_id, 0),
-                    dict(record.metadata))
-            elif isinstance(record, Message) and record.channel_id in channels:
-                writer.add_message(channels[record.channel_id], record.log_time, record.data,
-                                   record.publish_time, record.sequence)
-                counts['messages'] += 1
-            elif isinstance(record, Metadata):
-                writer.add_metadata(record.name, dict(record.metadata))
-                counts['metadata'] += 1
-        writer.finish()
-    return RecoveryReport(counts['messages'], len(channels), counts['metadata'], complete,
-                          stop_reason)
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+        try:
+            names = bag_files(path)
+        except FileNotFoundError as error:
+            raise BagError(str(error)) from None
+        self.files: List[McapFile] = []
+        try:
+            for name in names:
+                self.files.append(McapFile(name))
+        except BaseException:
+            self.close()
+            raise
+
+    def __enter__(self) -> 'Recording':
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        for file in self.files:
+            file.close()
+        self.files = []
+
+    def channels(self) -> Dict[str, TopicInfo]:
+        """Return the channels by topic (the first file that has a topic defines it)."""
+        found: Dict[str, TopicInfo] = {}
+        for file in self.files:
+            for channel in file.channels.values():
+                if channel.topic not in found:
+                    schema = file.schemas.get(channel.schema_id)
+                    found[channel.topic] = TopicInfo(
+                        schema.name if schema else '', schema.encoding if schema else '',
+                        schema.data.decode() if schema else None, dict(channel.metadata))
+        return found
+
+    def metadata(self) -> Dict[str, Dict[str, str]]:
+        """Return every metadata record by name (a later file's wins)."""
+        records: Dict[str, Dict[str, str]] = {}
+        for file in self.files:
+            records.update(file.metadata())
+        return records
+
+    def messages(self, topics: Optional[Iterable[str]] = None) -> Iterator[RawMessage]:
+        """Yield the messages of ``topics`` (all: None) in log-time order, ties in file order."""
+        wanted = None if topics is None else set(topics)
+        chunks = []
+        for number, file in enumerate(self.files):
+            ids = {i: c.topic for i, c in file.channels.items()
+                   if wanted is None or c.topic in wanted}
+            if not ids:
+                continue
+            for index in file.chunk_indexes:
+                if not index.message_index_offsets or any(
+                        i in index.message_index_offsets for i in ids):
+                    chunks.append((index.message_start_time, number,
+                                   index.chunk_start_offset, file, index, ids))
+        chunks.sort(key=lambda c: c[:3])
+        heap: List[tuple] = []
+        next_chunk = 0
+        while next_chunk < len(chunks) or heap:
+            # A message is due once no chunk still unread can hold an earlier one.
+            while next_chunk < len(chunks) and (not heap or chunks[next_chunk][0] <= heap[0][0]):
+                _, _, _, file, index, ids = chunks[next_chunk]
+                for item in _chunk_messages(file, index, ids, next_chunk):
+                    heapq.heappush(heap, item)
+                next_chunk += 1
+            yield heapq.heappop(heap)[3]
+
+    def topics(self, topics: Sequence[str]) -> Dict[str, List[RawMessage]]:
+        """Return the messages of ``topics`` by topic, each list in log-time order."""
+        found: Dict[str, List[RawMessage]] = {topic: [] for topic in topics}
+        for message in self.messages(topics):
+            found[message.topic].append(message)
+        return found
+
+
+def iter_raw(path: str, topics: Optional[Iterable[str]] = None) -> Iterator[RawMessage]:
+    """Yield the messages of a recording in log-time order (equal times: file order)."""
+    with Recording(path) as recording:
+        yield from recording.messages(topics)
+
+
+def iter_decoded(path: str, topics: Optional[Iterable[str]] = None
+                 ) -> Iterator[Tuple[str, int, object]]:
+    """Yield (topic, log time ns, decoded message) with the mcap_ros2 decoder of each schema."""
+    with Recording(path) as recording:
+        decoders = {}
+        factory = DecoderFactory()
+        for number, (topic, info) in enumerate(recording.channels().items(), start=1):
+            if info.schema_text is not None:
+                # The factory caches a decoder by schema id: one id per topic.
+                schema = Schema(id=number, name=info.type_name, encoding=info.schema_encoding,
+                                data=info.schema_text.encode())
+                decoders[topic] = factory.decoder_for('cdr', schema)
+        for message in recording.messages(topics):
+            decode = decoders.get(message.topic)
+            if decode is None:
+                raise BagError(f'{path}: {message.topic} was recorded without a schema')
+            yield message.topic, message.log_time_ns, decode(message.data)
+
+
+def read_metadata(path: str) -> Dict[str, Dict[str, str]]:
+    """Return every metadata record of a recording, by name (a later file's wins)."""
+    with Recording(path) as recording:
+        return recording.metadata()
+
+
+def read_channels(path: str) -> Dict[str, TopicInfo]:
+    """Return the channels of a recording by topic."""
+    with Recording(path) as recording:
+        return recording.channels()
 
 
 @contextlib.contextmanager
@@ -160,8 +390,9 @@ def snapshot(path: str) -> Iterator[Optional[str]]:
     Yield a finished copy of a recording in progress (None if it does not exist yet).
 
     The copy holds what the writer has flushed so far (its complete chunks), read with
-    ``recover()``; it is deleted afterwards. For watching a live recording, and for tests.
+    ``bag_recovery.recover()``; it is deleted afterwards. For watching a live recording.
     """
+    from fes_recording.bag_recovery import recover
     if not os.path.exists(path):
         yield None
         return
@@ -175,18 +406,9 @@ def snapshot(path: str) -> Iterator[Optional[str]]:
 
 
 def main(argv: Optional[List[str]] = None) -> int:
-    """``python -m fes_recording.bag_reader SRC DST``: recover a cut recording."""
-    import argparse
-    parser = argparse.ArgumentParser(prog='python -m fes_recording.bag_reader',
-                                     description=recover.__doc__)
-    parser.add_argument('source', help='the recording (possibly cut by a crash)')
-    parser.add_argument('destination', help='the finished MCAP to write')
-    args = parser.parse_args(argv)
-    report = recover(args.source, args.destination)
-    state = 'finished cleanly' if report.complete else f'cut ({report.stop_reason})'
-    print(f'{args.source}: {state}; wrote {args.destination}: {report.messages} messages on '
-          f'{report.channels} channels, {report.metadata} metadata records')
-    return 0
+    """``python -m fes_recording.bag_reader SRC [DST]``: see fes_recording.bag_recovery."""
+    from fes_recording.bag_recovery import main as recovery_main
+    return recovery_main(argv)
 
 
 if __name__ == '__main__':

@@ -7,6 +7,7 @@ type's .msg text. The .msg files come from the installed packages (ament index),
 is the exact definition the publishers were built from.
 """
 
+import dataclasses
 import importlib
 import pathlib
 import re
@@ -19,8 +20,8 @@ PRIMITIVE_TYPES = frozenset((
     'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16',
     'int32', 'uint32', 'int64', 'uint64', 'string', 'wstring',
 ))
-# A field line: type (with optional array/bound suffix), then a name; constants have '='.
-_FIELD = re.compile(r'^\s*([A-Za-z0-9_/]+)(?:<=\d+)?(?:\[[^\]]*\])?\s+([A-Za-z0-9_]+)')
+# A field line: type (string bound, array suffix), a name; a constant has '=' after its name.
+_FIELD = re.compile(r'^\s*([A-Za-z0-9_/]+)(?:<=\d+)?(\[(?:<=)?(\d*)\])?\s+([A-Za-z0-9_]+)\s*(=)?')
 
 
 class SchemaError(LookupError):
@@ -49,25 +50,56 @@ def find_msg_file(package: str, name: str) -> pathlib.Path:
     return path
 
 
-def dependencies(msg_text: str, package: str) -> List[str]:
-    """
-    List the non-primitive types used by the fields of a .msg text, as ``pkg/Type``.
+@dataclasses.dataclass(frozen=True)
+class Field:
+    """One field of a message definition."""
 
-    A type without a package is of the same package (rosidl's rule). Constants need no
-    special case: their types are always primitive.
+    name: str
+    type_name: str          # a primitive ('float64', 'string', ...) or 'pkg/Type'
+    length: Optional[int]   # None: one value; -1: a sequence (bounded or not); n: an array of n
+
+
+def fields(msg_text: str, package: str) -> List[Field]:
     """
-    found: List[str] = []
+    Return the fields of a .msg text in order (constants are not fields).
+
+    A type without a package is of the same package (rosidl's rule); ``pkg/msg/Type`` is
+    written ``pkg/Type``.
+    """
+    found: List[Field] = []
     for raw_line in msg_text.splitlines():
-        line = raw_line.split('#', 1)[0]
-        match = _FIELD.match(line)
-        if match is None:
+        match = _FIELD.match(raw_line.split('#', 1)[0])
+        if match is None or match.group(5):
             continue
-        base = match.group(1)
-        if base in PRIMITIVE_TYPES:
-            continue
-        full = base if '/' in base else f'{package}/{base}'
-        if full not in found:
-            found.append(full)
+        base, suffix, size, name = match.group(1), match.group(2), match.group(3), match.group(4)
+        if base not in PRIMITIVE_TYPES:
+            parts = base.split('/')
+            base = f'{package}/{base}' if len(parts) == 1 else f'{parts[0]}/{parts[-1]}'
+        length = None if suffix is None else (int(size) if size and '<' not in suffix else -1)
+        found.append(Field(name, base, length))
+    return found
+
+
+def dependencies(msg_text: str, package: str) -> List[str]:
+    """List the non-primitive types used by the fields of a .msg text, as ``pkg/Type``."""
+    found: List[str] = []
+    for field in fields(msg_text, package):
+        if field.type_name not in PRIMITIVE_TYPES and field.type_name not in found:
+            found.append(field.type_name)
+    return found
+
+
+def definitions(schema_text: str, type_name: str) -> Dict[str, List[Field]]:
+    """Return the fields of every type in a ros2msg schema, by ``pkg/Type``."""
+    package, name = split_type_name(type_name)
+    sections = schema_text.split(SEPARATOR + '\n')
+    found = {f'{package}/{name}': fields(sections[0], package)}
+    for section in sections[1:]:
+        header, _, text = section.partition('\n')
+        if not header.startswith('MSG: '):
+            raise SchemaError(f"a schema section starts with '{header}', not 'MSG: pkg/Type'")
+        dep_package, dep_name = split_type_name(header[len('MSG: '):].strip())
+        found[f'{dep_package}/{dep_name}'] = fields(text, dep_package)
     return found
 
 

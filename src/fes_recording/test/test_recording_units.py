@@ -1,9 +1,8 @@
-"""Unit tests of the recording package: schemas, QoS metadata, filters, chunks, recovery."""
+"""Unit tests of the recording package: schemas, QoS metadata, filters, chunks."""
 
 import pathlib
-import shutil
 
-from fes_recording import bag_reader
+from fes_recording import bag_reader, bag_recovery
 from fes_recording.bag_writer import BagWriter
 from fes_recording.qos_metadata import profiles_from_yaml, profiles_to_yaml
 from fes_recording.schemas import dependencies, ros2msg_schema, SchemaError
@@ -132,56 +131,28 @@ def test_chunks_close_at_the_time_bound(tmp_path) -> None:
         writer.write(channel, i, b'\x00\x01\x00\x00\x01\x00\x00\x00\x00')
     clock.now = 0.49
     assert not writer.maybe_flush()
-    assert bag_reader.recover(str(path), str(tmp_path / 'r1.mcap')).messages == 0
+    assert bag_recovery.recover(str(path), str(tmp_path / 'r1.mcap')).messages == 0
     clock.now = 0.5
     assert writer.maybe_flush() and writer.pending_messages == 0
-    assert bag_reader.recover(str(path), str(tmp_path / 'r2.mcap')).messages == 3
+    assert bag_recovery.recover(str(path), str(tmp_path / 'r2.mcap')).messages == 3
     assert not writer.maybe_flush()            # nothing open: nothing to write
     writer.close()
     assert bag_reader.is_complete(str(path))
 
 
-def test_a_file_cut_anywhere_recovers_every_complete_chunk(tmp_path) -> None:
-    path = tmp_path / 'whole.mcap'
-    write_messages(path, 23).close()
+def test_each_topic_has_chunks_of_its_own(tmp_path) -> None:
+    path = tmp_path / 'topics.mcap'
+    writer = BagWriter(str(path), chunk_size_bytes=300, chunk_interval_s=3600.0)
+    channels = [writer.add_channel(t, 'std_msgs/msg/String', 'string data\n', [QOS])
+                for t in ('/a', '/b', '/c')]
+    for i in range(20):
+        writer.write(channels[i % 3], i, b'\x00\x01\x00\x00' + bytes(36))
+    writer.close()
     with open(path, 'rb') as stream:
-        chunks = make_reader(stream).get_summary().chunk_indexes
-    data = path.read_bytes()
-    cut_path, out = tmp_path / 'cut.mcap', str(tmp_path / 'recovered.mcap')
-    for cut in list(range(0, len(data), 29)) + [len(data) - 1]:
-        cut_path.write_bytes(data[:cut])
-        # Messages have log time i, so a chunk holds end - start + 1 of them.
-        expected = sum(c.message_end_time - c.message_start_time + 1 for c in chunks
-                       if c.chunk_start_offset + c.chunk_length <= cut)
-        report = bag_reader.recover(str(cut_path), out)
-        assert report.messages == expected, f'cut at {cut}'
-        assert [m.log_time_ns for m in bag_reader.iter_raw(out)] == list(range(expected))
-        assert not report.complete
-    shutil.copy(path, cut_path)
-    report = bag_reader.recover(str(cut_path), out)
-    assert report.complete and report.messages == 23 and report.stop_reason == ''
-    assert bag_reader.read_metadata(out)['session'] == {'session_name': 'units'}
-
-
-def test_a_corrupted_chunk_is_not_recovered(tmp_path) -> None:
-    path = tmp_path / 'whole.mcap'
-    write_messages(path, 12).close()
-    with open(path, 'rb') as stream:
-        first, second = make_reader(stream).get_summary().chunk_indexes[:2]
-    data = bytearray(path.read_bytes())
-    data[second.chunk_start_offset + second.chunk_length - 10] ^= 0xFF   # inside chunk 2
-    path.write_bytes(bytes(data))
-    report = bag_reader.recover(str(path), str(tmp_path / 'r.mcap'))
-    assert report.messages == first.message_end_time - first.message_start_time + 1
-    assert report.stop_reason
-
-
-def test_recover_command_line(tmp_path, capsys) -> None:
-    path = tmp_path / 'whole.mcap'
-    write_messages(path, 12).close()
-    cut = tmp_path / 'cut.mcap'
-    cut.write_bytes(path.read_bytes()[:-100])
-    assert bag_reader.main([str(cut), str(tmp_path / 'fixed.mcap')]) == 0
-    assert 'cut (' in capsys.readouterr().out
-    assert bag_reader.is_complete(str(tmp_path / 'fixed.mcap'))
-    assert len(list(bag_reader.iter_raw(str(tmp_path / 'fixed.mcap')))) == 12
+        summary = make_reader(stream).get_summary()
+    assert all(len(c.message_index_offsets) == 1 for c in summary.chunk_indexes)
+    assert len(summary.chunk_indexes) > 3
+    # A reader asking for one topic gets it, in order, and the file reads in log-time order.
+    assert [m.log_time_ns for m in bag_reader.iter_raw(str(path), ['/b'])] == list(
+        range(1, 20, 3))
+    assert [m.log_time_ns for m in bag_reader.iter_raw(str(path))] == list(range(20))

@@ -19,6 +19,7 @@ import time
 from typing import Callable, Dict, List, Mapping, Optional, Tuple
 
 from fes_common.parameter_files import node_parameters
+from fes_recording.bag_reader import BagError
 from fes_recording.replay import open_loop
 from fes_recording.replay.output_bag import write_replay_bag
 import yaml
@@ -169,7 +170,7 @@ def main(argv: Optional[List[str]] = None) -> int:
         outcome = run_replay(args.bag, args.output, args.controller, args.params,
                              args.node_name, args.namespace, args.all_samples,
                              args.closed_loop)
-    except (OSError, LookupError, ValueError, ImportError) as error:
+    except (BagError, OSError, LookupError, ValueError, ImportError) as error:
         print(f'replay: {error}', file=sys.stderr)
         return 2
     print(f'{args.bag}: {outcome.commands} commands from {outcome.factory}')

@@ -3,21 +3,49 @@ Offline replay: a recorded session's sensor stream through any controller, and t
 
 The controller follows the duck-typed API of docs/contracts.md (``reset()``, ``step(t_s, angles,
 velocities) -> (pulse_width_us[8], current_ma[8])``, optional ``name``); if it has
-``set_phase(phase, previous_phase)`` (as the phase switch of the controller node does), it is
-told the recorded phase. To reproduce the recorded commands exactly, the replay feeds exactly
-what the controller node used: the joint_states samples the recorded commands answer (matched by
-header stamp, the command's ``header.stamp`` being the sample's), in stamp order, with
-``t_s = stamp.sec + 1e-9 * stamp.nanosec``, and the phase each command says it was computed for
-(``StimulationCommand.phase``), with its ``previous_phase`` from the recorded ``phase`` topic.
+``set_phase(phase, previous_phase[, stimulator_blocked])`` (as the phase switch of the controller
+node does), it is told the recorded phase and stimulator state. To reproduce the recorded
+commands exactly, the replay does what the controller node did, in the order it did it:
+
+- each recorded command outside FAULT answers the joint_states sample with its header stamp:
+  that sample is stepped, with ``t_s = stamp.sec + 1e-9 * stamp.nanosec``;
+- each recorded command in FAULT came from the node's timer, which steps the fallback with the
+  time of its stamp and no knee signals (NaN);
+- before each step, the recorded ``phase`` messages (the phase the command names wins, see
+  _InputFeed) and ``stim/state`` messages that reached the recorder before the command are
+  applied in order; a stimulator fault or e-stop (``stimulator_blocked``) selects zero in FAULT.
+
+Decoding reads only these four topics, and decodes each topic's messages together
+(fes_recording.cdr_columns).
 """
 
 import dataclasses
+import math
 from typing import Dict, List, Mapping, Optional, Sequence, Set, Tuple
 
+from fes_common.contract import FAULT, NUM_CHANNELS, SITTING
+from fes_msgs.msg import StimulatorState
 from fes_recording import bag_reader
+from fes_recording.cdr_columns import decode_columns
 import numpy as np
 
-NUM_CHANNELS = 8
+# What the controller node reads of each topic.
+FIELDS = {
+    'joint_states': ('header.stamp.sec', 'header.stamp.nanosec', 'name', 'position',
+                     'velocity'),
+    'phase': ('phase', 'previous_phase'),
+    'stim/command': ('header.stamp.sec', 'header.stamp.nanosec', 'phase', 'source',
+                     'pulse_width_us', 'current_ma'),
+    'stim/state': ('device_state', 'envelope_state'),
+}
+# The knee signals of a FAULT fallback step (the controller node's timer passes none).
+NO_KNEES = {'knee_left': math.nan, 'knee_right': math.nan}
+
+
+def stimulator_blocked(device_state: np.ndarray, envelope_state: np.ndarray) -> np.ndarray:
+    """Return where the stimulator's state makes the controller command zero (faulted, e-stop)."""
+    return (device_state == StimulatorState.DEVICE_FAULT) | np.isin(
+        envelope_state, (StimulatorState.ENVELOPE_FAULT, StimulatorState.ENVELOPE_ESTOP))
 
 
 @dataclasses.dataclass
@@ -41,6 +69,14 @@ class PhaseChange:
 
 
 @dataclasses.dataclass
+class StimulatorChange:
+    """A stim/state message after which the stimulator blocks output, or no longer does."""
+
+    log_ns: int
+    blocked: bool
+
+
+@dataclasses.dataclass
 class Command:
     """One stimulation command, recorded or recomputed (float32 like the message)."""
 
@@ -60,6 +96,7 @@ class Session:
     phases: List[PhaseChange]
     commands: List[Command]
     metadata: Dict[str, Dict[str, str]]
+    stimulator: List[StimulatorChange] = dataclasses.field(default_factory=list)
 
 
 @dataclasses.dataclass
@@ -102,37 +139,90 @@ def stamp_ns(stamp: object) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
-def stamp_seconds(stamp: object) -> float:
-    """Return the controller time of a stamp, the way the controller node computes it."""
-    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
-
-
 def topic_names(namespace: str = '') -> Dict[str, str]:
     """Return the fully qualified topics of the replay under a namespace."""
     prefix = '/' + namespace.strip('/') if namespace.strip('/') else ''
-    return {key: f'{prefix}/{key}' for key in ('joint_states', 'phase', 'stim/command')}
+    return {key: f'{prefix}/{key}' for key in FIELDS}
+
+
+def _columns(recording: bag_reader.Recording, channels: Mapping[str, bag_reader.TopicInfo],
+             topic: str, key: str, messages: Sequence[bag_reader.RawMessage]
+             ) -> Dict[str, object]:
+    info = channels[topic]
+    if info.schema_text is None:
+        raise bag_reader.BagError(f'{recording.path}: {topic} was recorded without a schema')
+    return decode_columns(info.schema_text, info.type_name, [m.data for m in messages],
+                          FIELDS[key])
+
+
+def _stamps(columns: Mapping[str, object]) -> Tuple[List[int], np.ndarray]:
+    """Return the header stamps as integer ns and as the controller node's float seconds."""
+    sec = columns['header.stamp.sec'].astype(np.int64)
+    nanosec = columns['header.stamp.nanosec'].astype(np.int64)
+    seconds = sec.astype(np.float64) + nanosec.astype(np.float64) * 1e-9
+    return (sec * 1_000_000_000 + nanosec).tolist(), seconds
 
 
 def load_session(path: str, namespace: str = '') -> Session:
-    """Decode the joint_states, phase and stim/command topics of a complete recording."""
+    """Decode the joint_states, phase, stim/command and stim/state topics of a recording."""
     names = topic_names(namespace)
+    with bag_reader.Recording(path) as recording:
+        channels = recording.channels()
+        present = {key: topic for key, topic in names.items() if topic in channels}
+        raw = recording.topics(list(present.values()))
+        metadata = recording.metadata()
+        columns = {key: _columns(recording, channels, topic, key, raw[topic])
+                   for key, topic in present.items() if raw[topic]}
+    logs = {key: [m.log_time_ns for m in raw[present[key]]] for key in columns}
     samples: List[Sample] = []
-    phases: List[PhaseChange] = []
-    commands: List[Command] = []
-    for topic, log_ns, msg in bag_reader.iter_decoded(path, topics=list(names.values())):
-        if topic == names['joint_states']:
-            samples.append(Sample(
-                log_ns, stamp_ns(msg.header.stamp), stamp_seconds(msg.header.stamp),
-                dict(zip(msg.name, (float(v) for v in msg.position))),
-                dict(zip(msg.name, (float(v) for v in msg.velocity)))))
-        elif topic == names['phase']:
-            phases.append(PhaseChange(log_ns, int(msg.phase), int(msg.previous_phase)))
-        else:
-            commands.append(Command(log_ns, stamp_ns(msg.header.stamp), int(msg.phase),
-                                    str(msg.source), _float32(msg.pulse_width_us),
-                                    _float32(msg.current_ma)))
-    samples.sort(key=lambda s: s.stamp_ns)     # stable: equal stamps keep arrival order
-    return Session(samples, phases, commands, bag_reader.read_metadata(path))
+    if 'joint_states' in columns:
+        joints = columns['joint_states']
+        stamps, seconds = _stamps(joints)
+        for log_ns, stamp, t_s, names_, position, velocity in zip(
+                logs['joint_states'], stamps, seconds.tolist(), joints['name'],
+                _rows(joints['position']), _rows(joints['velocity'])):
+            samples.append(Sample(log_ns, stamp, t_s, dict(zip(names_, position)),
+                                  dict(zip(names_, velocity))))
+        samples.sort(key=lambda s: s.stamp_ns)     # stable: equal stamps keep arrival order
+    phases = []
+    if 'phase' in columns:
+        phases = [PhaseChange(log_ns, phase, previous) for log_ns, phase, previous in zip(
+            logs['phase'], columns['phase']['phase'].tolist(),
+            columns['phase']['previous_phase'].tolist())]
+    commands = []
+    if 'stim/command' in columns:
+        recorded = columns['stim/command']
+        widths = _channels(recorded['pulse_width_us'], 'pulse_width_us')
+        currents = _channels(recorded['current_ma'], 'current_ma')
+        stamps, _ = _stamps(recorded)
+        commands = [Command(log_ns, stamp, phase, source, width, current)
+                    for log_ns, stamp, phase, source, width, current in zip(
+                        logs['stim/command'], stamps, recorded['phase'].tolist(),
+                        recorded['source'], widths, currents)]
+    stimulator = []
+    if 'stim/state' in columns:
+        state = columns['stim/state']
+        blocked = stimulator_blocked(state['device_state'], state['envelope_state'])
+        # The controller node starts unblocked and acts on changes only.
+        changed = np.flatnonzero(blocked != np.concatenate(([False], blocked[:-1])))
+        stimulator = [StimulatorChange(logs['stim/state'][i], bool(blocked[i]))
+                      for i in changed.tolist()]
+    return Session(samples, phases, commands, metadata, stimulator)
+
+
+def _rows(column: object) -> List[List[float]]:
+    """Return a numeric column's rows as lists of Python floats."""
+    if isinstance(column, np.ndarray):
+        return column.tolist()
+    return [np.asarray(row).tolist() for row in column]
+
+
+def _channels(column: object, name: str) -> np.ndarray:
+    """Return a column of 8 values per command as float32, rows the commands."""
+    array = np.asarray(column, dtype=np.float32) if not isinstance(column, list) else None
+    if array is None or array.ndim != 2 or array.shape[1] != NUM_CHANNELS:
+        raise ValueError(f'stim/command {name} must hold {NUM_CHANNELS} values per command')
+    return array
 
 
 def _float32(values: Sequence[float]) -> np.ndarray:
@@ -150,30 +240,59 @@ def _previous_phase(phases: Sequence[PhaseChange], phase: int, log_ns: int) -> i
     return candidates[-1].previous_phase if candidates else phase
 
 
-class _PhaseFeed:
+class _InputFeed:
     """
-    Tell the controller the recorded phases, in order, as the controller node saw them.
+    Tell the controller the recorded phases and stimulator states, as the controller node saw them.
 
-    Every phase message recorded before the command of a sample is applied in order (so a phase
+    Before a command, every phase message recorded before it is applied in order (so a phase
     passed through between two samples still makes its hand-over), up to the last entry into
     the phase the command names; if the recording's arrival order disagrees, the command's
-    phase wins, since it is the phase the controller node actually ran.
+    phase wins, since it is the phase the controller node actually ran. Stimulator changes
+    recorded before the command are applied in their order among those phase messages; like
+    the controller node, the controller is told the phase again whenever one changes whether
+    the stimulator blocks output.
     """
 
-    def __init__(self, phases: Sequence[PhaseChange], set_phase) -> None:
-        self._phases = sorted(phases, key=lambda p: p.log_ns)
+    def __init__(self, session: Session, set_phase) -> None:
+        self._phases = sorted(session.phases, key=lambda p: p.log_ns)
+        self._stimulator = session.stimulator
         self._next = 0
+        self._next_stimulator = 0
         self._set_phase = set_phase
+        self._takes_blocked = _takes_blocked(set_phase)
         self.current: Optional[Tuple[int, int]] = None
+        self.blocked = False
+
+    def _tell(self) -> None:
+        if self._set_phase is None:
+            return
+        phase, previous = self.current if self.current else (SITTING, SITTING)
+        if self._takes_blocked:
+            self._set_phase(phase, previous, stimulator_blocked=self.blocked)
+        else:
+            self._set_phase(phase, previous)
 
     def _apply(self, wanted: Tuple[int, int]) -> None:
         if wanted != self.current:
-            if self._set_phase is not None:
-                self._set_phase(*wanted)
             self.current = wanted
+            self._tell()
+
+    def _stimulator_until(self, log_ns: int) -> None:
+        while self._next_stimulator < len(self._stimulator) and \
+                self._stimulator[self._next_stimulator].log_ns <= log_ns:
+            blocked = self._stimulator[self._next_stimulator].blocked
+            self._next_stimulator += 1
+            if blocked != self.blocked:
+                self.blocked = blocked
+                self._tell()
+
+    def _phase_change(self, index: int) -> None:
+        change = self._phases[index]
+        self._stimulator_until(change.log_ns)
+        self._apply((change.phase, change.previous_phase))
 
     def for_command(self, command: Command) -> None:
-        """Bring the phase to the one ``command`` was computed in."""
+        """Bring phase and stimulator state to those ``command`` was computed with."""
         end = self._next
         while end < len(self._phases) and self._phases[end].log_ns <= command.log_ns:
             end += 1
@@ -181,50 +300,82 @@ class _PhaseFeed:
         if entries:
             # Messages after the last entry into the command's phase reached the controller
             # node after this sample: they stay pending for the next one.
-            for change in self._phases[self._next:entries[-1] + 1]:
-                self._apply((change.phase, change.previous_phase))
+            for index in range(self._next, entries[-1] + 1):
+                self._phase_change(index)
             self._next = entries[-1] + 1
+        self._stimulator_until(command.log_ns)
         if self.current is None or self.current[0] != command.phase:
             self._apply((command.phase,
                          _previous_phase(self._phases, command.phase, command.log_ns)))
 
     def for_arrival(self, log_ns: int) -> None:
-        """Apply every phase message recorded up to ``log_ns`` (no command to go by)."""
+        """Apply every message recorded up to ``log_ns`` (no command to go by)."""
         while self._next < len(self._phases) and self._phases[self._next].log_ns <= log_ns:
-            change = self._phases[self._next]
-            self._apply((change.phase, change.previous_phase))
+            self._phase_change(self._next)
             self._next += 1
+        self._stimulator_until(log_ns)
+
+
+def _takes_blocked(set_phase) -> bool:
+    """Return whether a controller's set_phase takes ``stimulator_blocked``."""
+    if set_phase is None:
+        return False
+    import inspect
+    try:
+        return 'stimulator_blocked' in inspect.signature(set_phase).parameters
+    except (TypeError, ValueError):
+        return False
 
 
 def replay(session: Session, controller: object, all_samples: bool = False) -> List[Command]:
     """
-    Run the controller over the session's samples and return the recomputed commands.
+    Run the controller over the session's inputs and return the recomputed commands.
 
-    By default only the samples that a recorded command answers are stepped (what the live
-    controller node processed: samples it rejected or never received are skipped). With
-    ``all_samples`` (or a recording without commands) every sample is stepped; samples without
-    a recorded command take the phase of the phase topic at their arrival.
+    By default only what the controller node stepped is stepped: the samples that a recorded
+    command answers, and its FAULT timer ticks (samples it rejected or never received are
+    skipped). With ``all_samples`` (or a recording without commands) every sample outside
+    FAULT is stepped too; samples without a recorded command take the phase and stimulator
+    state of the messages recorded before their arrival.
     """
-    answered = {c.stamp_ns: c for c in session.commands}
-    step_all = all_samples or not answered
+    samples = {s.stamp_ns: s for s in reversed(session.samples)}    # first of equal stamps
+    steps: List[Tuple[int, int, object]] = []   # (log time, order, recorded command or sample)
+    for order, command in enumerate(session.commands):
+        if command.phase == FAULT or command.stamp_ns in samples:
+            steps.append((command.log_ns, order, command))
+    if all_samples or not session.commands:
+        answered = {c.stamp_ns for c in session.commands if c.phase != FAULT}
+        steps.extend((s.log_ns, -1, s) for s in session.samples if s.stamp_ns not in answered)
+    steps.sort(key=lambda step: (step[0], step[1]))
     name = str(getattr(controller, 'name', type(controller).__name__))
     controller.reset()
-    feed = _PhaseFeed(session.phases, getattr(controller, 'set_phase', None))
+    feed = _InputFeed(session, getattr(controller, 'set_phase', None))
+    step = controller.step
     recomputed: List[Command] = []
-    for sample in session.samples:
-        recorded = answered.get(sample.stamp_ns)
-        if recorded is None and not step_all:
-            continue
-        if recorded is not None:
-            feed.for_command(recorded)
+    for log_ns, _, item in steps:
+        if isinstance(item, Command):
+            feed.for_command(item)
+            if item.phase == FAULT:
+                pulse_width, current_ma = step(item.stamp_ns * 1e-9, NO_KNEES, NO_KNEES)
+                stamp = item.stamp_ns
+            else:
+                sample = samples[item.stamp_ns]
+                pulse_width, current_ma = step(sample.t_s, sample.angles, sample.velocities)
+                stamp = sample.stamp_ns
         else:
-            feed.for_arrival(sample.log_ns)
-        pulse_width, current_ma = controller.step(sample.t_s, sample.angles, sample.velocities)
+            feed.for_arrival(log_ns)
+            if feed.current is not None and feed.current[0] == FAULT:
+                continue            # the controller node does not step samples in FAULT
+            pulse_width, current_ma = step(item.t_s, item.angles, item.velocities)
+            stamp = item.stamp_ns
         phase = feed.current[0] if feed.current else int(getattr(controller, 'phase', 0))
-        recomputed.append(Command(
-            recorded.log_ns if recorded is not None else sample.log_ns, sample.stamp_ns, phase,
-            name, _float32(pulse_width), _float32(current_ma)))
+        recomputed.append(Command(log_ns, stamp, phase, name, _float32(pulse_width),
+                                  _float32(current_ma)))
     return recomputed
+
+
+def _key(command: Command) -> Tuple[int, bool]:
+    """Return a command's identity: its stamp, and whether the FAULT timer sent it."""
+    return command.stamp_ns, command.phase == FAULT
 
 
 def compare(recorded: Sequence[Command], recomputed: Sequence[Command],
@@ -234,30 +385,34 @@ def compare(recorded: Sequence[Command], recomputed: Sequence[Command],
 
     ``sample_stamps`` (the stamps of the recorded samples) separates the recorded commands that
     could not be replayed, for want of their input, from those the replay failed to produce.
+    FAULT timer commands need no sample.
     """
-    by_stamp = {c.stamp_ns: c for c in recomputed}
-    pairs = [(r, by_stamp[r.stamp_ns]) for r in recorded if r.stamp_ns in by_stamp]
-    recorded_stamps = {r.stamp_ns for r in recorded}
+    by_key = {_key(c): c for c in recomputed}
+    pairs = [(r, by_key[_key(r)]) for r in recorded if _key(r) in by_key]
+    recorded_keys = {_key(r) for r in recorded}
     unanswerable = 0 if sample_stamps is None else sum(
-        1 for r in recorded if r.stamp_ns not in sample_stamps)
+        1 for r in recorded if r.phase != FAULT and r.stamp_ns not in sample_stamps)
+    if pairs:
+        width = np.array([n.pulse_width_us for _, n in pairs], np.float64) - np.array(
+            [r.pulse_width_us for r, _ in pairs], np.float64)
+        amps = np.array([n.current_ma for _, n in pairs], np.float64) - np.array(
+            [r.current_ma for r, _ in pairs], np.float64)
+    else:
+        width = amps = np.zeros((0, NUM_CHANNELS))
     channels = []
     for index in range(NUM_CHANNELS):
-        width = np.array([float(n.pulse_width_us[index]) - float(r.pulse_width_us[index])
-                          for r, n in pairs])
-        amps = np.array([float(n.current_ma[index]) - float(r.current_ma[index])
-                         for r, n in pairs])
-        differing = int(np.count_nonzero((width != 0.0) | (amps != 0.0))) if pairs else 0
+        w, a = width[:, index], amps[:, index]
         channels.append(ChannelDifference(
             index + 1,
-            float(np.max(np.abs(width))) if pairs else 0.0,
-            float(np.max(np.abs(amps))) if pairs else 0.0,
-            float(np.sqrt(np.mean(width ** 2))) if pairs else 0.0,
-            differing))
+            float(np.max(np.abs(w))) if pairs else 0.0,
+            float(np.max(np.abs(a))) if pairs else 0.0,
+            float(np.sqrt(np.mean(w ** 2))) if pairs else 0.0,
+            int(np.count_nonzero((w != 0.0) | (a != 0.0)))))
     return Comparison(
         matched=len(pairs),
         recorded_only=len(recorded) - len(pairs) - unanswerable,
         unanswerable=unanswerable,
-        recomputed_only=sum(1 for c in recomputed if c.stamp_ns not in recorded_stamps),
+        recomputed_only=sum(1 for c in recomputed if _key(c) not in recorded_keys),
         phase_mismatches=sum(1 for r, n in pairs if r.phase != n.phase),
         channels=channels)
 

@@ -2,7 +2,7 @@
 
 from typing import Mapping, Sequence
 
-from fes_recording import bag_reader
+from fes_recording import bag_reader, rosbag2_metadata
 from fes_recording.bag_writer import BagWriter
 from fes_recording.qos_metadata import profiles_from_yaml
 from fes_recording.replay.open_loop import Command, command_fields
@@ -31,12 +31,13 @@ def write_replay_bag(source: str, destination: str, command_topic: str,
         ids[topic] = writer.add_channel(name, info.type_name, info.schema_text, qos,
                                         info.metadata.get('topic_type_hash', ''))
     for name, data in bag_reader.read_metadata(source).items():
-        writer.add_metadata(name, data)
+        if name != rosbag2_metadata.RECORD_NAME:     # the writer records its own
+            writer.add_metadata(name, data)
     for name, data in metadata.items():
         writer.add_metadata(name, data)
     for message in bag_reader.iter_raw(source):
         writer.write(ids[message.topic], message.log_time_ns, message.data,
-                     message.publish_time_ns)
+                     message.publish_time_ns, message.sequence)
     recorded = channels.get(command_topic)
     schema = recorded.schema_text if recorded and recorded.schema_text else ros2msg_schema(
         COMMAND_TYPE)
