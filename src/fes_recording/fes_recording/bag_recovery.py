@@ -93,7 +93,7 @@ class RecoveryReport:
 
     @property
     def stop_reason(self) -> str:
-        """The first problem found ('' if none)."""
+        """Return the first problem found ('' if none)."""
         return self.damage[0].what if self.damage else ''
 
 

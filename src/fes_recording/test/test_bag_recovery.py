@@ -84,8 +84,8 @@ def session(tmp_path) -> pathlib.Path:
     return path
 
 
-def test_sixty_four_damaged_bytes_lose_only_their_chunks_and_say_which(session, tmp_path,
-                                                                     capsys) -> None:
+def test_sixty_four_damaged_bytes_lose_only_their_chunks_and_say_which(
+        session, tmp_path, capsys) -> None:
     original = messages(session)
     layout = chunks(session)
     # 64 bytes inside one chunk's compressed data; across the end of one chunk into the next
@@ -172,8 +172,8 @@ def test_command_line_exit_codes_and_check_only(session, tmp_path, capsys) -> No
     assert bag_reader.main([str(session), str(session)]) == 2      # never overwrite the source
 
 
-def test_reading_a_cut_or_damaged_file_names_the_problem_and_the_command(session,
-                                                                       tmp_path) -> None:
+def test_reading_a_cut_or_damaged_file_names_the_problem_and_the_command(
+        session, tmp_path) -> None:
     cut = tmp_path / 'cut.mcap'
     start, end = chunks(session)[30][:2]
     cut.write_bytes(session.read_bytes()[:(start + end) // 2])
