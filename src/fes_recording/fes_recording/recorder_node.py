@@ -1,9 +1,15 @@
 """
-The ``recorder`` node: every topic of the graph to an MCAP file, as rosbag2 records it.
+The ``recorder`` node: every topic of the graph to MCAP, as rosbag2 records it.
 
 Topics are discovered on a timer (so late ones are recorded too) and subscribed raw, so the CDR
 bytes reach the file exactly as published, with a QoS that matches every publisher. The MCAP
-work (schemas, QoS metadata, chunks flushed for crash safety) is in the rest of fes_recording.
+work (schemas, QoS metadata, chunks flushed for crash safety, the rosbag2 metadata record,
+splitting by ``max_bag_duration`` or ``max_bag_size``) is in the rest of fes_recording.
+
+Log times: on system time, the middleware's reception stamp (as rosbag2). On sim time, the node
+clock; a simulation's clock starts at zero, so by default the wall-clock time at which the
+recorder started (whole seconds) is added, recorded as ``log_time_offset_ns`` in the session
+metadata (the bag player takes it off again for /clock). Header stamps are never changed.
 """
 
 from array import array
@@ -13,11 +19,12 @@ from typing import Dict, List, Optional, Set
 
 from fes_common.node_main import run_node
 from fes_common.parameters import (
-    declare_float, declare_int, declare_string, declare_string_list, ParameterError)
-from fes_recording.bag_writer import BagWriter, COMPRESSIONS, DEFAULT_CHUNK_SIZE_BYTES
+    declare_bool, declare_float, declare_int, declare_string, declare_string_list,
+    ParameterError)
+from fes_recording.bag_writer import COMPRESSIONS, DEFAULT_CHUNK_SIZE_BYTES
+from fes_recording.recording import MIN_SPLIT_SIZE_BYTES, NS_PER_S, RecordingWriter
 from fes_recording.schemas import import_message_class, ros2msg_schema, SchemaError
-from fes_recording.session_info import (
-    default_session_name, session_path, software_identity)
+from fes_recording.session_info import default_session_name, software_identity
 from fes_recording.topic_filter import TopicFilter
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.client import Client
@@ -128,6 +135,18 @@ class RecorderNode(Node):
             'Longest time a chunk stays open before it is written, s', read_only=True)
         compression = declare_string(self, 'compression', 'zstd', 'Chunk compression',
                                      choices=sorted(COMPRESSIONS), read_only=True)
+        max_duration_s = declare_float(
+            self, 'max_bag_duration', 0.0, 0.0, 1e7,
+            'Split into a rosbag2 bag directory: longest file, s of log time (0: no split)',
+            read_only=True)
+        max_size = declare_int(
+            self, 'max_bag_size', 0, 0, 1 << 50,
+            f'Split into a rosbag2 bag directory: largest file, bytes (0: no split, else at '
+            f'least {MIN_SPLIT_SIZE_BYTES})', read_only=True)
+        from_wall_start = declare_bool(
+            self, 'sim_time_from_wall_start', True,
+            'On sim time, add the wall-clock start time to log times (tools show real dates)',
+            read_only=True)
         self._queue_depth = declare_int(self, 'queue_depth', 1000, 1, 100000,
                                         'Subscription queue depth (keep last)', read_only=True)
         patient_file = declare_string(self, 'patient_profile_file', '',
@@ -142,14 +161,22 @@ class RecorderNode(Node):
             raise ParameterError('include_regex/exclude_regex', str(error)) from None
         patient_text = _read_optional(patient_file, 'patient_profile_file')
         controller_text = _read_optional(controller_file, 'controller_params_file')
-        self.path = session_path(output_dir, name)
-        self._writer = BagWriter(str(self.path), chunk_size, chunk_interval_s, compression)
+        if 0 < max_size < MIN_SPLIT_SIZE_BYTES:
+            raise ParameterError('max_bag_size', f'{max_size} is below the smallest split size '
+                                 f'({MIN_SPLIT_SIZE_BYTES} bytes); 0 means no split')
+        self._writer = RecordingWriter(output_dir, name, max_duration_s, max_size, chunk_size,
+                                       chunk_interval_s, compression)
+        self.path = self._writer.path
         self._sim_time = bool(self.get_parameter('use_sim_time').value)
+        self._log_offset_ns = (time.time_ns() // NS_PER_S * NS_PER_S
+                               if self._sim_time and from_wall_start else 0)
         session = {
             'session_name': self.path.stem, 'recorder_node': self.get_fully_qualified_name(),
             'include_regex': yaml.safe_dump(include), 'exclude_regex': yaml.safe_dump(exclude),
             'chunk_size_bytes': str(chunk_size), 'chunk_interval_s': str(chunk_interval_s),
-            'clock': 'sim' if self._sim_time else 'system'}
+            'max_bag_duration': str(max_duration_s), 'max_bag_size': str(max_size),
+            'clock': 'sim' if self._sim_time else 'system',
+            'log_time_offset_ns': str(self._log_offset_ns)}
         session.update(software_identity())
         self._writer.add_metadata('session', session)
         if patient_file:
@@ -171,7 +198,8 @@ class RecorderNode(Node):
         self._discovery_timer = self.create_timer(self._discovery_period_s, self.discover,
                                                   clock=steady)
         self._flush_timer = self.create_timer(min(chunk_interval_s / 2.0, 0.1),
-                                              self._writer.maybe_flush, clock=steady)
+                                              self._on_flush_timer, clock=steady)
+        self._files_reported = 1
         self.get_logger().info(f'recording to {self.path}')
         self.discover()
 
@@ -220,11 +248,16 @@ class RecorderNode(Node):
         """Write one raw message: log time = reception time, publish time = the sender's."""
         if self._writer.closed:
             return
-        # On system time the middleware's reception stamp is the log time (as rosbag2 does);
-        # on sim time, the node clock.
-        log_ns = (self.get_clock().now().nanoseconds if self._sim_time
+        log_ns = (self.get_clock().now().nanoseconds + self._log_offset_ns if self._sim_time
                   else info.get('received_timestamp') or time.time_ns())
         self._writer.write(channel_id, log_ns, data, info.get('source_timestamp'))
+
+    def _on_flush_timer(self) -> None:
+        """Write chunks that are old enough; say when the recording went on in a new file."""
+        self._writer.maybe_flush()
+        if len(self._writer.files) != self._files_reported:
+            self._files_reported = len(self._writer.files)
+            self.get_logger().info(f'split: recording on in {self._writer.current_file}')
 
     def _query_new_nodes(self) -> None:
         """

@@ -15,22 +15,25 @@ def default_session_name(now: Optional[datetime.datetime] = None) -> str:
     return moment.strftime('session_%Y%m%dT%H%M%SZ')
 
 
-def session_path(output_dir: str, session_name: str) -> pathlib.Path:
+def session_path(output_dir: str, session_name: str, directory: bool = False) -> pathlib.Path:
     """
-    Return a new file path ``<output_dir>/<session_name>.mcap`` that does not exist yet.
+    Return a new path ``<output_dir>/<session_name>.mcap`` (a bag directory: without .mcap).
 
-    An existing recording is never overwritten: a suffix ``_2``, ``_3``, ... is added.
+    An existing recording (file or bag directory) is never overwritten: a suffix ``_2``,
+    ``_3``, ... is added.
     """
     if not _SAFE_NAME.match(session_name):
         raise ValueError(f"session name '{session_name}' may only hold letters, digits, '_.-'")
-    directory = pathlib.Path(output_dir)
-    directory.mkdir(parents=True, exist_ok=True)
-    path = directory / f'{session_name}.mcap'
-    index = 2
-    while path.exists():
-        path = directory / f'{session_name}_{index}.mcap'
+    parent = pathlib.Path(output_dir)
+    parent.mkdir(parents=True, exist_ok=True)
+
+    def taken(stem: str) -> bool:
+        return (parent / stem).exists() or (parent / f'{stem}.mcap').exists()
+    stem, index = session_name, 2
+    while taken(stem):
+        stem = f'{session_name}_{index}'
         index += 1
-    return path
+    return parent / (stem if directory else f'{stem}.mcap')
 
 
 def software_identity(source_dir: Optional[str] = None) -> Dict[str, str]:

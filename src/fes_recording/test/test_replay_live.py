@@ -3,8 +3,10 @@ The bag_player node: a recorded session published again on /clock time, as recor
 
 A bag written here holds joint_states and stim/command offered latched (so that every message
 reaches this test whenever it matches), insoles offered best-effort, and a recorded /clock that
-must not be replayed. The player must publish every message with its recorded bytes, offer the
-recorded QoS, and publish a /clock that runs from the first to the last message's log time.
+must not be replayed; its log times carry the offset a recorder on sim time adds. The player
+must publish every message with its recorded bytes, offer the recorded QoS, publish a /clock
+that runs from the first to the last message's bag time (log time less the offset), and exit
+with status 0 at the end.
 """
 
 import pathlib
@@ -27,6 +29,7 @@ T0_NS = 1_000_000_000_000          # bag time of the first message: 1000 s
 PERIOD_NS = 50_000_000             # 20 Hz for 2 s of bag time
 COUNT = 40
 BOGUS_CLOCK_S = 99_999             # the recorded /clock value, never to be replayed
+OFFSET_NS = 1_700_000_000 * 10**9  # what a recorder on sim time added to the log times
 
 
 def profile(reliability: str, durability: str) -> Dict[str, object]:
@@ -38,6 +41,7 @@ def profile(reliability: str, durability: str) -> Dict[str, object]:
 
 def write_bag(path: pathlib.Path) -> None:
     writer = BagWriter(str(path))
+    writer.add_metadata('session', {'clock': 'sim', 'log_time_offset_ns': str(OFFSET_NS)})
     channels, encoders = {}, {}
     for topic, type_name, qos in (
             ('/joint_states', 'sensor_msgs/msg/JointState',
@@ -50,8 +54,9 @@ def write_bag(path: pathlib.Path) -> None:
         encoders[topic] = serialize_dynamic(type_name, schema)[type_name]
         channels[topic] = writer.add_channel(topic, type_name, schema, [qos])
     for i in range(COUNT):
-        log_ns = T0_NS + i * PERIOD_NS
-        stamp = {'sec': log_ns // 10**9, 'nanosec': log_ns % 10**9}
+        bag_ns = T0_NS + i * PERIOD_NS
+        log_ns = bag_ns + OFFSET_NS
+        stamp = {'sec': bag_ns // 10**9, 'nanosec': bag_ns % 10**9}
         writer.write(channels['/joint_states'], log_ns, encoders['/joint_states']({
             'header': {'stamp': stamp, 'frame_id': 'body'}, 'name': ['knee_left'],
             'position': [0.01 * i], 'velocity': [0.5], 'effort': []}))
@@ -78,7 +83,8 @@ def test_player_publishes_the_bag_on_clock_time(rclpy_context, ros_env, tmp_path
     node.create_subscription(StimulationCommand, 'stim/command', commands.append, latched)
     node.create_subscription(
         Clock, '/clock', lambda m: clocks.append(m.clock.sec * 10**9 + m.clock.nanosec), 100)
-    args = ['-p', f'bag:={bag}', '-p', 'rate:=5.0']
+    args = ['-p', f'bag:={bag}', '-p', 'rate:=5.0',
+            '-p', 'wait_for_subscribers:=["/joint_states", "/stim/command"]']
     log = tmp_path / 'player.log'
     with SpinningExecutor(rclpy_context, [node]), \
             NodeProcess('fes_recording', 'bag_player', ros_env, args, log_path=str(log)) as player:
@@ -89,13 +95,17 @@ def test_player_publishes_the_bag_on_clock_time(rclpy_context, ros_env, tmp_path
                         20.0)
         offered = {topic: node.get_publishers_info_by_topic(topic)
                    for topic in ('/joint_states', '/insoles')}
+        # At the end of the bag the player exits by itself, as ros2 bag play does.
+        assert player.process.wait(timeout=20.0) == 0, log.read_text()
+    assert 'finished: 80 messages' in log.read_text()
     assert [m.position[0] for m in joints] == [0.01 * i for i in range(COUNT)]
     assert [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in joints] == [
         T0_NS + i * PERIOD_NS for i in range(COUNT)]
     assert [m.sequence for m in commands] == list(range(COUNT))
     assert [float(m.pulse_width_us[3]) for m in commands] == [float(i) for i in range(COUNT)]
-    # /clock is bag time: from the first log time on, never backwards, never the recorded one.
-    assert clocks[0] >= T0_NS
+    # /clock is bag time: from the first message on, never backwards, never the recorded one.
+    assert clocks[0] >= T0_NS and clocks[-1] >= T0_NS + (COUNT - 1) * PERIOD_NS
+    assert clocks[-1] < OFFSET_NS       # the recorder's offset is taken off again
     assert all(b >= a for a, b in zip(clocks, clocks[1:]))
     assert all(c // 10**9 != BOGUS_CLOCK_S for c in clocks)
     # The player offers what the recorded publishers offered.
@@ -108,13 +118,19 @@ def test_player_publishes_the_bag_on_clock_time(rclpy_context, ros_env, tmp_path
     node.destroy_node()
 
 
-def test_missing_bag_fails_at_start_with_the_parameter_name(ros_env, tmp_path) -> None:
-    log = tmp_path / 'player.log'
-    missing = tmp_path / 'nothing.mcap'
-    with NodeProcess('fes_recording', 'bag_player', ros_env, ['-p', f'bag:={missing}'],
-                     log_path=str(log)) as player:
-        assert player.process.wait(timeout=20.0) != 0
-    assert "parameter 'bag'" in log.read_text()
+def test_missing_or_cut_bag_fails_at_start_saying_what_is_wrong(ros_env, tmp_path) -> None:
+    whole, cut = tmp_path / 'whole.mcap', tmp_path / 'cut.mcap'
+    write_bag(whole)
+    cut.write_bytes(whole.read_bytes()[:len(whole.read_bytes()) // 2])
+    for bag, problem in ((tmp_path / 'nothing.mcap', 'does not exist'),
+                         (cut, 'not finished')):
+        log = tmp_path / f'{bag.stem}.log'
+        with NodeProcess('fes_recording', 'bag_player', ros_env, ['-p', f'bag:={bag}'],
+                         log_path=str(log)) as player:
+            assert player.process.wait(timeout=20.0) != 0
+        text = log.read_text()
+        assert "parameter 'bag'" in text and problem in text, text
+    assert f'python -m fes_recording.bag_reader {cut}' in text
 
 
 def raw(log_ns: int) -> RawMessage:
