@@ -11,6 +11,7 @@ import array
 import math
 import pathlib
 import signal
+import time
 from typing import Dict, List, Optional
 
 from builtin_interfaces.msg import Time
@@ -18,7 +19,7 @@ from fes_common.qos import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
 from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
 from fes_msgs.msg import FootForce, Insoles, Phase, SensorHealth, SignalHealth
 from fes_msgs.msg import StimulationCommand
-from fes_recording import bag_reader
+from fes_recording import bag_reader, bag_recovery, rosbag2_metadata
 from fes_recording.qos_metadata import profiles_from_yaml
 import numpy
 import pytest
@@ -263,6 +264,14 @@ def test_two_readers_decode_what_was_published(rclpy_context, ros_env, tmp_path)
     assert 'gain: 2.5' in metadata['parameters:/rec_test_second']['parameters_yaml']
     assert 'parameters:/rec_test_mute' not in metadata
     assert metadata['patient']['profile_yaml'] == PATIENT.read_text()
+    # The rosbag2 record (what ros2 bag info reads) counts what the file holds, per topic.
+    bag_info = rosbag2_metadata.parse_record(metadata['rosbag2'])
+    decoded = read_with_mcap(path)
+    counted = {t['topic_metadata']['name']: t['message_count']
+               for t in bag_info['topics_with_message_count']}
+    assert {topic: n for topic, n in counted.items() if n} == {
+        topic: len(messages) for topic, messages in decoded.items()}
+    assert set(counted) == set(channels)
     for each in (node, second, mute):
         each.destroy_node()
 
@@ -301,7 +310,7 @@ def test_sigkill_loses_at_most_the_open_chunk(rclpy_context, ros_env, tmp_path) 
         recorder.process.wait(timeout=10.0)
         assert recorder.process.returncode == -signal.SIGKILL
     assert not bag_reader.is_complete(str(path))       # no footer: it really was cut
-    report = bag_reader.recover(str(path), recovered)
+    report = bag_recovery.recover(str(path), recovered)
     assert not report.complete
     assert report.messages == full                      # everything but the open chunk
     assert len(sent) - report.messages < per_chunk      # lost: less than one chunk
@@ -337,28 +346,48 @@ def test_bad_parameters_fail_at_start_with_their_names(ros_env, tmp_path) -> Non
 
 
 @pytest.mark.graph
-def test_on_sim_time_log_times_are_sim_time_and_a_paused_clock_stops_nothing(
+def test_on_sim_time_log_times_are_dated_and_long_sessions_split(
         rclpy_context, ros_env, tmp_path) -> None:
     node = Node('rec_sim_publisher', context=rclpy_context)
     clock_pub = node.create_publisher(Clock, '/clock', 10)
     args = recorder_args(tmp_path, 'sim', '-p', 'use_sim_time:=true',
-                         '-p', 'chunk_interval_s:=0.05', '-p', 'include_regex:=["/sim/.*"]')
-    path = tmp_path / 'sim.mcap'
-    paused_at = Time(sec=1000, nanosec=0)
+                         '-p', 'chunk_interval_s:=0.05', '-p', 'include_regex:=["/sim/.*"]',
+                         '-p', 'max_bag_duration:=1.0')
+    bag = tmp_path / 'sim'
+    started_s = time.time()
     with NodeProcess('fes_recording', 'recorder', ros_env, args,
-                     log_path=str(tmp_path / 'recorder.log')):
+                     log_path=str(tmp_path / 'recorder.log')) as recorder:
         # Sim time stands still at 1000 s; discovery and flushing run on wall time, so a
-        # topic created meanwhile is found and its messages reach the file, stamped 1000 s.
-        late = node.create_publisher(String, 'sim/late', COMMAND_QOS)
+        # topic created meanwhile is found and its messages reach the file.
+        late = node.create_publisher(String, 'sim/late', DEEP_LATCHED)
 
-        def recorded_at_sim_time() -> bool:
-            clock_pub.publish(Clock(clock=paused_at))
+        def recorded_while_paused() -> bool:
+            clock_pub.publish(Clock(clock=Time(sec=1000)))
             late.publish(String(data='while paused'))
-            with bag_reader.snapshot(str(path)) as copy:
+            with bag_reader.snapshot(str(bag / 'sim_0.mcap')) as copy:
                 return copy is not None and any(
-                    m.log_time_ns == 1000 * 10**9 for m in bag_reader.iter_raw(copy))
-        assert wait_for(recorded_at_sim_time, 20.0, poll_s=0.1)
-    # Before its first /clock message the recorder's sim time is 0, as for every ROS node.
-    assert {m.log_time_ns for m in bag_reader.iter_raw(str(path))} <= {0, 1000 * 10**9}
-    assert bag_reader.read_metadata(str(path))['session']['clock'] == 'sim'
+                    m.log_time_ns % 10**9 == 0 for m in bag_reader.iter_raw(copy))
+        assert wait_for(recorded_while_paused, 20.0, poll_s=0.1)
+        # Then the clock moves on: a file holds at most 1 s of log time.
+        for clock_ns in (1000_500_000_000, 1001_200_000_000, 1002_400_000_000):
+            clock_pub.publish(Clock(clock=Time(sec=clock_ns // 10**9,
+                                               nanosec=clock_ns % 10**9)))
+            time.sleep(0.3)
+            late.publish(String(data=f'at {clock_ns}'))
+        assert wait_for(lambda: (bag / 'sim_2.mcap').exists(), 10.0)
+        time.sleep(0.3)
+        assert recorder.stop() == 0
+    offset = int(bag_reader.read_metadata(str(bag))['session']['log_time_offset_ns'])
+    # The offset is the wall-clock start of the recorder, whole seconds: tools show the date.
+    assert offset % 10**9 == 0 and started_s - 1 <= offset * 1e-9 <= time.time()
+    files = bag_reader.bag_files(str(bag))
+    assert [pathlib.Path(f).name for f in files] == ['sim_0.mcap', 'sim_1.mcap', 'sim_2.mcap']
+    logged = [{m.log_time_ns - offset for m in bag_reader.iter_raw(f)} for f in files]
+    # Before its first /clock message a node's sim time is 0; then the sim times published.
+    assert logged[0] <= {0, 1000 * 10**9, 1000_500_000_000} and 1000 * 10**9 in logged[0]
+    assert logged[1:] == [{1001_200_000_000}, {1002_400_000_000}]
+    assert (bag / 'metadata.yaml').exists()
+    with AnyReader([bag]) as reader:
+        assert reader.message_count == sum(len(list(bag_reader.iter_raw(f))) for f in files)
+    assert bag_reader.read_metadata(str(bag))['session']['clock'] == 'sim'
     node.destroy_node()
