@@ -1,11 +1,16 @@
 """
-A synthetic sit-stand-sit session through the real controller and recorder nodes, replayed.
+A synthetic session through the real controller and recorder nodes, on sim time, replayed.
 
-This test plays a scripted supervisor and goniometer (phase and joint_states), the real
-``controller`` node computes the commands and the real ``recorder`` writes the session; the
-offline replay, with the controller and parameters it finds in the recording, must then
-reproduce every recorded command exactly. Run as a script, it writes the same session to bags/
-as a regression fixture (``python src/fes_control/test/test_record_sample_session.py``).
+This test plays a scripted supervisor, goniometer, stimulator state and clock (phase,
+joint_states, stim/state, /clock, as a lockstep graph has them); the real ``controller`` node
+computes the commands and the real ``recorder`` writes the session. The script sits, stands up,
+stands, sits down, stands up again, and then the stimulator faults while standing: the
+supervisor enters FAULT, and the controller, seeing the fault on stim/state, commands zero on
+its timer instead of holding the standing pattern. The offline replay, with the controller and
+parameters it finds in the recording, must reproduce every recorded command exactly, the FAULT
+timer commands included; without the recorded stim/state it must not. Run as a script, it
+writes the session to bags/ as a regression fixture (``python
+src/fes_recording/test/test_record_sample_session.py``).
 """
 
 import contextlib
@@ -15,15 +20,17 @@ import sys
 import time
 from typing import Dict, List
 
+from builtin_interfaces.msg import Time
 from fes_common.qos import LATCHED_QOS, SENSOR_QOS
 from fes_common.testing import NodeProcess, wait_for
-from fes_msgs.msg import Phase
+from fes_msgs.msg import Phase, StimulatorState
 from fes_recording import bag_reader
 from fes_recording.replay import cli as replay
 from fes_recording.replay import open_loop
 import pytest
 from rclpy.context import Context
 from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 REPO = pathlib.Path(__file__).resolve().parents[3]
@@ -32,14 +39,24 @@ JOINTS = ['hip_left', 'knee_left', 'ankle_left', 'hip_right', 'knee_right', 'ank
 RATE_HZ = 100
 START_S = 100.0             # stamp of the first scripted sample
 SEATED, UPRIGHT = 1.57, 0.09
-# (first sample, phase): the scripted supervisor's timeline, 4.4 s of session.
+# (first sample, phase): the scripted supervisor's timeline, 6.6 s of session.
 TIMELINE = [(0, Phase.SITTING), (50, Phase.STANDING_UP), (150, Phase.STANDING),
-            (250, Phase.BUCKLE1), (300, Phase.BUCKLE2), (400, Phase.SIT_DOWN)]
-SAMPLES = 440
+            (250, Phase.BUCKLE1), (300, Phase.BUCKLE2), (400, Phase.SIT_DOWN),
+            (440, Phase.SITTING), (460, Phase.STANDING_UP), (540, Phase.STANDING),
+            (583, Phase.FAULT)]
+STIMULATOR_FAULT = 580      # the sample at which stim/state first reports the device fault
+SAMPLES = 660
+FIXTURE = 'sample_synthetic_stim_fault'     # bags/<FIXTURE>.mcap, written by main()
 
 
 def knee_angle(i: int) -> float:
-    """Scripted left knee flexion, rad: seated, rise, stand with sway, sit down."""
+    """Scripted left knee flexion, rad: seated, rise, stand with sway, sit down; again."""
+    if i >= 440:
+        if i < 460:
+            return SEATED
+        if i < 540:
+            return SEATED + (UPRIGHT - SEATED) * (i - 460) / 80
+        return UPRIGHT + 0.02 * math.sin(2 * math.pi * (i - 540) / 50)
     if i < 50:
         return SEATED
     if i < 150:
@@ -66,6 +83,18 @@ def joint_state(i: int, stamp_s: float) -> JointState:
     return msg
 
 
+def stimulator_state(i: int) -> StimulatorState:
+    """Scripted stim/state: stimulating, then from STIMULATOR_FAULT on a latched device fault."""
+    faulted = i >= STIMULATOR_FAULT
+    return StimulatorState(
+        protocol='sciencemode2', port='/dev/scripted',
+        device_state=StimulatorState.DEVICE_FAULT if faulted else
+        StimulatorState.DEVICE_STIMULATING,
+        envelope_state=StimulatorState.ENVELOPE_FAULT if faulted else
+        StimulatorState.ENVELOPE_TRACKING,
+        armed=not faulted, fault='missing acks (scripted)' if faulted else '')
+
+
 def _count(path: pathlib.Path, topic: str, since_ns: int = 0) -> int:
     """Count the messages of ``topic`` stamped at or after ``since_ns`` already in the file."""
     with bag_reader.snapshot(str(path)) as copy:
@@ -79,11 +108,21 @@ def record_session(context: Context, env: Dict[str, str], output_dir: pathlib.Pa
     node = Node('scripted_supervisor', context=context)
     phase_pub = node.create_publisher(Phase, 'phase', LATCHED_QOS)
     joints_pub = node.create_publisher(JointState, 'joint_states', SENSOR_QOS)
+    state_pub = node.create_publisher(StimulatorState, 'stim/state', LATCHED_QOS)
+    clock_pub = node.create_publisher(Clock, '/clock', 10)
     path = output_dir / f'{name}.mcap'
     recorder_args = ['-p', f'output_dir:={output_dir}', '-p', f'session_name:={name}',
                      '-p', 'chunk_interval_s:=0.05', '-p', 'discovery_period_s:=0.05',
                      '-p', f'controller_params_file:={CONTROLLER_PARAMS}',
-                     '-p', 'exclude_regex:=["/rosout"]']
+                     '-p', 'exclude_regex:=["/rosout"]', '-p', 'use_sim_time:=true']
+
+    def publish_sample(i: int, stamp_s: float) -> None:
+        """The clock, the stimulator state (every other sample), then the sample."""
+        clock_pub.publish(Clock(clock=Time(sec=int(stamp_s),
+                                           nanosec=int(round((stamp_s % 1) * 1e9)))))
+        if i % 2 == 0:
+            state_pub.publish(stimulator_state(i))
+        joints_pub.publish(joint_state(i, stamp_s))
     phase_pub.publish(Phase(phase=Phase.SITTING, previous_phase=Phase.SITTING, reason='start'))
     with contextlib.ExitStack() as processes:
         recorder = processes.enter_context(NodeProcess(
@@ -96,11 +135,12 @@ def record_session(context: Context, env: Dict[str, str], output_dir: pathlib.Pa
         for topic, start_controller in (('/joint_states', True), ('/stim/command', False)):
             while not wait_for(lambda t=topic: _count(path, t) > 0, 0.05, poll_s=0.05):
                 assert stamp_s < START_S, 'the recorder or the controller does not start'
-                joints_pub.publish(joint_state(0, stamp_s))
+                publish_sample(0, stamp_s)
                 stamp_s += 1.0 / RATE_HZ
             if start_controller:
                 controller = processes.enter_context(NodeProcess(
-                    'fes_control', 'controller', env, ['--params-file', str(CONTROLLER_PARAMS)],
+                    'fes_control', 'controller', env, ['--params-file', str(CONTROLLER_PARAMS),
+                                                       '-p', 'use_sim_time:=true'],
                     log_path=str(output_dir / f'{name}_controller.log')))
         previous = Phase.SITTING
         for i in range(SAMPLES):
@@ -109,14 +149,14 @@ def record_session(context: Context, env: Dict[str, str], output_dir: pathlib.Pa
                     phase_pub.publish(Phase(phase=phase, previous_phase=previous,
                                             reason='scripted'))
                     previous = phase
-            joints_pub.publish(joint_state(i, START_S + i / RATE_HZ))
+            publish_sample(i, START_S + i / RATE_HZ)
             time.sleep(1.0 / RATE_HZ)       # pacing at about 100 Hz, not synchronisation
         # Seated post-roll until a command answering it reached the file.
         end_ns = int((START_S + SAMPLES / RATE_HZ) * 1e9)
         stamp_s = START_S + SAMPLES / RATE_HZ
         while not wait_for(lambda: _count(path, '/stim/command', end_ns) > 0, 0.05,
                            poll_s=0.05):
-            joints_pub.publish(joint_state(SAMPLES - 1, stamp_s))
+            publish_sample(SAMPLES - 1, stamp_s)
             stamp_s += 1.0 / RATE_HZ
             assert stamp_s < START_S + SAMPLES / RATE_HZ + 10.0, 'commands stopped'
         controller.stop()
@@ -138,6 +178,18 @@ def test_recorded_controller_session_replays_exactly(rclpy_context, ros_env, tmp
     session = open_loop.load_session(str(bag))
     phases = {c.phase for c in session.commands if c.pulse_width_us.max() > 0.0}
     assert {Phase.STANDING_UP, Phase.STANDING} <= phases
+    # In FAULT the commands came from the controller's timer; the fault on stim/state made
+    # them zero. Replayed without the recorded stim/state, the fallback would hold the
+    # standing pattern instead.
+    fault = [c for c in session.commands if c.phase == Phase.FAULT]
+    assert len(fault) > 10 and all(c.source == 'idle' and not c.pulse_width_us.any()
+                                   for c in fault)
+    assert outcome.comparison.matched == len(session.commands)
+    session.stimulator = []
+    controller = replay.load_factory(outcome.factory)(
+        replay.recorded_controller(session.metadata)[1])
+    blind = open_loop.compare(session.commands, open_loop.replay(session, controller))
+    assert not blind.identical and blind.matched == len(session.commands)
 
 
 def main(argv: List[str]) -> int:
@@ -151,11 +203,11 @@ def main(argv: List[str]) -> int:
     context = Context()
     rclpy.init(context=context, domain_id=lease.domain_id)
     try:
-        path = record_session(context, env, output_dir, 'sample_synthetic_sit_stand_sit')
+        path = record_session(context, env, output_dir, FIXTURE)
     finally:
         rclpy.try_shutdown(context=context)
         lease.release()
-    for log in output_dir.glob('sample_synthetic_sit_stand_sit_*.log'):
+    for log in output_dir.glob(f'{FIXTURE}_*.log'):
         log.unlink()
     outcome = replay.run_replay(str(path))
     print(f'{path}: {path.stat().st_size} bytes')
