@@ -243,3 +243,109 @@ def test_commands_without_recorded_input_are_counted_not_compared() -> None:
     assert (missed.unanswerable, missed.recorded_only) == (0, 1)
     assert not missed.identical
     assert not open_loop.compare([], [], set()).identical      # nothing compared: no claim
+
+
+FAULT, DEVICE_FAULT, DEVICE_READY = 6, 4, 2      # fes_msgs/Phase, StimulatorState constants
+BLOCKED = range(110, 160)       # samples after which stim/state reports a device fault
+FAULT_FROM = 120                # the supervisor's FAULT (after STANDING) from this sample
+
+
+class FaultAwareController:
+    """Knee-proportional outside FAULT; in FAULT a level that the stimulator state decides."""
+
+    name = 'fault_aware'
+
+    def reset(self) -> None:
+        self.phase, self.blocked = 0, False
+
+    def set_phase(self, phase: int, previous_phase: int, stimulator_blocked: bool = False):
+        self.phase, self.blocked = phase, stimulator_blocked
+
+    def step(self, t_s: float, angles: Mapping[str, float], velocities: Mapping[str, float]):
+        pulse_width, current = np.zeros(8), np.zeros(8)
+        if self.phase == FAULT:
+            pulse_width[1] = 0.0 if self.blocked else 50.0 + (t_s % 1.0) * 10.0
+            pulse_width[2] = 1.0 if np.isnan(angles['knee_left']) else 0.0
+        else:
+            pulse_width[0] = 100.0 * angles['knee_left']
+        return pulse_width, current
+
+
+def expected_fault_session(i: int):
+    """The command of sample i, computed here: (phase, pulse widths)."""
+    t_s = 5.0 + i / RATE_HZ
+    if i < FAULT_FROM:
+        return STANDING, [100.0 * knee(i)] + [0.0] * 7
+    blocked = i in BLOCKED
+    return FAULT, [0.0, 0.0 if blocked else 50.0 + (t_s % 1.0) * 10.0, 1.0] + [0.0] * 5
+
+
+def write_fault_session(path: pathlib.Path) -> int:
+    """A lockstep-like session: in FAULT, timer commands stamped at the samples' stamps."""
+    encoders, channels = {}, {}
+    writer = BagWriter(str(path), chunk_size_bytes=4096)
+    for topic, type_name in (('/joint_states', 'sensor_msgs/msg/JointState'),
+                             ('/phase', 'fes_msgs/msg/Phase'),
+                             ('/stim/state', 'fes_msgs/msg/StimulatorState'),
+                             ('/stim/command', 'fes_msgs/msg/StimulationCommand')):
+        schema = ros2msg_schema(type_name)
+        encoders[topic] = serialize_dynamic(type_name, schema)[type_name]
+        channels[topic] = writer.add_channel(topic, type_name, schema, QOS)
+    writer.add_metadata('controller', {'factory': 'replay_test_controllers:fault_aware',
+                                       'parameters_yaml': ''})
+    commands = 0
+    for i in range(200):
+        log_ns = 5_000_000_000 + i * 10_000_000 + 1_000_000
+        if i == 0 or i == FAULT_FROM:
+            phase, previous = (STANDING, STANDING_UP) if i == 0 else (FAULT, STANDING)
+            writer.write(channels['/phase'], log_ns + 300_000, encoders['/phase'](
+                {'header': {'stamp': stamp(i), 'frame_id': ''}, 'phase': phase,
+                 'previous_phase': previous, 'reason': 'scripted'}))
+        if i % 2 == 0:      # every update period, and before the sample it follows
+            writer.write(channels['/stim/state'], log_ns - 200_000, encoders['/stim/state']({
+                'header': {'stamp': stamp(i), 'frame_id': ''}, 'protocol': 'sciencemode2',
+                'port': '', 'device_state': DEVICE_FAULT if i in BLOCKED else DEVICE_READY,
+                'envelope_state': 1, 'armed': True, 'pulse_width_us': [0.0] * 8,
+                'current_ma': [0.0] * 8, 'current_density_ma_cm2': [0.0] * 8,
+                'last_command_source': '', 'last_command_phase': 0, 'last_command_sequence': 0,
+                'command_age_s': 0.0, 'fault': '', 'commands_received': 0,
+                'commands_rejected': 0, 'values_clamped': 0, 'nonfinite_values': 0,
+                'crc_errors': 0, 'missing_acks': 0, 'device_errors': 0, 'reconnects': 0,
+                'packets_sent': 0}))
+        writer.write(channels['/joint_states'], log_ns, encoders['/joint_states']({
+            'header': {'stamp': stamp(i), 'frame_id': 'body'}, 'name': JOINTS,
+            'position': [0.1, knee(i), 0.0, 0.1, knee(i), 0.0],
+            'velocity': [0.0] * 6, 'effort': []}))
+        if i >= FAULT_FROM and i % 2:
+            continue            # the FAULT timer runs at half the sample rate
+        phase, pulse_width = expected_fault_session(i)
+        commands += 1
+        writer.write(channels['/stim/command'], log_ns + 500_000, encoders['/stim/command']({
+            'header': {'stamp': stamp(i), 'frame_id': ''}, 'source': 'fault_aware',
+            'phase': phase, 'sequence': commands, 'pulse_width_us': pulse_width,
+            'current_ma': [0.0] * 8}))
+    writer.close()
+    return commands
+
+
+def test_stimulator_faults_and_fault_timer_commands_replay_exactly(tmp_path,
+                                                                   monkeypatch) -> None:
+    module = types.ModuleType('replay_test_controllers')
+    module.fault_aware = lambda parameters: FaultAwareController()
+    monkeypatch.setitem(sys.modules, 'replay_test_controllers', module)
+    bag = tmp_path / 'fault.mcap'
+    recorded = write_fault_session(bag)
+    session = open_loop.load_session(str(bag))
+    # Only the changes of whether the stimulator blocks output are kept, in order.
+    assert [(c.blocked, c.log_ns) for c in session.stimulator] == [
+        (True, 5_000_000_000 + 110 * 10_000_000 + 800_000),
+        (False, 5_000_000_000 + 160 * 10_000_000 + 800_000)]
+    outcome = replay.run_replay(str(bag))
+    assert outcome.comparison.matched == recorded == 120 + 40
+    assert outcome.comparison.identical, open_loop.format_comparison(outcome.comparison)
+    # Without the stimulator state the fallback level would be wrong while it was blocked.
+    session.stimulator = []
+    blind = open_loop.compare(session.commands,
+                              open_loop.replay(session, FaultAwareController()))
+    assert blind.channels[1].differing == len([i for i in BLOCKED if i >= FAULT_FROM
+                                               and i % 2 == 0])

@@ -4,9 +4,11 @@ Regression fixtures: every sample session in bags/ replays to its recorded comma
 Each bags/sample_*.mcap is replayed offline through the controller and parameters recorded with
 it (the ``controller`` metadata, else the recorded parameters of the controller node). A failure
 means the controllers now compute something else from the same recorded inputs: if that change
-is intended, record the fixtures again (the sample session: ``python
-src/fes_control/test/test_record_sample_session.py``; the main job's: ``./fes session --name
-sample_main_job_onzoff``).
+is intended, record the fixtures again (the synthetic session with a stimulator fault: ``python
+src/fes_recording/test/test_record_sample_session.py``; the main job's: ``./fes session --name
+sample_main_job_onzoff``). ``sample_synthetic_sit_stand_sit.mcap`` was written by an earlier
+version of that script (system time, no fault) and by the recorder of that time (one chunk for
+every topic together): it stays as it is, so that old recordings are shown to replay too.
 """
 
 import pathlib
