@@ -10,9 +10,9 @@ is the recorded graph's own clock. Playing starts at once, or once each topic of
 ``wait_for_subscribers`` has a subscriber (a graph being started beside the player; latched
 topics reach late subscribers only while the player lives). After the last message the player
 waits (at most ``end_wait_s``) for reliable subscribers to acknowledge everything, and exits,
-as ``ros2 bag play`` does; with ``loop`` it starts again instead. The bag is an MCAP file or a rosbag2 bag
-directory; one that is cut or damaged stops the player with what is wrong and the recovery
-command.
+as ``ros2 bag play`` does; with ``loop`` it starts again instead. The bag is an MCAP file or a
+rosbag2 bag directory; one that is cut or damaged stops the player with what is wrong and the
+recovery command.
 """
 
 import time
@@ -131,7 +131,7 @@ class BagPlayerNode(Node):
         return Playback(self._messages(), self._rate)
 
     def _messages(self) -> Iterator[RawMessage]:
-        """The bag's messages to play, on bag time (log time less the recorder's offset)."""
+        """Yield the messages to play, on bag time (log time less the recorder's offset)."""
         for message in bag_reader.iter_raw(self._bag, topics=list(self._topic_publishers)):
             yield message._replace(log_time_ns=message.log_time_ns - self._offset_ns)
 

@@ -25,6 +25,7 @@ from fes_recording import rosbag2_metadata
 import lz4.frame
 from mcap.records import Schema
 from mcap_ros2.decoder import DecoderFactory
+import numpy as np
 import zstandard
 
 RECOVERY_COMMAND = 'python -m fes_recording.bag_reader'
@@ -43,6 +44,22 @@ class RawMessage(NamedTuple):
     publish_time_ns: int
     sequence: int
     data: bytes
+
+
+class TopicBlock(NamedTuple):
+    """
+    Every message of one topic, for decoding together: log times and data, in log-time order.
+
+    ``stacks`` holds the data as 2-D byte arrays, one per message length: (the positions of
+    those messages in log-time order, an array of one row per message).
+    """
+
+    log_ns: np.ndarray
+    stacks: List[Tuple[np.ndarray, np.ndarray]]
+
+    @property
+    def count(self) -> int:
+        return len(self.log_ns)
 
 
 class TopicInfo(NamedTuple):
@@ -228,6 +245,28 @@ class McapFile:
             offsets.extend(offset for _, offset in entries)
         return offsets
 
+    def message_entries(self, index: fmt.ChunkIndexRecord, channel_ids: Iterable[int]
+                        ) -> Tuple[np.ndarray, np.ndarray]:
+        """Return (log times, offsets in the uncompressed chunk) of the channels' messages."""
+        times, offsets = [], []
+        for channel_id in channel_ids:
+            at = index.message_index_offsets.get(channel_id)
+            if at is None:
+                continue
+            opcode, length = fmt.RECORD_PREFIX.unpack_from(self.data, at)
+            if opcode != fmt.OP_MESSAGE_INDEX or length < 6:
+                raise bag_error(self.path, f'the message index at byte {at} is damaged')
+            start = at + fmt.RECORD_PREFIX.size
+            size = int.from_bytes(self.data[start + 2:start + 6], 'little')
+            if size % 16 or size + 6 > length:
+                raise bag_error(self.path, f'the message index at byte {at} is damaged')
+            entries = np.frombuffer(self.data, '<u8', size // 8, start + 6).reshape(-1, 2)
+            times.append(entries[:, 0])
+            offsets.append(entries[:, 1])
+        if not times:
+            return np.zeros(0, np.uint64), np.zeros(0, np.int64)
+        return np.concatenate(times), np.concatenate(offsets).astype(np.int64)
+
     def close(self) -> None:
         self.data.close()
 
@@ -260,6 +299,24 @@ def _chunk_messages(file: McapFile, index: fmt.ChunkIndexRecord, channel_ids: Di
                 topic, file.type_name(channel_id), log_time, publish_time, sequence,
                 records[offset + header:offset + fmt.RECORD_PREFIX.size + length])))
     return found
+
+
+def _gather(records: np.ndarray, starts: np.ndarray, size: int) -> np.ndarray:
+    """Return the ``size`` bytes at each of ``starts`` as rows (BagError if past the end)."""
+    if len(starts) and int(starts.max()) + size > len(records):
+        raise BagError('a message index points past the end of its chunk')
+    return records[starts[:, None] + np.arange(size)]
+
+
+def _block_from_messages(messages: List[RawMessage]) -> TopicBlock:
+    """Return a TopicBlock of messages already read one by one (files without indexes)."""
+    by_length: Dict[int, List[int]] = {}
+    for number, message in enumerate(messages):
+        by_length.setdefault(len(message.data), []).append(number)
+    stacks = [(np.array(numbers), np.frombuffer(b''.join(messages[i].data for i in numbers),
+                                                np.uint8).reshape(len(numbers), length))
+              for length, numbers in by_length.items()]
+    return TopicBlock(np.array([m.log_time_ns for m in messages], np.int64), stacks)
 
 
 class Recording:
@@ -338,6 +395,45 @@ class Recording:
                     heapq.heappush(heap, item)
                 next_chunk += 1
             yield heapq.heappop(heap)[3]
+
+    def topic_block(self, topic: str) -> TopicBlock:
+        """
+        Return every message of ``topic`` as a TopicBlock, read without Python per message.
+
+        Equal log times keep file order, as in ``messages()``.
+        """
+        times: List[np.ndarray] = []
+        pieces: Dict[int, List[Tuple[int, np.ndarray]]] = {}   # length -> (first, rows)
+        total = 0
+        for file in self.files:
+            ids = [i for i, c in file.channels.items() if c.topic == topic]
+            chunks = sorted((c for c in file.chunk_indexes if any(
+                i in c.message_index_offsets for i in ids)),
+                key=lambda c: (c.message_start_time, c.chunk_start_offset))
+            if ids and any(not c.message_index_offsets for c in file.chunk_indexes):
+                return _block_from_messages(list(self.messages([topic])))
+            for index in chunks:
+                log_ns, offsets = file.message_entries(index, ids)
+                if not len(offsets):
+                    continue
+                records = np.frombuffer(file.chunk_records(index), np.uint8)
+                lengths = _gather(records, offsets + 1, 8).view('<u8')[:, 0] - \
+                    fmt.MESSAGE_FIELDS_SIZE
+                for length in np.unique(lengths).tolist():
+                    chosen = np.flatnonzero(lengths == length)
+                    rows = _gather(records, offsets[chosen] + fmt.MESSAGE_PREFIX.size, length)
+                    pieces.setdefault(length, []).append((total + chosen, rows))
+                times.append(log_ns)
+                total += len(offsets)
+        log_ns = np.concatenate(times) if times else np.zeros(0, np.uint64)
+        order = np.argsort(log_ns, kind='stable')
+        rank = np.empty_like(order)
+        rank[order] = np.arange(len(order))
+        stacks = []
+        for parts in pieces.values():
+            positions = rank[np.concatenate([p for p, _ in parts])]
+            stacks.append((positions, np.concatenate([r for _, r in parts])))
+        return TopicBlock(log_ns[order].astype(np.int64), stacks)
 
     def topics(self, topics: Sequence[str]) -> Dict[str, List[RawMessage]]:
         """Return the messages of ``topics`` by topic, each list in log-time order."""

@@ -9,9 +9,8 @@ length of each string and sequence, and the bytes of the strings asked for) is r
 offsets from a 2-D byte array: one numpy slice per field for all of them, no Python per
 message. Messages of another layout are walked one by one. CDR here is what ROS 2 publishes:
 little-endian plain CDR behind a 4-byte encapsulation header, each primitive aligned to its
-size (at most 8) from the end of that header. Fast-CDR (what rclpy and Fast DDS publish) also
-aligns an empty sequence of primitives to its element size; other writers (mcap_ros2) do not:
-the layout is the one of the two that accounts for the message's length exactly.
+size (at most 8) from the end of that header; bytes after the last field are ignored (rclpy's
+serialized messages can be longer than their content: the size is the typesupport's estimate).
 """
 
 import dataclasses
@@ -58,23 +57,10 @@ class _Walker:
         if len(data) < ENCAPSULATION_SIZE or data[:2] not in LITTLE_ENDIAN_HEADERS:
             raise CdrError('not little-endian CDR')
         self.data = data
-        found = []
-        for self.align_empty in (True, False):
-            self.leaves: Dict[str, _Leaf] = {}
-            self.shape: List[int] = []          # byte offsets that fix the layout
-            try:
-                end = self._message(type_name, '', ENCAPSULATION_SIZE)
-            except CdrError as error:
-                found.append((None, error))
-                continue
-            if end == len(data):
-                return self.leaves, self.shape
-            found.append((len(data) - end, (self.leaves, self.shape)))
-        for spare, result in found:         # trailing padding to a multiple of 4 at most
-            if spare is not None and 0 < spare < 4:
-                return result
-        errors = [str(r) for s, r in found if s is None]
-        raise CdrError(errors[0] if errors else f'{type_name} does not fill the message')
+        self.leaves: Dict[str, _Leaf] = {}
+        self.shape: List[int] = []          # byte offsets that fix the layout
+        self._message(type_name, '', ENCAPSULATION_SIZE)
+        return self.leaves, self.shape
 
     def _align(self, position: int, size: int) -> int:
         offset = position - ENCAPSULATION_SIZE
@@ -89,8 +75,8 @@ class _Walker:
 
     def _string(self, position: int, keep: bool) -> Tuple[str, int]:
         size, position = self._u32(position)
-        if position + size > len(self.data) or size == 0:
-            raise CdrError('bad string length')
+        if position + size > len(self.data) or size == 0 or self.data[position + size - 1]:
+            raise CdrError('bad string (length, or no NUL at its end)')
         if keep:
             self.shape.extend(range(position, position + size))
         return self.data[position:position + size - 1].decode(), position + size
@@ -135,7 +121,7 @@ class _Walker:
             raise CdrError(f'{path}: {primitive} is not supported')   # wstring
         dtype = PRIMITIVES[primitive]
         size = np.dtype(dtype).itemsize
-        if count != 0 or self.align_empty:
+        if count != 0:
             position = self._align(position, min(size, 8))
         end = position + size * max(count, 1) * (count != 0)
         if end > len(self.data):
@@ -164,36 +150,48 @@ def decode_columns(schema_text: str, type_name: str, messages: Sequence[bytes],
     count, else a list of n arrays; a string field a list of n str, a string sequence a list
     of n tuples.
     """
-    package, name = split_type_name(type_name)
-    top = f'{package}/{name}'
-    walker = _Walker(definitions(schema_text, type_name), fields)
-    count = len(messages)
-    rows: Dict[str, List[object]] = {f: [None] * count for f in fields}
-    blocks: Dict[str, List[Tuple[np.ndarray, np.ndarray]]] = {f: [] for f in fields}
     by_length: Dict[int, List[int]] = {}
     for number, message in enumerate(messages):
         by_length.setdefault(len(message), []).append(number)
+    stacks = [(np.array(numbers), np.frombuffer(b''.join([messages[i] for i in numbers]),
+                                                np.uint8).reshape(len(numbers), length))
+              for length, numbers in by_length.items()]
+    return decode_stacks(schema_text, type_name, len(messages), stacks, fields)
+
+
+def decode_stacks(schema_text: str, type_name: str, count: int,
+                  stacks: Sequence[Tuple[np.ndarray, np.ndarray]],
+                  fields: Sequence[str]) -> Dict[str, object]:
+    """
+    Return the columns of ``count`` messages given as stacks of equal-length messages.
+
+    A stack is (the messages' positions, a 2-D byte array of one message per row), as
+    fes_recording.bag_reader.TopicBlock holds them. The columns are those of decode_columns.
+    """
+    package, name = split_type_name(type_name)
+    top = f'{package}/{name}'
+    walker = _Walker(definitions(schema_text, type_name), fields)
+    rows: Dict[str, List[object]] = {f: [None] * count for f in fields}
+    blocks: Dict[str, List[Tuple[np.ndarray, np.ndarray]]] = {f: [] for f in fields}
     layouts = 0
-    single: List[int] = []
-    for length, numbers in by_length.items():
-        stack = np.frombuffer(b''.join([messages[i] for i in numbers]), np.uint8).reshape(
-            len(numbers), length)
-        members_of = np.array(numbers)
-        pending = np.ones(len(numbers), bool)
+    single: List[Tuple[int, bytes]] = []
+    for members_of, stack in stacks:
+        pending = np.ones(len(members_of), bool)
         while pending.any() and layouts < MAX_LAYOUTS:
             layouts += 1
             first = int(np.flatnonzero(pending)[0])
-            leaves, shape = walker.layout(messages[numbers[first]], top)
+            leaves, shape = walker.layout(stack[first].tobytes(), top)
             index = np.array(shape, dtype=np.intp)
             matching = pending & np.all(stack[:, index] == stack[first, index], axis=1)
             pending &= ~matching
             _take_block(leaves, fields, type_name, stack[matching], members_of[matching],
                         rows, blocks)
-        single.extend(members_of[pending].tolist())
-    for member in single:                   # layouts beyond MAX_LAYOUTS: one by one
-        leaves, _ = walker.layout(messages[member], top)
+        single.extend((int(m), stack[i].tobytes()) for i, m in zip(
+            np.flatnonzero(pending).tolist(), members_of[pending].tolist()))
+    for member, data in single:             # layouts beyond MAX_LAYOUTS: one by one
+        leaves, _ = walker.layout(data, top)
         for path in fields:
-            rows[path][member] = _values(messages[member], leaves[path])
+            rows[path][member] = _values(data, leaves[path])
     return {path: _assemble(rows[path], blocks[path], count) for path in fields}
 
 

@@ -71,7 +71,7 @@ class RecordingWriter:
 
     @property
     def current_file(self) -> str:
-        """The file being written."""
+        """Return the file being written."""
         return self.files[-1]
 
     def add_channel(self, topic: str, type_name: str, schema_text: Optional[str],

@@ -117,7 +117,7 @@ def record_session(context: Context, env: Dict[str, str], output_dir: pathlib.Pa
                      '-p', 'exclude_regex:=["/rosout"]', '-p', 'use_sim_time:=true']
 
     def publish_sample(i: int, stamp_s: float) -> None:
-        """The clock, the stimulator state (every other sample), then the sample."""
+        """Publish the clock, the stimulator state (every other sample), then the sample."""
         clock_pub.publish(Clock(clock=Time(sec=int(stamp_s),
                                            nanosec=int(round((stamp_s % 1) * 1e9)))))
         if i % 2 == 0:

@@ -272,7 +272,7 @@ class FaultAwareController:
 
 
 def expected_fault_session(i: int):
-    """The command of sample i, computed here: (phase, pulse widths)."""
+    """Return the command of sample i, computed here: (phase, pulse widths)."""
     t_s = 5.0 + i / RATE_HZ
     if i < FAULT_FROM:
         return STANDING, [100.0 * knee(i)] + [0.0] * 7
@@ -281,7 +281,7 @@ def expected_fault_session(i: int):
 
 
 def write_fault_session(path: pathlib.Path) -> int:
-    """A lockstep-like session: in FAULT, timer commands stamped at the samples' stamps."""
+    """Write a lockstep-like session: in FAULT, timer commands stamped at sample stamps."""
     encoders, channels = {}, {}
     writer = BagWriter(str(path), chunk_size_bytes=4096)
     for topic, type_name in (('/joint_states', 'sensor_msgs/msg/JointState'),

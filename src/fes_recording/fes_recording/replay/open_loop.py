@@ -26,7 +26,7 @@ from typing import Dict, List, Mapping, Optional, Sequence, Set, Tuple
 from fes_common.contract import FAULT, NUM_CHANNELS, SITTING
 from fes_msgs.msg import StimulatorState
 from fes_recording import bag_reader
-from fes_recording.cdr_columns import decode_columns
+from fes_recording.cdr_columns import decode_stacks
 import numpy as np
 
 # What the controller node reads of each topic.
@@ -146,13 +146,12 @@ def topic_names(namespace: str = '') -> Dict[str, str]:
 
 
 def _columns(recording: bag_reader.Recording, channels: Mapping[str, bag_reader.TopicInfo],
-             topic: str, key: str, messages: Sequence[bag_reader.RawMessage]
-             ) -> Dict[str, object]:
+             topic: str, key: str, block: bag_reader.TopicBlock) -> Dict[str, object]:
     info = channels[topic]
     if info.schema_text is None:
         raise bag_reader.BagError(f'{recording.path}: {topic} was recorded without a schema')
-    return decode_columns(info.schema_text, info.type_name, [m.data for m in messages],
-                          FIELDS[key])
+    return decode_stacks(info.schema_text, info.type_name, block.count, block.stacks,
+                         FIELDS[key])
 
 
 def _stamps(columns: Mapping[str, object]) -> Tuple[List[int], np.ndarray]:
@@ -168,12 +167,12 @@ def load_session(path: str, namespace: str = '') -> Session:
     names = topic_names(namespace)
     with bag_reader.Recording(path) as recording:
         channels = recording.channels()
-        present = {key: topic for key, topic in names.items() if topic in channels}
-        raw = recording.topics(list(present.values()))
+        blocks = {key: recording.topic_block(topic) for key, topic in names.items()
+                  if topic in channels}
         metadata = recording.metadata()
-        columns = {key: _columns(recording, channels, topic, key, raw[topic])
-                   for key, topic in present.items() if raw[topic]}
-    logs = {key: [m.log_time_ns for m in raw[present[key]]] for key in columns}
+        columns = {key: _columns(recording, channels, names[key], key, block)
+                   for key, block in blocks.items() if block.count}
+    logs = {key: blocks[key].log_ns.tolist() for key in columns}
     samples: List[Sample] = []
     if 'joint_states' in columns:
         joints = columns['joint_states']
