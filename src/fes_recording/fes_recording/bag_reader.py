@@ -134,6 +134,7 @@ class McapFile:
 
     def __init__(self, path: str) -> None:
         self.path = path
+        self._zstd = zstandard.ZstdDecompressor()
         with open(path, 'rb') as stream:
             size = os.fstat(stream.fileno()).st_size
             if size < 2 * len(fmt.MAGIC) + fmt.FOOTER_SIZE:
@@ -210,8 +211,8 @@ class McapFile:
             compressed = self.data[header.records_start:
                                    header.records_start + header.records_length]
             if header.compression == 'zstd':
-                records = zstandard.ZstdDecompressor().decompress(
-                    compressed, max_output_size=header.uncompressed_size)
+                records = self._zstd.decompress(compressed,
+                                                max_output_size=header.uncompressed_size)
             elif header.compression == 'lz4':
                 records = lz4.frame.decompress(compressed)
             elif header.compression == '':
@@ -245,27 +246,14 @@ class McapFile:
             offsets.extend(offset for _, offset in entries)
         return offsets
 
-    def message_entries(self, index: fmt.ChunkIndexRecord, channel_ids: Iterable[int]
-                        ) -> Tuple[np.ndarray, np.ndarray]:
-        """Return (log times, offsets in the uncompressed chunk) of the channels' messages."""
-        times, offsets = [], []
-        for channel_id in channel_ids:
-            at = index.message_index_offsets.get(channel_id)
-            if at is None:
-                continue
-            opcode, length = fmt.RECORD_PREFIX.unpack_from(self.data, at)
-            if opcode != fmt.OP_MESSAGE_INDEX or length < 6:
-                raise bag_error(self.path, f'the message index at byte {at} is damaged')
-            start = at + fmt.RECORD_PREFIX.size
-            size = int.from_bytes(self.data[start + 2:start + 6], 'little')
-            if size % 16 or size + 6 > length:
-                raise bag_error(self.path, f'the message index at byte {at} is damaged')
-            entries = np.frombuffer(self.data, '<u8', size // 8, start + 6).reshape(-1, 2)
-            times.append(entries[:, 0])
-            offsets.append(entries[:, 1])
-        if not times:
-            return np.zeros(0, np.uint64), np.zeros(0, np.int64)
-        return np.concatenate(times), np.concatenate(offsets).astype(np.int64)
+    def message_index_entries(self, at: int) -> bytes:
+        """Return the (log time, offset) entries of the message index record at ``at``."""
+        opcode, length = fmt.RECORD_PREFIX.unpack_from(self.data, at)
+        start = at + fmt.RECORD_PREFIX.size
+        size = int.from_bytes(self.data[start + 2:start + 6], 'little') if length >= 6 else -1
+        if opcode != fmt.OP_MESSAGE_INDEX or size % 16 or size + 6 > length:
+            raise bag_error(self.path, f'the message index at byte {at} is damaged')
+        return self.data[start + 6:start + 6 + size]
 
     def close(self) -> None:
         self.data.close()
@@ -306,6 +294,32 @@ def _gather(records: np.ndarray, starts: np.ndarray, size: int) -> np.ndarray:
     if len(starts) and int(starts.max()) + size > len(records):
         raise BagError('a message index points past the end of its chunk')
     return records[starts[:, None] + np.arange(size)]
+
+
+def _topic_block(records: np.ndarray, entries: List[Tuple[bytes, int]]) -> TopicBlock:
+    """
+    Gather one topic's messages from the joined chunk records.
+
+    ``entries`` holds, per chunk in file order, its message index entries for the topic and
+    where that chunk's records start in ``records``.
+    """
+    if not entries:
+        return TopicBlock(np.zeros(0, np.int64), [])
+    index = np.frombuffer(b''.join(e for e, _ in entries), '<u8').reshape(-1, 2)
+    bases = np.repeat(np.array([b for _, b in entries], np.int64),
+                      [len(e) // 16 for e, _ in entries])
+    offsets = index[:, 1].astype(np.int64) + bases
+    lengths = _gather(records, offsets + 1, 8).view('<u8')[:, 0].astype(np.int64) - \
+        fmt.MESSAGE_FIELDS_SIZE
+    order = np.argsort(index[:, 0], kind='stable')         # log time; ties: file order
+    log_ns = index[order, 0].astype(np.int64)
+    offsets, lengths = offsets[order], lengths[order]
+    stacks = []
+    for length in np.unique(lengths).tolist():
+        chosen = np.flatnonzero(lengths == length)
+        stacks.append((chosen, _gather(records, offsets[chosen] + fmt.MESSAGE_PREFIX.size,
+                                       length)))
+    return TopicBlock(log_ns, stacks)
 
 
 def _block_from_messages(messages: List[RawMessage]) -> TopicBlock:
@@ -396,44 +410,33 @@ class Recording:
                 next_chunk += 1
             yield heapq.heappop(heap)[3]
 
-    def topic_block(self, topic: str) -> TopicBlock:
+    def topic_blocks(self, topics: Sequence[str]) -> Dict[str, TopicBlock]:
         """
-        Return every message of ``topic`` as a TopicBlock, read without Python per message.
+        Return every message of each of ``topics`` as a TopicBlock, without Python per message.
 
-        Equal log times keep file order, as in ``messages()``.
+        Each chunk that holds one of the topics is decompressed once; the records of all of them
+        are joined, and each topic's messages gathered from them by numpy at the offsets its
+        message indexes give. Equal log times keep file order, as in ``messages()``.
         """
-        times: List[np.ndarray] = []
-        pieces: Dict[int, List[Tuple[int, np.ndarray]]] = {}   # length -> (first, rows)
-        total = 0
+        records: List[bytes] = []
+        size = 0
+        entries: Dict[str, List[Tuple[bytes, int]]] = {t: [] for t in topics}
         for file in self.files:
-            ids = [i for i, c in file.channels.items() if c.topic == topic]
+            ids = {i: c.topic for i, c in file.channels.items() if c.topic in entries}
+            if ids and any(not c.message_index_offsets for c in file.chunk_indexes):
+                # No message indexes (another writer): read message by message.
+                return {t: _block_from_messages(list(self.messages([t]))) for t in topics}
             chunks = sorted((c for c in file.chunk_indexes if any(
                 i in c.message_index_offsets for i in ids)),
                 key=lambda c: (c.message_start_time, c.chunk_start_offset))
-            if ids and any(not c.message_index_offsets for c in file.chunk_indexes):
-                return _block_from_messages(list(self.messages([topic])))
             for index in chunks:
-                log_ns, offsets = file.message_entries(index, ids)
-                if not len(offsets):
-                    continue
-                records = np.frombuffer(file.chunk_records(index), np.uint8)
-                lengths = _gather(records, offsets + 1, 8).view('<u8')[:, 0] - \
-                    fmt.MESSAGE_FIELDS_SIZE
-                for length in np.unique(lengths).tolist():
-                    chosen = np.flatnonzero(lengths == length)
-                    rows = _gather(records, offsets[chosen] + fmt.MESSAGE_PREFIX.size, length)
-                    pieces.setdefault(length, []).append((total + chosen, rows))
-                times.append(log_ns)
-                total += len(offsets)
-        log_ns = np.concatenate(times) if times else np.zeros(0, np.uint64)
-        order = np.argsort(log_ns, kind='stable')
-        rank = np.empty_like(order)
-        rank[order] = np.arange(len(order))
-        stacks = []
-        for parts in pieces.values():
-            positions = rank[np.concatenate([p for p, _ in parts])]
-            stacks.append((positions, np.concatenate([r for _, r in parts])))
-        return TopicBlock(log_ns[order].astype(np.int64), stacks)
+                records.append(file.chunk_records(index))
+                for channel_id, at in index.message_index_offsets.items():
+                    if channel_id in ids:
+                        entries[ids[channel_id]].append((file.message_index_entries(at), size))
+                size += len(records[-1])
+        joined = np.frombuffer(b''.join(records), np.uint8)
+        return {topic: _topic_block(joined, entries[topic]) for topic in topics}
 
     def topics(self, topics: Sequence[str]) -> Dict[str, List[RawMessage]]:
         """Return the messages of ``topics`` by topic, each list in log-time order."""

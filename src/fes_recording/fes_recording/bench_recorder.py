@@ -1,77 +1,126 @@
 """
-``./fes bench recorder``: recorder throughput, the highest message rate it records with no drop.
+``./fes bench recorder``: the highest message rate the recorder records with no drop.
 
-A publisher in this process sends sensor_msgs/JointState (six joints, about 200 bytes of CDR)
-at stepped target rates, each on a topic of its own, to the real ``recorder`` executable (its
-default queue depth and chunking); after the recorder has finished its file, each level's
-messages in the file are counted. Prints, per level, the achieved publishing rate, what was
-recorded and what was dropped, the highest rate with zero drops, and the machine. Also the raw
-MCAP writing rate of BagWriter alone (no DDS). Figures are noisy on a shared machine.
+Publishers: ``--publishers`` processes, each publishing its share of the level's rate of
+sensor_msgs/JointState (six joints, about 230 bytes of CDR, serialized once and sent as bytes so
+that a publisher costs little), reliable, each on a topic of its own. For every level, first
+the baseline takes the stream, then the recorder:
+
+- baseline: a bare rclpy node that subscribes raw to the same topics and only counts (what
+  rclpy's executor and take alone sustain in Python on this machine);
+- recorder: the real ``recorder`` executable (its default queue depth and chunking); its file
+  is counted after it has finished.
+
+Printed per level and per receiver: the achieved publishing rate, published, received,
+dropped, and the highest achieved rate each received with zero drops; also BagWriter's own
+writing rate (no DDS) and the machine with its load. Figures are noisy on a shared machine.
 """
 
 import argparse
+import json
+import os
 import pathlib
+import signal
+import subprocess
+import sys
 import tempfile
 import time
-from typing import Dict
-
-from fes_common.domains import DomainLease
-from fes_common.domains import isolated_ros_environment
-from fes_common.host import describe_machine
-from fes_common.processes import NodeProcess
-from fes_common.spinning import wait_for
-from fes_recording import bag_reader
-from fes_recording.bag_writer import BagWriter, DEFAULT_CHUNK_SIZE_BYTES
-import rclpy
-from rclpy.context import Context
-from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import JointState
+from typing import Dict, List, Optional, Tuple
 
 JOINTS = ['hip_left', 'knee_left', 'ankle_left', 'hip_right', 'knee_right', 'ankle_right']
-PROBE = 'probe'
+RECEIVERS = ('baseline', 'recorder')
+DEPTH = 1000            # publisher and subscriber history (keep last): the recorder's default
+SETTLE_S = 1.0          # after every publisher matched a subscriber, before a burst
 
 
-def joint_state(sequence: int, frame: str = 'bench') -> JointState:
-    """Return a six-joint sample whose stamp carries its sequence number."""
-    msg = JointState()
-    msg.header.stamp.sec = sequence // 1000
-    msg.header.stamp.nanosec = (sequence % 1000) * 1_000_000
-    msg.header.frame_id = frame
-    msg.name = JOINTS
-    msg.position = [0.1 * j + 1e-6 * sequence for j in range(6)]
-    msg.velocity = [0.01 * j for j in range(6)]
-    return msg
+def topic(receiver: str, level: int, worker: int) -> str:
+    return f'/bench/{receiver}/level_{level}/w{worker}'
 
 
-def count_recorded(path: str, probes: bool = False) -> Dict[str, int]:
-    """Count the bench (or probe) messages per topic in a finished or unfinished file."""
+def qos() -> object:
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def serialized_samples(count: int) -> List[bytes]:
+    """Return ``count`` JointState CDR messages whose stamps carry their number 1..count."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+    template = JointState()
+    template.header.frame_id = 'bench'
+    template.name = JOINTS
+    template.position = [0.1 * j for j in range(6)]
+    template.velocity = [0.01 * j for j in range(6)]
+    head = serialize_message(template)
+    # Header stamp: int32 sec, uint32 nanosec right after the 4-byte encapsulation.
+    return [head[:4] + (n // 1000).to_bytes(4, 'little') + ((n % 1000) * 1_000_000).to_bytes(
+        4, 'little') + head[12:] for n in range(1, count + 1)]
+
+
+def publisher_worker(worker: int, levels: int, max_messages: int) -> None:
+    """Run a publishing process: publish the bursts the driver asks for on stdin."""
+    import rclpy
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+    rclpy.init()
+    node = Node(f'bench_publisher_{worker}')
+    publishers = {(r, k): node.create_publisher(JointState, topic(r, k, worker), qos())
+                  for r in RECEIVERS for k in range(levels)}
+    messages = serialized_samples(max_messages)
+    print('ready', flush=True)
+    for line in sys.stdin:
+        receiver, level, rate, seconds = line.split()
+        publisher = publishers[(receiver, int(level))]
+        deadline = time.monotonic() + 30.0
+        while publisher.get_subscription_count() < 1 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        time.sleep(SETTLE_S)
+        total = min(int(float(rate) * float(seconds)), max_messages)
+        start = time.perf_counter()
+        sent = 0
+        while sent < total:
+            due = min(total, int((time.perf_counter() - start) * float(rate)) + 1)
+            while sent < due:
+                publisher.publish(messages[sent])
+                sent += 1
+            time.sleep(0.0002)
+        print(json.dumps({'sent': sent, 'seconds': time.perf_counter() - start}), flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def counting_subscriber(prefix: str) -> None:
+    """Run the baseline: subscribe raw to topics under ``prefix``, count, print at SIGINT."""
+    import rclpy
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+    rclpy.init()
+    node = Node('bench_baseline')
     counts: Dict[str, int] = {}
-    with bag_reader.snapshot(path) as copy:
-        for topic, _, msg in bag_reader.iter_decoded(copy) if copy else ():
-            if topic.startswith('/bench/') and (msg.header.frame_id == PROBE) == probes:
-                counts[topic] = counts.get(topic, 0) + 1
-    return counts
 
+    def subscribe_new() -> None:
+        for name, _ in node.get_topic_names_and_types():
+            if name.startswith(prefix) and name not in counts and \
+                    node.get_publishers_info_by_topic(name):
+                counts[name] = 0
 
-def publish_at(publisher: object, rate_hz: float, duration_s: float, first: int) -> tuple:
-    """Publish at ``rate_hz`` in 1 ms batches for ``duration_s``; return (count, achieved Hz)."""
-    total = int(rate_hz * duration_s)
-    start = time.perf_counter()
-    sent = 0
-    while sent < total:
-        due = min(total, int((time.perf_counter() - start) * rate_hz) + 1)
-        while sent < due:
-            publisher.publish(joint_state(first + sent))
-            sent += 1
-        time.sleep(0.0005)
-    return sent, sent / (time.perf_counter() - start)
+                def on_message(data: bytes, name: str = name) -> None:
+                    counts[name] += 1
+                node.create_subscription(JointState, name, on_message, qos(), raw=True)
+    node.create_timer(0.05, subscribe_new)
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    print(json.dumps(counts), flush=True)
 
 
 def writer_rate(directory: pathlib.Path, count: int = 50_000) -> float:
-    """Return messages per second that BagWriter alone writes (about 200-byte messages)."""
-    from rclpy.serialization import serialize_message
-    data = serialize_message(joint_state(1))
+    """Return messages per second that BagWriter alone writes (JointState-sized messages)."""
+    from fes_recording.bag_writer import BagWriter
+    data = serialized_samples(1)[0]
     writer = BagWriter(str(directory / 'writer.mcap'))
     channel = writer.add_channel('/bench', 'sensor_msgs/msg/JointState', None, [])
     start = time.perf_counter()
@@ -81,69 +130,115 @@ def writer_rate(directory: pathlib.Path, count: int = 50_000) -> float:
     return count / (time.perf_counter() - start)
 
 
-def main() -> None:
-    """Run the levels and print the table."""
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument('--rates', default='500,1000,2000,4000,8000,16000',
-                        help='target rates, messages per second (comma-separated)')
-    parser.add_argument('--seconds', type=float, default=2.0, help='duration of each level')
-    parser.add_argument('--reliability', choices=('reliable', 'best_effort'),
-                        default='reliable')
-    args = parser.parse_args()
+def recorded_counts(path: pathlib.Path) -> Dict[str, int]:
+    from fes_recording import bag_reader
+    counts: Dict[str, int] = {}
+    for message in bag_reader.iter_raw(str(path)):
+        counts[message.topic] = counts.get(message.topic, 0) + 1
+    return counts
+
+
+class Workers:
+    """The publishing processes, driven burst by burst."""
+
+    def __init__(self, count: int, levels: int, max_messages: int, env: Dict[str, str]):
+        self.processes = [subprocess.Popen(
+            [sys.executable, '-m', 'fes_recording.bench_recorder', '--worker', str(w),
+             '--levels', str(levels), '--max-messages', str(max_messages)],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env)
+            for w in range(count)]
+        for process in self.processes:
+            if process.stdout.readline().strip() != 'ready':
+                raise RuntimeError('a publisher process did not start')
+
+    def burst(self, receiver: str, level: int, rate: float, seconds: float
+              ) -> Tuple[int, float]:
+        """Publish ``rate`` messages/s in all for ``seconds``; return (sent, achieved rate)."""
+        share = rate / len(self.processes)
+        for process in self.processes:
+            process.stdin.write(f'{receiver} {level} {share} {seconds}\n')
+            process.stdin.flush()
+        results = [json.loads(p.stdout.readline()) for p in self.processes]
+        sent = sum(r['sent'] for r in results)
+        return sent, sent / max(r['seconds'] for r in results)
+
+    def close(self) -> None:
+        for process in self.processes:
+            process.stdin.close()
+        for process in self.processes:
+            process.wait(timeout=30.0)
+
+
+def main(argv: Optional[List[str]] = None) -> None:
+    """Run the levels against the baseline and the recorder and print the table."""
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--rates', default='5000,10000,20000,30000,40000',
+                        help='target rates, messages per second in all (comma-separated)')
+    parser.add_argument('--seconds', type=float, default=3.0, help='duration of each level')
+    parser.add_argument('--publishers', type=int, default=3, help='publishing processes')
+    parser.add_argument('--worker', type=int, help=argparse.SUPPRESS)
+    parser.add_argument('--levels', type=int, help=argparse.SUPPRESS)
+    parser.add_argument('--max-messages', type=int, help=argparse.SUPPRESS)
+    parser.add_argument('--count', help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.worker is not None:
+        publisher_worker(args.worker, args.levels, args.max_messages)
+        return
+    if args.count is not None:
+        counting_subscriber(args.count)
+        return
+    from fes_common.domains import DomainLease, isolated_ros_environment
+    from fes_common.host import describe_machine
+    from fes_common.processes import NodeProcess
     rates = [float(r) for r in args.rates.split(',')]
     print(f'machine: {describe_machine()}')
+    print(f'load average at start: {" ".join(f"{v:.1f}" for v in os.getloadavg())}')
     lease = DomainLease()
     env = isolated_ros_environment(lease.domain_id)
-    context = Context()
-    rclpy.init(context=context, domain_id=lease.domain_id)
-    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
-                     reliability=(ReliabilityPolicy.RELIABLE if args.reliability == 'reliable'
-                                  else ReliabilityPolicy.BEST_EFFORT),
-                     durability=DurabilityPolicy.VOLATILE)
-    results = []
+    results: Dict[str, List[Tuple[float, float, int, int]]] = {r: [] for r in RECEIVERS}
     with tempfile.TemporaryDirectory() as tmp:
         directory = pathlib.Path(tmp)
-        print(f'BagWriter alone (no DDS, zstd chunks of {DEFAULT_CHUNK_SIZE_BYTES // 1024} KiB): '
-              f'{writer_rate(directory):,.0f} messages/s')
-        node = Node('bench_publisher', context=context)
-        topics = [f'/bench/level_{i}' for i in range(len(rates))]
-        publishers = [node.create_publisher(JointState, t, qos) for t in topics]
-        path = directory / 'bench.mcap'
+        print(f'BagWriter alone (no DDS): {writer_rate(directory):,.0f} messages/s')
+        baseline = subprocess.Popen(
+            [sys.executable, '-m', 'fes_recording.bench_recorder', '--count', '/bench/baseline'],
+            stdout=subprocess.PIPE, text=True, env=env)
         recorder_args = ['-p', f'output_dir:={directory}', '-p', 'session_name:=bench',
-                         '-p', 'include_regex:=["/bench/.*"]', '-p', 'discovery_period_s:=0.05']
+                         '-p', 'include_regex:=["/bench/recorder/.*"]',
+                         '-p', 'discovery_period_s:=0.05']
+        max_messages = int(max(rates) * args.seconds / args.publishers) + 1
+        sent: Dict[Tuple[str, int], Tuple[int, float]] = {}
         with NodeProcess('fes_recording', 'recorder', env, recorder_args) as recorder:
-            ready = wait_for(lambda: [p.publish(joint_state(0, PROBE)) for p in publishers]
-                             and len(count_recorded(str(path), probes=True)) == len(topics),
-                             30.0, poll_s=0.2)
-            if not ready:
-                raise RuntimeError('the recorder did not subscribe to every level')
-            for topic, publisher, rate in zip(topics, publishers, rates):
-                sent, achieved = publish_at(publisher, rate, args.seconds, 1)
-                results.append((topic, rate, sent, achieved))
-            # Let the recorder drain its queues: wait until the counts stop growing.
-            last: Dict[str, int] = {}
-
-            def settled() -> bool:
-                nonlocal last
-                now = count_recorded(str(path))
-                done = now == last
-                last = now
-                return done
-            wait_for(settled, 60.0, poll_s=1.0)
-            recorder.stop(timeout_s=30.0)
-        recorded = count_recorded(str(path))
-        node.destroy_node()
-    rclpy.try_shutdown(context=context)
+            workers = Workers(args.publishers, len(rates), max_messages, env)
+            try:
+                for level, rate in enumerate(rates):
+                    for receiver in RECEIVERS:
+                        sent[(receiver, level)] = workers.burst(receiver, level, rate,
+                                                                args.seconds)
+                time.sleep(2.0)             # the receivers drain their queues
+            finally:
+                workers.close()
+            recorder.stop(timeout_s=60.0)
+        baseline.send_signal(signal.SIGINT)
+        counted = {'baseline': json.loads(baseline.communicate(timeout=30.0)[0] or '{}'),
+                   'recorder': recorded_counts(directory / 'bench.mcap')}
     lease.release()
-    print(f'recorder, {args.reliability} JointState (~200 B), {args.seconds:.0f} s per level:')
-    print('  target/s  achieved/s  published  recorded  dropped')
-    best = 0.0
-    for topic, rate, sent, achieved in results:
-        got = recorded.get(topic, 0)
-        print(f'  {rate:8.0f}  {achieved:10.0f}  {sent:9d}  {got:8d}  {sent - got:7d}')
-        if got == sent:
-            best = max(best, achieved)
-    print(f'highest rate recorded with zero drops: {best:,.0f} messages/s')
+    print(f'reliable JointState (~230 B), {args.publishers} publishing processes, '
+          f'{args.seconds:.0f} s per level; the baseline first, then the recorder:')
+    print(f'  {"receiver":9s} {"target/s":>9s} {"achieved/s":>10s} {"published":>9s} '
+          f'{"received":>9s} {"dropped":>8s}')
+    for level, rate in enumerate(rates):
+        for receiver in RECEIVERS:
+            count, achieved = sent[(receiver, level)]
+            got = sum(n for name, n in counted[receiver].items()
+                      if f'/level_{level}/' in name)
+            results[receiver].append((rate, achieved, count, got))
+            print(f'  {receiver:9s} {rate:9.0f} {achieved:10.0f} {count:9d} {got:9d} '
+                  f'{count - got:8d}')
+    for receiver in RECEIVERS:
+        best = max((a for _, a, c, g in results[receiver] if g == c), default=0.0)
+        print(f'{receiver}: highest rate received with zero drops: {best:,.0f} messages/s')
+    print(f'load average at end: {" ".join(f"{v:.1f}" for v in os.getloadavg())}')
 
 
 if __name__ == '__main__':

@@ -147,7 +147,7 @@ def test_recorded_sessions_decode_as_rclpy_decodes_them() -> None:
                 if topic not in channels:
                     continue
                 info = channels[topic]
-                block = recording.topic_block(topic)
+                block = recording.topic_blocks([topic])[topic]
                 columns = decode_stacks(info.schema_text, info.type_name, block.count,
                                         block.stacks, paths)
                 raw = list(recording.messages([topic]))

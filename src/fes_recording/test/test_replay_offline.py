@@ -349,3 +349,35 @@ def test_stimulator_faults_and_fault_timer_commands_replay_exactly(tmp_path,
                               open_loop.replay(session, FaultAwareController()))
     assert blind.channels[1].differing == len([i for i in BLOCKED if i >= FAULT_FROM
                                                and i % 2 == 0])
+
+
+def test_samples_sharing_a_stamp_are_answered_in_arrival_order() -> None:
+    # A stalled real-time graph: three samples with one stamp, each answered in turn.
+    def sample(log_ns: int, stamp: int, knee_rad: float) -> open_loop.Sample:
+        angles = {'knee_left': knee_rad, 'knee_right': knee_rad}
+        return open_loop.Sample(log_ns, stamp, stamp * 1e-9, angles, dict.fromkeys(angles, 0.0))
+
+    def command(log_ns: int, stamp: int, knee_rad: float, steps: int) -> open_loop.Command:
+        width = np.zeros(8, np.float32)
+        width[0], width[1] = 200.0 + GAIN * knee_rad, steps
+        width[4], width[2] = 200.0 + GAIN * knee_rad, 10.0 * STANDING + stamp * 1e-9
+        current = np.zeros(8, np.float32)
+        current[0] = current[4] = 110.0
+        current[3] = 10.0 * STANDING_UP
+        return open_loop.Command(log_ns, stamp, STANDING, 'counting', width, current)
+    knees = [0.5, 0.6, 0.7, 0.8]
+    stamps = [10**9, 10**9, 10**9, 2 * 10**9]
+    samples = [sample(i * 10, s, k) for i, (s, k) in enumerate(zip(stamps, knees))]
+    phases = [open_loop.PhaseChange(0, STANDING, STANDING_UP)]
+    commands = [command(i * 10 + 5, s, k, i + 1) for i, (s, k) in enumerate(zip(stamps, knees))]
+    session = open_loop.Session(samples, phases, commands, {})
+    recomputed = open_loop.replay(session, CountingController(GAIN))
+    outcome = open_loop.compare(commands, recomputed, [s.stamp_ns for s in samples])
+    assert outcome.identical and outcome.matched == 4 and outcome.ambiguous == 0
+    # The controller node missed the second sample: which one it answered is not known.
+    session.commands = [commands[0], command(25, 10**9, 0.7, 2)]
+    outcome = open_loop.compare(session.commands, open_loop.replay(
+        session, CountingController(GAIN)), [s.stamp_ns for s in samples])
+    assert outcome.ambiguous == 2 and not outcome.identical
+    assert 'which of them the controller node answered is not known' in \
+        open_loop.format_comparison(outcome)

@@ -11,7 +11,9 @@ are identical to the recorded ones, 1 if they differ, 2 on bad input.
 """
 
 import argparse
+import contextlib
 import dataclasses
+import gc
 import importlib
 import pathlib
 import sys
@@ -97,6 +99,24 @@ def recorded_node_parameters(metadata: Mapping[str, Mapping[str, str]],
     return {}
 
 
+@contextlib.contextmanager
+def _without_cycle_collection():
+    """
+    Hold Python's cycle collector off while a replay runs (reference counting still frees).
+
+    A replay builds tens of thousands of small objects (samples, their dicts, commands) that
+    hold no reference cycles; the collector's passes over them cost a fifth of a replay of the
+    main job and free nothing.
+    """
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
 def run_replay(bag: str, output: Optional[str] = None, factory: Optional[str] = None,
                parameter_files: Optional[List[str]] = None, node_name: str = CONTROLLER_NODE,
                namespace: str = '', all_samples: bool = False,
@@ -107,7 +127,8 @@ def run_replay(bag: str, output: Optional[str] = None, factory: Optional[str] = 
     With ``closed_loop_patient`` (see load_patient), the recorded session's requests are also
     re-enacted with these parameters on that simulated patient (the stack's controllers only).
     """
-    session = open_loop.load_session(bag, namespace)
+    with _without_cycle_collection():
+        session = open_loop.load_session(bag, namespace)
     parameters: Dict[str, object] = {}
     if parameter_files:
         for path in parameter_files:
@@ -123,11 +144,12 @@ def run_replay(bag: str, output: Optional[str] = None, factory: Optional[str] = 
         factory = factory or recorded_factory
         parameters = parameters or recorded_parameters
     controller = load_factory(factory)(parameters)
-    start = time.perf_counter()
-    recomputed = open_loop.replay(session, controller, all_samples)
-    wall_s = time.perf_counter() - start
-    comparison = open_loop.compare(session.commands, recomputed,
-                                   {s.stamp_ns for s in session.samples})
+    with _without_cycle_collection():
+        start = time.perf_counter()
+        recomputed = open_loop.replay(session, controller, all_samples)
+        wall_s = time.perf_counter() - start
+        comparison = open_loop.compare(session.commands, recomputed,
+                                       [s.stamp_ns for s in session.samples])
     if output:
         summary = {'source': bag, 'factory': factory, 'parameter_files': ','.join(
             parameter_files or []), 'identical': str(comparison.identical).lower(),

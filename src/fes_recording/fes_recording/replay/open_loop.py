@@ -8,7 +8,9 @@ node does), it is told the recorded phase and stimulator state. To reproduce the
 commands exactly, the replay does what the controller node did, in the order it did it:
 
 - each recorded command outside FAULT answers the joint_states sample with its header stamp:
-  that sample is stepped, with ``t_s = stamp.sec + 1e-9 * stamp.nanosec``;
+  that sample is stepped, with ``t_s = stamp.sec + 1e-9 * stamp.nanosec`` (when several samples
+  share a stamp, as a stalled real-time graph can send them, the k-th command of a stamp
+  answers the k-th sample of it to arrive);
 - each recorded command in FAULT came from the node's timer, which steps the fallback with the
   time of its stamp and no knee signals (NaN);
 - before each step, the recorded ``phase`` messages (the phase the command names wins, see
@@ -19,9 +21,10 @@ Decoding reads only these four topics, and decodes each topic's messages togethe
 (fes_recording.cdr_columns).
 """
 
+import collections
 import dataclasses
 import math
-from typing import Dict, List, Mapping, Optional, Sequence, Set, Tuple
+from typing import Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 
 from fes_common.contract import FAULT, NUM_CHANNELS, SITTING
 from fes_msgs.msg import StimulatorState
@@ -120,6 +123,9 @@ class Comparison:
     phase_mismatches: int
     channels: List[ChannelDifference]
     unanswerable: int = 0       # recorded commands whose input sample is not in the recording
+    # recorded commands of a stamp that more recorded samples share than commands answer it:
+    # which of them the controller answered is not known (a stalled real-time graph)
+    ambiguous: int = 0
 
     @property
     def identical(self) -> bool:
@@ -167,8 +173,9 @@ def load_session(path: str, namespace: str = '') -> Session:
     names = topic_names(namespace)
     with bag_reader.Recording(path) as recording:
         channels = recording.channels()
-        blocks = {key: recording.topic_block(topic) for key, topic in names.items()
-                  if topic in channels}
+        present = {key: topic for key, topic in names.items() if topic in channels}
+        read = recording.topic_blocks(list(present.values()))
+        blocks = {key: read[topic] for key, topic in present.items()}
         metadata = recording.metadata()
         columns = {key: _columns(recording, channels, names[key], key, block)
                    for key, block in blocks.items() if block.count}
@@ -216,19 +223,14 @@ def _rows(column: object) -> List[List[float]]:
     return [np.asarray(row).tolist() for row in column]
 
 
-def _channels(column: object, name: str) -> np.ndarray:
-    """Return a column of 8 values per command as float32, rows the commands."""
-    array = np.asarray(column, dtype=np.float32) if not isinstance(column, list) else None
-    if array is None or array.ndim != 2 or array.shape[1] != NUM_CHANNELS:
-        raise ValueError(f'stim/command {name} must hold {NUM_CHANNELS} values per command')
-    return array
-
-
-def _float32(values: Sequence[float]) -> np.ndarray:
-    """Return 8 values as float32, as the message stores them."""
-    array = np.asarray(values, dtype=np.float32)
-    if array.shape != (NUM_CHANNELS,):
-        raise ValueError(f'expected {NUM_CHANNELS} channel values, got shape {array.shape}')
+def _channels(rows: object, name: str) -> np.ndarray:
+    """Return 8 values per command as float32 (as the message stores them), one row each."""
+    try:
+        array = np.asarray(rows, dtype=np.float32)
+    except ValueError:          # rows of different lengths
+        array = np.zeros(0)
+    if array.ndim != 2 or array.shape[1] != NUM_CHANNELS:
+        raise ValueError(f'{name} must hold {NUM_CHANNELS} values per command')
     return array
 
 
@@ -336,82 +338,107 @@ def replay(session: Session, controller: object, all_samples: bool = False) -> L
     FAULT is stepped too; samples without a recorded command take the phase and stimulator
     state of the messages recorded before their arrival.
     """
-    samples = {s.stamp_ns: s for s in reversed(session.samples)}    # first of equal stamps
-    steps: List[Tuple[int, int, object]] = []   # (log time, order, recorded command or sample)
+    by_stamp: Dict[int, List[Sample]] = {}
+    for sample in session.samples:          # in stamp order, equal stamps in arrival order
+        by_stamp.setdefault(sample.stamp_ns, []).append(sample)
+    used: Dict[int, int] = {}
+    steps: List[Tuple[int, int, object, Optional[Sample]]] = []     # (log, order, cause, input)
     for order, command in enumerate(session.commands):
-        if command.phase == FAULT or command.stamp_ns in samples:
-            steps.append((command.log_ns, order, command))
+        if command.phase == FAULT:
+            steps.append((command.log_ns, order, command, None))
+            continue
+        taken = used.get(command.stamp_ns, 0)
+        candidates = by_stamp.get(command.stamp_ns, [])
+        if taken < len(candidates):
+            used[command.stamp_ns] = taken + 1
+            steps.append((command.log_ns, order, command, candidates[taken]))
     if all_samples or not session.commands:
-        answered = {c.stamp_ns for c in session.commands if c.phase != FAULT}
-        steps.extend((s.log_ns, -1, s) for s in session.samples if s.stamp_ns not in answered)
+        for stamp, candidates in by_stamp.items():
+            steps.extend((s.log_ns, -1, s, s) for s in candidates[used.get(stamp, 0):])
     steps.sort(key=lambda step: (step[0], step[1]))
     name = str(getattr(controller, 'name', type(controller).__name__))
     controller.reset()
     feed = _InputFeed(session, getattr(controller, 'set_phase', None))
     step = controller.step
-    recomputed: List[Command] = []
-    for log_ns, _, item in steps:
+    done: List[Tuple[int, int, int]] = []     # (log time, stamp, phase) of each step
+    widths: List[Sequence[float]] = []
+    currents: List[Sequence[float]] = []
+    for log_ns, _, item, sample in steps:
         if isinstance(item, Command):
             feed.for_command(item)
-            if item.phase == FAULT:
+            if sample is None:
                 pulse_width, current_ma = step(item.stamp_ns * 1e-9, NO_KNEES, NO_KNEES)
-                stamp = item.stamp_ns
             else:
-                sample = samples[item.stamp_ns]
                 pulse_width, current_ma = step(sample.t_s, sample.angles, sample.velocities)
-                stamp = sample.stamp_ns
         else:
             feed.for_arrival(log_ns)
             if feed.current is not None and feed.current[0] == FAULT:
                 continue            # the controller node does not step samples in FAULT
             pulse_width, current_ma = step(item.t_s, item.angles, item.velocities)
-            stamp = item.stamp_ns
         phase = feed.current[0] if feed.current else int(getattr(controller, 'phase', 0))
-        recomputed.append(Command(log_ns, stamp, phase, name, _float32(pulse_width),
-                                  _float32(current_ma)))
-    return recomputed
+        done.append((log_ns, item.stamp_ns, phase))
+        widths.append(pulse_width)
+        currents.append(current_ma)
+    widths_32 = _channels(widths, 'pulse_width_us') if done else widths
+    currents_32 = _channels(currents, 'current_ma') if done else currents
+    return [Command(log_ns, stamp, phase, name, width, current) for (log_ns, stamp, phase),
+            width, current in zip(done, widths_32, currents_32)]
 
 
-def _key(command: Command) -> Tuple[int, bool]:
-    """Return a command's identity: its stamp, and whether the FAULT timer sent it."""
-    return command.stamp_ns, command.phase == FAULT
+def _keys(commands: Sequence[Command]) -> List[Tuple[int, bool, int]]:
+    """
+    Return each command's identity: stamp, whether from the FAULT timer, occurrence.
+
+    The occurrence counts the commands of that stamp and kind before it.
+    """
+    seen: Dict[Tuple[int, bool], int] = {}
+    keys = []
+    for command in commands:
+        kind = (command.stamp_ns, command.phase == FAULT)
+        seen[kind] = seen.get(kind, -1) + 1
+        keys.append(kind + (seen[kind],))
+    return keys
 
 
 def compare(recorded: Sequence[Command], recomputed: Sequence[Command],
-            sample_stamps: Optional[Set[int]] = None) -> Comparison:
+            sample_stamps: Optional[Iterable[int]] = None) -> Comparison:
     """
     Match commands by header stamp and measure the differences per channel.
 
-    ``sample_stamps`` (the stamps of the recorded samples) separates the recorded commands that
-    could not be replayed, for want of their input, from those the replay failed to produce.
-    FAULT timer commands need no sample.
+    ``sample_stamps`` (the stamps of the recorded samples, each as often as it was recorded)
+    separates the recorded commands that could not be replayed, for want of their input, from
+    those the replay failed to produce. FAULT timer commands need no sample.
     """
-    by_key = {_key(c): c for c in recomputed}
-    pairs = [(r, by_key[_key(r)]) for r in recorded if _key(r) in by_key]
-    recorded_keys = {_key(r) for r in recorded}
-    unanswerable = 0 if sample_stamps is None else sum(
-        1 for r in recorded if r.phase != FAULT and r.stamp_ns not in sample_stamps)
+    by_key = dict(zip(_keys(recomputed), recomputed))
+    recorded_keys = _keys(recorded)
+    pairs = [(r, by_key[k]) for r, k in zip(recorded, recorded_keys) if k in by_key]
+    unanswerable = ambiguous = 0
+    if sample_stamps is not None:
+        available = collections.Counter(sample_stamps)
+        answering = collections.Counter(stamp for stamp, timer, _ in recorded_keys if not timer)
+        unanswerable = sum(1 for stamp, timer, index in recorded_keys
+                           if not timer and index >= available[stamp])
+        ambiguous = sum(n for stamp, n in answering.items() if available[stamp] > n)
+    width = amps = np.zeros((1, NUM_CHANNELS))
     if pairs:
-        width = np.array([n.pulse_width_us for _, n in pairs], np.float64) - np.array(
-            [r.pulse_width_us for r, _ in pairs], np.float64)
-        amps = np.array([n.current_ma for _, n in pairs], np.float64) - np.array(
-            [r.current_ma for r, _ in pairs], np.float64)
-    else:
-        width = amps = np.zeros((0, NUM_CHANNELS))
-    channels = []
-    for index in range(NUM_CHANNELS):
-        w, a = width[:, index], amps[:, index]
-        channels.append(ChannelDifference(
-            index + 1,
-            float(np.max(np.abs(w))) if pairs else 0.0,
-            float(np.max(np.abs(a))) if pairs else 0.0,
-            float(np.sqrt(np.mean(w ** 2))) if pairs else 0.0,
-            int(np.count_nonzero((w != 0.0) | (a != 0.0)))))
+        def stacked(field: str, side: int) -> np.ndarray:
+            return np.stack([getattr(pair[side], field) for pair in pairs]).astype(np.float64)
+        width = stacked('pulse_width_us', 1) - stacked('pulse_width_us', 0)
+        amps = stacked('current_ma', 1) - stacked('current_ma', 0)
+    widest = np.max(np.abs(width), axis=0)
+    highest = np.max(np.abs(amps), axis=0)
+    rms = np.sqrt(np.mean(width ** 2, axis=0))
+    differing = np.count_nonzero((width != 0.0) | (amps != 0.0), axis=0) if pairs else \
+        np.zeros(NUM_CHANNELS, int)
+    channels = [ChannelDifference(index + 1, float(widest[index]), float(highest[index]),
+                                  float(rms[index]), int(differing[index]))
+                for index in range(NUM_CHANNELS)]
     return Comparison(
         matched=len(pairs),
         recorded_only=len(recorded) - len(pairs) - unanswerable,
         unanswerable=unanswerable,
-        recomputed_only=sum(1 for c in recomputed if _key(c) not in recorded_keys),
+        recomputed_only=len(recomputed) - len(pairs),
+        ambiguous=ambiguous,
         phase_mismatches=sum(1 for r, n in pairs if r.phase != n.phase),
         channels=channels)
 
@@ -421,8 +448,12 @@ def format_comparison(comparison: Comparison) -> str:
     lines = [f'matched commands: {comparison.matched}, recorded only: '
              f'{comparison.recorded_only}, recomputed only: {comparison.recomputed_only}, '
              f'phase mismatches: {comparison.phase_mismatches}, without recorded input: '
-             f'{comparison.unanswerable}',
-             'channel  max|dPW| us  rms dPW us  max|dI| mA  differing']
+             f'{comparison.unanswerable}']
+    if comparison.ambiguous:
+        lines.append(f'{comparison.ambiguous} commands answer a stamp that more recorded samples '
+                     'share: which of them the controller node answered is not known, so a '
+                     'stateful controller may replay differently from there on')
+    lines.append('channel  max|dPW| us  rms dPW us  max|dI| mA  differing')
     for c in comparison.channels:
         lines.append(f'{c.channel:7d}  {c.max_abs_pulse_width_us:11.3f}  '
                      f'{c.rms_pulse_width_us:10.3f}  {c.max_abs_current_ma:10.3f}  '
