@@ -6,14 +6,16 @@ sensor_msgs/JointState (six joints, about 230 bytes of CDR, serialized once and 
 that a publisher costs little), reliable, each on a topic of its own. For every level, first
 the baseline takes the stream, then the recorder:
 
-- baseline: a bare rclpy node that subscribes raw to the same topics and only counts (what
-  rclpy's executor and take alone sustain in Python on this machine);
+- baseline: a bare rclpy node that subscribes raw to the same topics with the recorder's own
+  callback (which also takes what else is queued) and only counts: what rclpy's executor and
+  take sustain in Python on this machine, without writing anything;
 - recorder: the real ``recorder`` executable (its default queue depth and chunking); its file
   is counted after it has finished.
 
 Printed per level and per receiver: the achieved publishing rate, published, received,
-dropped, and the highest achieved rate each received with zero drops; also BagWriter's own
-writing rate (no DDS) and the machine with its load. Figures are noisy on a shared machine.
+dropped, the receiver's CPU time per message received (from /proc: the figure the machine's
+load does not inflate much), and the highest achieved rate each received with zero drops;
+also BagWriter's own writing rate (no DDS) and the machine with its load.
 """
 
 import argparse
@@ -94,6 +96,7 @@ def publisher_worker(worker: int, levels: int, max_messages: int) -> None:
 def counting_subscriber(prefix: str) -> None:
     """Run the baseline: subscribe raw to topics under ``prefix``, count, print at SIGINT."""
     import rclpy
+    from fes_recording.recorder_node import ChannelCallback
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
     rclpy.init()
@@ -106,9 +109,11 @@ def counting_subscriber(prefix: str) -> None:
                     node.get_publishers_info_by_topic(name):
                 counts[name] = 0
 
-                def on_message(data: bytes, name: str = name) -> None:
+                def count(data: bytes, info: dict, name: str = name) -> None:
                     counts[name] += 1
-                node.create_subscription(JointState, name, on_message, qos(), raw=True)
+                callback = ChannelCallback(count)
+                callback.subscription = node.create_subscription(
+                    JointState, name, callback, qos(), raw=True)
     node.create_timer(0.05, subscribe_new)
     try:
         rclpy.spin(node)
@@ -128,6 +133,13 @@ def writer_rate(directory: pathlib.Path, count: int = 50_000) -> float:
         writer.write(channel, i, data)
     writer.close()
     return count / (time.perf_counter() - start)
+
+
+def cpu_seconds(pid: int) -> float:
+    """Return the user + system CPU time of a process so far, from /proc."""
+    with open(f'/proc/{pid}/stat') as stat:
+        fields = stat.read().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
 def recorded_counts(path: pathlib.Path) -> Dict[str, int]:
@@ -208,14 +220,18 @@ def main(argv: Optional[List[str]] = None) -> None:
                          '-p', 'discovery_period_s:=0.05']
         max_messages = int(max(rates) * args.seconds / args.publishers) + 1
         sent: Dict[Tuple[str, int], Tuple[int, float]] = {}
+        cpu: Dict[Tuple[str, int], float] = {}
         with NodeProcess('fes_recording', 'recorder', env, recorder_args) as recorder:
+            pids = {'baseline': baseline.pid, 'recorder': recorder.process.pid}
             workers = Workers(args.publishers, len(rates), max_messages, env)
             try:
                 for level, rate in enumerate(rates):
                     for receiver in RECEIVERS:
+                        before = cpu_seconds(pids[receiver])
                         sent[(receiver, level)] = workers.burst(receiver, level, rate,
                                                                 args.seconds)
-                time.sleep(2.0)             # the receivers drain their queues
+                        time.sleep(1.0)     # the receiver drains its queues
+                        cpu[(receiver, level)] = cpu_seconds(pids[receiver]) - before
             finally:
                 workers.close()
             recorder.stop(timeout_s=60.0)
@@ -226,15 +242,16 @@ def main(argv: Optional[List[str]] = None) -> None:
     print(f'reliable JointState (~230 B), {args.publishers} publishing processes, '
           f'{args.seconds:.0f} s per level; the baseline first, then the recorder:')
     print(f'  {"receiver":9s} {"target/s":>9s} {"achieved/s":>10s} {"published":>9s} '
-          f'{"received":>9s} {"dropped":>8s}')
+          f'{"received":>9s} {"dropped":>8s} {"CPU us/msg":>10s}')
     for level, rate in enumerate(rates):
         for receiver in RECEIVERS:
             count, achieved = sent[(receiver, level)]
             got = sum(n for name, n in counted[receiver].items()
                       if f'/level_{level}/' in name)
             results[receiver].append((rate, achieved, count, got))
+            per = cpu[(receiver, level)] / got * 1e6 if got else float('nan')
             print(f'  {receiver:9s} {rate:9.0f} {achieved:10.0f} {count:9d} {got:9d} '
-                  f'{count - got:8d}')
+                  f'{count - got:8d} {per:10.1f}')
     for receiver in RECEIVERS:
         best = max((a for _, a, c, g in results[receiver] if g == c), default=0.0)
         print(f'{receiver}: highest rate received with zero drops: {best:,.0f} messages/s')

@@ -14,8 +14,9 @@ metadata (the bag player takes it off again for /clock). Header stamps are never
 
 from array import array
 from dataclasses import dataclass
+import functools
 import time
-from typing import Dict, List, Optional, Set
+from typing import Callable, Dict, List, Optional, Set
 
 from fes_common.node_main import run_node
 from fes_common.parameters import (
@@ -82,7 +83,7 @@ class ParameterQuery:
     done: bool = False
 
 
-class _ChannelCallback:
+class ChannelCallback:
     """
     The raw-subscription callback of one channel (message and message info).
 
@@ -90,24 +91,25 @@ class _ChannelCallback:
     is already queued on its subscription (up to DRAIN_LIMIT), the way the executor takes one.
     """
 
-    DRAIN_LIMIT = 100
+    DRAIN_LIMIT = 1000
 
-    def __init__(self, node: 'RecorderNode', channel_id: int) -> None:
-        self._node = node
-        self._channel_id = channel_id
+    def __init__(self, write: Callable[[bytes, dict], None]) -> None:
+        self._write = write
         self.subscription: Optional[Subscription] = None
 
     def __call__(self, data: bytes, info: dict) -> None:
-        self._node.on_message(self._channel_id, data, info)
+        write = self._write
+        write(data, info)
         subscription = self.subscription
         if subscription is None:
             return
-        for _ in range(self.DRAIN_LIMIT):
-            with subscription.handle:
-                taken = subscription.handle.take_message(subscription.msg_type, True)
-            if taken is None:
-                return
-            self._node.on_message(self._channel_id, taken[0], taken[1])
+        handle, message_type = subscription.handle, subscription.msg_type
+        with handle:
+            for _ in range(self.DRAIN_LIMIT):
+                taken = handle.take_message(message_type, True)
+                if taken is None:
+                    return
+                write(taken[0], taken[1])
 
 
 class RecorderNode(Node):
@@ -238,7 +240,7 @@ class RecorderNode(Node):
         channel_id = self._writer.add_channel(topic, type_name, schema,
                                               [qos_to_dict(q) for q in offered], type_hash)
         self._channels[topic] = channel_id
-        callback = _ChannelCallback(self, channel_id)
+        callback = ChannelCallback(functools.partial(self.on_message, channel_id))
         callback.subscription = self.create_subscription(
             message_class, topic, callback, matching_qos(offered, self._queue_depth), raw=True)
         self._subscriptions_by_topic[topic] = callback.subscription
