@@ -168,23 +168,24 @@ class McapFile:
         self.metadata_indexes: List[Tuple[int, int, str]] = []
         self.statistics: Optional[fmt.StatisticsRecord] = None
         position = summary_start
+        unpack = fmt.RECORD_PREFIX.unpack_from
         while position < footer_at:
-            opcode, length = fmt.RECORD_PREFIX.unpack_from(data, position)
+            opcode, length = unpack(data, position)
             start = position + fmt.RECORD_PREFIX.size
-            cursor = fmt.Cursor(data, start, start + length)
-            if opcode == fmt.OP_SCHEMA:
-                schema = fmt.read_schema(cursor)
+            position = start + length
+            if opcode == fmt.OP_CHUNK_INDEX:
+                self.chunk_indexes.append(fmt.read_chunk_index(fmt.Cursor(data, start, position)))
+            elif opcode == fmt.OP_SCHEMA:
+                schema = fmt.read_schema(fmt.Cursor(data, start, position))
                 self.schemas[schema.schema_id] = schema
             elif opcode == fmt.OP_CHANNEL:
-                channel = fmt.read_channel(cursor)
+                channel = fmt.read_channel(fmt.Cursor(data, start, position))
                 self.channels[channel.channel_id] = channel
-            elif opcode == fmt.OP_CHUNK_INDEX:
-                self.chunk_indexes.append(fmt.read_chunk_index(cursor))
             elif opcode == fmt.OP_METADATA_INDEX:
-                self.metadata_indexes.append(fmt.read_metadata_index(cursor))
+                self.metadata_indexes.append(fmt.read_metadata_index(
+                    fmt.Cursor(data, start, position)))
             elif opcode == fmt.OP_STATISTICS:
-                self.statistics = fmt.read_statistics(cursor)
-            position = start + length
+                self.statistics = fmt.read_statistics(fmt.Cursor(data, start, position))
 
     def type_name(self, channel_id: int) -> str:
         schema = self.schemas.get(self.channels[channel_id].schema_id)
@@ -423,17 +424,23 @@ class Recording:
         entries: Dict[str, List[Tuple[bytes, int]]] = {t: [] for t in topics}
         for file in self.files:
             ids = {i: c.topic for i, c in file.channels.items() if c.topic in entries}
-            if ids and any(not c.message_index_offsets for c in file.chunk_indexes):
-                # No message indexes (another writer): read message by message.
-                return {t: _block_from_messages(list(self.messages([t]))) for t in topics}
-            chunks = sorted((c for c in file.chunk_indexes if any(
-                i in c.message_index_offsets for i in ids)),
-                key=lambda c: (c.message_start_time, c.chunk_start_offset))
-            for index in chunks:
+            if not ids:
+                continue
+            chunks = []
+            for index in file.chunk_indexes:
+                offsets = index.message_index_offsets
+                if not offsets:
+                    # No message indexes (another writer): read message by message.
+                    return {t: _block_from_messages(list(self.messages([t]))) for t in topics}
+                wanted = [(ids[i], at) for i, at in offsets.items() if i in ids]
+                if wanted:
+                    chunks.append((index.message_start_time, index.chunk_start_offset, index,
+                                   wanted))
+            chunks.sort(key=lambda c: c[:2])
+            for _, _, index, wanted in chunks:
                 records.append(file.chunk_records(index))
-                for channel_id, at in index.message_index_offsets.items():
-                    if channel_id in ids:
-                        entries[ids[channel_id]].append((file.message_index_entries(at), size))
+                for topic, at in wanted:
+                    entries[topic].append((file.message_index_entries(at), size))
                 size += len(records[-1])
         joined = np.frombuffer(b''.join(records), np.uint8)
         return {topic: _topic_block(joined, entries[topic]) for topic in topics}

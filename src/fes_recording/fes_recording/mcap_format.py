@@ -237,21 +237,45 @@ def chunk_index_content(index: ChunkIndexRecord) -> bytes:
 
 
 _CHUNK_INDEX_HEAD = struct.Struct('<QQQQI')
-_OFFSET_ENTRY = struct.Struct('<HQ')
+_U64_U32 = struct.Struct('<QI')
+
+
+# The chunk index of a chunk of one channel (as this package writes them), by the length of
+# its compression name: one struct call reads it whole.
+_ONE_CHANNEL_INDEX = {size: struct.Struct(f'<QQQQIHQQI{size}sQQ') for size in (0, 3, 4)}
 
 
 def read_chunk_index(cursor: Cursor) -> ChunkIndexRecord:
-    start, end, offset, length, size = _CHUNK_INDEX_HEAD.unpack_from(
-        cursor.data, cursor.take(_CHUNK_INDEX_HEAD.size))
-    if size % _OFFSET_ENTRY.size:
-        raise FormatError('chunk index offsets are not 10 bytes each')
-    at = cursor.take(size)
-    offsets = dict(_OFFSET_ENTRY.unpack_from(cursor.data, at + i)
-                   for i in range(0, size, _OFFSET_ENTRY.size))
-    index_length = cursor.u64()
-    compression = cursor.string()
-    return ChunkIndexRecord(start, end, offset, length, offsets, index_length, compression,
-                            cursor.u64(), cursor.u64())
+    """Read a chunk index with as few struct calls as its layout allows (a file has many)."""
+    data, at, end = cursor.data, cursor.position, cursor.end
+    layout = _ONE_CHANNEL_INDEX.get(end - at - 74)
+    if layout is not None:
+        fields = layout.unpack_from(data, at)
+        if fields[4] == 10 and fields[8] == end - at - 74:
+            cursor.position = end
+            try:
+                compression = fields[9].decode()
+            except UnicodeDecodeError as error:
+                raise FormatError(f'chunk index: {error}') from None
+            return ChunkIndexRecord(fields[0], fields[1], fields[2], fields[3],
+                                    {fields[5]: fields[6]}, fields[7], compression,
+                                    fields[10], fields[11])
+    try:
+        start, stop, offset, length, size = _CHUNK_INDEX_HEAD.unpack_from(data, at)
+        if size % 10 or at + 36 + size + 12 > end:
+            raise FormatError('chunk index offsets are not 10 bytes each, or run past its end')
+        entries = struct.unpack_from('<' + 'HQ' * (size // 10), data, at + 36)
+        index_length, compression_size = _U64_U32.unpack_from(data, at + 36 + size)
+        tail = at + 36 + size + 12
+        compression = bytes(data[tail:tail + compression_size]).decode()
+        compressed, uncompressed = struct.unpack_from('<QQ', data, tail + compression_size)
+    except (struct.error, UnicodeDecodeError) as error:
+        raise FormatError(f'chunk index: {error}') from None
+    cursor.position = tail + compression_size + 16
+    if cursor.position > end:
+        raise FormatError('chunk index runs past the end of its record')
+    return ChunkIndexRecord(start, stop, offset, length, dict(zip(entries[0::2], entries[1::2])),
+                            index_length, compression, compressed, uncompressed)
 
 
 def statistics_content(stats: StatisticsRecord) -> bytes:
