@@ -16,6 +16,7 @@ import heapq
 import mmap
 import os
 import pathlib
+import struct
 import tempfile
 from typing import Dict, Iterable, Iterator, List, NamedTuple, Optional, Sequence, Tuple
 import zlib
@@ -229,23 +230,20 @@ class McapFile:
                             'CRC')
         return records
 
-    def message_offsets(self, index: fmt.ChunkIndexRecord,
-                        channel_ids: Iterable[int]) -> Optional[List[int]]:
-        """Return the offsets of the chunk's messages of ``channel_ids`` (None: no index)."""
+    def message_offsets(self, index: fmt.ChunkIndexRecord, channel_ids: Iterable[int]
+                        ) -> Optional[List[Tuple[int, int, int]]]:
+        """Return (offset, channel, log time) of the chunk's messages of ``channel_ids``."""
         if not index.message_index_offsets:
-            return None
-        offsets: List[int] = []
+            return None             # no message index: the caller walks the chunk
+        found: List[Tuple[int, int, int]] = []
         for channel_id in channel_ids:
             at = index.message_index_offsets.get(channel_id)
             if at is None:
                 continue
-            opcode, length = fmt.RECORD_PREFIX.unpack_from(self.data, at)
-            start = at + fmt.RECORD_PREFIX.size
-            if opcode != fmt.OP_MESSAGE_INDEX:
-                raise bag_error(self.path, f'the message index at byte {at} is damaged')
-            _, entries = fmt.read_message_index(fmt.Cursor(self.data, start, start + length))
-            offsets.extend(offset for _, offset in entries)
-        return offsets
+            entries = np.frombuffer(self.message_index_entries(at), '<u8').reshape(-1, 2)
+            found.extend((offset, channel_id, log_time)
+                         for log_time, offset in entries.tolist())
+        return found
 
     def message_index_entries(self, at: int) -> bytes:
         """Return the (log time, offset) entries of the message index record at ``at``."""
@@ -263,26 +261,29 @@ class McapFile:
 def _chunk_messages(file: McapFile, index: fmt.ChunkIndexRecord, channel_ids: Dict[int, str],
                     order: int) -> List[tuple]:
     """Return (log time, order, offset, message) of the wanted messages of one chunk."""
-    offsets = file.message_offsets(index, channel_ids)
-    if offsets is not None and not offsets:
+    expected = file.message_offsets(index, channel_ids)
+    if expected is not None and not expected:
         return []
     records = file.chunk_records(index)
-    if offsets is None:         # no message index: walk every record of the chunk
-        offsets, position = [], 0
-        while position < len(records):
+    if expected is None:        # no message index: walk every record of the chunk
+        expected, position = [], 0
+        while position + fmt.RECORD_PREFIX.size <= len(records):
             opcode, length = fmt.RECORD_PREFIX.unpack_from(records, position)
             if opcode == fmt.OP_MESSAGE:
-                offsets.append(position)
+                expected.append((position, None, None))
             position += fmt.RECORD_PREFIX.size + length
     found = []
     unpack = fmt.MESSAGE_PREFIX.unpack_from
     header = fmt.MESSAGE_PREFIX.size
-    for offset in offsets:
-        opcode, length, channel_id, sequence, log_time, publish_time = unpack(records, offset)
+    for offset, want_channel, want_time in expected:
+        try:
+            opcode, length, channel_id, sequence, log_time, publish_time = unpack(records, offset)
+        except struct.error:
+            opcode = None
+        if opcode != fmt.OP_MESSAGE or want_channel not in (None, channel_id) or \
+                want_time not in (None, log_time):
+            raise _index_error(file, index)
         topic = channel_ids.get(channel_id)
-        if opcode != fmt.OP_MESSAGE:
-            raise bag_error(file.path, f'a message index of the chunk at byte '
-                            f'{index.chunk_start_offset} points at no message')
         if topic is not None:
             found.append((log_time, order, offset, RawMessage(
                 topic, file.type_name(channel_id), log_time, publish_time, sequence,
@@ -290,27 +291,44 @@ def _chunk_messages(file: McapFile, index: fmt.ChunkIndexRecord, channel_ids: Di
     return found
 
 
+def _index_error(file: McapFile, index: fmt.ChunkIndexRecord) -> BagError:
+    return bag_error(file.path, f'a message index of the chunk at byte '
+                     f'{index.chunk_start_offset} does not match the chunk (damaged)')
+
+
 def _gather(records: np.ndarray, starts: np.ndarray, size: int) -> np.ndarray:
     """Return the ``size`` bytes at each of ``starts`` as rows (BagError if past the end)."""
-    if len(starts) and int(starts.max()) + size > len(records):
-        raise BagError('a message index points past the end of its chunk')
+    if len(starts) and (int(starts.max()) + size > len(records) or int(starts.min()) < 0):
+        raise BagError('a message index points outside its chunk (damaged): '
+                       f'{RECOVERY_COMMAND} rebuilds the indexes')
     return records[starts[:, None] + np.arange(size)]
 
 
-def _topic_block(records: np.ndarray, entries: List[Tuple[bytes, int]]) -> TopicBlock:
+def _topic_block(records: np.ndarray, entries: List[tuple]) -> TopicBlock:
     """
     Gather one topic's messages from the joined chunk records.
 
-    ``entries`` holds, per chunk in file order, its message index entries for the topic and
-    where that chunk's records start in ``records``.
+    ``entries`` holds, per chunk in file order, its message index entries for the topic, where
+    that chunk's records start in ``records``, the channel id, the file and the chunk index.
+    Each entry must point at a message record of its channel with its log time (message
+    indexes have no CRC of their own).
     """
     if not entries:
         return TopicBlock(np.zeros(0, np.int64), [])
-    index = np.frombuffer(b''.join(e for e, _ in entries), '<u8').reshape(-1, 2)
-    bases = np.repeat(np.array([b for _, b in entries], np.int64),
-                      [len(e) // 16 for e, _ in entries])
+    counts = [len(e[0]) // 16 for e in entries]
+    index = np.frombuffer(b''.join(e[0] for e in entries), '<u8').reshape(-1, 2)
+    bases = np.repeat(np.array([e[1] for e in entries], np.int64), counts)
+    channels = np.repeat(np.array([e[2] for e in entries], np.uint16), counts)
     offsets = index[:, 1].astype(np.int64) + bases
-    lengths = _gather(records, offsets + 1, 8).view('<u8')[:, 0].astype(np.int64) - \
+    heads = _gather(records, offsets, fmt.MESSAGE_PREFIX.size)
+    valid = (heads[:, 0] == fmt.OP_MESSAGE) & (
+        np.ascontiguousarray(heads[:, 9:11]).view('<u2')[:, 0] == channels) & (
+        np.ascontiguousarray(heads[:, 15:23]).view('<u8')[:, 0] == index[:, 0])
+    if not valid.all():
+        first = int(np.flatnonzero(~valid)[0])
+        chunk = int(np.searchsorted(np.cumsum(counts), first, side='right'))
+        raise _index_error(entries[chunk][3], entries[chunk][4])
+    lengths = np.ascontiguousarray(heads[:, 1:9]).view('<u8')[:, 0].astype(np.int64) - \
         fmt.MESSAGE_FIELDS_SIZE
     order = np.argsort(index[:, 0], kind='stable')         # log time; ties: file order
     log_ns = index[order, 0].astype(np.int64)
@@ -440,7 +458,10 @@ class Recording:
             for _, _, index, wanted in chunks:
                 records.append(file.chunk_records(index))
                 for topic, at in wanted:
-                    entries[topic].append((file.message_index_entries(at), size))
+                    channel_id = next(i for i, a in index.message_index_offsets.items()
+                                      if a == at)
+                    entries[topic].append((file.message_index_entries(at), size, channel_id,
+                                           file, index))
                 size += len(records[-1])
         joined = np.frombuffer(b''.join(records), np.uint8)
         return {topic: _topic_block(joined, entries[topic]) for topic in topics}

@@ -75,6 +75,8 @@ class RecoveryReport:
     topics: Dict[str, TopicAccount] = dataclasses.field(default_factory=dict)
     damage: List[Damage] = dataclasses.field(default_factory=list)
     unfinished: bool = False        # no footer: the writer did not finish
+    # damage that lost nothing: indexes that did not match their chunk (the copy rebuilds them)
+    repaired: List[str] = dataclasses.field(default_factory=list)
 
     @property
     def lost_messages(self) -> int:
@@ -147,6 +149,7 @@ class _Message:
     publish_time: int
     sequence: int
     data: bytes
+    offset: int = -1                # in its chunk's records
 
 
 def _decompress(data: bytes, header: fmt.ChunkHeader) -> bytes:
@@ -188,7 +191,8 @@ def _chunk_records(records: bytes) -> List[tuple]:
             _, _, channel_id, sequence, log_time, publish_time = \
                 fmt.MESSAGE_PREFIX.unpack_from(records, position)
             found.append(('message', _Message(channel_id, log_time, publish_time, sequence,
-                                              records[position + fmt.MESSAGE_PREFIX.size:end])))
+                                              records[position + fmt.MESSAGE_PREFIX.size:end],
+                                              position)))
         elif opcode == fmt.OP_SCHEMA:
             found.append(('schema', fmt.read_schema(cursor)))
         elif opcode == fmt.OP_CHANNEL:
@@ -247,6 +251,7 @@ def _walk(data: bytes, summary: _Summary, report: RecoveryReport) -> Iterator[tu
     if data[:len(fmt.MAGIC)] != fmt.MAGIC:
         report.damage.append(Damage(0, min(len(fmt.MAGIC), len(data)), 'no MCAP magic'))
     previous_chunk: Optional[Damage] = None
+    indexed: Dict[int, List[Tuple[int, int]]] = {}   # the last good chunk's messages
     while position < end:
         if position + 9 > end:
             report.damage.append(Damage(position, end, 'the file ends inside a record'))
@@ -273,12 +278,20 @@ def _walk(data: bytes, summary: _Summary, report: RecoveryReport) -> Iterator[tu
                 previous_chunk.end_ns = header.message_end_time
                 items = _chunk_records(_decompress(data, header))
                 previous_chunk = None
+                indexed = {}
+                for kind, item in items:
+                    if kind == 'message':
+                        indexed.setdefault(item.channel_id, []).append((item.log_time,
+                                                                         item.offset))
                 yield from items
             elif opcode == fmt.OP_MESSAGE_INDEX:
                 channel_id, entries = fmt.read_message_index(cursor)
                 if previous_chunk is not None:
                     previous_chunk.lost.setdefault(channel_id, []).extend(t for t, _ in entries)
                     previous_chunk.counted = True
+                elif sorted(entries) != sorted(indexed.get(channel_id, [])):
+                    report.repaired.append(f'the message index at byte {position} does not '
+                                           'match its chunk')
             elif opcode == fmt.OP_SCHEMA:
                 yield 'schema', fmt.read_schema(cursor)
             elif opcode == fmt.OP_CHANNEL:
@@ -294,6 +307,10 @@ def _walk(data: bytes, summary: _Summary, report: RecoveryReport) -> Iterator[tu
             elif opcode in (fmt.OP_DATA_END, fmt.OP_FOOTER):
                 return
         except (ValueError, fmt.FormatError) as error:
+            if opcode == fmt.OP_MESSAGE_INDEX and previous_chunk is None:
+                report.repaired.append(f'the message index at byte {position} is damaged')
+                position = record_end
+                continue
             damage = previous_chunk if opcode == fmt.OP_CHUNK else Damage(
                 position, record_end, 'a damaged record')
             damage.what = f'{damage.what} ({error})'
@@ -459,6 +476,8 @@ def describe(report: RecoveryReport) -> str:
         state = ('intact' if report.complete else
                  'not finished (no footer: the writer was stopped before it closed the file), '
                  'but every record in it is intact')
+        if report.repaired:
+            state += f' but for its indexes ({report.repaired[0]}: a copy rebuilds them)'
         lines = [f'{report.source}: {state}: {report.messages} messages on '
                  f'{report.channels} topics']
     else:

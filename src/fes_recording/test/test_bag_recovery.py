@@ -210,3 +210,22 @@ def test_an_intact_file_recovers_whole(session, tmp_path) -> None:
     assert report.complete and not report.lost_anything and report.stop_reason == ''
     assert recovered_counts(report) == {'/fast': 600, '/medium': 200, '/slow': 86}
     assert messages(tmp_path / 'copy.mcap') == messages(session)
+
+
+def test_a_damaged_message_index_is_caught_and_rebuilt(session, tmp_path, capsys) -> None:
+    """Message indexes have no CRC: a reader must not follow a damaged one to wrong bytes."""
+    with open(session, 'rb') as stream:
+        summary = make_reader(stream).get_summary()
+    index = next(c for c in summary.chunk_indexes
+                 if summary.channels[next(iter(c.message_index_offsets))].topic == '/fast')
+    (at,) = index.message_index_offsets.values()
+    damaged, fixed = tmp_path / 'damaged.mcap', tmp_path / 'fixed.mcap'
+    damaged_copy(session, damaged, at + 9 + 6 + 16 + 8, 2)   # the second entry's offset
+    with pytest.raises(bag_reader.BagError, match='does not match the chunk'):
+        list(bag_reader.iter_raw(str(damaged), ['/fast']))
+    with bag_reader.Recording(str(damaged)) as recording, \
+            pytest.raises(bag_reader.BagError, match='does not match the chunk'):
+        recording.topic_blocks(['/fast'])
+    assert bag_reader.main([str(damaged), str(fixed)]) == 0      # nothing was lost
+    assert 'intact but for its indexes' in capsys.readouterr().out
+    assert messages(fixed) == messages(session)
