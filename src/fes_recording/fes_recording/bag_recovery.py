@@ -281,8 +281,8 @@ def _walk(data: bytes, summary: _Summary, report: RecoveryReport) -> Iterator[tu
                 indexed = {}
                 for kind, item in items:
                     if kind == 'message':
-                        indexed.setdefault(item.channel_id, []).append((item.log_time,
-                                                                         item.offset))
+                        indexed.setdefault(item.channel_id, []).append(
+                            (item.log_time, item.offset))
                 yield from items
             elif opcode == fmt.OP_MESSAGE_INDEX:
                 channel_id, entries = fmt.read_message_index(cursor)
