@@ -57,8 +57,8 @@ def replay_qos(profiles: List[Dict[str, object]], depth: int) -> QoSProfile:
 class BagPlayerNode(Node):
     """Publish a bag's messages on bag time, and bag time on /clock."""
 
-    def __init__(self) -> None:
-        super().__init__('bag_player')
+    def __init__(self, **node_options: object) -> None:
+        super().__init__('bag_player', **node_options)
         self._bag = declare_string(self, 'bag', '', 'MCAP file to play (required)',
                                    read_only=True)
         self._rate = declare_float(self, 'rate', 1.0, 0.01, 1000.0,

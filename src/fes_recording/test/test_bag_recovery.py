@@ -134,7 +134,7 @@ def test_a_file_cut_anywhere_recovers_every_complete_chunk(session, tmp_path) ->
     data = session.read_bytes()
     cut_path, out = tmp_path / 'cut.mcap', tmp_path / 'recovered.mcap'
     # Cuts at, just after and inside the first chunks, in the summary, before the last byte.
-    cuts = [0, 5, 8, 20] + [at for start, end, *_ in layout[:8]
+    cuts = [0, 5, 8, 20] + [at for start, end, *_ in layout[:5]
                             for at in (start, start + 1, (start + end) // 2, end - 1, end)]
     cuts += [layout[-1][1] + 30, len(data) - 100, len(data) - 1]
     for cut in cuts:

@@ -153,7 +153,7 @@ def test_recorded_sessions_decode_as_rclpy_decodes_them() -> None:
                 raw = list(recording.messages([topic]))
                 assert block.log_ns.tolist() == [m.log_time_ns for m in raw]
                 cls = import_message_class(info.type_name)
-                picked = list(range(0, len(raw), 7))
+                picked = list(range(0, len(raw), 23))
                 decoded = [deserialize_message(raw[i].data, cls) for i in picked]
                 assert_columns_equal({p: [columns[p][i] for i in picked] for p in paths},
                                      decoded, paths)

@@ -39,24 +39,24 @@ JOINTS = ['hip_left', 'knee_left', 'ankle_left', 'hip_right', 'knee_right', 'ank
 RATE_HZ = 100
 START_S = 100.0             # stamp of the first scripted sample
 SEATED, UPRIGHT = 1.57, 0.09
-# (first sample, phase): the scripted supervisor's timeline, 6.6 s of session.
+# (first sample, phase): the scripted supervisor's timeline, 5.7 s of session.
 TIMELINE = [(0, Phase.SITTING), (50, Phase.STANDING_UP), (150, Phase.STANDING),
             (250, Phase.BUCKLE1), (300, Phase.BUCKLE2), (400, Phase.SIT_DOWN),
-            (440, Phase.SITTING), (460, Phase.STANDING_UP), (540, Phase.STANDING),
-            (583, Phase.FAULT)]
-STIMULATOR_FAULT = 580      # the sample at which stim/state first reports the device fault
-SAMPLES = 660
+            (440, Phase.SITTING), (450, Phase.STANDING_UP), (500, Phase.STANDING),
+            (523, Phase.FAULT)]
+STIMULATOR_FAULT = 520      # the sample at which stim/state first reports the device fault
+SAMPLES = 570
 FIXTURE = 'sample_synthetic_stim_fault'     # bags/<FIXTURE>.mcap, written by main()
 
 
 def knee_angle(i: int) -> float:
     """Scripted left knee flexion, rad: seated, rise, stand with sway, sit down; again."""
     if i >= 440:
-        if i < 460:
+        if i < 450:
             return SEATED
-        if i < 540:
-            return SEATED + (UPRIGHT - SEATED) * (i - 460) / 80
-        return UPRIGHT + 0.02 * math.sin(2 * math.pi * (i - 540) / 50)
+        if i < 500:
+            return SEATED + (UPRIGHT - SEATED) * (i - 450) / 50
+        return UPRIGHT + 0.02 * math.sin(2 * math.pi * (i - 500) / 50)
     if i < 50:
         return SEATED
     if i < 150:

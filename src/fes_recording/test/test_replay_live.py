@@ -12,8 +12,10 @@ with status 0 at the end.
 import pathlib
 from typing import Dict, List
 
+from fes_common.parameters import ParameterError
 from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
 from fes_msgs.msg import StimulationCommand
+from fes_recording.bag_player_node import BagPlayerNode
 from fes_recording.bag_reader import RawMessage
 from fes_recording.bag_writer import BagWriter
 from fes_recording.playback_clock import Playback
@@ -21,6 +23,7 @@ from fes_recording.schemas import ros2msg_schema
 from mcap_ros2._dynamic import serialize_dynamic
 import pytest
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -118,19 +121,18 @@ def test_player_publishes_the_bag_on_clock_time(rclpy_context, ros_env, tmp_path
     node.destroy_node()
 
 
-def test_missing_or_cut_bag_fails_at_start_saying_what_is_wrong(ros_env, tmp_path) -> None:
+def test_missing_or_cut_bag_fails_at_start_saying_what_is_wrong(rclpy_context,
+                                                                tmp_path) -> None:
     whole, cut = tmp_path / 'whole.mcap', tmp_path / 'cut.mcap'
     write_bag(whole)
     cut.write_bytes(whole.read_bytes()[:len(whole.read_bytes()) // 2])
     for bag, problem in ((tmp_path / 'nothing.mcap', 'does not exist'),
                          (cut, 'not finished')):
-        log = tmp_path / f'{bag.stem}.log'
-        with NodeProcess('fes_recording', 'bag_player', ros_env, ['-p', f'bag:={bag}'],
-                         log_path=str(log)) as player:
-            assert player.process.wait(timeout=20.0) != 0
-        text = log.read_text()
-        assert "parameter 'bag'" in text and problem in text, text
-    assert f'python -m fes_recording.bag_reader {cut}' in text
+        with pytest.raises(ParameterError) as error:
+            BagPlayerNode(context=rclpy_context,
+                          parameter_overrides=[Parameter('bag', value=str(bag))])
+        assert "parameter 'bag'" in str(error.value) and problem in str(error.value)
+    assert f'python -m fes_recording.bag_reader {cut}' in str(error.value)
 
 
 def raw(log_ns: int) -> RawMessage:

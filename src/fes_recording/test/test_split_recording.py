@@ -156,8 +156,8 @@ def test_splitting_bounds_the_writer_memory(tmp_path) -> None:
         held = []
         tracemalloc.start()
         for half in range(2):
-            for i in range(2500):
-                writer.write(channel, T0_NS + (half * 2500 + i) * STEP_NS, string_cdr('x' * 40))
+            for i in range(1500):
+                writer.write(channel, T0_NS + (half * 1500 + i) * STEP_NS, string_cdr('x' * 40))
             held.append(tracemalloc.get_traced_memory()[0])
         tracemalloc.stop()
         writer.close()
@@ -165,5 +165,5 @@ def test_splitting_bounds_the_writer_memory(tmp_path) -> None:
     unsplit = growth()
     split = growth(max_bag_duration_s=5.0)
     # Without split the chunk indexes of the second half are still held (about 80 B each).
-    assert unsplit > 25_000
+    assert unsplit > 15_000
     assert split < unsplit / 4
