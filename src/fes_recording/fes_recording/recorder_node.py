@@ -115,8 +115,8 @@ class ChannelCallback:
 class RecorderNode(Node):
     """Discover, subscribe raw and write every accepted topic of the graph to one MCAP."""
 
-    def __init__(self) -> None:
-        super().__init__('recorder')
+    def __init__(self, **node_options: object) -> None:
+        super().__init__('recorder', **node_options)
         output_dir = declare_string(self, 'output_dir', 'bags', 'Directory of the MCAP files',
                                     read_only=True)
         name = declare_string(self, 'session_name', '',

@@ -16,11 +16,13 @@ from typing import Dict, List, Optional
 
 from builtin_interfaces.msg import Time
 from fes_common.qos import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
+from fes_common.parameters import ParameterError
 from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
 from fes_msgs.msg import FootForce, Insoles, Phase, SensorHealth, SignalHealth
 from fes_msgs.msg import StimulationCommand
 from fes_recording import bag_reader, bag_recovery, rosbag2_metadata
 from fes_recording.qos_metadata import profiles_from_yaml
+from fes_recording.recorder_node import RecorderNode
 import numpy
 import pytest
 from rclpy.node import Node
@@ -331,17 +333,14 @@ def _first_message_size(path: pathlib.Path) -> int:
     return sizes.pop()
 
 
-@pytest.mark.graph
-def test_bad_parameters_fail_at_start_with_their_names(ros_env, tmp_path) -> None:
-    for extra, name in ((['-p', f'patient_profile_file:={tmp_path / "none.yaml"}'],
-                         'patient_profile_file'),
-                        (['-p', 'include_regex:=["(unclosed"]'], 'include_regex'),
-                        (['-p', 'compression:=bzip2'], 'compression')):
-        log = tmp_path / f'{name}.log'
-        with NodeProcess('fes_recording', 'recorder', ros_env,
-                         recorder_args(tmp_path, name, *extra), log_path=str(log)) as recorder:
-            assert recorder.process.wait(timeout=20.0) != 0
-        assert f"parameter '{name}" in log.read_text(), log.read_text()
+def test_bad_parameters_fail_at_start_with_their_names(rclpy_context, tmp_path) -> None:
+    for value, name in ((str(tmp_path / 'none.yaml'), 'patient_profile_file'),
+                        (['(unclosed'], 'include_regex'), ('bzip2', 'compression'),
+                        (100, 'max_bag_size')):
+        overrides = [Parameter('output_dir', value=str(tmp_path)),
+                     Parameter('session_name', value=name), Parameter(name, value=value)]
+        with pytest.raises(ParameterError, match=f"parameter '{name}"):
+            RecorderNode(context=rclpy_context, parameter_overrides=overrides)
         assert not (tmp_path / f'{name}.mcap').exists()
 
 
