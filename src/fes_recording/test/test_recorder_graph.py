@@ -15,8 +15,8 @@ import time
 from typing import Dict, List, Optional
 
 from builtin_interfaces.msg import Time
-from fes_common.qos import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
 from fes_common.parameters import ParameterError
+from fes_common.qos import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
 from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
 from fes_msgs.msg import FootForce, Insoles, Phase, SensorHealth, SignalHealth
 from fes_msgs.msg import StimulationCommand
