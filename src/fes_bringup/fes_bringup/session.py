@@ -23,8 +23,8 @@ import tempfile
 import time
 from typing import Callable, Dict, List, Optional, TextIO, Union
 
+from fes_common.contract import phase_name, PROTOCOLS, SIT_DOWN_PHASES, STANDING_PHASES
 from fes_bringup import graph, session_report
-from fes_common.contract import phase_name, SIT_DOWN_PHASES, STANDING_PHASES
 from fes_common.domains import DomainLease, session_domain, session_environment, UserDomain
 from fes_common.processes import NodeProcess, stop_all
 from fes_common.qos import LATCHED_QOS
@@ -267,7 +267,7 @@ def parse_args(argv: Optional[List[str]]) -> argparse.Namespace:
     parser.add_argument('--standing', default='pid', choices=('pid', 'kec'),
                         help='standing controller (default: %(default)s)')
     parser.add_argument('--protocol', default='sciencemode2',
-                        choices=('sciencemode1', 'sciencemode2'))
+                        choices=PROTOCOLS)
     parser.add_argument('--stand-s', type=positive_seconds, default=10.0,
                         help='seconds of standing between stand-up and sit-down')
     parser.add_argument('--seed', type=non_negative_int, default=0)

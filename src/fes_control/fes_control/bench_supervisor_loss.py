@@ -24,7 +24,7 @@ import time
 from typing import Callable, Dict, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from fes_common.contract import PHASE_LIVELINESS_LEASE_S
+from fes_common.contract import JOINT_NAMES, PHASE_LIVELINESS_LEASE_S
 from fes_common.domains import DomainLease, isolated_ros_environment
 from fes_common.host import describe_machine
 from fes_common.processes import NodeProcess
@@ -41,7 +41,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-JOINTS = ['hip_left', 'knee_left', 'ankle_left', 'hip_right', 'knee_right', 'ankle_right']
+JOINTS = list(JOINT_NAMES)
 TIMEOUT_S = 20.0
 # Short stand-up ramp, hold and ramp-down so that a repeat takes a few seconds; a wide stale
 # window because wall-clock samples come late on a loaded machine.

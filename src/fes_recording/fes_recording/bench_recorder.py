@@ -28,8 +28,9 @@ import sys
 import tempfile
 import time
 from typing import Dict, List, Optional, Tuple
+from fes_common.contract import JOINT_NAMES
 
-JOINTS = ['hip_left', 'knee_left', 'ankle_left', 'hip_right', 'knee_right', 'ankle_right']
+JOINTS = list(JOINT_NAMES)
 RECEIVERS = ('baseline', 'recorder')
 DEPTH = 1000            # publisher and subscriber history (keep last): the recorder's default
 SETTLE_S = 1.0          # after every publisher matched a subscriber, before a burst

@@ -8,6 +8,7 @@ making the current angles the reference of full extension (docs/contracts.md).
 import math
 from typing import List, Optional
 
+from fes_common.contract import JOINT_NAMES
 from fes_common import parameters
 from fes_common.node_main import run_node
 from fes_common.qos import SENSOR_QOS
@@ -18,7 +19,6 @@ from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-JOINT_NAMES = ('hip_left', 'knee_left', 'ankle_left', 'hip_right', 'knee_right', 'ankle_right')
 # Plausible angles, rad (a choice, not from the papers: beyond these a goniometer has slipped or
 # broken): hip -30..130 deg, knee -20..150 deg (0 = full extension), ankle -60..60 deg.
 RANGE_MIN = (-0.52, -0.35, -1.05, -0.52, -0.35, -1.05)

@@ -15,6 +15,7 @@ import sys
 import threading
 from typing import List, Optional
 
+from fes_common.contract import JOINT_NAMES
 from fes_common.node_main import run_node
 from fes_common.qos import COMMAND_QOS, SENSOR_QOS
 from fes_msgs.msg import StimulationCommand
@@ -25,7 +26,7 @@ FRAME_BYTES = 22          # a goniometer frame (fes_sensors README, serial frame
 SEQUENCE = struct.Struct('<I')
 SEQUENCE_OFFSET = 3       # after the sync pair and the board id
 PACKET_BYTES = 23         # a ScienceMode2 StartChannelListMode for six active channels
-JOINTS = ['hip_left', 'knee_left', 'ankle_left', 'hip_right', 'knee_right', 'ankle_right']
+JOINTS = list(JOINT_NAMES)
 TOPIC_SAMPLES = 'baseline/joint_states'
 TOPIC_COMMANDS = 'baseline/stim/command'
 

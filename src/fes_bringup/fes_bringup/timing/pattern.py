@@ -13,6 +13,7 @@ frames' counts.
 import math
 from typing import Dict, List, Mapping, Sequence, Tuple
 
+from fes_common.contract import JOINT_NAMES
 from fes_control.controllers.factory import default_parameter_file, load_config
 from fes_control.controllers.factory import read_parameter_files
 from fes_control.controllers.phases import STANDING, STANDING_UP
@@ -25,7 +26,7 @@ KP_US_PER_DEG = 4.0   # 32 teeth: 170..294 us, inside the PID's 150..320 us clam
 # The wire carries whole microseconds (the driver truncates): a packet matches a sample within
 # this, well under the 4 us between teeth.
 MATCH_TOLERANCE_US = 1.5
-JOINTS = ('hip_left', 'knee_left', 'ankle_left', 'hip_right', 'knee_right', 'ankle_right')
+JOINTS = JOINT_NAMES
 QUADRICEPS = (0, 4)   # channel indices, left and right (docs/contracts.md channel map)
 
 # docs/contracts.md, raw goniometer frames: 0..65535 over -pi..+pi rad.
