@@ -23,8 +23,8 @@ import tempfile
 import time
 from typing import Callable, Dict, List, Optional, TextIO, Union
 
-from fes_common.contract import phase_name, PROTOCOLS, SIT_DOWN_PHASES, STANDING_PHASES
 from fes_bringup import graph, session_report
+from fes_common.contract import phase_name, PROTOCOLS, SIT_DOWN_PHASES, STANDING_PHASES
 from fes_common.domains import DomainLease, session_domain, session_environment, UserDomain
 from fes_common.processes import NodeProcess, stop_all
 from fes_common.qos import LATCHED_QOS

@@ -1,6 +1,7 @@
 """
-The algorithm code imports without ROS: controllers, supervisor state machine, protocol codecs,
-safety envelope, filters, plant.
+The algorithm code imports without ROS.
+
+Controllers, supervisor state machine, protocol codecs, safety envelope, filters, plant.
 
 Each module is imported in a fresh interpreter in which rclpy and every ROS message package
 refuse to import, so a module that pulls in rclpy, directly or through another module, fails
@@ -34,7 +35,7 @@ ALGORITHMS = {
 MODULES = [f'{package}.{module}' for package, modules in ALGORITHMS.items()
            for module in modules]
 
-BLOCK = textwrap.dedent('''
+BLOCK = textwrap.dedent("""
     import importlib, importlib.abc, sys
 
     class NoRos(importlib.abc.MetaPathFinder):
@@ -55,7 +56,7 @@ BLOCK = textwrap.dedent('''
         except ImportError as error:
             failed.append(f'{name}: {error}')
     print('\\n'.join(failed))
-''')
+""")
 
 
 def imports_failing_without_ros(modules):

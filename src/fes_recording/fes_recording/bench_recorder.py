@@ -28,6 +28,7 @@ import sys
 import tempfile
 import time
 from typing import Dict, List, Optional, Tuple
+
 from fes_common.contract import JOINT_NAMES
 
 JOINTS = list(JOINT_NAMES)

@@ -8,8 +8,8 @@ making the current angles the reference of full extension (docs/contracts.md).
 import math
 from typing import List, Optional
 
-from fes_common.contract import JOINT_NAMES
 from fes_common import parameters
+from fes_common.contract import JOINT_NAMES
 from fes_common.node_main import run_node
 from fes_common.qos import SENSOR_QOS
 from fes_sensors.pipeline import Sample
