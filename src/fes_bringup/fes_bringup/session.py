@@ -21,8 +21,9 @@ import socket
 import sys
 import tempfile
 import time
-from typing import Callable, Dict, List, Optional, TextIO, Union
+from typing import Callable, Dict, List, Optional, TextIO, Tuple, Union
 
+from builtin_interfaces.msg import Time
 from fes_bringup import graph, session_report
 from fes_common.contract import phase_name, PROTOCOLS, SIT_DOWN_PHASES, STANDING_PHASES
 from fes_common.domains import DomainLease, session_domain, session_environment, UserDomain
@@ -48,6 +49,13 @@ ESTOP_ANSWER_TIMEOUT_S = 2.0
 FOXGLOVE_LAYOUT = 'docs/foxglove/session_layout.json'
 
 
+# The least simulated time between the graph being up and the stand-up it schedules, s: the
+# request must reach the supervisor before its sample (chosen: 50 control periods).
+START_MARGIN_S = 0.5
+# The default simulated time of the stand-up, s: after the graph is up on a loaded machine.
+STAND_UP_AT_S = 5.0
+# A scheduled request applies at the first sample at or after its time: at most one period late.
+APPLIED_WITHIN_S = 0.011
 # Topics the recorder must have joined before the operator asks to stand up.
 RECORDED_BEFORE_START = ['/joint_states', '/phase', '/stim/command', '/stim/state',
                          '/stim/delivered', '/plant/truth/joint_states']
@@ -112,6 +120,8 @@ class Operator:
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
         self.phase: Optional[int] = None
+        self.phase_stamp_s = 0.0   # stamp of the last transition: the sample it was decided on
+        self.transitions: List[Tuple[float, int]] = []
         self.reason = ''
         self.stimulator: Optional[StimulatorState] = None
         self.sim_time_s = 0.0
@@ -127,6 +137,8 @@ class Operator:
         if msg.phase != self.phase:
             say(f'  t = {self.sim_time_s:6.2f} s  phase {phase_name(msg.phase)} ({msg.reason})')
         self.phase = msg.phase
+        self.phase_stamp_s = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        self.transitions.append((self.phase_stamp_s, msg.phase))
         self.reason = msg.reason
 
     def _on_stimulator(self, msg: StimulatorState) -> None:
@@ -160,11 +172,18 @@ class Operator:
                        for info in self.node.get_subscriptions_info_by_topic(topic))
                    for topic in topics)
 
-    def request(self, kind: int, check: Callable[[], None]) -> None:
-        """Ask the supervisor for a transition; raise if it refuses."""
+    def request(self, kind: int, check: Callable[[], None], at_s: float = 0.0) -> None:
+        """
+        Ask the supervisor for a transition; raise if it refuses.
+
+        With ``at_s``, the transition applies at the first sample stamped at or after that
+        simulated time, and the answer comes once it has been applied.
+        """
         self.wait('the supervisor/request service', lambda: self.client.service_is_ready(),
                   check)
-        future = self.client.call_async(RequestTransition.Request(request=kind))
+        apply_at = Time(sec=int(at_s), nanosec=int(round((at_s - int(at_s)) * 1e9)))
+        future = self.client.call_async(RequestTransition.Request(request=kind,
+                                                                  apply_at=apply_at))
         self.wait('the supervisor to answer', future.done, check)
         answer = future.result()
         if not answer.accepted:
@@ -268,6 +287,9 @@ def parse_args(argv: Optional[List[str]]) -> argparse.Namespace:
                         help='standing controller (default: %(default)s)')
     parser.add_argument('--protocol', default='sciencemode2',
                         choices=PROTOCOLS)
+    parser.add_argument('--stand-up-at-s', type=positive_seconds, default=STAND_UP_AT_S,
+                        help='simulated time of the stand-up request, s (the same time gives '
+                        'the same session)')
     parser.add_argument('--stand-s', type=positive_seconds, default=10.0,
                         help='seconds of standing between stand-up and sit-down')
     parser.add_argument('--seed', type=non_negative_int, default=0)
@@ -331,9 +353,14 @@ class Outcome:
         self.stopped_at_once = False   # a second Ctrl-C
 
 
-def play_operator(operator: Operator, nodes: 'Graph', stand_s: float,
+def play_operator(operator: Operator, nodes: 'Graph', stand_up_at_s: float, stand_s: float,
                   outcome: Outcome) -> None:
-    """Sit, stand up, stand ``stand_s`` seconds of simulated time, sit down."""
+    """
+    Sit, stand up at ``stand_up_at_s``, stand ``stand_s`` seconds, sit down (simulated time).
+
+    Both requests name the sample they apply at, so the same command line gives the same
+    session: nothing depends on when this process, in wall time, sees the clock pass.
+    """
     check = nodes.check
     operator.wait('the supervisor phase', lambda: operator.phase == Phase.SITTING, check)
     operator.wait('the stimulator link', lambda: operator.stimulator is not None and
@@ -343,13 +370,32 @@ def play_operator(operator: Operator, nodes: 'Graph', stand_s: float,
     # Sit until the recorder records the loop (it subscribes as it discovers topics), so the
     # recording holds every sample and command from before the stand-up on.
     operator.wait('the recorder', lambda: operator.recording(RECORDED_BEFORE_START), check)
-    operator.wait_sim(1.0, check)
+    if operator.sim_time_s > stand_up_at_s - START_MARGIN_S:
+        raise SessionError(f'the graph came up at {operator.sim_time_s:.1f} s of simulated time, '
+                           f'too late for --stand-up-at-s {stand_up_at_s:g}; give a later time')
     outcome.stood_up = True
-    operator.request(RequestTransition.Request.STAND_UP, check)
+    operator.request(RequestTransition.Request.STAND_UP, check, at_s=stand_up_at_s)
     operator.wait('standing', lambda: operator.phase == Phase.STANDING, check)
-    operator.wait_sim(stand_s, check)
-    operator.request(RequestTransition.Request.SIT_DOWN, check)
+    sit_down_at_s = operator.phase_stamp_s + stand_s
+    operator.request(RequestTransition.Request.SIT_DOWN, check, at_s=sit_down_at_s)
     finish_seated(operator, nodes)
+    asked = [(Phase.STANDING_UP, stand_up_at_s), (Phase.BUCKLE1, sit_down_at_s)]
+    say(applied_as_asked(operator.transitions, asked))
+
+
+def applied_as_asked(transitions: List[Tuple[float, int]],
+                     asked: List[Tuple[int, float]]) -> str:
+    """Say whether each requested phase began at the sample it was asked for."""
+    parts, late = [], False
+    for phase, at_s in asked:
+        began = next((t for t, p in transitions if p == phase and t >= at_s - 1e-9), None)
+        on_time = began is not None and began - at_s <= APPLIED_WITHIN_S
+        late = late or not on_time
+        parts.append(f'{phase_name(phase)} at t = '
+                     f'{"never" if began is None else f"{began:.3f} s"} (asked {at_s:.3f} s)')
+    verdict = ('as scheduled: the same command line repeats this session' if not late else
+               'NOT as scheduled (a request came late): this session will not repeat exactly')
+    return f'requests {verdict}; ' + ', '.join(parts)
 
 
 def finish_seated(operator: Operator, nodes: 'Graph') -> None:
@@ -402,7 +448,7 @@ def run(args: argparse.Namespace, outcome: Optional[Outcome] = None) -> pathlib.
     try:
         nodes.start()
         try:
-            play_operator(operator, nodes, args.stand_s, outcome)
+            play_operator(operator, nodes, args.stand_up_at_s, args.stand_s, outcome)
             outcome.completed = True
         except SitDownRequested:
             sit_down_after_ctrl_c(operator, nodes, outcome)

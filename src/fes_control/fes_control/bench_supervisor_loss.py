@@ -50,7 +50,9 @@ RAMP_S = 1.0
 PARAMETERS = {'stand_up.left.ramp_time_s': 0.5, 'stand_up.right.ramp_time_s': 0.5,
               'stand_up.left.gluteal_ramp_start_s': 0.2,
               'stand_up.right.gluteal_ramp_start_s': 0.2, 'fallback_ramp_down_s': RAMP_S,
-              'supervisor_lost_hold_s': HOLD_S, 'sensor_timeout_s': 1.0}
+              'controller:supervisor_lost_hold_s': HOLD_S, 'supervisor:sensor_timeout_s': 1.0}
+# A parameter of one node only is addressed to it ('node:name'): every node refuses a parameter it
+# does not declare.
 ROS_ARGS = [item for name, value in PARAMETERS.items() for item in ('-p', f'{name}:={value}')]
 
 

@@ -160,7 +160,8 @@ def run_graph(context: Context, env: Dict[str, str], log_dir) -> Tuple[list, lis
                                                                        float]:
     """Run the scenario once on fresh executables; return what it recorded."""
     world = LockstepWorld(context)
-    params = ['-p', 'use_sim_time:=true', '-p', f'stand_up_timeout_s:={STAND_UP_TIMEOUT_S}']
+    params = ['-p', 'use_sim_time:=true',
+              '-p', f'supervisor:stand_up_timeout_s:={STAND_UP_TIMEOUT_S}']
     for name, value in PARAMS.items():
         params += ['-p', f'{name}:={value}']
     with SpinningExecutor(context, [world]), \

@@ -21,7 +21,8 @@ import time
 from typing import Dict, List
 
 from builtin_interfaces.msg import Time
-from fes_common.qos import LATCHED_QOS, SENSOR_QOS
+from fes_common.contract import JOINT_NAMES
+from fes_common.qos import LATCHED_QOS, PER_SAMPLE_PHASE_QOS, PHASE_QOS, SENSOR_QOS
 from fes_common.testing import NodeProcess, wait_for
 from fes_msgs.msg import Phase, StimulatorState
 from fes_recording import bag_reader
@@ -35,7 +36,7 @@ from sensor_msgs.msg import JointState
 
 REPO = pathlib.Path(__file__).resolve().parents[3]
 CONTROLLER_PARAMS = REPO / 'config' / 'controllers' / 'controllers.yaml'
-JOINTS = ['hip_left', 'knee_left', 'ankle_left', 'hip_right', 'knee_right', 'ankle_right']
+JOINTS = list(JOINT_NAMES)
 RATE_HZ = 100
 START_S = 100.0             # stamp of the first scripted sample
 SEATED, UPRIGHT = 1.57, 0.09
@@ -106,7 +107,11 @@ def record_session(context: Context, env: Dict[str, str], output_dir: pathlib.Pa
                    name: str) -> pathlib.Path:
     """Run the scripted graph with the real controller and recorder; return the MCAP path."""
     node = Node('scripted_supervisor', context=context)
-    phase_pub = node.create_publisher(Phase, 'phase', LATCHED_QOS)
+    # As the supervisor does: transitions on `phase` with the liveliness contract, and after
+    # every sample the phase then in force on `phase/per_sample` (docs/contracts.md).
+    phase_pub = node.create_publisher(Phase, 'phase', PHASE_QOS)
+    per_sample_pub = node.create_publisher(Phase, 'phase/per_sample', PER_SAMPLE_PHASE_QOS)
+    in_force = {'phase': Phase.SITTING, 'previous': Phase.SITTING}
     joints_pub = node.create_publisher(JointState, 'joint_states', SENSOR_QOS)
     state_pub = node.create_publisher(StimulatorState, 'stim/state', LATCHED_QOS)
     clock_pub = node.create_publisher(Clock, '/clock', 10)
@@ -116,13 +121,30 @@ def record_session(context: Context, env: Dict[str, str], output_dir: pathlib.Pa
                      '-p', f'controller_params_file:={CONTROLLER_PARAMS}',
                      '-p', 'exclude_regex:=["/rosout"]', '-p', 'use_sim_time:=true']
 
-    def publish_sample(i: int, stamp_s: float) -> None:
-        """Publish the clock, the stimulator state (every other sample), then the sample."""
-        clock_pub.publish(Clock(clock=Time(sec=int(stamp_s),
-                                           nanosec=int(round((stamp_s % 1) * 1e9)))))
+    def publish_sample(i: int, stamp_s: float, scripted: bool = False) -> None:
+        """
+        Publish the clock, the stimulator state (every other sample), the sample, its phase.
+
+        ``scripted``: the phase TIMELINE gives sample i + 1 is decided on sample i, as the
+        supervisor decides it (the transition stamped with sample i, then the per-sample answer).
+        """
+        stamp = Time(sec=int(stamp_s), nanosec=int(round((stamp_s % 1) * 1e9)))
+        clock_pub.publish(Clock(clock=stamp))
         if i % 2 == 0:
             state_pub.publish(stimulator_state(i))
         joints_pub.publish(joint_state(i, stamp_s))
+        phase_pub.assert_liveliness()
+        for first, phase in TIMELINE if scripted else ():
+            if first == i + 1 and phase != in_force['phase']:
+                transition = Phase(phase=phase, previous_phase=in_force['phase'],
+                                   reason='scripted')
+                transition.header.stamp = stamp
+                phase_pub.publish(transition)
+                in_force['previous'], in_force['phase'] = in_force['phase'], phase
+        answer = Phase(phase=in_force['phase'], previous_phase=in_force['previous'],
+                       reason='scripted')
+        answer.header.stamp = stamp
+        per_sample_pub.publish(answer)
     phase_pub.publish(Phase(phase=Phase.SITTING, previous_phase=Phase.SITTING, reason='start'))
     with contextlib.ExitStack() as processes:
         recorder = processes.enter_context(NodeProcess(
@@ -142,14 +164,8 @@ def record_session(context: Context, env: Dict[str, str], output_dir: pathlib.Pa
                     'fes_control', 'controller', env, ['--params-file', str(CONTROLLER_PARAMS),
                                                        '-p', 'use_sim_time:=true'],
                     log_path=str(output_dir / f'{name}_controller.log')))
-        previous = Phase.SITTING
         for i in range(SAMPLES):
-            for first, phase in TIMELINE:
-                if first == i and phase != previous:
-                    phase_pub.publish(Phase(phase=phase, previous_phase=previous,
-                                            reason='scripted'))
-                    previous = phase
-            publish_sample(i, START_S + i / RATE_HZ)
+            publish_sample(i, START_S + i / RATE_HZ, scripted=True)
             time.sleep(1.0 / RATE_HZ)       # pacing at about 100 Hz, not synchronisation
         # Seated post-roll until a command answering it reached the file.
         end_ns = int((START_S + SAMPLES / RATE_HZ) * 1e9)

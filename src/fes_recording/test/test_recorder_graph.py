@@ -357,7 +357,13 @@ def test_on_sim_time_log_times_are_dated_and_long_sessions_split(
     with NodeProcess('fes_recording', 'recorder', ros_env, args,
                      log_path=str(tmp_path / 'recorder.log')) as recorder:
         # Sim time stands still at 1000 s; discovery and flushing run on wall time, so a
-        # topic created meanwhile is found and its messages reach the file.
+        # topic created meanwhile is found and its messages reach the file. The recorder
+        # hears the clock first: a message taken before it would be logged at sim time 0
+        # (and the next one, at 1000 s, would start a second file).
+        assert wait_for(lambda: node.count_subscribers('/clock') >= 1, 20.0)
+        for _ in range(10):
+            clock_pub.publish(Clock(clock=Time(sec=1000)))
+            time.sleep(0.05)
         late = node.create_publisher(String, 'sim/late', DEEP_LATCHED)
 
         def recorded_while_paused() -> bool:
