@@ -52,6 +52,9 @@ FOXGLOVE_LAYOUT = 'docs/foxglove/session_layout.json'
 # The least simulated time between the graph being up and the stand-up it schedules, s: the
 # request must reach the supervisor before its sample (chosen: 50 control periods).
 START_MARGIN_S = 0.5
+# How far ahead of its simulated time the operator sends a request, s (the supervisor takes
+# them up to 60 s ahead; a request must reach it before its sample, chosen).
+SCHEDULE_AHEAD_S = 10.0
 # The default simulated time of the stand-up, s: after the graph is up on a loaded machine.
 STAND_UP_AT_S = 5.0
 # A scheduled request applies at the first sample at or after its time: at most one period late.
@@ -377,6 +380,9 @@ def play_operator(operator: Operator, nodes: 'Graph', stand_up_at_s: float, stan
     operator.request(RequestTransition.Request.STAND_UP, check, at_s=stand_up_at_s)
     operator.wait('standing', lambda: operator.phase == Phase.STANDING, check)
     sit_down_at_s = operator.phase_stamp_s + stand_s
+    # The supervisor takes requests at most a minute ahead: a long stand is waited out first.
+    operator.wait(f'{stand_s} s of standing',
+                  lambda: operator.sim_time_s >= sit_down_at_s - SCHEDULE_AHEAD_S, check)
     operator.request(RequestTransition.Request.SIT_DOWN, check, at_s=sit_down_at_s)
     finish_seated(operator, nodes)
     asked = [(Phase.STANDING_UP, stand_up_at_s), (Phase.BUCKLE1, sit_down_at_s)]
