@@ -35,6 +35,8 @@ BENCHMARKS: Dict[str, tuple] = {
     'sweep_workers': ('fes_bringup.sweeps.bench_workers',
                       'batch trials in process, on local Ray with 1 and 2 workers: speed-up, '
                       'identical results'),
+    'supervisor_loss': ('fes_control.bench_supervisor_loss',
+                        'supervisor killed or stalled -> controller alarm and fallback command'),
 }
 
 

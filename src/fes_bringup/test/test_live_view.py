@@ -11,8 +11,8 @@ import pathlib
 import socket
 import struct
 import time
-import xml.etree.ElementTree as ElementTree
 from typing import Dict, List
+import xml.etree.ElementTree as ElementTree
 
 from fes_bringup import live_view, patient_scene
 from fes_common.qos import LATCHED_QOS, SENSOR_QOS

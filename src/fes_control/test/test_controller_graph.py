@@ -5,7 +5,7 @@ A probe node plays the goniometer (joint_states at 100 Hz, knee angles set by th
 stimulator (its ``emergency_stop`` service and ``stim/state``) and the goniometer's ``zero``
 service, and checks what the two nodes publish: the phase, and stim/command with the sample's
 stamp. Fault rows of the README: e-stop while standing; goniometer stale while standing and
-while sitting down.
+while sitting down (one graph for both).
 """
 
 import math
@@ -22,6 +22,8 @@ import pytest
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -44,6 +46,8 @@ class Probe(Node):
         self.knee_deg = 90.0
         self.knee_velocity_deg_s = 0.0
         self.publishing = True
+        self.sim_stamp_ns: Optional[int] = None    # stamp samples on sim time from here
+        self.clock: Optional[object] = None        # ... and publish /clock before each
         self.phases: List[Phase] = []
         self.commands: List[StimulationCommand] = []
         self.sample_stamps: List[int] = []
@@ -66,6 +70,11 @@ class Probe(Node):
             return
         msg = JointState(name=JOINTS)
         msg.header.stamp = self.get_clock().now().to_msg()
+        if self.sim_stamp_ns is not None:
+            self.sim_stamp_ns += 10_000_000
+            msg.header.stamp = Time(nanoseconds=self.sim_stamp_ns).to_msg()
+            if self.clock is not None:
+                self.clock.publish(Clock(clock=msg.header.stamp))
         angle = math.radians(self.knee_deg)
         velocity = math.radians(self.knee_velocity_deg_s)
         msg.position = [0.0, angle, 0.0, 0.0, angle, 0.0]
@@ -189,13 +198,17 @@ def test_stand_calibrate_and_estop_with_rearm(graph: Probe) -> None:
     assert wait_for(lambda: graph.phase() == SITTING, TIMEOUT_S)
 
 
-def test_goniometer_stale_while_standing_holds_the_standing_pattern(graph: Probe) -> None:
+def test_goniometer_stale_while_standing_then_while_sitting_down(graph: Probe) -> None:
+    """One graph for both rows: stale while standing (hold), then while sitting down (ramp)."""
     stand(graph)
     assert wait_for(lambda: len(graph.commands_since(0)) > 0, TIMEOUT_S)
     graph.publishing = False
     assert wait_for(lambda: graph.phase() == FAULT, TIMEOUT_S)
     assert graph.phases[-1].previous_phase == STANDING and 'stale' in graph.phases[-1].reason
-    assert wait_for(lambda: graph.last_command().source == 'fault_hold', TIMEOUT_S)
+    # (phase FAULT: the supervisor's fault, not a hold for a supervisor a loaded machine
+    # stalled past its liveliness lease, which keeps the phase it was lost in.)
+    assert wait_for(lambda: graph.last_command().source == 'fault_hold'
+                    and graph.last_command().phase == FAULT, TIMEOUT_S)
     standing = [c for c in graph.commands if c.source == 'pid'][-1]
     count = len(graph.commands)
     assert wait_for(lambda: len(graph.commands_since(count)) >= 20, TIMEOUT_S)
@@ -207,12 +220,16 @@ def test_goniometer_stale_while_standing_holds_the_standing_pattern(graph: Probe
     assert response.accepted and 'open-loop' in response.message
     assert wait_for(lambda: graph.last_command().source == 'fault_ramp_down', TIMEOUT_S)
     assert wait_for(lambda: not any(graph.last_command().pulse_width_us), TIMEOUT_S)
-    ramp = [c.pulse_width_us[0] for c in graph.commands if c.source == 'fault_ramp_down']
+    ramp = [c.pulse_width_us[0] for c in graph.commands
+            if c.source == 'fault_ramp_down' and c.phase == FAULT]
     assert all(b <= a for a, b in zip(ramp, ramp[1:]))
     assert any(0.0 < value < standing.pulse_width_us[0] for value in ramp)  # a ramp, not a cut
 
-
-def test_goniometer_stale_while_sitting_down_ramps_down(graph: Probe) -> None:
+    # Seated again (the signal back, RESET once the ramp is over); now stale while sitting down.
+    graph.knee_deg = 90.0
+    graph.publishing = True
+    assert wait_for(lambda: graph.request(RequestTransition.Request.RESET).accepted, TIMEOUT_S)
+    assert wait_for(lambda: graph.phase() == SITTING, TIMEOUT_S)
     stand(graph)
     assert graph.request(RequestTransition.Request.SIT_DOWN).accepted
     graph.knee_deg, graph.knee_velocity_deg_s = 45.0, 85.0     # ONZOFF ZONE, s = 0.5
@@ -220,12 +237,15 @@ def test_goniometer_stale_while_sitting_down_ramps_down(graph: Probe) -> None:
     assert wait_for(lambda: graph.last_command().pulse_width_us[0] == pytest.approx(160.0),
                     TIMEOUT_S)
     assert graph.last_command().source == 'onzoff'
-    assert graph.phases[-2].phase == BUCKLE1
+    # (A reader may miss BUCKLE1 on the latched, depth-1 phase: BUCKLE2 names it.)
+    assert graph.phases[-1].phase == BUCKLE2 and graph.phases[-1].previous_phase == BUCKLE1
+    count = len(graph.commands)
     graph.publishing = False
     assert wait_for(lambda: graph.phase() == FAULT, TIMEOUT_S)
     assert graph.phases[-1].previous_phase == BUCKLE2
     assert wait_for(lambda: not any(graph.last_command().pulse_width_us), TIMEOUT_S)
-    ramp = [c.pulse_width_us for c in graph.commands if c.source == 'fault_ramp_down']
+    ramp = [c.pulse_width_us for c in graph.commands_since(count)
+            if c.source == 'fault_ramp_down' and c.phase == FAULT]
     assert ramp[0][0] == pytest.approx(160.0, abs=1.0) and ramp[0][1] == pytest.approx(125.0,
                                                                                        abs=1.0)
     assert all(b[0] <= a[0] for a, b in zip(ramp, ramp[1:]))
@@ -248,10 +268,8 @@ def test_bad_parameter_stops_the_controller_with_its_name(ros_env: Dict[str, str
 def test_supervisor_on_sim_time_waits_for_the_clock(rclpy_context: Context,
                                                     ros_env: Dict[str, str], tmp_path) -> None:
     """Samples before the first /clock are not timed at zero (no false stale fault later)."""
-    from rosgraph_msgs.msg import Clock
-
     probe = Probe(rclpy_context)
-    clock = probe.create_publisher(Clock, '/clock', 10)
+    probe.sim_stamp_ns = 100 * 10**9           # samples on sim time, /clock not yet running
     with SpinningExecutor(rclpy_context, [probe]), \
             NodeProcess('fes_control', 'supervisor', ros_env,
                         ['-p', 'use_sim_time:=true', '-p', 'sensor_timeout_s:=0.5'],
@@ -260,10 +278,8 @@ def test_supervisor_on_sim_time_waits_for_the_clock(rclpy_context: Context,
         assert wait_for(lambda: probe.phase() == SITTING, TIMEOUT_S)
         refused = probe.request(RequestTransition.Request.STAND_UP)
         assert not refused.accepted and 'no knee sample' in refused.message
-        sim = Clock()
-        sim.clock.sec = 100
-        clock.publish(sim)
-        # Sim time now runs (held at 100 s): samples count, and none is stale at 100 s.
+        probe.clock = probe.create_publisher(Clock, '/clock', 10)
+        # Sim time now runs with the samples: they count, and none is stale.
         assert wait_for(lambda: probe.request(RequestTransition.Request.STAND_UP).accepted,
                         TIMEOUT_S)
         assert wait_for(lambda: probe.phase() == STANDING_UP, TIMEOUT_S)
