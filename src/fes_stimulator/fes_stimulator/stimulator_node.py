@@ -361,7 +361,7 @@ class StimulatorNode(Node):
         was_alive = self.authority.supervisor_alive
         self.authority.on_liveliness(info.alive_count)
         if was_alive and not self.authority.supervisor_alive:
-            self.get_logger().error('the supervisor\'s liveliness lapsed: '
+            self.get_logger().error("the supervisor's liveliness lapsed: "
                                     + ('reported only (lockstep)' if self.lockstep else
                                        'the output may not rise until it is back'))
         elif self.authority.supervisor_alive and not was_alive:

@@ -16,7 +16,6 @@ import sys
 import time
 
 from fes_common.testing import load_test_helper, wait_for
-from fes_msgs.msg import StimulatorState
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
@@ -106,10 +105,10 @@ def test_clock_parameters_are_read_only_and_a_fast_clock_is_ignored_live(rclpy_c
         finally:
             clock_timer.cancel()
         rise_deliveries = [d for d in client.deliveries[count:] if d.pulse_width_us[0] > 0]
-        first, top = rise_deliveries[0], next(d for d in rise_deliveries
-                                               if d.pulse_width_us[0] >= 320.0)
+        first = rise_deliveries[0]
+        top = next(d for d in rise_deliveries if d.pulse_width_us[0] >= 320.0)
         seconds = graph_rig.stamp_s(top) - graph_rig.stamp_s(first)
-        print(f'0 -> 320 us on the wire in {seconds:.3f} s of the device\'s wall clock '
+        print(f"0 -> 320 us on the wire in {seconds:.3f} s of the device's wall clock "
               f'(bound {rise} us/s: at least {(320.0 - first.pulse_width_us[0]) / rise:.3f} s)')
         # On the node clock (10x) it would take a tenth of the bound; half leaves room for an
         # emulator starved on a loaded machine, which reads (and stamps) packets in bursts.

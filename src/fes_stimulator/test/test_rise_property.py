@@ -1,7 +1,9 @@
 """
-Property: whatever the commands, phases, e-stops, re-arms and clock steps, the device's output
-never rises faster than the bounds (pulse width, current, charge per pulse, from zero too) and
-never exceeds the limits.
+Property: no delivery rises faster than the bounds or exceeds the limits, whatever happens.
+
+Whatever the commands, phases, e-stops, re-arms and clock steps, the device's output never
+rises faster than the bounds (pulse width, current, charge per pulse, from zero too) and never
+exceeds the limits.
 
 In-process: the core, the envelope, the device I/O logic (guardian, link, encoder) and the
 emulated device, judged by what the emulated device delivers (it decodes the host's bytes with
