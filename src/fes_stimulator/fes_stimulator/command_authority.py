@@ -54,33 +54,36 @@ class PublisherWatch:
     matched: int = 0
     foreign_seen: int = 0                  # distinct foreign endpoints seen since start
     _unknown_since_s: Optional[float] = None
+    _updated_s: float = 0.0
     _foreign_gids: set = field(default_factory=set)
 
     def update(self, now_s: float, endpoints: Sequence[Endpoint], matched: int) -> None:
         """Take the graph's publishers of the topic and the subscription's matched count."""
         self.endpoints = list(endpoints)
         self.matched = matched
+        self._updated_s = now_s
         if any(e.node == UNKNOWN_NODE for e in self.endpoints):
             if self._unknown_since_s is None:
                 self._unknown_since_s = now_s
         else:
             self._unknown_since_s = None
-        for endpoint in self.foreign(now_s):
+        for endpoint in self.foreign():
             if endpoint.gid not in self._foreign_gids:
                 self._foreign_gids.add(endpoint.gid)
                 self.foreign_seen += 1
 
-    def _unknown_tolerated(self, now_s: float) -> bool:
-        return self._unknown_since_s is not None and now_s - self._unknown_since_s < NAME_GRACE_S
+    def _unknown_tolerated(self) -> bool:
+        return (self._unknown_since_s is not None and
+                self._updated_s - self._unknown_since_s < NAME_GRACE_S)
 
     def others(self) -> List[Endpoint]:
         """Return the publishers that are not the allowed one (a second of its name included)."""
         allowed = [e for e in self.endpoints if e.node == self.allowed_node]
         return [e for e in self.endpoints if e.node != self.allowed_node] + allowed[1:]
 
-    def foreign(self, now_s: float) -> List[Endpoint]:
+    def foreign(self) -> List[Endpoint]:
         """Return the other publishers, but not one whose name the rmw may still be learning."""
-        tolerated = self._unknown_tolerated(now_s)
+        tolerated = self._unknown_tolerated()
         return [e for e in self.others() if not (tolerated and e.node == UNKNOWN_NODE)]
 
     def sole(self) -> bool:
@@ -91,13 +94,13 @@ class PublisherWatch:
     def _hidden(self) -> bool:
         return self.matched > max(1, len(self.endpoints))
 
-    def contested(self, now_s: float) -> bool:
+    def contested(self) -> bool:
         """Whether a publisher other than the allowed one is (or may be) in the graph."""
         return bool(self.others()) or self._hidden()
 
-    def describe(self, now_s: float) -> str:
+    def describe(self) -> str:
         """Return the alarm text: '' unless a foreign publisher is known (past the name grace)."""
-        foreign = self.foreign(now_s)
+        foreign = self.foreign()
         if not foreign and not self._hidden():
             return ''
         names = ', '.join(sorted({e.node for e in foreign})) or 'one the graph does not show'
@@ -139,9 +142,9 @@ class Authority:
         self.supervisor_alive = alive
         self.supervisor_seen_alive |= alive
 
-    def contested(self, now_s: float) -> bool:
+    def contested(self) -> bool:
         """Whether either topic has a publisher besides the allowed one."""
-        return self.commands.contested(now_s) or self.phases.contested(now_s)
+        return self.commands.contested() or self.phases.contested()
 
     def supervisor_lost(self) -> bool:
         """Whether the supervisor's liveliness is not seen and that restricts the output."""
@@ -149,24 +152,24 @@ class Authority:
             return True
         return not self.supervisor_alive and not self.config.lockstep
 
-    def may_rise(self, now_s: float) -> bool:
+    def may_rise(self) -> bool:
         """Whether the output may rise above what it is (no contest, a live supervisor)."""
-        return not self.contested(now_s) and not self.supervisor_lost()
+        return not self.contested() and not self.supervisor_lost()
 
-    def latch_fault(self, now_s: float) -> str:
+    def latch_fault(self) -> str:
         """Return the fault to latch under the ``fault`` reaction, or ''."""
         if self.config.reaction != 'fault':
             return ''
-        alarm = self.commands.describe(now_s) or self.phases.describe(now_s)
+        alarm = self.commands.describe() or self.phases.describe()
         return f'command authority: {alarm}' if alarm else ''
 
-    def phase_allowed(self, now_s: float, phase: int, lowering_phases: Sequence[int]) -> bool:
+    def phase_allowed(self, phase: int, lowering_phases: Sequence[int]) -> bool:
         """Whether a phase message is followed: always ESTOP/FAULT, others unless contested."""
-        return phase in lowering_phases or not self.phases.contested(now_s)
+        return phase in lowering_phases or not self.phases.contested()
 
-    def alarm(self, now_s: float) -> str:
+    def alarm(self) -> str:
         """Return the alarm text ('' if none): a contested topic or a lost supervisor."""
-        texts = [t for t in (self.commands.describe(now_s), self.phases.describe(now_s)) if t]
+        texts = [t for t in (self.commands.describe(), self.phases.describe()) if t]
         if self.supervisor_seen_alive and not self.supervisor_alive:
             texts.append('supervisor liveliness lost' +
                          (' (lockstep: reported only)' if self.config.lockstep else

@@ -231,7 +231,7 @@ class StimulatorCore:
         followed.
         """
         if self.authority is not None and \
-                not self.authority.phase_allowed(t_s, phase, (ESTOP, FAULT)):
+                not self.authority.phase_allowed(phase, (ESTOP, FAULT)):
             self.phases_refused += 1
             return False
         entering = phase == ESTOP and self.filter.phase != ESTOP
@@ -263,10 +263,10 @@ class StimulatorCore:
             # nothing is stimulated until the supervisor has left ESTOP.
             reason = 'phase is ESTOP: output zero until the supervisor leaves it'
         elif self.authority is not None and not (self.authority.commands.sole() or
-                                                 self.authority.commands.contested(t_s)):
+                                                 self.authority.commands.contested()):
             reason = 'no publisher of stim/command from the configured controller in the graph'
         else:
-            contested = self.authority is not None and self.authority.contested(t_s)
+            contested = self.authority is not None and self.authority.contested()
             reason = self.filter.check(t_s, stamp_s, source, phase, sequence, clock_s,
                                        only_continuation=contested)
         if not reason and self.ceiling is not None:
@@ -326,10 +326,10 @@ class StimulatorCore:
         """
         if self.authority is None:
             return
-        fault = self.authority.latch_fault(t_s)
+        fault = self.authority.latch_fault()
         if fault and self.envelope.state not in LATCHED:
             self.envelope.fault(fault)
-        if self.authority.may_rise(t_s):
+        if self.authority.may_rise():
             self.ceiling = None
             return
         sent = self._sent_output or ([0] * NUM_CHANNELS, [0] * NUM_CHANNELS)

@@ -44,6 +44,7 @@ from std_srvs.srv import Trigger
 
 DIAGNOSTIC_LEVELS = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}
 ESTOP_CONFIRM_WAIT_S = 0.2    # the emergency_stop service waits this long for the device's answer
+GRAPH_READ_PERIOD_S = 0.1     # the graph's publishers are read at least this often
 
 
 def check_muscle(name: str, index: int) -> None:
@@ -73,6 +74,7 @@ class StimulatorNode(Node):
         self._last_fault = ''
         self._last_alarm = ''
         self.authority = Authority(self.authority_config)
+        self._graph_read_s = -GRAPH_READ_PERIOD_S
         self._guard_change_state()
         self._state_pub = self.create_publisher(StimulatorState, 'stim/state', LATCHED_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -347,15 +349,27 @@ class StimulatorNode(Node):
     # --- callbacks ----------------------------------------------------------------------------
 
     def _watch_graph(self, now_s: float, commands_only: bool = False) -> None:
-        """Give the authority the graph's publishers of stim/command (and phase)."""
+        """
+        Give the authority the publishers of stim/command (and phase).
+
+        The subscription's matched count is cheap (1 us) and moves before a new publisher's
+        first message is delivered; the graph's list (0.5 ms on a loaded machine) is read when
+        that count changed, and every GRAPH_READ_PERIOD_S on the timer.
+        """
         watches = [(self.authority.commands, self._command_sub)]
         if not commands_only:
             watches.append((self.authority.phases, self._phase_sub))
+        full = not commands_only and now_s - self._graph_read_s >= GRAPH_READ_PERIOD_S
+        if full:
+            self._graph_read_s = now_s
         for watch, subscription in watches:
-            endpoints = [Endpoint(fully_qualified(e.node_name, e.node_namespace),
-                                  bytes(e.endpoint_gid).hex())
-                         for e in self.get_publishers_info_by_topic(subscription.topic_name)]
-            watch.update(now_s, endpoints, subscription.get_publisher_count())
+            matched = subscription.get_publisher_count()
+            endpoints = watch.endpoints
+            if full or matched != watch.matched:
+                endpoints = [Endpoint(fully_qualified(e.node_name, e.node_namespace),
+                                      bytes(e.endpoint_gid).hex())
+                             for e in self.get_publishers_info_by_topic(subscription.topic_name)]
+            watch.update(now_s, endpoints, matched)
 
     def _on_liveliness(self, info: QoSLivelinessChangedInfo) -> None:
         was_alive = self.authority.supervisor_alive
@@ -375,7 +389,7 @@ class StimulatorNode(Node):
 
     def _on_alarm_change(self) -> None:
         """Publish /diagnostics and stim/state at once when the authority alarm changes."""
-        alarm = self.authority.alarm(self._now())
+        alarm = self.authority.alarm()
         if alarm != self._last_alarm:
             if alarm:
                 self.get_logger().error(f'command authority: {alarm}')
@@ -388,9 +402,9 @@ class StimulatorNode(Node):
     def _on_phase(self, msg: Phase) -> None:
         # Kept while unconfigured too: the latched phase arrives once, maybe before configure.
         now, phase = self._now(), int(msg.phase)
-        self._watch_graph(now)
+        self._watch_graph(time.monotonic())
         if self.core is None:
-            if self.authority.phase_allowed(now, phase, (ESTOP, FAULT)):
+            if self.authority.phase_allowed(phase, (ESTOP, FAULT)):
                 self._phase = phase
             return
         if self.core.set_phase(now, phase):
@@ -400,7 +414,7 @@ class StimulatorNode(Node):
     def _on_command(self, msg: StimulationCommand) -> None:
         if self.core is None:
             return
-        self._watch_graph(self._now(), commands_only=True)
+        self._watch_graph(time.monotonic(), commands_only=True)
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         clock_s = self.get_clock().now().nanoseconds * 1e-9
         self.core.command(self._now(), stamp, msg.source, int(msg.phase), int(msg.sequence),
@@ -449,7 +463,7 @@ class StimulatorNode(Node):
         if self.core is None:
             self._publish_state()
             return
-        self._watch_graph(self._now())
+        self._watch_graph(time.monotonic())
         self._on_alarm_change()
         self.core.tick(self._now())
         if self.core.io.connected:
@@ -505,12 +519,11 @@ class StimulatorNode(Node):
         msg.reconnects = counters.get('reconnects', 0)
         msg.packets_sent = counters.get('packets_sent', 0)
         msg.resends = counters.get('resends', 0)
-        now = self._now()
-        msg.authority_alarm = self.authority.alarm(now)
+        msg.authority_alarm = self.authority.alarm()
         msg.supervisor_alive = self.authority.supervisor_alive
         msg.output_may_rise = core.ceiling is None
-        msg.foreign_publishers = (len(self.authority.commands.foreign(now)) +
-                                  len(self.authority.phases.foreign(now)))
+        msg.foreign_publishers = (len(self.authority.commands.foreign()) +
+                                  len(self.authority.phases.foreign()))
         msg.phases_refused = core.phases_refused
         self._state_pub.publish(msg)
 
@@ -520,9 +533,9 @@ class StimulatorNode(Node):
             return 1, 'unconfigured'
         if core.envelope.state >= 4:
             return 2, core.envelope.reason
-        alarm = self.authority.alarm(self._now())
+        alarm = self.authority.alarm()
         if alarm:
-            lapse_only = self.lockstep and not self.authority.contested(self._now())
+            lapse_only = self.lockstep and not self.authority.contested()
             return (1 if lapse_only else 2), alarm
         if not core.io.connected:
             return 2, f'device link down: {core.io.last_open_error or "connecting"}'

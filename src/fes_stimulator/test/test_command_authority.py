@@ -31,8 +31,8 @@ def test_names_resolve_in_the_namespace() -> None:
 
 def test_a_sole_configured_publisher_is_not_an_alarm() -> None:
     auth = authority()
-    assert auth.commands.sole() and not auth.contested(0.0) and auth.may_rise(0.0)
-    assert auth.alarm(0.0) == ''
+    assert auth.commands.sole() and not auth.contested() and auth.may_rise()
+    assert auth.alarm() == ''
 
 
 @pytest.mark.parametrize('others', [
@@ -42,50 +42,50 @@ def test_a_sole_configured_publisher_is_not_an_alarm() -> None:
 def test_another_publisher_is_an_alarm_and_stops_rises(others) -> None:
     auth = authority()
     auth.commands.update(1.0, [CONTROLLER] + others, 2)
-    assert auth.contested(1.0) and not auth.may_rise(1.0)
-    assert 'stim/command' in auth.alarm(1.0)
-    assert auth.latch_fault(1.0) == ''            # refuse: no fault
-    assert authority('fault').latch_fault(1.0) == ''
+    assert auth.contested() and not auth.may_rise()
+    assert 'stim/command' in auth.alarm()
+    assert auth.latch_fault() == ''            # refuse: no fault
+    assert authority('fault').latch_fault() == ''
     faulting = authority('fault')
     faulting.commands.update(1.0, [CONTROLLER] + others, 2)
-    assert faulting.latch_fault(1.0).startswith('command authority')
+    assert faulting.latch_fault().startswith('command authority')
 
 
 def test_a_publisher_the_graph_does_not_show_is_contested() -> None:
     auth = authority()
     auth.commands.update(1.0, [CONTROLLER], 2)    # matched two, the graph shows one
-    assert auth.contested(1.0)
+    assert auth.contested()
 
 
 def test_an_unknown_name_gets_a_grace_then_is_foreign() -> None:
     auth = authority()
     unknown = Endpoint(UNKNOWN_NODE, 'cc')
     auth.commands.update(1.0, [CONTROLLER, unknown], 2)
-    assert not auth.commands.foreign(1.0) and auth.alarm(1.0) == ''
-    assert auth.contested(1.0)                    # but nothing rises meanwhile
+    assert not auth.commands.foreign() and auth.alarm() == ''
+    assert auth.contested()                    # but nothing rises meanwhile
     auth.commands.update(1.0 + NAME_GRACE_S, [CONTROLLER, unknown], 2)
-    assert auth.commands.foreign(1.0 + NAME_GRACE_S) == [unknown]
-    assert 'stim/command' in auth.alarm(1.0 + NAME_GRACE_S)
+    assert auth.commands.foreign() == [unknown]
+    assert 'stim/command' in auth.alarm()
 
 
 def test_contested_phases_follow_only_estop_and_fault() -> None:
     auth = authority()
     auth.phases.update(1.0, [SUPERVISOR, Endpoint('/stray', 'cc')], 2)
-    assert auth.phase_allowed(1.0, ESTOP, (ESTOP, FAULT))
-    assert auth.phase_allowed(1.0, FAULT, (ESTOP, FAULT))
-    assert not auth.phase_allowed(1.0, STANDING, (ESTOP, FAULT))
+    assert auth.phase_allowed(ESTOP, (ESTOP, FAULT))
+    assert auth.phase_allowed(FAULT, (ESTOP, FAULT))
+    assert not auth.phase_allowed(STANDING, (ESTOP, FAULT))
 
 
 def test_a_lost_supervisor_stops_rises_live_and_is_reported_in_lockstep() -> None:
     live, lockstep = authority(), authority(lockstep=True)
     for auth in (live, lockstep):
         auth.on_liveliness(0)
-        assert 'supervisor liveliness lost' in auth.alarm(0.0)
+        assert 'supervisor liveliness lost' in auth.alarm()
         assert auth.liveliness_lapses == 1
-    assert not live.may_rise(0.0)
-    assert lockstep.may_rise(0.0)
+    assert not live.may_rise()
+    assert lockstep.may_rise()
     never_seen = Authority(AuthorityConfig('/controller', '/supervisor', lockstep=True))
-    assert not never_seen.may_rise(0.0)           # never seen alive: no rise in either mode
+    assert not never_seen.may_rise()           # never seen alive: no rise in either mode
 
 
 def test_a_forged_high_sequence_does_not_lock_the_stream_out() -> None:

@@ -16,6 +16,7 @@ import sys
 import time
 
 from fes_common.testing import load_test_helper, wait_for
+from fes_msgs.msg import StimulatorState
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
@@ -140,3 +141,38 @@ def test_a_lost_supervisor_is_an_alarm_and_the_output_is_held_not_raised(rclpy_c
                    for d in client.deliveries[count:])
         assert len(client.deliveries) > count
         assert client.state.supervisor_alive is False and not client.state.output_may_rise
+
+
+@pytest.mark.graph
+def test_lifecycle_transitions_after_an_estop_keep_it_latched(rclpy_context, ros_env,
+                                                              tmp_path) -> None:
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+    with GraphRig(rclpy_context, ros_env, tmp_path, 'sciencemode2') as rig:
+        client = rig.client
+        client.publish_phase(graph_rig.STANDING)
+        rig.wait_stimulating()
+        rig.settle(WIDTH, CURRENT)
+        change = client.create_client(ChangeState, 'stimulator/change_state')
+        assert change.wait_for_service(timeout_sec=graph_rig.TIMEOUT_S)
+
+        def transition(transition_id: int) -> None:
+            future = change.call_async(ChangeState.Request(
+                transition=Transition(id=transition_id)))
+            assert wait_for(future.done, graph_rig.TIMEOUT_S) and future.result().success
+
+        assert client.trigger('emergency_stop').success
+        for steps in ([Transition.TRANSITION_DEACTIVATE, Transition.TRANSITION_ACTIVATE],
+                      [Transition.TRANSITION_DEACTIVATE, Transition.TRANSITION_CLEANUP,
+                       Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE]):
+            for transition_id in steps:
+                if transition_id == Transition.TRANSITION_ACTIVATE:   # only with the link up
+                    client.wait_state(lambda s: s.device_state == StimulatorState.DEVICE_READY)
+                transition(transition_id)
+            count, received = len(client.deliveries), client.state.commands_received
+            client.wait_state(lambda s: s.commands_received > received + 30)  # commands go on
+            state = client.state
+            assert state.envelope_state == StimulatorState.ENVELOPE_ESTOP and not state.armed
+            assert all(not any(d.pulse_width_us) for d in client.deliveries[count:])
+        assert client.trigger('stimulator/rearm').success
+        rig.settle(WIDTH, CURRENT)
