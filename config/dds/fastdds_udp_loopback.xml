@@ -7,9 +7,9 @@
   still set is where a participant asks to receive user data: here one UDPv4 locator on
   127.0.0.1, so no participant announces a shared-memory locator and no writer sends through
   shared memory. A writer whose shared-memory reader was SIGKILLed blocks in publish() for 1-2 s
-  (eProsima/Fast-DDS issues 5469, 6535); over UDP it does not (./fes bench dds_stall). Every
-  process of a graph must use it (fes_common.ros_env sets FASTRTPS_DEFAULT_PROFILES_FILE to this
-  file unless it is set already): a process without it announces shared memory again.
+  (eProsima/Fast-DDS issues 5469, 6535); over UDP it does not (./fes bench dds_stall). Not the
+  stack's default yet: to use it, set FASTRTPS_DEFAULT_PROFILES_FILE to this file in every
+  process of a graph (a process without it announces shared memory again), with LOCALHOST only.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
