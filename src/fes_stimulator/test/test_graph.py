@@ -152,14 +152,20 @@ def test_emergency_switch_and_missing_acks_fault(rclpy_context, ros_env, tmp_pat
 
 
 @pytest.mark.graph
-def test_bad_parameter_fails_at_start_with_its_name(ros_env, tmp_path) -> None:
+@pytest.mark.parametrize('overrides, name', [
+    (['max_pulse_width_us:=[100.0, 100.0, 100.0]'], 'max_pulse_width_us'),
+    (['link.reconnect_backoff_initial_s:=2.0', 'link.reconnect_backoff_max_s:=1.0'],
+     "parameter 'link.reconnect_backoff_max_s'")])
+def test_bad_parameter_fails_at_start_with_its_name(ros_env, tmp_path, overrides,
+                                                    name: str) -> None:
     log = tmp_path / 'stimulator.log'
-    with NodeProcess('fes_stimulator', 'stimulator', ros_env,
-                     ['-p', 'protocol:=sciencemode2', '-p',
-                      'max_pulse_width_us:=[100.0, 100.0, 100.0]'], str(log)) as process:
+    arguments = ['-p', 'protocol:=sciencemode2']
+    for override in overrides:
+        arguments += ['-p', override]
+    with NodeProcess('fes_stimulator', 'stimulator', ros_env, arguments, str(log)) as process:
         assert wait_for(lambda: process.process.poll() is not None, 20.0)
     assert process.process.returncode != 0
-    assert 'max_pulse_width_us' in log.read_text()
+    assert name in log.read_text()
 
 
 @pytest.mark.graph
