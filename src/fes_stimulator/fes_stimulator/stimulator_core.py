@@ -83,7 +83,8 @@ class FilterConfig:
 
     max_age_s: float = 0.1           # stamp older (or newer) than this: stale
     new_stream_after_s: float = 1.0  # silence after which a source may restart its sequence
-    max_sequence_step: int = 100     # a bigger step within a stream is refused (not a loss)
+    max_sequence_step: int = 100     # a bigger step within a stream is refused (not a loss)...
+    max_sequence_rate_hz: float = 1000.0   # ...beyond what this many commands a second add
 
 
 class CommandFilter:
@@ -118,7 +119,7 @@ class CommandFilter:
             step = (sequence - last[0]) % SEQUENCE_MODULUS
             if step == 0 or step >= SEQUENCE_MODULUS // 2:
                 return f'out of order: sequence {sequence} after {last[0]}'
-            if step > self.config.max_sequence_step:
+            if step > self._allowed_step(t_s, last[1]):
                 # Not the stream's next command: refused, and the stream's tracking untouched,
                 # so a forged high sequence cannot lock the genuine sender out.
                 return f'sequence jump: {sequence} after {last[0]}'
@@ -131,11 +132,20 @@ class CommandFilter:
     def continues(self, t_s: float, source: str, sequence: int) -> bool:
         """Whether a command continues the stream of the last accepted one (same source)."""
         last = self._last.get(source)
-        if source != self._last_source or last is None or \
-                t_s - last[1] > self.config.new_stream_after_s:
+        if source != self._last_source or last is None:
             return False
         step = (sequence - last[0]) % SEQUENCE_MODULUS
-        return 0 < step <= self.config.max_sequence_step
+        return 0 < step <= self._allowed_step(t_s, last[1])
+
+    def _allowed_step(self, t_s: float, last_t_s: float) -> float:
+        """
+        Return the largest sequence step taken as the same stream after ``t_s - last_t_s``.
+
+        Commands lost while this node was stalled (the subscription keeps the last few) make a
+        genuine stream jump by as many as its rate sent meanwhile: that is not refused.
+        """
+        return (self.config.max_sequence_step +
+                self.config.max_sequence_rate_hz * max(0.0, t_s - last_t_s))
 
 
 @dataclass

@@ -80,12 +80,8 @@ class StimulatorNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._command_sub = self.create_subscription(StimulationCommand, 'stim/command',
                                                      self._on_command, COMMAND_QOS)
-        # The supervisor's liveliness contract (docs/contracts.md): a phase publisher that does
-        # not offer it is not heard.
-        self._phase_sub = self.create_subscription(
-            Phase, 'phase', self._on_phase, PHASE_QOS,
-            event_callbacks=SubscriptionEventCallbacks(
-                liveliness=self._on_liveliness, incompatible_qos=self._on_incompatible_phase))
+        self._phase_refused = False
+        self._subscribe_phase()
         self.incompatible_phase_publishers = 0
         self.create_service(Trigger, 'emergency_stop', self._on_emergency_stop)
         self.create_service(Trigger, 'stimulator/rearm', self._on_rearm)
@@ -371,6 +367,27 @@ class StimulatorNode(Node):
                              for e in self.get_publishers_info_by_topic(subscription.topic_name)]
             watch.update(now_s, endpoints, matched)
 
+    def _subscribe_phase(self) -> None:
+        # The supervisor's liveliness contract (docs/contracts.md): a phase publisher that does
+        # not offer it is not heard.
+        self._phase_sub = self.create_subscription(
+            Phase, 'phase', self._on_phase, PHASE_QOS,
+            event_callbacks=SubscriptionEventCallbacks(
+                liveliness=self._on_liveliness, incompatible_qos=self._on_incompatible_phase))
+
+    def _retake_phase(self) -> None:
+        """
+        Subscribe again once the phase publishers are no longer contested, if a phase was refused.
+
+        The phase is latched and sent on transitions only: a refused one (a publisher whose name
+        the rmw had not learnt yet at start-up, a stray) would otherwise be lost. A new
+        subscription receives the latched phase again, now from the sole publisher.
+        """
+        if self._phase_refused and self.authority.phases.sole():
+            self._phase_refused = False
+            self.destroy_subscription(self._phase_sub)
+            self._subscribe_phase()
+
     def _on_liveliness(self, info: QoSLivelinessChangedInfo) -> None:
         was_alive = self.authority.supervisor_alive
         self.authority.on_liveliness(info.alive_count)
@@ -404,12 +421,15 @@ class StimulatorNode(Node):
         now, phase = self._now(), int(msg.phase)
         self._watch_graph(time.monotonic())
         if self.core is None:
-            if self.authority.phase_allowed(phase, (ESTOP, FAULT)):
-                self._phase = phase
-            return
-        if self.core.set_phase(now, phase):
+            followed = self.authority.phase_allowed(phase, (ESTOP, FAULT))
+        else:
+            followed = self.core.set_phase(now, phase)
+        if followed:
             self._phase = phase
-        self._publish_state()
+        else:
+            self._phase_refused = True
+        if self.core is not None:
+            self._publish_state()
 
     def _on_command(self, msg: StimulationCommand) -> None:
         if self.core is None:
@@ -460,10 +480,11 @@ class StimulatorNode(Node):
     def _on_tick(self) -> None:
         if self.io is not None and self.io.restart_if_dead(time.monotonic()):
             self.get_logger().warning('device I/O process restarted (its first act is a Stop)')
+        self._watch_graph(time.monotonic())
+        self._retake_phase()
         if self.core is None:
             self._publish_state()
             return
-        self._watch_graph(time.monotonic())
         self._on_alarm_change()
         self.core.tick(self._now())
         if self.core.io.connected:

@@ -252,7 +252,8 @@ class GraphRig:
                         == expected
                         and (list(client.delivered.pulse_width_us),
                              list(client.delivered.current_ma)) == expected, TIMEOUT_S), \
-            f'expected {expected}; state {client.state}; delivered {client.delivered}'
+            f'expected {expected}; state {client.state}; delivered {client.delivered}; ' \
+            f'diagnostics {client.diagnostics[-1:]}'
         return expected
 
 

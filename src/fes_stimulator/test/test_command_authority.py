@@ -98,6 +98,16 @@ def test_a_forged_high_sequence_does_not_lock_the_stream_out() -> None:
         assert command_filter.check(0.01 * k, 0.01 * k, 'pid', STANDING, k) == ''
 
 
+def test_commands_lost_in_a_stall_are_not_a_jump() -> None:
+    command_filter = CommandFilter(FilterConfig(max_sequence_step=100, max_sequence_rate_hz=1000))
+    command_filter.phase = STANDING
+    assert command_filter.check(0.0, 0.0, 'pid', STANDING, 1) == ''
+    # 0.9 s stalled at 100 Hz: 90 commands lost, then the stream goes on.
+    assert command_filter.check(0.9, 0.9, 'pid', STANDING, 92, only_continuation=True) == ''
+    # 2 s lost (longer than a source's restart time): still the same stream, contested or not.
+    assert command_filter.check(2.9, 2.9, 'pid', STANDING, 292, only_continuation=True) == ''
+
+
 def test_contested_only_the_continuation_of_the_stream_passes() -> None:
     command_filter = CommandFilter(FilterConfig())
     command_filter.phase = STANDING

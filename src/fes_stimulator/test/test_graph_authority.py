@@ -28,8 +28,11 @@ FOREIGN = str(pathlib.Path(__file__).with_name('foreign_publisher.py'))
 WIDTH, CURRENT = [200.0] * 8, [50.0] * 8
 
 
-def delivered(client) -> tuple:
-    return list(client.delivered.pulse_width_us), list(client.delivered.current_ma)
+def standing(rig) -> tuple:
+    """Send phase STANDING, wait for the channel list, settle at WIDTH, CURRENT; return it."""
+    rig.client.publish_phase(graph_rig.STANDING)
+    rig.wait_stimulating()
+    return rig.settle(WIDTH, CURRENT)
 
 
 @pytest.mark.graph
@@ -37,9 +40,7 @@ def test_foreign_command_publishers_change_nothing_on_the_wire(rclpy_context, ro
                                                                tmp_path) -> None:
     with GraphRig(rclpy_context, ros_env, tmp_path, 'sciencemode2') as rig:
         client = rig.client
-        client.publish_phase(graph_rig.STANDING)
-        rig.wait_stimulating()
-        expected = rig.settle(WIDTH, CURRENT)
+        expected = standing(rig)
         strays = [
             ('stray_node', 'stray', 1),                           # another node and source
             ('stray_node', 'test', client.sequence + 1_000_000),  # the source, a high sequence
@@ -60,8 +61,10 @@ def test_foreign_command_publishers_change_nothing_on_the_wire(rclpy_context, ro
             client.wait_state(lambda s: s.authority_alarm == '' and s.output_may_rise)
             during = client.deliveries[count:]
             assert during, 'no delivery while the stray published'
-            assert all((list(d.pulse_width_us), list(d.current_ma)) == expected
-                       for d in during), (node_name, source)
+            changed = [(graph_rig.stamp_s(d), list(d.pulse_width_us)[:3], list(d.current_ma)[:3])
+                       for d in during
+                       if (list(d.pulse_width_us), list(d.current_ma)) != expected]
+            assert not changed, (node_name, source, changed[:5])
             # Every stray command was refused, and the genuine ones were not locked out: a new
             # level is reached at once, and the old one again.
             print(node_name, source, 'received', client.state.commands_received - received,
@@ -123,9 +126,7 @@ def test_a_lost_supervisor_is_an_alarm_and_the_output_is_held_not_raised(rclpy_c
                                                                          tmp_path) -> None:
     with GraphRig(rclpy_context, ros_env, tmp_path, 'sciencemode2') as rig:
         client = rig.client
-        client.publish_phase(graph_rig.STANDING)
-        rig.wait_stimulating()
-        expected = rig.settle(WIDTH, CURRENT)
+        expected = standing(rig)
         client.wait_state(lambda s: s.supervisor_alive)
         mark, count = client.mark(), len(client.deliveries)
         lost_s = time.time()
@@ -150,9 +151,7 @@ def test_lifecycle_transitions_after_an_estop_keep_it_latched(rclpy_context, ros
     from lifecycle_msgs.srv import ChangeState
     with GraphRig(rclpy_context, ros_env, tmp_path, 'sciencemode2') as rig:
         client = rig.client
-        client.publish_phase(graph_rig.STANDING)
-        rig.wait_stimulating()
-        rig.settle(WIDTH, CURRENT)
+        standing(rig)
         change = client.create_client(ChangeState, 'stimulator/change_state')
         assert change.wait_for_service(timeout_sec=graph_rig.TIMEOUT_S)
 
