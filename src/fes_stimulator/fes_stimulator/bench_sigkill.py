@@ -52,13 +52,14 @@ def run_commander(duration_s: float) -> None:
     gaps = {'last': None, 'longest': 0.0, 'over_200ms': 0}
     sequence = [0]
     faults: List[str] = []
-    io = {'wait_ms': 0.0, 'scheduler': ''}
+    io = {'wait_ms': 0.0, 'work_ms': 0.0, 'scheduler': ''}
 
     def on_diagnostics(msg: DiagnosticArray) -> None:
         for status in msg.status:
             if status.name == 'stimulator':
                 values = {v.key: v.value for v in status.values}
                 io['wait_ms'] = max(io['wait_ms'], float(values.get('io_longest_wait_ms', 0)))
+                io['work_ms'] = max(io['work_ms'], float(values.get('io_longest_work_ms', 0)))
                 io['scheduler'] = values.get('io_scheduler', '')
 
     def on_state(msg: StimulatorState) -> None:
@@ -85,7 +86,7 @@ def run_commander(duration_s: float) -> None:
     while time.monotonic() < end and not stop:
         rclpy.spin_once(node, timeout_sec=0.05)
     print(f'STATE_GAPS {gaps["longest"]:.4f} {gaps["over_200ms"]}', flush=True)
-    print(f'IO {io["wait_ms"]:.1f} {io["scheduler"]}', flush=True)
+    print(f'IO {io["wait_ms"]:.1f} {io["work_ms"]:.1f} {io["scheduler"]}', flush=True)
     for fault in faults:
         print(f'FAULT {fault}', flush=True)
     node.destroy_node()
@@ -204,13 +205,13 @@ def main() -> None:
     finally:
         commander.terminate()
         state_gaps = ''
-        io_line = ['IO', 'nan', '?']
+        io_line = ['IO', 'nan', 'nan', '?']
         faults = []
         for line in commander.stdout:
             if line.startswith('STATE_GAPS'):
                 state_gaps = line
             elif line.startswith('IO '):
-                io_line = line.split(maxsplit=2)
+                io_line = line.split(maxsplit=3)
             elif line.startswith('FAULT '):
                 faults.append(line[len('FAULT '):].strip())
         commander.wait()
@@ -240,8 +241,8 @@ def main() -> None:
     print(f'stimulator node: longest gap between stim/state messages '
           f'{float(longest_state) * 1e3:.0f} ms, {over} gaps over 200 ms (stalls of its '
           f'executor); faults latched: {len(faults)}{": " if faults else ""}{"; ".join(faults)}')
-    print(f'guardian ({io_line[2].strip()}): longest wait between two turns of its loop '
-          f'{io_line[1]} ms')
+    print(f'guardian ({io_line[3].strip()}): longest wait between two turns of its loop '
+          f'{io_line[1]} ms, of which outside its select() {io_line[2]} ms')
 
 
 if __name__ == '__main__':

@@ -94,6 +94,7 @@ class IoStatus:
     bad_messages: int = 0        # node messages refused (malformed, or values off the device)
     t_s: float = 0.0             # when the guardian made this report (monotonic clock)
     longest_wait_s: float = 0.0  # the longest time between two turns of its loop (its stalls)
+    longest_work_s: float = 0.0  # of which outside its select(): working, blocked or preempted
     scheduler: str = ''          # how it is scheduled ('normal', 'SCHED_FIFO 20', or why not)
     counters: Dict[str, int] = field(default_factory=dict)
 
@@ -142,6 +143,7 @@ class Guardian:
         self.node_seq = 0
         self.bad_messages = 0
         self.longest_wait_s = 0.0
+        self.longest_work_s = 0.0
         self.scheduler = 'normal'
         self._now = 0.0
         self._closing_until: Optional[float] = None
@@ -303,7 +305,8 @@ class Guardian:
             current=list(view.output.current), confirmed=view.confirmed,
             unanswered=view.unanswered, limited=self.limited, orphaned=self.orphaned,
             arm_id=self.arm_id, node_seq=self.node_seq, bad_messages=self.bad_messages,
-            t_s=self._now, longest_wait_s=self.longest_wait_s, scheduler=self.scheduler,
+            t_s=self._now, longest_wait_s=self.longest_wait_s,
+            longest_work_s=self.longest_work_s, scheduler=self.scheduler,
             counters=dict(vars(link.counters)))
 
 
@@ -343,7 +346,10 @@ def serve(sock: socket.socket, guardian: Guardian, clock: Callable[[], float] = 
     last_report: Optional[IoStatus] = None
     last_report_s = float('-inf')
     last_turn = clock()
+    turn_start: Optional[float] = None
     while not guardian.finished:
+        if turn_start is not None:   # the last turn's own work: ticks, writes, logs, reports
+            guardian.longest_work_s = max(guardian.longest_work_s, clock() - turn_start)
         readable = [] if guardian.node_gone else [sock]
         serial = guardian.link.fileno()
         if serial is not None:
@@ -352,7 +358,7 @@ def serve(sock: socket.socket, guardian: Guardian, clock: Callable[[], float] = 
         ready, _, _ = select.select(readable, writable, [], LOOP_PERIOD_S)
         now = clock()
         guardian.longest_wait_s = max(guardian.longest_wait_s, now - last_turn)
-        last_turn = now
+        last_turn = turn_start = now
         guardian.tick(now)
         if sock in ready:
             try:
@@ -375,7 +381,8 @@ def serve(sock: socket.socket, guardian: Guardian, clock: Callable[[], float] = 
             continue
         status = guardian.status()
         changed = last_report is None or replace(
-            status, t_s=last_report.t_s, longest_wait_s=last_report.longest_wait_s) != last_report
+            status, t_s=last_report.t_s, longest_wait_s=last_report.longest_wait_s,
+            longest_work_s=last_report.longest_work_s) != last_report
         if not outbox and (changed or now - last_report_s >= STATUS_PERIOD_S):
             outbox += (json.dumps(asdict(status)) + '\n').encode()
             last_report, last_report_s = status, now

@@ -432,6 +432,7 @@ class StimulatorNode(Node):
                       'io_process_starts': self.io.starts if self.io else 0,
                       'io_scheduler': io.scheduler,
                       'io_longest_wait_ms': f'{io.longest_wait_s * 1e3:.1f}',
+                      'io_longest_work_ms': f'{io.longest_work_s * 1e3:.1f}',
                       'commands_received': core.commands_received,
                       'commands_rejected': core.commands_rejected,
                       'last_rejection': core.last_rejection,
