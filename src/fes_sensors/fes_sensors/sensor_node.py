@@ -26,6 +26,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 
 SOURCES = ('sim', 'serial')
+# At most one error line per this many seconds while the board port cannot be opened (chosen).
+OPEN_ERROR_LOG_PERIOD_S = 5.0
 
 
 class SensorNode(Node):
@@ -120,7 +122,8 @@ class SensorNode(Node):
         else:
             monitor.connected = False   # until the port opens (not counted as a disconnect)
             self._reader = SerialReader(self.port, self.baudrate, self._on_serial_data,
-                                        self._on_link, backoff, clock=time.perf_counter)
+                                        self._on_link, backoff, clock=time.perf_counter,
+                                        on_open_error=self._on_open_error)
             self._reader.start()
         # Health runs on wall time: with use_sim_time a plant that died stops /clock, and a
         # timer on the node clock would never notice. Staleness itself is judged on the node
@@ -171,6 +174,10 @@ class SensorNode(Node):
                 self.publish_sample(sample, now)
                 self.latency.record(time.perf_counter() - received)
             self._check_health(now_s)
+
+    def _on_open_error(self, reason: str) -> None:
+        self.get_logger().error(f'cannot open the board port: {reason}',
+                                throttle_duration_sec=OPEN_ERROR_LOG_PERIOD_S)
 
     def _on_link(self, connected: bool, reason: str) -> None:
         with self._lock:

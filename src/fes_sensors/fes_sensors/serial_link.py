@@ -18,17 +18,20 @@ class SerialReader:
 
     ``on_link(True/False, reason)`` reports the port opening and failing. A failed open or read
     (the board unplugged, a pseudo-terminal whose master closed) closes the port and retries
-    after the back-off delay; ``stop()`` ends the thread promptly.
+    after the back-off delay; ``on_open_error(reason)`` hears every failed open (a wrong port
+    must be said at once, not found later on /diagnostics); ``stop()`` ends the thread promptly.
     """
 
     def __init__(self, port: str, baudrate: int, on_data: Callable[[bytes, float], None],
                  on_link: Callable[[bool, str], None], backoff: Backoff,
                  read_timeout_s: float = 0.05,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic,
+                 on_open_error: Optional[Callable[[str], None]] = None) -> None:
         self._port = port
         self._baudrate = baudrate
         self._on_data = on_data
         self._on_link = on_link
+        self._on_open_error = on_open_error
         self._backoff = backoff
         self._read_timeout = read_timeout_s
         self._clock = clock
@@ -68,7 +71,10 @@ class SerialReader:
                 port = self._open()
             except (serial.SerialException, OSError, ValueError) as error:
                 self.last_error = f'open {self._port}: {error}'
-                self._stop.wait(self._backoff.next_delay())
+                delay = self._backoff.next_delay()
+                if self._on_open_error is not None:
+                    self._on_open_error(f'{self.last_error}; retrying in {delay:.1f} s')
+                self._stop.wait(delay)
                 continue
             self._backoff.reset()
             self._on_link(True, f'opened {self._port}')

@@ -6,6 +6,7 @@ the AcquisitionFrames of a known trajectory with its ground truth instead.
 """
 
 import pathlib
+import time
 from typing import Callable
 
 from fes_common.qos import LATCHED_QOS
@@ -25,6 +26,21 @@ SPEC = BOARDS['goniometer']
 TAPS = 7
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
+
+
+def test_a_wrong_port_is_an_error_line_at_once(ros_env: dict, tmp_path: pathlib.Path,
+                                              capsys: pytest.CaptureFixture) -> None:
+    log = tmp_path / 'goniometer.log'
+    started = time.monotonic()
+    with NodeProcess('fes_sensors', 'goniometer', ros_env, ros_args=[
+            '--params-file', str(CONFIG / 'goniometer.yaml'), '-p', 'source:=serial',
+            '-p', f'port:={tmp_path / "no_such_board"}'], log_path=str(log)):
+        assert wait_for(lambda: 'cannot open the board port' in log.read_text(), 20.0)
+        seen_s = time.monotonic() - started
+    line = next(line for line in log.read_text().splitlines() if 'cannot open' in line)
+    assert line.startswith('[ERROR]') and 'no_such_board' in line, line
+    with capsys.disabled():
+        print(f'\nwrong port: error line {seen_s:.2f} s after the process started: {line}')
 
 
 def start_pair(ros_env: dict, tmp_path: pathlib.Path, emulator_args: list = ()) -> tuple:

@@ -46,6 +46,22 @@ def test_backoff_doubles_up_to_the_maximum_and_resets() -> None:
         Backoff(1.0, 0.5)
 
 
+def test_every_failed_open_is_reported_with_the_port_and_the_retry(tmp_path: os.PathLike) -> None:
+    errors = []
+    sink = Sink()
+    port = str(tmp_path / 'no_such_board')
+    reader = SerialReader(port, 460800, sink.on_data, sink.on_link, Backoff(0.02, 0.05),
+                          on_open_error=errors.append)
+    reader.start()
+    try:
+        assert wait_for(lambda: len(errors) >= 3, 5.0)
+    finally:
+        reader.stop()
+    assert all(error.startswith(f'open {port}: ') and 'retrying in' in error
+               for error in errors), errors
+    assert sink.snapshot()[1] == []     # never reported as a link that opened
+
+
 def test_unplugged_board_is_reopened_and_frames_flow_again(tmp_path: os.PathLike) -> None:
     link = str(tmp_path / 'gonio')
     board = PtyBoard(SPEC, link)
