@@ -29,7 +29,7 @@ pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 
 def test_a_wrong_port_is_an_error_line_at_once(ros_env: dict, tmp_path: pathlib.Path,
-                                              capsys: pytest.CaptureFixture) -> None:
+                                               capsys: pytest.CaptureFixture) -> None:
     log = tmp_path / 'goniometer.log'
     started = time.monotonic()
     with NodeProcess('fes_sensors', 'goniometer', ros_env, ros_args=[
@@ -37,10 +37,16 @@ def test_a_wrong_port_is_an_error_line_at_once(ros_env: dict, tmp_path: pathlib.
             '-p', f'port:={tmp_path / "no_such_board"}'], log_path=str(log)):
         assert wait_for(lambda: 'cannot open the board port' in log.read_text(), 20.0)
         seen_s = time.monotonic() - started
-    line = next(line for line in log.read_text().splitlines() if 'cannot open' in line)
+    lines = log.read_text().splitlines()
+    line = next(line for line in lines if 'cannot open' in line)
     assert line.startswith('[ERROR]') and 'no_such_board' in line, line
+    # From the node's first log line (the process is up) to the error, by the log's own stamps.
+    stamps = [float(text.split('] [')[1].rstrip(']').split(']')[0]) for text in lines
+              if text.startswith('[')]
+    node_s = float(line.split('] [')[1].split(']')[0]) - min(stamps)
     with capsys.disabled():
-        print(f'\nwrong port: error line {seen_s:.2f} s after the process started: {line}')
+        print(f'\nwrong port: error line {seen_s:.2f} s after the process started, '
+              f'{node_s:.3f} s after its first log line: {line[:120]}')
 
 
 def start_pair(ros_env: dict, tmp_path: pathlib.Path, emulator_args: list = ()) -> tuple:
