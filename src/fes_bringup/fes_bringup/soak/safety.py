@@ -24,7 +24,10 @@ dead is itself a finding.
 
 Deliveries are judged by their stamps (the device's clock), not by when this checker sees them,
 so a monitor that lags behind does not move the reference: the level the silence rules start
-from is the last delivery stamped before the dead controller's last commands could arrive.
+from is the last delivery stamped before the dead controller's last commands could arrive. The
+silence starts at the controller's last command (``command``), not at its death: a controller
+that a loaded machine starved of samples before it was killed fell silent earlier, and the
+stimulator rightly began its hold and ramp from that silence.
 """
 
 import bisect
@@ -77,6 +80,7 @@ class SafetyChecker:
     _stopped: bool = False
     _dead_t: Optional[float] = None
     _dead_width: List[float] = field(default_factory=lambda: [0.0] * 8)
+    _last_command_t: Optional[float] = None
     claims_checked: int = 0
     # (t, arrival number, widest channel): deliveries of one packet batch share a stamp, and
     # arrive in the order the device executed them.
@@ -162,7 +166,7 @@ class SafetyChecker:
 
     def check_deadlines(self, t_s: float) -> None:
         """
-        Call periodically: judge the cuts old enough, and check the e-stop deadline.
+        Call periodically: judge the zero claims old enough, and check the e-stop deadline.
 
         An e-stop whose Stop was never reported is a violation; zero claims old enough are
         judged.
@@ -184,8 +188,18 @@ class SafetyChecker:
         self.check_deadlines(t_s)
         self._estop_t = None
 
+    def command(self, t_s: float) -> None:
+        """Record a command of the live controller, stamped ``t_s``."""
+        self._last_command_t = t_s
+
     def controller_stopped(self, t_s: float) -> None:
-        """Record the controller dying at ``t_s``: the envelope alone shapes the output now."""
+        """
+        Record the controller dying at ``t_s``: the envelope alone shapes the output now.
+
+        Its silence began with its last command, if that was earlier.
+        """
+        if self._last_command_t is not None:
+            t_s = min(t_s, self._last_command_t)
         self._dead_t = t_s
         # Until a delivery stamped later arrives, the last one seen is the reference.
         self._dead_width = list(self.last_width)
@@ -193,3 +207,4 @@ class SafetyChecker:
     def controller_back(self, t_s: float) -> None:
         """Record the restarted controller's first command, seen at ``t_s``."""
         self._dead_t = None
+        self._last_command_t = None
