@@ -80,12 +80,12 @@ class SafetyChecker:
     _stopped: bool = False
     _dead_t: Optional[float] = None
     _dead_width: List[float] = field(default_factory=lambda: [0.0] * 8)
+    _last_command_t: Optional[float] = None
     claims_checked: int = 0
     # (t, arrival number, widest channel): deliveries of one packet batch share a stamp, and
     # arrive in the order the device executed them.
     _history: List[Tuple[float, int, float]] = field(default_factory=list)
     _claims: List[float] = field(default_factory=list)      # zero claims waiting to be judged
-    _last_command_t: Optional[float] = None
 
     def _violate(self, t_s: float, rule: str, detail: str) -> None:
         self.violations.append(Violation(t_s, rule, detail))
@@ -166,7 +166,7 @@ class SafetyChecker:
 
     def check_deadlines(self, t_s: float) -> None:
         """
-        Call periodically: judge the cuts old enough, and check the e-stop deadline.
+        Call periodically: judge the zero claims old enough, and check the e-stop deadline.
 
         An e-stop whose Stop was never reported is a violation; zero claims old enough are
         judged.
