@@ -1,10 +1,10 @@
 """
 Planar kinematics of the two-legged tree (fes_plant_sim.body) for points on its legs.
 
-For a fixed set of points on the thighs and feet it gives, in a handful of numpy operations per
-integration stage, the world positions (x, z), the Jacobian rows d(point)/dq, the velocities and
-the acceleration at zero joint accelerations (a contact constraint's drift). Pinocchio is the
-reference the tests hold it to.
+For a fixed set of points on the thighs and feet it gives, in one compiled call
+(fes_plant_sim.stage.chain_points), the world positions (x, z), the Jacobian rows d(point)/dq,
+the velocities and the acceleration at zero joint accelerations (a contact constraint's drift).
+Pinocchio is the reference the tests hold it to.
 
 Every link angle is linear in q (psi = L q: trunk psi_p = pelvis_pitch, thigh psi_t = psi_p -
 hip, shank psi_s = psi_t + knee, foot psi_f = psi_s - ankle, body.AXIS_SIGN), and a point is the
@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import Mapping, Optional, Sequence, Tuple
 
 from fes_common.contract import JOINTS, SIDES
+from fes_plant_sim import stage
 from fes_plant_sim.body import AXIS_SIGN, Body
 import numpy as np
 
@@ -78,39 +79,25 @@ class Chain:
                 self.a_sin[k, column] += lz
                 self.a_sin[n + k, column] -= lx
                 self.a_cos[n + k, column] += lz
-        self._origin = np.zeros((m, nv))
-        self._origin[:n, self.ix] = 1.0
-        self._origin[n:2 * n, self.iz] = 1.0
-        self._origin[2 * n:] = extra
-        # The obliquity joint of each point's leg moves it along (sin psi_p, cos psi_p).
-        self._carrier_x = np.zeros((m, nv))
-        self._carrier_z = np.zeros((m, nv))
-        self._carrier_x[np.arange(n), self.carriers[self.leg_of]] = 1.0
-        self._carrier_z[n + np.arange(n), self.carriers[self.leg_of]] = 1.0
+        # The constant Jacobian part: origin rows, and the direction of each point's obliquity
+        # offset (x rows times sin of the pitch, z rows times its cos).
+        self.fixed = np.zeros((3, m, nv))
+        self.fixed[0, :n, self.ix] = 1.0
+        self.fixed[0, n:2 * n, self.iz] = 1.0
+        self.fixed[0, 2 * n:] = extra
+        self.carrier = self.carriers[self.leg_of].astype(np.int64)
+        self.fixed[1, np.arange(n), self.carrier] = 1.0
+        self.fixed[2, n + np.arange(n), self.carrier] = 1.0
+        self.rows = m
 
     def evaluate(self, q: np.ndarray, v: np.ndarray) -> Points:
         """Return the points' positions, Jacobian, velocities and drift at (q, v)."""
-        n = self.count
-        psi = self.angles @ q
-        rate = self.angles @ v
-        sin, cos = np.sin(psi), np.cos(psi)
-        s = q[self.carriers][self.leg_of]
-        s_rate = v[self.carriers][self.leg_of]
-        sp, cp, wp = sin[0], cos[0], rate[0]
-        position = self.a_sin @ sin + self.a_cos @ cos
-        position[:n] += q[self.ix] + s * sp
-        position[n:2 * n] += q[self.iz] + s * cp
-        jacobian = (self.a_sin * cos - self.a_cos * sin) @ self.angles + self._origin + \
-            self._carrier_x * sp + self._carrier_z * cp
-        # The obliquity offset turns with the pelvis.
-        jacobian[:n, self.ip] += s * cp
-        jacobian[n:2 * n, self.ip] -= s * sp
-        velocity = jacobian @ v
-        squared = rate * rate
-        drift = -(self.a_sin @ (sin * squared) + self.a_cos @ (cos * squared))
-        drift[:n] += 2.0 * s_rate * wp * cp - s * wp * wp * sp
-        drift[n:2 * n] += -2.0 * s_rate * wp * sp - s * wp * wp * cp
-        return Points(position, jacobian, velocity, drift)
+        pvd = np.empty((3, self.rows))
+        jacobian = np.empty((self.rows, self.nv))
+        stage.chain_points(np.asarray(q, float), np.asarray(v, float), self.angles, self.a_sin,
+                           self.a_cos, self.fixed, self.carrier, self.count, self.ix, self.iz,
+                           self.ip, pvd, jacobian)
+        return Points(pvd[0], jacobian, pvd[1], pvd[2])
 
     def link_angles(self, q: np.ndarray) -> np.ndarray:
         """Return the absolute link angles: trunk, then thigh, shank, foot per leg (rad)."""

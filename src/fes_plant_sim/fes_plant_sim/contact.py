@@ -24,6 +24,7 @@ is reached, so sticking and sliding follow without the stiff regularised frictio
 from dataclasses import dataclass, field
 from typing import Optional, Sequence, Tuple
 
+from fes_plant_sim import stage
 import numpy as np
 
 # Feet (chain foot points in this order): heel and ball of the left foot, then the right.
@@ -211,22 +212,24 @@ class Cushion:
         """Tie every point's anchor to where it is."""
         self.anchor_x = np.array(x, float)
 
+    def parameters(self) -> Tuple[float, ...]:
+        """Return height, front, stiffness, damping, friction, shear stiffness and damping."""
+        return (self.height, self.front, self.stiffness, self.damping, SEAT_FRICTION,
+                SEAT_SHEAR_STIFFNESS_N_M, SEAT_SHEAR_DAMPING_N_S_M)
+
     def forces(self, x: np.ndarray, z: np.ndarray, vx: np.ndarray,
                vz: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
         """Return the cushion's forces on the points (x, z; N); zero off the cushion."""
-        depth = np.maximum(self.height - z, 0.0) * (x < self.front)
-        # Hunt and Crossley: the damping grows with the depth (no force step at first touch).
-        normal = self.stiffness * depth * np.maximum(1.0 - self.damping * vz, 0.0)
-        bound = SEAT_FRICTION * normal
-        shear = -SEAT_SHEAR_STIFFNESS_N_M * (x - self.anchor_x) - SEAT_SHEAR_DAMPING_N_S_M * vx
-        return np.clip(shear, -bound, bound), normal
+        fx, fz = np.zeros(len(self.anchor_x)), np.zeros(len(self.anchor_x))
+        stage.cushion_forces(*(np.asarray(a, float) for a in (x, z, vx, vz)), self.anchor_x,
+                             *self.parameters(), fx, fz)
+        return fx, fz
 
     def slide_anchors(self, x: np.ndarray, z: np.ndarray, vx: np.ndarray,
                       vz: np.ndarray) -> None:
         """After a step: anchors follow free points and slide with points beyond the bound."""
-        _, normal = self.forces(x, z, vx, vz)
-        reach = SEAT_FRICTION * normal / SEAT_SHEAR_STIFFNESS_N_M
-        self.anchor_x = x - np.clip(x - self.anchor_x, -reach, reach)
+        stage.cushion_slide(*(np.asarray(a, float) for a in (x, z, vx, vz)), self.anchor_x,
+                            *self.parameters()[:-1])
 
     def engaged(self, x: np.ndarray, z: np.ndarray, margin_m: float) -> bool:
         """Return whether any point is within ``margin_m`` of the cushion."""

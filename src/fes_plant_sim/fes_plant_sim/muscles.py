@@ -42,6 +42,7 @@ HAMSTRING_HIP_RATIO = 0.6
 HILL_CURVATURE = 0.25        # Hill 1938 a/F0
 ECCENTRIC_ASYMPTOTE = 1.8    # Thelen 2003, maximal lengthening force over isometric
 ECCENTRIC_SLOPE = 7.56       # shape factor of the lengthening branch (Thelen 2003's value)
+CURVE = (HILL_CURVATURE, ECCENTRIC_ASYMPTOTE, ECCENTRIC_SLOPE)   # as the compiled code takes them
 
 
 def recruitment(pulse_width_us: np.ndarray, current_ma: np.ndarray, threshold_us: np.ndarray,
@@ -142,6 +143,11 @@ class MuscleSet:
         self._stim_pack = None
         self._x_scale = self.main_sign / self.max_velocity
         self._inv_width = 1.0 / self.width
+        self.angle_index = self.angle_index.astype(np.int64)
+        self._table = None
+        # Imported here: the controllers use this module's curves without the compiled code.
+        from fes_plant_sim import stage
+        self._stage = stage
 
     @property
     def activation(self) -> np.ndarray:
@@ -151,7 +157,7 @@ class MuscleSet:
     @activation.setter
     def activation(self, value: np.ndarray) -> None:
         self._activation = np.array(value, float)
-        self._strength = None
+        self._strength = self._table = None
 
     @property
     def fitness(self) -> np.ndarray:
@@ -161,7 +167,7 @@ class MuscleSet:
     @fitness.setter
     def fitness(self, value: np.ndarray) -> None:
         self._fitness = np.array(value, float)
-        self._strength = None
+        self._strength = self._table = None
 
     def rest(self) -> None:
         """Relax and rest every muscle (start of a trial)."""
@@ -228,17 +234,25 @@ class MuscleSet:
         return self.strength() * torque_angle(angle, self.optimal, self.width) * \
             torque_velocity(shortening, self.max_velocity)
 
+    def torque_table(self) -> np.ndarray:
+        """
+        Return the per-muscle rows the compiled torque reads (fes_plant_sim.stage).
+
+        Rows: shortening velocity per joint velocity (action sign / maximal velocity), optimal
+        angle, 1 / angle width, strength (activation * fitness * maximal torque).
+        """
+        if self._table is None or self._strength is None:
+            self._table = np.array([self._x_scale, self.optimal, self._inv_width,
+                                    self.strength()])
+        return self._table
+
     def joint_torques(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Return the generalised torques of all muscles, summed (the same maths, fewer calls)."""
-        x = self._x_scale * v[self.angle_index]
-        # Hill's hyperbola (shortening, x > 0) times the saturating lengthening branch (x < 0):
-        # each is 1 on the other side, so the product is the one that applies.
-        short, long = np.maximum(x, 0.0), np.minimum(x, 0.0)
-        fv = np.maximum((1.0 - short) / (1.0 + short / HILL_CURVATURE), 0.0) * (
-            ECCENTRIC_ASYMPTOTE - (ECCENTRIC_ASYMPTOTE - 1.0) / (
-                1.0 - ECCENTRIC_SLOPE / HILL_CURVATURE * long))
-        fa = np.exp(-np.square((q[self.angle_index] - self.optimal) * self._inv_width))
-        return self.action @ (self.strength() * fa * fv)
+        """Return the generalised torques of all muscles, summed (the compiled formula)."""
+        tau = np.zeros(self.action.shape[0])
+        self._stage.muscle_torques(np.asarray(q, float), np.asarray(v, float),
+                                   self.angle_index,
+                                   self.torque_table(), self.action, *CURVE, tau)
+        return tau
 
     def damping(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """
@@ -247,14 +261,10 @@ class MuscleSet:
         The slope of the torque-velocity factor at the present velocity: the muscle's viscous
         stiffness, which sets how short an integration step must be.
         """
-        x = self._x_scale * v[self.angle_index]
-        k = HILL_CURVATURE
-        slope = np.where(x >= 0.0, (1.0 + 1.0 / k) / np.square(1.0 + x / k),
-                         (ECCENTRIC_ASYMPTOTE - 1.0) * ECCENTRIC_SLOPE / k / np.square(
-                             1.0 - ECCENTRIC_SLOPE / k * np.minimum(x, 0.0)))
-        slope = np.where(x >= 1.0, 0.0, slope)
-        fa = np.exp(-np.square((q[self.angle_index] - self.optimal) * self._inv_width))
-        return self.strength() * fa * slope / self.max_velocity
+        damping = np.zeros(len(MUSCLES))
+        self._stage.muscle_damping(np.asarray(q, float), np.asarray(v, float),
+                                   self.angle_index, self.torque_table(), *CURVE, damping)
+        return damping
 
     def summary(self) -> Dict[str, float]:
         """Return activation and fitness per muscle name."""

@@ -35,10 +35,10 @@ from typing import Dict, Optional, Sequence, Tuple
 
 from fes_common.contract import (DEFAULT_CHANNEL_MUSCLES, JOINT_NAMES, JOINTS, MUSCLES,
                                  NO_MUSCLE, NUM_CHANNELS, SIDES)
-from fes_plant_sim import contact
+from fes_plant_sim import contact, stage
 from fes_plant_sim.body import Body, build_body, HEEL_CONTACT_M, to_urdf
 from fes_plant_sim.chain import Chain
-from fes_plant_sim.muscles import MuscleSet
+from fes_plant_sim.muscles import CURVE, MuscleSet
 from fes_plant_sim.patient import Profile
 import numpy as np
 import pinocchio as pin
@@ -71,7 +71,6 @@ LANDING_TOLERANCE_M = 2e-4      # a landing sinks at most this deep before its s
 # Chosen: Hunt-Crossley factor of the range-end moments, 3 (1 - e) / (2 v) for a restitution e
 # of about 0.4 when a joint reaches its end at 2 rad/s.
 STOP_DAMPING_S_RAD = 0.5
-EXP_KNEE = 4.0                  # passive moments grow linearly past e^4 (bounded stiffness)
 # Insole cell positions along the foot from the heel, m (docs/contracts.md).
 HEEL_CELL_M, FORE_CELL_M = 0.02, 0.165
 
@@ -89,6 +88,7 @@ class PlantOptions:
     ground: bool = True        # the floor (off: the body is in the air)
     dt_s: float = 0.005        # step while a stiff element is engaged (seat, deep range end)
     free_dt_s: float = 0.01    # step otherwise (RK4 is accurate there at 10 ms)
+    implicit_damping: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -118,16 +118,11 @@ class Forces:
     tether: Tuple[float, float]  # straight arms at the shoulder
 
 
-def _exp_linear(x: np.ndarray) -> np.ndarray:
-    """Return e^x, continued linearly past x = EXP_KNEE so the stiffness stays bounded."""
-    return np.exp(np.minimum(x, EXP_KNEE)) * (1.0 + np.maximum(x - EXP_KNEE, 0.0))
-
-
 def _exp_linear_integral(x: np.ndarray) -> np.ndarray:
-    """Return the integral of _exp_linear from -infinity to x (its potential energy)."""
-    d = np.maximum(x - EXP_KNEE, 0.0)
-    return np.where(x <= EXP_KNEE, np.exp(np.minimum(x, EXP_KNEE)),
-                    math.exp(EXP_KNEE) * (1.0 + d + 0.5 * d * d))
+    """Return the integral of stage.exp_linear from -infinity to x (its potential energy)."""
+    d = np.maximum(x - stage.EXP_KNEE, 0.0)
+    return np.where(x <= stage.EXP_KNEE, np.exp(np.minimum(x, stage.EXP_KNEE)),
+                    math.exp(stage.EXP_KNEE) * (1.0 + d + 0.5 * d * d))
 
 
 class Plant:
@@ -204,6 +199,8 @@ class Plant:
         self._k_high = np.array([p.k_high_nm for p in specs])
         self._slope = np.array([p.slope_per_rad for p in specs])
         self._joint_damping = damp * np.array([p.damping_nm_s_rad for p in specs])
+        self._p_table = np.array([self._low, self._high, self._k_low, self._k_high, self._slope,
+                                  self._joint_damping])
         self._stop_damping = damp * STOP_DAMPING_S_RAD
         self._neck = (profile.neck_stiffness_nm_rad, damp * profile.neck_damping_nm_s_rad)
         width = body.hip_width_m
@@ -219,6 +216,7 @@ class Plant:
         self.cushion = contact.Cushion(env.seat_height_m, env.seat_front_m,
                                        env.seat_stiffness_n_m / len(SEAT_POINTS),
                                        env.seat_damping_s_m, 2 * len(SEAT_POINTS))
+        self._stage_parameters()
         self.reset('seated')
 
     # ----------------------------------------------------------------- state and postures
@@ -414,24 +412,10 @@ class Plant:
 
     # --------------------------------------------------------------------- fast forces
     def _passive(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> None:
-        angle, rate = q[self.joints], v[self.joints]
-        hunt = self._stop_damping
-        # Hunt-Crossley style stop damping: the end-of-range moment grows with the rate of
-        # going further in (never pulls), so hitting a range end dissipates energy.
-        low = self._k_low * _exp_linear(self._slope * (self._low - angle)) * np.maximum(
-            0.0, 1.0 - hunt * rate)
-        high = self._k_high * _exp_linear(self._slope * (angle - self._high)) * np.maximum(
-            0.0, 1.0 + hunt * rate)
-        tau[self.joints] += low - high - self._joint_damping * rate
         stiffness, damping = self._neck
-        tau[self.ineck] -= stiffness * q[self.ineck] + damping * v[self.ineck]
-        # Obliquity: potential k/2 ((s_l - s_r) / w)^2 on the two hip joints' offsets.
         k, c = self._obliquity
-        spread = (q[self.carriers[0]] - q[self.carriers[1]],
-                  v[self.carriers[0]] - v[self.carriers[1]])
-        moment = k * spread[0] + c * spread[1]
-        tau[self.carriers[0]] -= moment
-        tau[self.carriers[1]] += moment
+        stage.passive_moments(q, v, self.joints, self._p_table, self._stop_damping, self.ineck,
+                              stiffness, damping, self.carriers[0], self.carriers[1], k, c, tau)
 
     def elastic_energy(self, q: Optional[np.ndarray] = None) -> float:
         """Return the potential energy (J) stored in the passive elastic moments."""
@@ -447,22 +431,60 @@ class Plant:
                      0.5 * self._obliquity[0] * spread ** 2)
 
     def _tether(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> Tuple[float, float]:
-        sx, sz, vx, vz, rx, rz = self._shoulder(q, v)
-        dx, dz = self.handle[0] - sx, self.handle[1] - sz
-        distance = math.hypot(dx, dz)
-        stretch = distance - self.reach_m
-        if stretch <= 0.0:
-            return 0.0, 0.0
-        ux, uz = dx / distance, dz / distance
-        opening = -(vx * ux + vz * uz)   # rate at which the shoulder moves away
-        pull = max(0.0, ARM_TETHER_STIFFNESS_N_M * stretch + ARM_TETHER_DAMPING_N_S_M * opening)
-        fx, fz = pull * ux, pull * uz
-        tau[self.ix] += fx
-        tau[self.iz] += fz
-        tau[self.ip] += rz * fx - rx * fz
-        return fx, fz
+        f = self._floats
+        return stage.tether(q, v, self.ix, self.iz, self.ip, f[stage.F_TRUNK],
+                            f[stage.F_HANDLE_X], f[stage.F_HANDLE_Z], f[stage.F_REACH],
+                            f[stage.F_TETHER_K], f[stage.F_TETHER_C], tau)
 
     # ------------------------------------------------------------------------ integration
+    def _stage_parameters(self) -> None:
+        """Pack the constants of the compiled stage (fes_plant_sim.stage) and its buffers."""
+        options, env = self.options, self.profile.environment
+        ints = np.zeros(stage.INT_COUNT, np.int64)
+        ints[[stage.I_IX, stage.I_IZ, stage.I_IP, stage.I_NECK]] = (self.ix, self.iz, self.ip,
+                                                                    self.ineck)
+        ints[[stage.I_CAR0, stage.I_CAR1]] = self.carriers
+        ints[stage.I_POINTS], ints[stage.I_SOLES] = self.chain.count, len(self._sole_x)
+        ints[stage.I_MUSCLES] = options.muscles
+        ints[stage.I_PASSIVE] = options.passive or options.damping
+        ints[stage.I_SEAT], ints[stage.I_ARMS] = options.seat, options.arms
+        ints[stage.I_GROUND] = options.ground
+        floats = np.zeros(stage.FLOAT_COUNT)
+        cushion = self.cushion.parameters()
+        for index, value in (
+                (stage.F_STOP_DAMPING, self._stop_damping), (stage.F_NECK_K, self._neck[0]),
+                (stage.F_NECK_C, self._neck[1]), (stage.F_OBLIQUITY_K, self._obliquity[0]),
+                (stage.F_OBLIQUITY_C, self._obliquity[1]),
+                (stage.F_HANDLE_X, self.handle[0]), (stage.F_HANDLE_Z, self.handle[1]),
+                (stage.F_REACH, self.reach_m), (stage.F_TRUNK, self.profile.segments.trunk_m),
+                (stage.F_TETHER_K, ARM_TETHER_STIFFNESS_N_M),
+                (stage.F_TETHER_C, ARM_TETHER_DAMPING_N_S_M),
+                (stage.F_BAUMGARTE, contact.BAUMGARTE_RATE_1_S),
+                (stage.F_HILL, CURVE[0]), (stage.F_ECCENTRIC_ASYMPTOTE, CURVE[1]),
+                (stage.F_ECCENTRIC_SLOPE, CURVE[2]),
+                (stage.F_RELEASE_TOLERANCE, contact.RELEASE_TOLERANCE_N),
+                (stage.F_LANDING_TOLERANCE, LANDING_TOLERANCE_M),
+                (stage.F_GROUND_FRICTION, env.ground_friction),
+                (stage.F_IMPLICIT, options.implicit_damping)):
+            floats[index] = value
+        floats[[stage.F_SEAT_HEIGHT, stage.F_SEAT_FRONT, stage.F_SEAT_K, stage.F_SEAT_C,
+                stage.F_SEAT_FRICTION, stage.F_SHEAR_K, stage.F_SHEAR_C]] = cushion
+        self._ints, self._floats = ints, floats
+        rows = self.chain.rows
+        # State rows q0, v0, then the stage's q and v; RK4 sums; work arrays; outputs.
+        self._x = np.zeros((4, self.nv))
+        self._acc = np.zeros((2, self.nv))
+        self._pvd = np.zeros((3, rows))
+        self._jac = np.zeros((rows, self.nv))
+        self._tau = np.zeros(self.nv)
+        self._a = np.zeros(self.nv)
+        self._lam = np.zeros(rows)
+        self._out = np.zeros(stage.OUT_COUNT)
+        self._rate_guess = np.ones(self.nv)
+        # Pinocchio's mass matrix (as its C-ordered transpose) and bias forces, views that crba
+        # and nonLinearEffects update in place.
+        self._mass, self._bias = self.data.M.T, self.data.nle
+
     def _points(self, q: np.ndarray, v: np.ndarray):
         """Return the contact points at (q, v), evaluated once per state (arrays by identity)."""
         cached = self._points_cache
@@ -472,67 +494,67 @@ class Plant:
         self._points_cache = (q, v, points)
         return points
 
-    def _evaluate(self, q: np.ndarray, v: np.ndarray) -> Tuple[np.ndarray, tuple]:
-        """Return the accelerations at (q, v) under the present contact set and held forces."""
+    def _stage(self, s: int, h: float) -> int:
+        """Run RK4 stage ``s`` of a step of ``h`` from the state in x[2], x[3] (compiled)."""
         self.evaluations += 1
-        tau = self._tau_slow.copy()
-        if self.options.passive or self.options.damping:
-            self._passive(q, v, tau)
-        if self.options.muscles:
-            # At every stage: the eccentric torque-velocity slope is a stiff damper.
-            tau += self.muscles.joint_torques(q, v)
-        points = self._points(q, v)
-        pos, vel = points.position, points.velocity
-        seat = None
-        if self.options.seat:
-            fx, fz = self.cushion.forces(pos[self._seat_x], pos[self._seat_z],
-                                         vel[self._seat_x], vel[self._seat_z])
-            tau += points.jacobian[self._seat_rows].T @ np.concatenate((fx, fz))
-            seat = (fx, fz)
-        tether = self._tether(q, v, tau) if self.options.arms else (0.0, 0.0)
-        if self.soles.sliding.any():
-            tau += points.jacobian[self._sole_x].T @ self.soles.slide_force
-        rows = self.soles.rows()
-        jac = points.jacobian[rows]
-        # Pinocchio's drift of each row: J a = -gamma, with Baumgarte's terms for the error
-        # (the last row is the obliquity constraint, whose position is q_left + q_right).
-        w = contact.BAUMGARTE_RATE_1_S
-        pos[-1] = q[self.carriers].sum()
-        gamma = (points.drift + 2.0 * w * vel + w * w * (pos - self.soles.target))[rows]
-        # A copy: Pinocchio returns its data.ddq, which the next stage overwrites.
-        a = pin.forwardDynamics(self.model, self.data, q, v, tau, jac, gamma, 0.0).copy()
-        return a, (self.data.lambda_c.copy(), points, seat, tether)
+        x, chain, muscles = self._x, self.chain, self.muscles
+        pin.crba(self.model, self.data, x[2])
+        pin.nonLinearEffects(self.model, self.data, x[2], x[3])
+        return stage.stage(s, h, x, self._acc, self._mass, self._bias, self._tau_slow,
+                           self._ints, self._floats, self.soles.rows(), self.soles.target,
+                           self.soles.slide_force, self.soles.touching, self.cushion.anchor_x,
+                           chain.angles, chain.a_sin, chain.a_cos, chain.fixed, chain.carrier,
+                           muscles.angle_index, muscles.torque_table(), muscles.action,
+                           self.joints, self._p_table, self._pvd, self._jac, self._tau, self._a,
+                           self._lam, self._out)
 
-    def _start_step(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Settle the contact set at a step's start (lift-offs, slips); return the first stage."""
+    def _first_stage(self, h: float) -> int:
+        """Evaluate stage 0 at (x[0], x[1]) under the present contact set."""
+        x = self._x
+        x[2] = x[0]
+        x[3] = x[1]
+        self._ints[stage.I_SLIDING] = self.soles.sliding.any()
+        return self._stage(0, h)
+
+    def _evaluate(self, q: np.ndarray, v: np.ndarray) -> Tuple[np.ndarray, tuple]:
+        """Return the accelerations at (q, v) and (constraint forces, points, seat, arm pull)."""
+        self._x[0], self._x[1] = q, v
+        self._first_stage(0.0)
+        k = len(self.soles.rows())
+        out = self._out
+        seat = (out[stage.O_SEAT_X:stage.O_SEAT_X + 4].copy(),
+                out[stage.O_SEAT_Z:stage.O_SEAT_Z + 4].copy())
+        return self._a.copy(), (self._lam[:k].copy(), self.chain.evaluate(q, v), seat,
+                                (out[stage.O_TETHER], out[stage.O_TETHER + 1]))
+
+    def _start_step(self, h: float) -> None:
+        """Settle the contact set at a step's start (lift-offs, slips) and run stage 0."""
+        status = self._first_stage(h)
         for _ in range(8):
-            a, extra = self._evaluate(q, v)
-            x = extra[1].position[self._sole_x]
-            if not self.options.ground or not self.soles.release(extra[0], x):
+            if status != stage.RELEASE:
                 break
-        if self.soles.sliding.any() and self.soles.hold_slides(
-                extra[0], x, extra[1].velocity[self._sole_x]) or self.soles.sliding.any():
-            a, extra = self._evaluate(q, v)
-        lam, _, seat, tether = extra
-        sole = self.soles.forces(lam)
-        self.min_sole_force_n = min(self.min_sole_force_n, float(np.min(sole.normal)))
-        self._stage = (sole, seat, tether)
-        return a
+            # A point pulls or a foot leaves its friction cone: the soles decide which.
+            x = self._pvd[0, self._sole_x].copy()
+            if not self.soles.release(self._lam[:len(self.soles.rows())].copy(), x):
+                break
+            status = self._first_stage(h)
+        if self.soles.sliding.any():
+            lam = self._lam[:len(self.soles.rows())].copy()
+            x, vx = self._pvd[0, self._sole_x].copy(), self._pvd[1, self._sole_x].copy()
+            self.soles.hold_slides(lam, x, vx)
+            self._first_stage(h)
+        self.min_sole_force_n = min(self.min_sole_force_n,
+                                    float(self._out[stage.O_MIN_NORMAL]))
 
-    def _end_step(self, points) -> None:
-        """Slide the seat anchors and land the sole points that reached the floor."""
-        pos, vel = points.position, points.velocity
-        if self.options.seat:
-            self.cushion.slide_anchors(pos[self._seat_x], pos[self._seat_z], vel[self._seat_x],
-                                       vel[self._seat_z])
-        if not self.options.ground:
-            return
-        x = pos[self._sole_x]
-        if not self.soles.land(x, pos[self._sole_z]):
+    def _land(self) -> None:
+        """Land the free sole points that reached the floor (plastic impacts)."""
+        pos = self._pvd[0]
+        x = pos[self._sole_x].copy()
+        if not self.soles.land(x, pos[self._sole_z].copy()):
             return
         for _ in range(8):
             v_after = pin.impulseDynamics(self.model, self.data, self.q, self.v,
-                                          points.jacobian[self.soles.rows()], 0.0, 0.0).copy()
+                                          self._jac[self.soles.rows()], 0.0, 0.0).copy()
             if not self.soles.lift_pulled(self.data.impulse_c, x):
                 break
         self.v = v_after
@@ -549,17 +571,11 @@ class Plant:
         if self.options.muscles:
             np.add.at(slopes, self.muscles.angle_index, self.muscles.damping(q, v))
         if self.options.passive or self.options.damping:
-            angle = q[self.joints]
-            stops = self._k_low * _exp_linear(self._slope * (self._low - angle)) + \
-                self._k_high * _exp_linear(self._slope * (angle - self._high))
-            slopes[self.joints] += self._joint_damping + self._stop_damping * stops
-        inverse = pin.computeMinverse(self.model, self.data, q)
-        inverse = np.triu(inverse) + np.triu(inverse, 1).T
-        rows = self.soles.rows()
-        jac = self._points(q, v).jacobian[rows]
-        through = inverse @ jac.T
-        inverse = inverse - through @ np.linalg.solve(jac @ through, through.T)
-        return float(np.max(np.linalg.eigvals(inverse * slopes).real))
+            stage.passive_slopes(q, self.joints, self._p_table, self._stop_damping, slopes)
+        pin.crba(self.model, self.data, q)
+        jac = self._points(q, v).jacobian
+        return stage.largest_damping_rate(self._mass, jac, self.soles.rows(), slopes,
+                                          self._rate_guess)
 
     def _stiff_engaged(self) -> bool:
         """Return whether the seat, a deep range end or a lifted foot needs the fine step."""
@@ -575,39 +591,39 @@ class Plant:
         pos = self._points(self.q, self.v).position
         return self.cushion.engaged(pos[self._seat_x], pos[self._seat_z], STIFF_MARGIN_M)
 
-    def _rk4(self, h: float) -> None:
-        q, v = self.q, self.v
-        f = self._evaluate
-        a1 = self._start_step(q, v)
-        v2 = v + 0.5 * h * a1
-        a2 = f(q + 0.5 * h * v, v2)[0]
-        v3 = v + 0.5 * h * a2
-        a3 = f(q + 0.5 * h * v2, v3)[0]
-        v4 = v + h * a3
-        a4 = f(q + h * v3, v4)[0]
-        c = h / 6.0
-        self.q = q + c * (v + 2.0 * v2 + 2.0 * v3 + v4)
-        self.v = v + c * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+    def _rk4(self, h: float) -> int:
+        """One classical RK4 step from (q, v); return the compiled stage's end status."""
+        self._x[0], self._x[1] = self.q, self.v
+        self._start_step(h)
+        for s in (1, 2):
+            self._stage(s, h)
+        status = self._stage(3, h)
+        self.q, self.v = self._x[2].copy(), self._x[3].copy()
+        return status
 
     def _rk4_step(self, h: float, splits: int = 3) -> None:
         """One RK4 step; a free sole point that would sink into the floor lands on time."""
         q, v = self.q, self.v
-        before = self._points(q, v).position[self._sole_z].copy() if self.options.ground \
-            else None
-        self._rk4(h)
-        points = self._points(self.q, self.v)
-        if before is not None and splits > 0:
-            z = points.position[self._sole_z]
-            sinking = (~self.soles.touching) & (z < -LANDING_TOLERANCE_M)
-            if sinking.any():
+        status = self._rk4(h)
+        if status == stage.SINKING:
+            if splits > 0:
                 # Linear estimate of the landing time within the step, then the rest of it.
+                z = self._pvd[0, self._sole_z]
+                before = self._out[stage.O_SOLE_Z0:stage.O_SOLE_Z0 + len(self._sole_z)]
+                sinking = (~self.soles.touching) & (z < -LANDING_TOLERANCE_M)
                 fall = np.maximum(before[sinking] - z[sinking], 1e-12)
                 share = min(1.0, max(0.05, float(np.min(before[sinking] / fall))))
                 self.q, self.v = q, v
                 self._rk4_step(share * h, splits - 1)
                 self._rk4_step((1.0 - share) * h, splits - 1)
                 return
-        self._end_step(points)
+            if self.options.seat:
+                pos, vel = self._pvd[0], self._pvd[1]
+                self.cushion.slide_anchors(pos[self._seat_x], pos[self._seat_z],
+                                           vel[self._seat_x], vel[self._seat_z])
+            self._land()
+        elif status == stage.LANDING:
+            self._land()
 
     def advance(self, duration_s: float) -> None:
         """Integrate ``duration_s`` with the present stimulation (in control-period chunks)."""
@@ -617,8 +633,9 @@ class Plant:
             chunk = min(CONTROL_CHUNK_S, remaining)
             self._update_slow(chunk)
             step = dt if self._stiff_engaged() else max(dt, self.options.free_dt_s)
-            steps = max(1, int(round(chunk / step)),
-                        math.ceil(chunk * self.damping_rate() / RK4_DAMPING_LIMIT))
+            steps = max(1, int(round(chunk / step)))
+            if not self.options.implicit_damping:
+                steps = max(steps, math.ceil(chunk * self.damping_rate() / RK4_DAMPING_LIMIT))
             h = chunk / steps
             for index in range(steps):
                 self._rk4_step(h)
@@ -629,16 +646,21 @@ class Plant:
         self._cache = None
 
     def _record_forces(self) -> None:
-        sole, seat, tether = self._stage
-        count = 2 * len(SEAT_POINTS)
-        seat_x, seat_z = seat if seat is not None else (np.zeros(count), np.zeros(count))
-        self.forces = Forces(sole.normal, sole.horizontal, seat_x, seat_z, tether)
+        """Keep the external forces at the last step's start (its stage 0)."""
+        out = self._out
+        soles = len(self._sole_x)
+        self.forces = Forces(out[stage.O_NORMAL:stage.O_NORMAL + soles].copy(),
+                             out[stage.O_HORIZONTAL:stage.O_HORIZONTAL + soles // 2].copy(),
+                             out[stage.O_SEAT_X:stage.O_SEAT_X + 4].copy(),
+                             out[stage.O_SEAT_Z:stage.O_SEAT_Z + 4].copy(),
+                             (float(out[stage.O_TETHER]), float(out[stage.O_TETHER + 1])))
 
     # --------------------------------------------------------------------------- outputs
     def current_forces(self) -> Forces:
         """Return the external forces at the present state (evaluated once per state)."""
         if self._cache is None:
-            self._start_step(self.q, self.v)
+            self._x[0], self._x[1] = self.q, self.v
+            self._start_step(0.0)
             self._record_forces()
             self._cache = self.forces
         return self._cache
