@@ -88,7 +88,6 @@ class PlantOptions:
     ground: bool = True        # the floor (off: the body is in the air)
     dt_s: float = 0.005        # step while a stiff element is engaged (seat, deep range end)
     free_dt_s: float = 0.01    # step otherwise (RK4 is accurate there at 10 ms)
-    implicit_damping: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -155,6 +154,7 @@ class Plant:
         self.carriers = np.array([self.index[f'obliquity_{s}'] for s in SIDES])
         self.joints = np.array([self.index[n] for n in JOINT_NAMES])   # contract order
         self.knees = np.array([self.index[f'knee_{s}'] for s in SIDES])
+        self._knee_index = [int(k) for k in self.knees]
         self._quadriceps = [MUSCLES.index(f'quadriceps_{s}') for s in SIDES]
         self.channel_index = [MUSCLES.index(n) if n != NO_MUSCLE else -1
                               for n in channel_muscles]
@@ -268,12 +268,11 @@ class Plant:
         else:
             self.soles.disable()
         self.cushion.reset(points.position[self._seat_x])
-        self.forces = self._zero_forces()
+        self._set_forces(self._zero_forces())
         self.min_sole_force_n = 0.0     # the most negative normal force any stage saw
         self.delivered = (np.zeros(NUM_CHANNELS), np.zeros(NUM_CHANNELS))
         self._last_stimulation = None
         self._cache = None
-        self._points_cache = None
 
     def _zero_forces(self) -> Forces:
         count = 2 * len(SEAT_POINTS)
@@ -377,7 +376,9 @@ class Plant:
         trunk_angle, trunk_rate = float(self.q[self.ip]), float(self.v[self.ip])
         # Voluntary support: reacts to knee flexion velocity over comfort (the faster knee),
         # after a lag.
-        flexion = max(0.0, float(np.max(self.v[self.knees])) - arm.comfort_velocity_rad_s)
+        left, right = self._knee_index
+        flexion = max(0.0, max(float(self.v[left]), float(self.v[right])) -
+                      arm.comfort_velocity_rad_s)
         target = min(arm.share_max, self.conditions.arm_share + arm.reaction_gain_s_rad *
                      self.conditions.arm_reaction_scale * flexion)
         self.arm_share += (target - self.arm_share) * (1.0 - math.exp(-dt / arm.reaction_time_s))
@@ -391,7 +392,9 @@ class Plant:
         # patient pulls the shoulders forward over the feet as the quadriceps take over (a
         # sit-to-stand needs the centre of mass over them before seat-off): from the moment
         # the quadriceps are driven while seated until standing, or until they let go.
-        drive = float(np.mean(self.muscles.activation[self._quadriceps]))
+        activation = self.muscles.activation
+        drive = 0.5 * (float(activation[self._quadriceps[0]]) +
+                       float(activation[self._quadriceps[1]]))
         if not self.rising and up < RISE_START_HEIGHT and drive > RISE_START_DRIVE:
             self.rising = True
         elif self.rising and (up > RISE_END_HEIGHT or drive < RISE_ABANDON_DRIVE):
@@ -464,8 +467,7 @@ class Plant:
                 (stage.F_ECCENTRIC_SLOPE, CURVE[2]),
                 (stage.F_RELEASE_TOLERANCE, contact.RELEASE_TOLERANCE_N),
                 (stage.F_LANDING_TOLERANCE, LANDING_TOLERANCE_M),
-                (stage.F_GROUND_FRICTION, env.ground_friction),
-                (stage.F_IMPLICIT, options.implicit_damping)):
+                (stage.F_GROUND_FRICTION, env.ground_friction)):
             floats[index] = value
         floats[[stage.F_SEAT_HEIGHT, stage.F_SEAT_FRONT, stage.F_SEAT_K, stage.F_SEAT_C,
                 stage.F_SEAT_FRICTION, stage.F_SHEAR_K, stage.F_SHEAR_C]] = cushion
@@ -484,15 +486,6 @@ class Plant:
         # Pinocchio's mass matrix (as its C-ordered transpose) and bias forces, views that crba
         # and nonLinearEffects update in place.
         self._mass, self._bias = self.data.M.T, self.data.nle
-
-    def _points(self, q: np.ndarray, v: np.ndarray):
-        """Return the contact points at (q, v), evaluated once per state (arrays by identity)."""
-        cached = self._points_cache
-        if cached is not None and cached[0] is q and cached[1] is v:
-            return cached[2]
-        points = self.chain.evaluate(q, v)
-        self._points_cache = (q, v, points)
-        return points
 
     def _stage(self, s: int, h: float) -> int:
         """Run RK4 stage ``s`` of a step of ``h`` from the state in x[2], x[3] (compiled)."""
@@ -559,37 +552,17 @@ class Plant:
                 break
         self.v = v_after
 
-    def damping_rate(self) -> float:
-        """
-        Return the fastest damping rate of the motion (1/s) at the present state.
-
-        The largest eigenvalue of (constrained inverse inertia) x (viscous slopes of the
-        muscles, the joints' damping and the range ends' Hunt-Crossley damping).
-        """
-        q, v = self.q, self.v
-        slopes = np.zeros(self.nv)
-        if self.options.muscles:
-            np.add.at(slopes, self.muscles.angle_index, self.muscles.damping(q, v))
-        if self.options.passive or self.options.damping:
-            stage.passive_slopes(q, self.joints, self._p_table, self._stop_damping, slopes)
-        pin.crba(self.model, self.data, q)
-        jac = self._points(q, v).jacobian
-        return stage.largest_damping_rate(self._mass, jac, self.soles.rows(), slopes,
-                                          self._rate_guess)
-
-    def _stiff_engaged(self) -> bool:
-        """Return whether the seat, a deep range end or a lifted foot needs the fine step."""
-        # A foot that rocks or swings moves its own small inertia against the ankle's damping.
-        if self.options.ground and not self.soles.touching.all():
-            return True
-        angle = self.q[self.joints]
-        if np.any(self._slope * (self._low - angle) > STIFF_STOP_X) or \
-                np.any(self._slope * (angle - self._high) > STIFF_STOP_X):
-            return True
-        if not self.options.seat:
-            return False
-        pos = self._points(self.q, self.v).position
-        return self.cushion.engaged(pos[self._seat_x], pos[self._seat_z], STIFF_MARGIN_M)
+    def _period_steps(self, chunk: float) -> int:
+        """Return the RK4 steps for the coming period (stage.period_steps: stiffness, damping)."""
+        chain, muscles = self.chain, self.muscles
+        pin.crba(self.model, self.data, self.q)
+        return stage.period_steps(self.q, self.v, self._mass, self._ints, self._floats,
+                                  self.soles.rows(), self.soles.touching, chain.angles,
+                                  chain.a_sin, chain.a_cos, chain.fixed, chain.carrier,
+                                  muscles.angle_index, muscles.torque_table(), self.joints,
+                                  self._p_table, self._rate_guess, self._pvd, self._jac, chunk,
+                                  self.options.dt_s, self.options.free_dt_s, STIFF_STOP_X,
+                                  STIFF_MARGIN_M, RK4_DAMPING_LIMIT)
 
     def _rk4(self, h: float) -> int:
         """One classical RK4 step from (q, v); return the compiled stage's end status."""
@@ -627,15 +600,11 @@ class Plant:
 
     def advance(self, duration_s: float) -> None:
         """Integrate ``duration_s`` with the present stimulation (in control-period chunks)."""
-        dt = self.options.dt_s
         remaining = duration_s
         while remaining > 1e-12:
             chunk = min(CONTROL_CHUNK_S, remaining)
             self._update_slow(chunk)
-            step = dt if self._stiff_engaged() else max(dt, self.options.free_dt_s)
-            steps = max(1, int(round(chunk / step)))
-            if not self.options.implicit_damping:
-                steps = max(steps, math.ceil(chunk * self.damping_rate() / RK4_DAMPING_LIMIT))
+            steps = self._period_steps(chunk)
             h = chunk / steps
             for index in range(steps):
                 self._rk4_step(h)
@@ -649,11 +618,16 @@ class Plant:
         """Keep the external forces at the last step's start (its stage 0)."""
         out = self._out
         soles = len(self._sole_x)
-        self.forces = Forces(out[stage.O_NORMAL:stage.O_NORMAL + soles].copy(),
-                             out[stage.O_HORIZONTAL:stage.O_HORIZONTAL + soles // 2].copy(),
-                             out[stage.O_SEAT_X:stage.O_SEAT_X + 4].copy(),
-                             out[stage.O_SEAT_Z:stage.O_SEAT_Z + 4].copy(),
-                             (float(out[stage.O_TETHER]), float(out[stage.O_TETHER + 1])))
+        self._set_forces(Forces(
+            out[stage.O_NORMAL:stage.O_NORMAL + soles].copy(),
+            out[stage.O_HORIZONTAL:stage.O_HORIZONTAL + soles // 2].copy(),
+            out[stage.O_SEAT_X:stage.O_SEAT_X + 4].copy(),
+            out[stage.O_SEAT_Z:stage.O_SEAT_Z + 4].copy(),
+            (float(out[stage.O_TETHER]), float(out[stage.O_TETHER + 1]))))
+
+    def _set_forces(self, forces: Forces) -> None:
+        self.forces = forces
+        self._seat_total = (float(forces.seat_x.sum()), float(forces.seat_z.sum()))
 
     # --------------------------------------------------------------------------- outputs
     def current_forces(self) -> Forces:
@@ -668,7 +642,7 @@ class Plant:
     @property
     def seat_force(self) -> Tuple[float, float]:
         """Return the seat's total force on the body (x, z; N) at the last step's start."""
-        return float(np.sum(self.forces.seat_x)), float(np.sum(self.forces.seat_z))
+        return self._seat_total
 
     def seat_forces_per_side(self) -> np.ndarray:
         """Return the seat's vertical force under each thigh (N), left then right."""

@@ -33,8 +33,8 @@ INT_COUNT = 14
 (F_STOP_DAMPING, F_NECK_K, F_NECK_C, F_OBLIQUITY_K, F_OBLIQUITY_C, F_SEAT_HEIGHT, F_SEAT_FRONT,
  F_SEAT_K, F_SEAT_C, F_SEAT_FRICTION, F_SHEAR_K, F_SHEAR_C, F_HANDLE_X, F_HANDLE_Z, F_REACH,
  F_TRUNK, F_TETHER_K, F_TETHER_C, F_BAUMGARTE, F_HILL, F_ECCENTRIC_ASYMPTOTE, F_ECCENTRIC_SLOPE,
- F_RELEASE_TOLERANCE, F_LANDING_TOLERANCE, F_GROUND_FRICTION, F_IMPLICIT) = range(26)
-FLOAT_COUNT = 26
+ F_RELEASE_TOLERANCE, F_LANDING_TOLERANCE, F_GROUND_FRICTION) = range(25)
+FLOAT_COUNT = 25
 # Outputs (``out``): the seat's forces per point (x then z), the taut arms' force, the lowest
 # floor normal force at the step's start, the sole points' heights at the step's start, the
 # floor's normal force per sole point and horizontal force per foot at the step's start.
@@ -291,14 +291,13 @@ def backward_solve(low, b):
 
 
 @_jit
-def constrained_accelerations(mass_t, implicit, force, jac, rows, gamma, a, lam):
+def constrained_accelerations(mass_t, force, jac, rows, gamma, a, lam):
     """
     Solve M a = force + J^T lambda, J a = -gamma for a and lambda (J: the ``rows`` of jac).
 
     ``mass_t``: the transpose of the joint-space inertia (Pinocchio fills M's upper triangle;
     its Eigen storage is column-major, so the transpose is a C-ordered view whose lower
-    triangle is read); ``implicit``: added to M's diagonal (the semi-implicit damping, see
-    ``stage``); ``force``: tau minus the bias forces. The Schur complement J M^-1 J^T is
+    triangle is read); ``force``: tau minus the bias forces. The Schur complement J M^-1 J^T is
     factored by Cholesky, as Pinocchio's forwardDynamics does.
     """
     nv = mass_t.shape[0]
@@ -307,7 +306,6 @@ def constrained_accelerations(mass_t, implicit, force, jac, rows, gamma, a, lam)
     for i in range(nv):
         for j in range(i + 1):
             low[i, j] = mass_t[i, j]
-        low[i, i] += implicit[i]
     cholesky(low)
     z = force.copy()
     forward_solve(low, z)
@@ -408,26 +406,7 @@ def stage(s, h, x, acc, mass_t, bias, tau_slow, ints, floats, rows, target, slid
     force = np.empty(nv)
     for j in range(nv):
         force[j] = tau[j] - bias[j]
-    implicit = np.zeros(nv)
-    theta = floats[F_IMPLICIT]
-    if theta > 0.0:
-        # Semi-implicit damping: each coordinate's viscous slope D (muscles' torque-velocity,
-        # joint, stop, neck and obliquity damping) enters as M + theta h D.
-        slopes = np.zeros(nv)
-        if ints[I_MUSCLES]:
-            damping = np.empty(m_index.shape[0])
-            muscle_damping(q, v, m_index, m_table, floats[F_HILL],
-                           floats[F_ECCENTRIC_ASYMPTOTE], floats[F_ECCENTRIC_SLOPE], damping)
-            for i in range(m_index.shape[0]):
-                slopes[m_index[i]] += damping[i]
-        if ints[I_PASSIVE]:
-            passive_slopes(q, joints, p_table, floats[F_STOP_DAMPING], slopes)
-            slopes[ints[I_NECK]] += floats[F_NECK_C]
-            slopes[ints[I_CAR0]] += floats[F_OBLIQUITY_C]
-            slopes[ints[I_CAR1]] += floats[F_OBLIQUITY_C]
-        for j in range(nv):
-            implicit[j] = theta * h * slopes[j]
-    constrained_accelerations(mass_t, implicit, force, jac, rows, gamma, a, lam[:k])
+    constrained_accelerations(mass_t, force, jac, rows, gamma, a, lam[:k])
     status = PROCEED
     q0 = x[0]
     v0 = x[1]
@@ -575,3 +554,50 @@ def largest_damping_rate(mass_t, jac, rows, slopes, guess):
         value = estimate
     guess[:] = vector
     return value
+
+
+@_jit
+def period_steps(q, v, mass_t, ints, floats, rows, touching, angles, a_sin, a_cos, fixed,
+                 carrier, m_index, m_table, joints, p_table, guess, pvd, jac, chunk, fine,
+                 coarse, stiff_stop, stiff_margin, damping_limit):
+    """
+    Return the RK4 steps for the coming control period of ``chunk`` seconds.
+
+    The fine step while a foot is lifted (its small inertia against the ankle's damping), a
+    range end is deep (``stiff_stop`` slopes in) or a seat point is within ``stiff_margin`` of
+    the cushion; the coarse step otherwise; and at least as many steps that h times the
+    fastest damping rate stays below ``damping_limit`` (RK4 is stable on the negative real
+    axis up to 2.78).
+    """
+    count = ints[I_POINTS]
+    soles = ints[I_SOLES]
+    chain_points(q, v, angles, a_sin, a_cos, fixed, carrier, count, ints[I_IX], ints[I_IZ],
+                 ints[I_IP], pvd, jac)
+    stiff = False
+    if ints[I_GROUND]:
+        for p in range(soles):
+            if not touching[p]:
+                stiff = True
+    for i in range(joints.shape[0]):
+        angle = q[joints[i]]
+        if p_table[4, i] * (p_table[0, i] - angle) > stiff_stop or \
+                p_table[4, i] * (angle - p_table[1, i]) > stiff_stop:
+            stiff = True
+    if ints[I_SEAT]:
+        for p in range(soles, count):
+            if pvd[0, count + p] < floats[F_SEAT_HEIGHT] + stiff_margin and \
+                    pvd[0, p] < floats[F_SEAT_FRONT] + stiff_margin:
+                stiff = True
+    step = fine if stiff else max(fine, coarse)
+    steps = max(1, int(math.floor(chunk / step + 0.5)))
+    slopes = np.zeros(q.shape[0])
+    if ints[I_MUSCLES]:
+        damping = np.empty(m_index.shape[0])
+        muscle_damping(q, v, m_index, m_table, floats[F_HILL], floats[F_ECCENTRIC_ASYMPTOTE],
+                       floats[F_ECCENTRIC_SLOPE], damping)
+        for i in range(m_index.shape[0]):
+            slopes[m_index[i]] += damping[i]
+    if ints[I_PASSIVE]:
+        passive_slopes(q, joints, p_table, floats[F_STOP_DAMPING], slopes)
+    rate = largest_damping_rate(mass_t, jac, rows, slopes, guess)
+    return max(steps, int(math.ceil(chunk * rate / damping_limit)))
