@@ -9,6 +9,7 @@ and the experiment's table is built from those same per-trial velocities.
 import math
 
 from fes_bringup import experiment
+from fes_bringup.sweeps import outcomes
 from fes_control.controllers.factory import default_parameter_file
 from fes_control.controllers.phases import BUCKLE1, BUCKLE2, SIT_DOWN, STANDING
 from fes_plant_sim import batch
@@ -27,7 +28,7 @@ def sit_down(strategy: str) -> batch.Trace:
 
 def test_same_patient_onzoff_below_onoff_below_open_loop() -> None:
     traces = {strategy: sit_down(strategy) for strategy in experiment.STRATEGIES}
-    end = {s: experiment.knee_end_velocity_deg_s(t) for s, t in traces.items()}
+    end = {s: outcomes.knee_end_velocity_deg_s(t) for s, t in traces.items()}
     assert all(math.isfinite(v) for v in end.values()), end
     assert end['onzoff'] < end['onoff'] < end['open_loop'], end
     for trace in traces.values():
@@ -47,7 +48,7 @@ def test_knee_end_velocity_is_the_velocity_of_the_first_sit_down_period() -> Non
     trace = sit_down('onzoff')
     index = trace.phase.index(SIT_DOWN)
     expected = trace.velocities['knee_left'][index] * 180.0 / math.pi
-    assert experiment.knee_end_velocity_deg_s(trace) == pytest.approx(expected)
+    assert outcomes.knee_end_velocity_deg_s(trace) == pytest.approx(expected)
 
 
 def test_report_has_mean_sd_and_rank_sum_of_the_trials() -> None:

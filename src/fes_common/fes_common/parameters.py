@@ -1,5 +1,6 @@
 """Parameter declaration with descriptors and ranges, so a bad YAML fails at start by name."""
 
+import difflib
 from typing import List, Optional, Sequence
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -75,3 +76,50 @@ def declare_string_list(node: Node, name: str, default: Sequence[str], descripti
     if length is not None and len(values) != length:
         raise ParameterError(name, f'expected {length} values, got {len(values)}')
     return values
+
+
+class UnknownParameterError(ParameterError):
+    """Overrides (a params file, ``-p``) that name parameters the node does not declare."""
+
+    def __init__(self, node_name: str, unknown: Sequence[str], declared: Sequence[str]) -> None:
+        hints = []
+        for name in unknown:
+            nearest = nearest_name(name, declared)
+            if nearest:
+                hints.append(f"'{name}' (did you mean '{nearest}'?)")
+            else:
+                hints.append(f"'{name}' (no declared name is like it; the nearest is "
+                             f"'{nearest_name(name, declared, cutoff=0.0)}')")
+        ValueError.__init__(
+            self, f"node '{node_name}' does not declare {', '.join(hints)}: a misspelt "
+            'parameter would otherwise be ignored and its default used (`ros2 param list` '
+            'lists the declared ones)')
+        self.name = unknown[0]
+        self.unknown = list(unknown)
+
+
+# How alike (difflib ratio) a declared name must be to be offered as the one meant.
+NEAREST_NAME_CUTOFF = 0.6
+
+
+def nearest_name(name: str, candidates: Sequence[str],
+                 cutoff: float = NEAREST_NAME_CUTOFF) -> str:
+    """Return the candidate most like ``name``, or '' when none is as alike as ``cutoff``."""
+    matches = difflib.get_close_matches(name, sorted(candidates), n=1, cutoff=cutoff)
+    return matches[0] if matches else ''
+
+
+def reject_undeclared_overrides(node: Node) -> None:
+    """
+    Raise UnknownParameterError if an override given to ``node`` names no declared parameter.
+
+    rclpy keeps every override it was given (params files, ``-p``), declared or not, and simply
+    ignores the rest: a misspelt safety limit would leave the node on its default. Call this once
+    the node has declared all its parameters (fes_common.node_main.run_node does).
+    """
+    # rclpy has no public accessor for the overrides a node was started with.
+    overrides = getattr(node, '_parameter_overrides')
+    unknown = sorted(name for name in overrides if not node.has_parameter(name))
+    if unknown:
+        declared = list(node.list_parameters([], 0).names)
+        raise UnknownParameterError(node.get_fully_qualified_name(), unknown, declared)

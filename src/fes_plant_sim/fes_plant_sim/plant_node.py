@@ -3,7 +3,7 @@ The ``plant`` node: the simulated patient between the emulated stimulator and th
 
 Subscribes ``stim/delivered`` (fes_msgs/StimulationPulses); publishes ``plant/raw/<board>``
 (fes_msgs/AcquisitionFrame: noisy, quantised counts per docs/contracts.md),
-``plant/truth/joint_states`` and ``plant/truth/handles/<side>``. Two modes:
+``plant/truth/joint_states``, ``plant/truth/body_pose`` and ``plant/truth/handles/<side>``. Two modes:
 
 * ``realtime``: a wall timer integrates one control period per tick;
 * ``lockstep``: the node owns ``/clock``. For each period it publishes ``/clock`` at the
@@ -76,7 +76,7 @@ class PlantNode(Node):
                                        'muscle per stimulation channel (or none)', length=8)
         # The batch's draw for trial 0 of this seed: conditions and the noise seed.
         conditions, noise_seed = batch.draw_trial(
-            profile, np.random.SeedSequence(seed).spawn(1)[0], vary)
+            profile, batch.trial_seed(seed, 0), vary)
         conditions = conditions or TrialConditions.nominal(profile)
         if share >= 0.0:
             conditions = replace(conditions, arm_share=share)
@@ -94,6 +94,8 @@ class PlantNode(Node):
                          for b in sensors.BOARDS}
         self.sequence = dict.fromkeys(sensors.BOARDS, 0)
         self.truth_pub = self.create_publisher(JointState, 'plant/truth/joint_states', SENSOR_QOS)
+        # Every coordinate of the model (pelvis position and pitch too): what a viewer draws.
+        self.pose_pub = self.create_publisher(JointState, 'plant/truth/body_pose', SENSOR_QOS)
         self.handle_pubs = {s: self.create_publisher(WrenchStamped, f'plant/truth/handles/{s}',
                                                      SENSOR_QOS) for s in SIDES}
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', 10) if lockstep else None
@@ -202,6 +204,10 @@ class PlantNode(Node):
         truth.position = [angles[n] for n in JOINT_NAMES]
         truth.velocity = [rates[n] for n in JOINT_NAMES]
         self.truth_pub.publish(truth)
+        pose = self.plant.body_pose()
+        body = JointState(name=list(pose), position=list(pose.values()))
+        body.header.stamp = stamp
+        self.pose_pub.publish(body)
         forces = self.plant.handle_forces()
         for index, side in enumerate(SIDES):
             wrench = WrenchStamped()
