@@ -492,19 +492,23 @@ class Plant:
         # and nonLinearEffects update in place.
         self._mass, self._bias = self.data.M.T, self.data.nle
 
-    def _stage(self, s: int, h: float) -> int:
+    def _stage_arguments(self) -> tuple:
+        """Return the compiled stage's arguments after (s, h), as they stand for this step."""
+        chain, muscles = self.chain, self.muscles
+        return (self._x, self._acc, self._mass, self._bias, self._tau_slow, self._ints,
+                self._floats, self.soles.rows(), self.soles.target, self.soles.slide_force,
+                self.soles.touching, self.cushion.anchor_x, chain.angles, chain.a_sin,
+                chain.a_cos, chain.fixed, chain.carrier, muscles.angle_index,
+                muscles.torque_table(), muscles.action, self.joints, self._p_table, self._pvd,
+                self._jac, self._tau, self._a, self._lam, self._out)
+
+    def _stage(self, s: int, h: float, arguments: Optional[tuple] = None) -> int:
         """Run RK4 stage ``s`` of a step of ``h`` from the state in x[2], x[3] (compiled)."""
         self.evaluations += 1
-        x, chain, muscles = self._x, self.chain, self.muscles
+        x = self._x
         pin.crba(self.model, self.data, x[2])
         pin.nonLinearEffects(self.model, self.data, x[2], x[3])
-        return stage.stage(s, h, x, self._acc, self._mass, self._bias, self._tau_slow,
-                           self._ints, self._floats, self.soles.rows(), self.soles.target,
-                           self.soles.slide_force, self.soles.touching, self.cushion.anchor_x,
-                           chain.angles, chain.a_sin, chain.a_cos, chain.fixed, chain.carrier,
-                           muscles.angle_index, muscles.torque_table(), muscles.action,
-                           self.joints, self._p_table, self._pvd, self._jac, self._tau, self._a,
-                           self._lam, self._out)
+        return stage.stage(s, h, *(arguments or self._stage_arguments()))
 
     def _first_stage(self, h: float) -> int:
         """Evaluate stage 0 at (x[0], x[1]) under the present contact set."""
@@ -573,9 +577,11 @@ class Plant:
         """One classical RK4 step from (q, v); return the compiled stage's end status."""
         self._x[0], self._x[1] = self.q, self.v
         self._start_step(h)
-        for s in (1, 2):
-            self._stage(s, h)
-        status = self._stage(3, h)
+        # The contact set is fixed from here to the step's end.
+        arguments = self._stage_arguments()
+        self._stage(1, h, arguments)
+        self._stage(2, h, arguments)
+        status = self._stage(3, h, arguments)
         self.q, self.v = self._x[2].copy(), self._x[3].copy()
         return status
 

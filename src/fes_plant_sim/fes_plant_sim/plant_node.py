@@ -3,7 +3,8 @@ The ``plant`` node: the simulated patient between the emulated stimulator and th
 
 Subscribes ``stim/delivered`` (fes_msgs/StimulationPulses); publishes ``plant/raw/<board>``
 (fes_msgs/AcquisitionFrame: noisy, quantised counts per docs/contracts.md),
-``plant/truth/joint_states``, ``plant/truth/body_pose`` and ``plant/truth/handles/<side>``. Two modes:
+``plant/truth/joint_states``, ``plant/truth/body_pose`` and ``plant/truth/handles/<side>``.
+Two modes:
 
 * ``realtime``: a wall timer integrates one control period per tick;
 * ``lockstep``: the node owns ``/clock``. For each period it publishes ``/clock`` at the
