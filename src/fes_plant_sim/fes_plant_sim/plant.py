@@ -59,6 +59,17 @@ STANDING_TRUNK_LEAN_RAD = 0.03  # chosen: reference trunk lean of the arms when 
 # the quadriceps let go.
 RISE_START_HEIGHT, RISE_START_DRIVE = 0.2, 0.3
 RISE_END_HEIGHT, RISE_ABANDON_DRIVE = 0.9, 0.1
+# Lowering onto the seat after standing, the trunk flexes forward over hips that travel back
+# over the seat (the stand-to-sit pattern of able-bodied people, whose trunk flexion peaks
+# at 30-45 deg half-way down; e.g. Kralj et al. 1990). Chosen: 35 deg half-way down from nine
+# tenths of the standing hip height (above it the standing references hold).
+LOWERING_TRUNK_LEAN_RAD = math.radians(35.0)
+HIP_HOLD_HEIGHT = 0.5           # chosen: below half height the arms hold the hips' place
+# Chosen: a push-up repositions hips that landed more than 3 cm short, to within 1 cm.
+REPOSITION_START_M, REPOSITION_END_M = 0.03, 0.01
+REPOSITION_SPEED_M_S = 0.2      # chosen: the hips slide back at about 20 cm/s
+REPOSITION_DELAY_S = 1.0        # chosen: the patient settles on the seat first
+PUSH_UP_LIFT_M = 0.02           # chosen: a push-up lifts the hips 2-4 cm off the seat
 # The fine step is used when a range end is this deep (e^2: ~7 times its end moment) or a
 # seat contact point is within the margin of the cushion (a coarse step moves about 1 cm).
 STIFF_STOP_X = 2.0
@@ -189,7 +200,9 @@ class Plant:
         self.reach_m = seg.upper_arm_m + seg.forearm_m
         self.seated_hip_z = env.seat_height_m + SEAT_TISSUE_M
         self.standing_hip_z = seg.ankle_height_m + seg.shank_m + seg.thigh_m
-        self.seated_shoulder_x = -seg.thigh_m + seg.trunk_m * math.sin(SEATED_TRUNK_LEAN_RAD)
+        self.seated_hip_x = -seg.thigh_m
+        self._weight = profile.mass_kg * GRAVITY
+        self.seated_shoulder_x = self.seated_hip_x + seg.trunk_m * math.sin(SEATED_TRUNK_LEAN_RAD)
         # Passive moments of the six leg joints (contract order), vectorised.
         damp = 1.0 if options.damping else 0.0
         specs = [profile.passive[name.split('_')[0]] for name in JOINT_NAMES]
@@ -259,6 +272,9 @@ class Plant:
         self.spasm = [0.0, 0.0]
         self.arm_share = self.conditions.arm_share
         self.rising = False
+        self.stood = False       # stood up since the last rise began (lowering follows)
+        self.repositioning = False
+        self.landed_s = 0.0      # how long the hips have been on the seat since standing
         self.arm_force = (0.0, 0.0)
         self.arm_moment = 0.0
         self._tau_slow = np.zeros(self.nv)
@@ -374,41 +390,92 @@ class Plant:
         return (float(q[self.ix]) + rx, float(q[self.iz]) + rz, float(v[self.ix]) + rate * rz,
                 float(v[self.iz]) - rate * rx, rx, rz)
 
+    def _update_intent(self, dt: float, up: float, drive: float, forward: float) -> None:
+        """
+        Update what the patient is doing with the arms: rising, lowering, repositioning.
+
+        ``up``: the hips' height between seated (0) and standing (1); ``drive``: the mean
+        quadriceps activation; ``forward``: how far the hips are forward of their seated place.
+        To rise, the patient leans over the feet from the moment the quadriceps are driven
+        while seated, until standing or until they let go. Having stood, the patient lowers;
+        settled on the seat with the hips short of their seated place, the patient repositions
+        with a push-up (the arms take the weight off the seat and the hips slide back, as
+        seated wheelchair users do), and sits back down on that place.
+        """
+        if not self.rising and up < RISE_START_HEIGHT and drive > RISE_START_DRIVE:
+            self.rising, self.stood, self.repositioning = True, False, False
+        elif self.rising and (up > RISE_END_HEIGHT or drive < RISE_ABANDON_DRIVE):
+            self.rising = False
+        if up > RISE_END_HEIGHT:
+            self.stood = True
+        seat_z = self._seat_total[1]
+        landed = self.stood and not self.rising and up < RISE_START_HEIGHT and seat_z > 0.0
+        self.landed_s = self.landed_s + dt if landed else 0.0
+        if landed and self.landed_s >= REPOSITION_DELAY_S:
+            if forward > REPOSITION_START_M:
+                self.repositioning = True
+            elif not self.repositioning:
+                self.stood = False
+        if self.repositioning and forward <= REPOSITION_END_M and \
+                seat_z > 0.5 * (1.0 - self.conditions.arm_share) * self._weight:
+            self.repositioning, self.stood = False, False
+
     def _arm_forces(self, dt: float, tau: np.ndarray) -> None:
         arm = self.profile.arm_effort
         sx, sz, vx, _, rx, rz = self._shoulder(self.q, self.v)
-        hip_z = float(self.q[self.iz])
+        hip_x, hip_z, hip_vx = float(self.q[self.ix]), float(self.q[self.iz]), \
+            float(self.v[self.ix])
         trunk_angle, trunk_rate = float(self.q[self.ip]), float(self.v[self.ip])
-        # Voluntary support: reacts to knee flexion velocity over comfort (the faster knee),
-        # after a lag.
-        left, right = self._knee_index
-        flexion = max(0.0, max(float(self.v[left]), float(self.v[right])) -
-                      arm.comfort_velocity_rad_s)
-        target = min(arm.share_max, self.conditions.arm_share + arm.reaction_gain_s_rad *
-                     self.conditions.arm_reaction_scale * flexion)
-        self.arm_share += (target - self.arm_share) * (1.0 - math.exp(-dt / arm.reaction_time_s))
-        distance = math.hypot(sx - self.handle[0], sz - self.handle[1])
-        reach = min(1.0, max(0.0, (self.reach_m - distance) / ARM_REACH_MARGIN_M + 1.0))
-        fz = self.profile.mass_kg * GRAVITY * self.arm_share * reach
         up = min(1.0, max(0.0, (hip_z - self.seated_hip_z) /
                           (self.standing_hip_z - self.seated_hip_z)))
-        # Off the seat the arms bring the shoulders over the ankles (x = 0); seated they hold
-        # them where the seated posture puts them, blended by the hip's height. To rise, the
-        # patient pulls the shoulders forward over the feet as the quadriceps take over (a
-        # sit-to-stand needs the centre of mass over them before seat-off): from the moment
-        # the quadriceps are driven while seated until standing, or until they let go.
         activation = self.muscles.activation
         drive = 0.5 * (float(activation[self._quadriceps[0]]) +
                        float(activation[self._quadriceps[1]]))
-        if not self.rising and up < RISE_START_HEIGHT and drive > RISE_START_DRIVE:
-            self.rising = True
-        elif self.rising and (up > RISE_END_HEIGHT or drive < RISE_ABANDON_DRIVE):
-            self.rising = False
-        lean = max(up, min(1.0, drive)) if self.rising else up
-        x_ref = (1.0 - lean) * self.seated_shoulder_x
-        fx = -arm.horizontal_stiffness_n_m * (sx - x_ref) - arm.horizontal_damping_n_s_m * vx
-        fx = reach * max(-arm.horizontal_max_n, min(arm.horizontal_max_n, fx))
+        forward = hip_x - self.seated_hip_x
+        self._update_intent(dt, up, drive, forward)
+        lifting = self.repositioning and forward > REPOSITION_END_M
+        # Voluntary support: reacts to knee flexion velocity over comfort (the faster knee),
+        # after a lag; in a push-up, all the arms can until the hips are just off the seat.
+        left, right = self._knee_index
+        flexion = max(0.0, max(float(self.v[left]), float(self.v[right])) -
+                      arm.comfort_velocity_rad_s)
+        lift = min(1.0, max(0.0, (self.seated_hip_z + 2.0 * PUSH_UP_LIFT_M - hip_z) /
+                            PUSH_UP_LIFT_M))
+        target = arm.share_max * lift if lifting else min(
+            arm.share_max, self.conditions.arm_share + arm.reaction_gain_s_rad *
+            self.conditions.arm_reaction_scale * flexion)
+        self.arm_share += (target - self.arm_share) * (1.0 - math.exp(-dt / arm.reaction_time_s))
+        distance = math.hypot(sx - self.handle[0], sz - self.handle[1])
+        reach = min(1.0, max(0.0, (self.reach_m - distance) / ARM_REACH_MARGIN_M + 1.0))
+        fz = self._weight * self.arm_share * reach
+        # Horizontally: the arms hold the shoulders over the ankles (x = 0) standing and where
+        # the seated posture puts them seated, blended by the hip's height; rising, the
+        # shoulders go forward over the feet (a sit-to-stand needs the centre of mass over them
+        # before seat-off); lowering, the arms aim the hips at their seated place (blended in
+        # below nine tenths of the standing height, alone below half of it); a push-up moves
+        # the hips back at a voluntary speed, slowing into place. The trunk: upright standing,
+        # leaning slightly seated, leaning forward over the hips while lowering and over the
+        # hands in a push-up (the handles are in front).
         lean_ref = (1.0 - up) * SEATED_TRUNK_LEAN_RAD + up * STANDING_TRUNK_LEAN_RAD
+        if self.repositioning:
+            speed = REPOSITION_SPEED_M_S * min(1.0, max(-1.0, forward / REPOSITION_START_M))
+            error, rate = 0.0, hip_vx + speed
+            lean_ref = LOWERING_TRUNK_LEAN_RAD
+        elif self.rising:
+            lean = max(up, min(1.0, drive))
+            error, rate = sx - (1.0 - lean) * self.seated_shoulder_x, vx
+        else:
+            error, rate = sx - (1.0 - up) * self.seated_shoulder_x, vx
+            if self.stood and self.landed_s == 0.0:
+                # Lowering, until the seat takes the weight.
+                low = min(1.0, max(0.0, (RISE_END_HEIGHT - up) / (RISE_END_HEIGHT -
+                                                                  HIP_HOLD_HEIGHT)))
+                error += low * ((hip_x - (1.0 - up) * self.seated_hip_x) - error)
+                rate += low * (hip_vx - rate)
+                down = min(1.0, up / RISE_END_HEIGHT)
+                lean_ref += (LOWERING_TRUNK_LEAN_RAD - lean_ref) * 4.0 * down * (1.0 - down)
+        fx = -arm.horizontal_stiffness_n_m * error - arm.horizontal_damping_n_s_m * rate
+        fx = reach * max(-arm.horizontal_max_n, min(arm.horizontal_max_n, fx))
         moment = -arm.trunk_stiffness_nm_rad * (trunk_angle - lean_ref) - \
             arm.trunk_damping_nm_s_rad * trunk_rate
         self.arm_moment = reach * max(-arm.trunk_max_nm, min(arm.trunk_max_nm, moment))

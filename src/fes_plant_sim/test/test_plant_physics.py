@@ -129,7 +129,8 @@ def test_released_from_standing_the_feet_lift_rather_than_pull_and_it_sits(p1) -
     plant = pl.Plant(p1, conditions=pl.TrialConditions(arm_share=0.3))
     plant.reset('standing')
     lowest = math.inf
-    for _ in range(300):
+    # It lands in about 1.5 s, settles and pushes its hips back into their seated place.
+    for _ in range(600):
         plant.advance(0.01)
         lowest = min(lowest, float(np.min(plant.forces.sole_normal)))
     # Never a pulling floor force, at any integration stage either.
