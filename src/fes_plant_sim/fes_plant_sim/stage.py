@@ -291,6 +291,18 @@ def backward_solve(low, b):
 
 
 @_jit
+def mass_factor(mass_t):
+    """Return the Cholesky factor (lower triangle) of the inertia whose transpose is given."""
+    nv = mass_t.shape[0]
+    low = np.empty((nv, nv))
+    for i in range(nv):
+        for j in range(i + 1):
+            low[i, j] = mass_t[i, j]
+    cholesky(low)
+    return low
+
+
+@_jit
 def constrained_accelerations(mass_t, force, jac, rows, gamma, a, lam):
     """
     Solve M a = force + J^T lambda, J a = -gamma for a and lambda (J: the ``rows`` of jac).
@@ -302,11 +314,7 @@ def constrained_accelerations(mass_t, force, jac, rows, gamma, a, lam):
     """
     nv = mass_t.shape[0]
     k = rows.shape[0]
-    low = np.empty((nv, nv))
-    for i in range(nv):
-        for j in range(i + 1):
-            low[i, j] = mass_t[i, j]
-    cholesky(low)
+    low = mass_factor(mass_t)
     z = force.copy()
     forward_solve(low, z)
     y = np.empty((k, nv))           # rows of (L^-1 J^T)^T
@@ -496,11 +504,7 @@ def largest_damping_rate(mass_t, jac, rows, slopes, guess):
     """
     nv = mass_t.shape[0]
     k = rows.shape[0]
-    low = np.empty((nv, nv))
-    for i in range(nv):
-        for j in range(i + 1):
-            low[i, j] = mass_t[i, j]
-    cholesky(low)
+    low = mass_factor(mass_t)
     inverse = np.zeros((nv, nv))
     for c in range(nv):
         e = np.zeros(nv)
