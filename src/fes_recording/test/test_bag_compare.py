@@ -1,0 +1,65 @@
+"""bag_compare: two recordings are the same message by message, from a stamp on, or not."""
+
+import pathlib
+import struct
+
+from fes_recording import bag_compare
+from fes_recording.bag_writer import BagWriter
+
+QOS = {'history': 'keep_last', 'depth': 10, 'reliability': 'reliable',
+       'durability': 'volatile', 'deadline_ns': 9223372036854775807,
+       'lifespan_ns': 9223372036854775807, 'liveliness': 'automatic',
+       'liveliness_lease_duration_ns': 0, 'avoid_ros_namespace_conventions': False}
+HEADER_SCHEMA = 'std_msgs/Header header\nfloat64 value\n'
+
+
+def stamped(sec: int, nanosec: int, value: float) -> bytes:
+    """CDR of a message that is a Header (empty frame_id) and a float64."""
+    return (b'\x00\x01\x00\x00' + struct.pack('<iI', sec, nanosec) + struct.pack('<I', 1) +
+            b'\0' + b'\0' * 3 + struct.pack('<d', value))
+
+
+def write(path: pathlib.Path, values: list, log_offset_ns: int = 0, first_ms: int = 0) -> str:
+    writer = BagWriter(str(path), chunk_size_bytes=1 << 16, chunk_interval_s=3600.0)
+    channel = writer.add_channel('/stim/command', 'test_msgs/msg/Stamped', HEADER_SCHEMA, [QOS])
+    for index, value in enumerate(values):
+        ms = first_ms + 10 * index
+        writer.write(channel, log_offset_ns + ms * 1_000_000,
+                     stamped(ms // 1000, (ms % 1000) * 1_000_000, value))
+    writer.close()
+    return str(path)
+
+
+def test_the_same_messages_are_identical_whatever_the_log_times(tmp_path) -> None:
+    values = [0.0, 1.0, 2.0, 3.0]
+    a = write(tmp_path / 'a.mcap', values)
+    b = write(tmp_path / 'b.mcap', values, log_offset_ns=10**18)
+    [result] = bag_compare.compare(a, b, ['/stim/command'])
+    assert result.identical and result.count_a == 4
+    assert bag_compare.main([a, b, '--topics', '/stim/command']) == 0
+
+
+def test_a_changed_value_is_found_at_its_message(tmp_path) -> None:
+    a = write(tmp_path / 'a.mcap', [0.0, 1.0, 2.0, 3.0])
+    b = write(tmp_path / 'b.mcap', [0.0, 1.0, 2.5, 3.0])
+    [result] = bag_compare.compare(a, b, ['/stim/command'])
+    assert not result.identical
+    assert result.first_difference == 2 and abs(result.stamp_a_s - 0.02) < 1e-9
+    assert bag_compare.main([a, b, '--topics', '/stim/command']) == 1
+
+
+def test_from_a_stamp_on_and_up_to_the_earlier_end(tmp_path) -> None:
+    # b began recording 20 ms later and ran 10 ms longer: from 0.02 s on, up to a's end, equal.
+    a = write(tmp_path / 'a.mcap', [0.0, 1.0, 2.0, 3.0])
+    b = write(tmp_path / 'b.mcap', [2.0, 3.0, 4.0], first_ms=20)
+    [result] = bag_compare.compare(a, b, ['/stim/command'], from_s=0.02)
+    assert result.identical and result.count_a == result.count_b == 2
+    [whole] = bag_compare.compare(a, b, ['/stim/command'])
+    assert not whole.identical
+
+
+def test_an_unreadable_file_is_exit_status_2(tmp_path) -> None:
+    bad = tmp_path / 'bad.mcap'
+    bad.write_bytes(b'not an mcap')
+    good = write(tmp_path / 'a.mcap', [0.0])
+    assert bag_compare.main([str(bad), good]) == 2
