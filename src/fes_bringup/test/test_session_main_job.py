@@ -94,8 +94,9 @@ def test_a_whole_session_of_the_graph(ros_domain_id: int, tmp_path: pathlib.Path
     buckle = report.phase_start('BUCKLE1')
     assert buckle - standing >= STAND_BEFORE_CTRL_C_S   # not before the Ctrl-C
     # The sit-down came with the Ctrl-C: the request is a service call in wall time, while the
-    # lockstep graph runs faster than real time, so allow a few control periods.
-    assert 0.0 <= buckle - ctrl_c.pressed_at_s < 0.3, (buckle, ctrl_c.pressed_at_s, output)
+    # lockstep graph runs up to about 10x faster than real time, so a 0.1 s wall delay is 1 s of
+    # simulated time; a sit-down that did not come with the Ctrl-C would start after the 600 s.
+    assert 0.0 <= buckle - ctrl_c.pressed_at_s < 2.0, (buckle, ctrl_c.pressed_at_s, output)
     for side in session_report.SIDES:
         end_velocity = report.knee_end_velocity_deg_s[side]
         assert end_velocity is not None and math.isfinite(end_velocity) and end_velocity > 0.0
