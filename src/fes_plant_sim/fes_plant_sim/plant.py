@@ -35,10 +35,10 @@ from typing import Dict, Optional, Sequence, Tuple
 
 from fes_common.contract import (DEFAULT_CHANNEL_MUSCLES, JOINT_NAMES, JOINTS, MUSCLES,
                                  NO_MUSCLE, NUM_CHANNELS, SIDES)
-from fes_plant_sim import contact
+from fes_plant_sim import contact, stage
 from fes_plant_sim.body import Body, build_body, HEEL_CONTACT_M, to_urdf
 from fes_plant_sim.chain import Chain
-from fes_plant_sim.muscles import MuscleSet
+from fes_plant_sim.muscles import CURVE, MuscleSet
 from fes_plant_sim.patient import Profile
 import numpy as np
 import pinocchio as pin
@@ -59,6 +59,17 @@ STANDING_TRUNK_LEAN_RAD = 0.03  # chosen: reference trunk lean of the arms when 
 # the quadriceps let go.
 RISE_START_HEIGHT, RISE_START_DRIVE = 0.2, 0.3
 RISE_END_HEIGHT, RISE_ABANDON_DRIVE = 0.9, 0.1
+# Lowering onto the seat after standing, the trunk flexes forward over hips that travel back
+# over the seat (the stand-to-sit pattern of able-bodied people, whose trunk flexion peaks
+# at 30-45 deg half-way down; e.g. Kralj et al. 1990). Chosen: 35 deg half-way down from nine
+# tenths of the standing hip height (above it the standing references hold).
+LOWERING_TRUNK_LEAN_RAD = math.radians(35.0)
+HIP_HOLD_HEIGHT = 0.5           # chosen: below half height the arms hold the hips' place
+# Chosen: a push-up repositions hips that landed more than 3 cm short, to within 1 cm.
+REPOSITION_START_M, REPOSITION_END_M = 0.03, 0.01
+REPOSITION_SPEED_M_S = 0.2      # chosen: the hips slide back at about 20 cm/s
+REPOSITION_DELAY_S = 1.0        # chosen: the patient settles on the seat first
+PUSH_UP_LIFT_M = 0.02           # chosen: a push-up lifts the hips 2-4 cm off the seat
 # The fine step is used when a range end is this deep (e^2: ~7 times its end moment) or a
 # seat contact point is within the margin of the cushion (a coarse step moves about 1 cm).
 STIFF_STOP_X = 2.0
@@ -71,7 +82,6 @@ LANDING_TOLERANCE_M = 2e-4      # a landing sinks at most this deep before its s
 # Chosen: Hunt-Crossley factor of the range-end moments, 3 (1 - e) / (2 v) for a restitution e
 # of about 0.4 when a joint reaches its end at 2 rad/s.
 STOP_DAMPING_S_RAD = 0.5
-EXP_KNEE = 4.0                  # passive moments grow linearly past e^4 (bounded stiffness)
 # Insole cell positions along the foot from the heel, m (docs/contracts.md).
 HEEL_CELL_M, FORE_CELL_M = 0.02, 0.165
 
@@ -118,16 +128,11 @@ class Forces:
     tether: Tuple[float, float]  # straight arms at the shoulder
 
 
-def _exp_linear(x: np.ndarray) -> np.ndarray:
-    """Return e^x, continued linearly past x = EXP_KNEE so the stiffness stays bounded."""
-    return np.exp(np.minimum(x, EXP_KNEE)) * (1.0 + np.maximum(x - EXP_KNEE, 0.0))
-
-
 def _exp_linear_integral(x: np.ndarray) -> np.ndarray:
-    """Return the integral of _exp_linear from -infinity to x (its potential energy)."""
-    d = np.maximum(x - EXP_KNEE, 0.0)
-    return np.where(x <= EXP_KNEE, np.exp(np.minimum(x, EXP_KNEE)),
-                    math.exp(EXP_KNEE) * (1.0 + d + 0.5 * d * d))
+    """Return the integral of stage.exp_linear from -infinity to x (its potential energy)."""
+    d = np.maximum(x - stage.EXP_KNEE, 0.0)
+    return np.where(x <= stage.EXP_KNEE, np.exp(np.minimum(x, stage.EXP_KNEE)),
+                    math.exp(stage.EXP_KNEE) * (1.0 + d + 0.5 * d * d))
 
 
 class Plant:
@@ -160,6 +165,7 @@ class Plant:
         self.carriers = np.array([self.index[f'obliquity_{s}'] for s in SIDES])
         self.joints = np.array([self.index[n] for n in JOINT_NAMES])   # contract order
         self.knees = np.array([self.index[f'knee_{s}'] for s in SIDES])
+        self._knee_index = [int(k) for k in self.knees]
         self._quadriceps = [MUSCLES.index(f'quadriceps_{s}') for s in SIDES]
         self.channel_index = [MUSCLES.index(n) if n != NO_MUSCLE else -1
                               for n in channel_muscles]
@@ -194,7 +200,9 @@ class Plant:
         self.reach_m = seg.upper_arm_m + seg.forearm_m
         self.seated_hip_z = env.seat_height_m + SEAT_TISSUE_M
         self.standing_hip_z = seg.ankle_height_m + seg.shank_m + seg.thigh_m
-        self.seated_shoulder_x = -seg.thigh_m + seg.trunk_m * math.sin(SEATED_TRUNK_LEAN_RAD)
+        self.seated_hip_x = -seg.thigh_m
+        self._weight = profile.mass_kg * GRAVITY
+        self.seated_shoulder_x = self.seated_hip_x + seg.trunk_m * math.sin(SEATED_TRUNK_LEAN_RAD)
         # Passive moments of the six leg joints (contract order), vectorised.
         damp = 1.0 if options.damping else 0.0
         specs = [profile.passive[name.split('_')[0]] for name in JOINT_NAMES]
@@ -204,6 +212,8 @@ class Plant:
         self._k_high = np.array([p.k_high_nm for p in specs])
         self._slope = np.array([p.slope_per_rad for p in specs])
         self._joint_damping = damp * np.array([p.damping_nm_s_rad for p in specs])
+        self._p_table = np.array([self._low, self._high, self._k_low, self._k_high, self._slope,
+                                  self._joint_damping])
         self._stop_damping = damp * STOP_DAMPING_S_RAD
         self._neck = (profile.neck_stiffness_nm_rad, damp * profile.neck_damping_nm_s_rad)
         width = body.hip_width_m
@@ -219,6 +229,7 @@ class Plant:
         self.cushion = contact.Cushion(env.seat_height_m, env.seat_front_m,
                                        env.seat_stiffness_n_m / len(SEAT_POINTS),
                                        env.seat_damping_s_m, 2 * len(SEAT_POINTS))
+        self._stage_parameters()
         self.reset('seated')
 
     # ----------------------------------------------------------------- state and postures
@@ -261,6 +272,9 @@ class Plant:
         self.spasm = [0.0, 0.0]
         self.arm_share = self.conditions.arm_share
         self.rising = False
+        self.stood = False       # stood up since the last rise began (lowering follows)
+        self.repositioning = False
+        self.landed_s = 0.0      # how long the hips have been on the seat since standing
         self.arm_force = (0.0, 0.0)
         self.arm_moment = 0.0
         self._tau_slow = np.zeros(self.nv)
@@ -270,12 +284,11 @@ class Plant:
         else:
             self.soles.disable()
         self.cushion.reset(points.position[self._seat_x])
-        self.forces = self._zero_forces()
+        self._set_forces(self._zero_forces())
         self.min_sole_force_n = 0.0     # the most negative normal force any stage saw
         self.delivered = (np.zeros(NUM_CHANNELS), np.zeros(NUM_CHANNELS))
         self._last_stimulation = None
         self._cache = None
-        self._points_cache = None
 
     def _zero_forces(self) -> Forces:
         count = 2 * len(SEAT_POINTS)
@@ -377,37 +390,92 @@ class Plant:
         return (float(q[self.ix]) + rx, float(q[self.iz]) + rz, float(v[self.ix]) + rate * rz,
                 float(v[self.iz]) - rate * rx, rx, rz)
 
+    def _update_intent(self, dt: float, up: float, drive: float, forward: float) -> None:
+        """
+        Update what the patient is doing with the arms: rising, lowering, repositioning.
+
+        ``up``: the hips' height between seated (0) and standing (1); ``drive``: the mean
+        quadriceps activation; ``forward``: how far the hips are forward of their seated place.
+        To rise, the patient leans over the feet from the moment the quadriceps are driven
+        while seated, until standing or until they let go. Having stood, the patient lowers;
+        settled on the seat with the hips short of their seated place, the patient repositions
+        with a push-up (the arms take the weight off the seat and the hips slide back, as
+        seated wheelchair users do), and sits back down on that place.
+        """
+        if not self.rising and up < RISE_START_HEIGHT and drive > RISE_START_DRIVE:
+            self.rising, self.stood, self.repositioning = True, False, False
+        elif self.rising and (up > RISE_END_HEIGHT or drive < RISE_ABANDON_DRIVE):
+            self.rising = False
+        if up > RISE_END_HEIGHT:
+            self.stood = True
+        seat_z = self._seat_total[1]
+        landed = self.stood and not self.rising and up < RISE_START_HEIGHT and seat_z > 0.0
+        self.landed_s = self.landed_s + dt if landed else 0.0
+        if landed and self.landed_s >= REPOSITION_DELAY_S:
+            if forward > REPOSITION_START_M:
+                self.repositioning = True
+            elif not self.repositioning:
+                self.stood = False
+        if self.repositioning and forward <= REPOSITION_END_M and \
+                seat_z > 0.5 * (1.0 - self.conditions.arm_share) * self._weight:
+            self.repositioning, self.stood = False, False
+
     def _arm_forces(self, dt: float, tau: np.ndarray) -> None:
         arm = self.profile.arm_effort
         sx, sz, vx, _, rx, rz = self._shoulder(self.q, self.v)
-        hip_z = float(self.q[self.iz])
+        hip_x, hip_z, hip_vx = float(self.q[self.ix]), float(self.q[self.iz]), \
+            float(self.v[self.ix])
         trunk_angle, trunk_rate = float(self.q[self.ip]), float(self.v[self.ip])
+        up = min(1.0, max(0.0, (hip_z - self.seated_hip_z) /
+                          (self.standing_hip_z - self.seated_hip_z)))
+        activation = self.muscles.activation
+        drive = 0.5 * (float(activation[self._quadriceps[0]]) +
+                       float(activation[self._quadriceps[1]]))
+        forward = hip_x - self.seated_hip_x
+        self._update_intent(dt, up, drive, forward)
+        lifting = self.repositioning and forward > REPOSITION_END_M
         # Voluntary support: reacts to knee flexion velocity over comfort (the faster knee),
-        # after a lag.
-        flexion = max(0.0, float(np.max(self.v[self.knees])) - arm.comfort_velocity_rad_s)
-        target = min(arm.share_max, self.conditions.arm_share + arm.reaction_gain_s_rad *
-                     self.conditions.arm_reaction_scale * flexion)
+        # after a lag; in a push-up, all the arms can until the hips are just off the seat.
+        left, right = self._knee_index
+        flexion = max(0.0, max(float(self.v[left]), float(self.v[right])) -
+                      arm.comfort_velocity_rad_s)
+        lift = min(1.0, max(0.0, (self.seated_hip_z + 2.0 * PUSH_UP_LIFT_M - hip_z) /
+                            PUSH_UP_LIFT_M))
+        target = arm.share_max * lift if lifting else min(
+            arm.share_max, self.conditions.arm_share + arm.reaction_gain_s_rad *
+            self.conditions.arm_reaction_scale * flexion)
         self.arm_share += (target - self.arm_share) * (1.0 - math.exp(-dt / arm.reaction_time_s))
         distance = math.hypot(sx - self.handle[0], sz - self.handle[1])
         reach = min(1.0, max(0.0, (self.reach_m - distance) / ARM_REACH_MARGIN_M + 1.0))
-        fz = self.profile.mass_kg * GRAVITY * self.arm_share * reach
-        up = min(1.0, max(0.0, (hip_z - self.seated_hip_z) /
-                          (self.standing_hip_z - self.seated_hip_z)))
-        # Off the seat the arms bring the shoulders over the ankles (x = 0); seated they hold
-        # them where the seated posture puts them, blended by the hip's height. To rise, the
-        # patient pulls the shoulders forward over the feet as the quadriceps take over (a
-        # sit-to-stand needs the centre of mass over them before seat-off): from the moment
-        # the quadriceps are driven while seated until standing, or until they let go.
-        drive = float(np.mean(self.muscles.activation[self._quadriceps]))
-        if not self.rising and up < RISE_START_HEIGHT and drive > RISE_START_DRIVE:
-            self.rising = True
-        elif self.rising and (up > RISE_END_HEIGHT or drive < RISE_ABANDON_DRIVE):
-            self.rising = False
-        lean = max(up, min(1.0, drive)) if self.rising else up
-        x_ref = (1.0 - lean) * self.seated_shoulder_x
-        fx = -arm.horizontal_stiffness_n_m * (sx - x_ref) - arm.horizontal_damping_n_s_m * vx
-        fx = reach * max(-arm.horizontal_max_n, min(arm.horizontal_max_n, fx))
+        fz = self._weight * self.arm_share * reach
+        # Horizontally: the arms hold the shoulders over the ankles (x = 0) standing and where
+        # the seated posture puts them seated, blended by the hip's height; rising, the
+        # shoulders go forward over the feet (a sit-to-stand needs the centre of mass over them
+        # before seat-off); lowering, the arms aim the hips at their seated place (blended in
+        # below nine tenths of the standing height, alone below half of it); a push-up moves
+        # the hips back at a voluntary speed, slowing into place. The trunk: upright standing,
+        # leaning slightly seated, leaning forward over the hips while lowering and over the
+        # hands in a push-up (the handles are in front).
         lean_ref = (1.0 - up) * SEATED_TRUNK_LEAN_RAD + up * STANDING_TRUNK_LEAN_RAD
+        if self.repositioning:
+            speed = REPOSITION_SPEED_M_S * min(1.0, max(-1.0, forward / REPOSITION_START_M))
+            error, rate = 0.0, hip_vx + speed
+            lean_ref = LOWERING_TRUNK_LEAN_RAD
+        elif self.rising:
+            lean = max(up, min(1.0, drive))
+            error, rate = sx - (1.0 - lean) * self.seated_shoulder_x, vx
+        else:
+            error, rate = sx - (1.0 - up) * self.seated_shoulder_x, vx
+            if self.stood and self.landed_s == 0.0:
+                # Lowering, until the seat takes the weight.
+                low = min(1.0, max(0.0, (RISE_END_HEIGHT - up) / (RISE_END_HEIGHT -
+                                                                  HIP_HOLD_HEIGHT)))
+                error += low * ((hip_x - (1.0 - up) * self.seated_hip_x) - error)
+                rate += low * (hip_vx - rate)
+                down = min(1.0, up / RISE_END_HEIGHT)
+                lean_ref += (LOWERING_TRUNK_LEAN_RAD - lean_ref) * 4.0 * down * (1.0 - down)
+        fx = -arm.horizontal_stiffness_n_m * error - arm.horizontal_damping_n_s_m * rate
+        fx = reach * max(-arm.horizontal_max_n, min(arm.horizontal_max_n, fx))
         moment = -arm.trunk_stiffness_nm_rad * (trunk_angle - lean_ref) - \
             arm.trunk_damping_nm_s_rad * trunk_rate
         self.arm_moment = reach * max(-arm.trunk_max_nm, min(arm.trunk_max_nm, moment))
@@ -419,24 +487,10 @@ class Plant:
 
     # --------------------------------------------------------------------- fast forces
     def _passive(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> None:
-        angle, rate = q[self.joints], v[self.joints]
-        hunt = self._stop_damping
-        # Hunt-Crossley style stop damping: the end-of-range moment grows with the rate of
-        # going further in (never pulls), so hitting a range end dissipates energy.
-        low = self._k_low * _exp_linear(self._slope * (self._low - angle)) * np.maximum(
-            0.0, 1.0 - hunt * rate)
-        high = self._k_high * _exp_linear(self._slope * (angle - self._high)) * np.maximum(
-            0.0, 1.0 + hunt * rate)
-        tau[self.joints] += low - high - self._joint_damping * rate
         stiffness, damping = self._neck
-        tau[self.ineck] -= stiffness * q[self.ineck] + damping * v[self.ineck]
-        # Obliquity: potential k/2 ((s_l - s_r) / w)^2 on the two hip joints' offsets.
         k, c = self._obliquity
-        spread = (q[self.carriers[0]] - q[self.carriers[1]],
-                  v[self.carriers[0]] - v[self.carriers[1]])
-        moment = k * spread[0] + c * spread[1]
-        tau[self.carriers[0]] -= moment
-        tau[self.carriers[1]] += moment
+        stage.passive_moments(q, v, self.joints, self._p_table, self._stop_damping, self.ineck,
+                              stiffness, damping, self.carriers[0], self.carriers[1], k, c, tau)
 
     def elastic_energy(self, q: Optional[np.ndarray] = None) -> float:
         """Return the potential energy (J) stored in the passive elastic moments."""
@@ -452,178 +506,183 @@ class Plant:
                      0.5 * self._obliquity[0] * spread ** 2)
 
     def _tether(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> Tuple[float, float]:
-        sx, sz, vx, vz, rx, rz = self._shoulder(q, v)
-        dx, dz = self.handle[0] - sx, self.handle[1] - sz
-        distance = math.hypot(dx, dz)
-        stretch = distance - self.reach_m
-        if stretch <= 0.0:
-            return 0.0, 0.0
-        ux, uz = dx / distance, dz / distance
-        opening = -(vx * ux + vz * uz)   # rate at which the shoulder moves away
-        pull = max(0.0, ARM_TETHER_STIFFNESS_N_M * stretch + ARM_TETHER_DAMPING_N_S_M * opening)
-        fx, fz = pull * ux, pull * uz
-        tau[self.ix] += fx
-        tau[self.iz] += fz
-        tau[self.ip] += rz * fx - rx * fz
-        return fx, fz
+        f = self._floats
+        return stage.tether(q, v, self.ix, self.iz, self.ip, f[stage.F_TRUNK],
+                            f[stage.F_HANDLE_X], f[stage.F_HANDLE_Z], f[stage.F_REACH],
+                            f[stage.F_TETHER_K], f[stage.F_TETHER_C], tau)
 
     # ------------------------------------------------------------------------ integration
-    def _points(self, q: np.ndarray, v: np.ndarray):
-        """Return the contact points at (q, v), evaluated once per state (arrays by identity)."""
-        cached = self._points_cache
-        if cached is not None and cached[0] is q and cached[1] is v:
-            return cached[2]
-        points = self.chain.evaluate(q, v)
-        self._points_cache = (q, v, points)
-        return points
+    def _stage_parameters(self) -> None:
+        """Pack the constants of the compiled stage (fes_plant_sim.stage) and its buffers."""
+        options, env = self.options, self.profile.environment
+        ints = np.zeros(stage.INT_COUNT, np.int64)
+        ints[[stage.I_IX, stage.I_IZ, stage.I_IP, stage.I_NECK]] = (self.ix, self.iz, self.ip,
+                                                                    self.ineck)
+        ints[[stage.I_CAR0, stage.I_CAR1]] = self.carriers
+        ints[stage.I_POINTS], ints[stage.I_SOLES] = self.chain.count, len(self._sole_x)
+        ints[stage.I_MUSCLES] = options.muscles
+        ints[stage.I_PASSIVE] = options.passive or options.damping
+        ints[stage.I_SEAT], ints[stage.I_ARMS] = options.seat, options.arms
+        ints[stage.I_GROUND] = options.ground
+        floats = np.zeros(stage.FLOAT_COUNT)
+        cushion = self.cushion.parameters()
+        for index, value in (
+                (stage.F_STOP_DAMPING, self._stop_damping), (stage.F_NECK_K, self._neck[0]),
+                (stage.F_NECK_C, self._neck[1]), (stage.F_OBLIQUITY_K, self._obliquity[0]),
+                (stage.F_OBLIQUITY_C, self._obliquity[1]),
+                (stage.F_HANDLE_X, self.handle[0]), (stage.F_HANDLE_Z, self.handle[1]),
+                (stage.F_REACH, self.reach_m), (stage.F_TRUNK, self.profile.segments.trunk_m),
+                (stage.F_TETHER_K, ARM_TETHER_STIFFNESS_N_M),
+                (stage.F_TETHER_C, ARM_TETHER_DAMPING_N_S_M),
+                (stage.F_BAUMGARTE, contact.BAUMGARTE_RATE_1_S),
+                (stage.F_HILL, CURVE[0]), (stage.F_ECCENTRIC_ASYMPTOTE, CURVE[1]),
+                (stage.F_ECCENTRIC_SLOPE, CURVE[2]),
+                (stage.F_RELEASE_TOLERANCE, contact.RELEASE_TOLERANCE_N),
+                (stage.F_LANDING_TOLERANCE, LANDING_TOLERANCE_M),
+                (stage.F_GROUND_FRICTION, env.ground_friction)):
+            floats[index] = value
+        floats[[stage.F_SEAT_HEIGHT, stage.F_SEAT_FRONT, stage.F_SEAT_K, stage.F_SEAT_C,
+                stage.F_SEAT_FRICTION, stage.F_SHEAR_K, stage.F_SHEAR_C]] = cushion
+        self._ints, self._floats = ints, floats
+        rows = self.chain.rows
+        # State rows q0, v0, then the stage's q and v; RK4 sums; work arrays; outputs.
+        self._x = np.zeros((4, self.nv))
+        self._acc = np.zeros((2, self.nv))
+        self._pvd = np.zeros((3, rows))
+        self._jac = np.zeros((rows, self.nv))
+        self._tau = np.zeros(self.nv)
+        self._a = np.zeros(self.nv)
+        self._lam = np.zeros(rows)
+        self._out = np.zeros(stage.OUT_COUNT)
+        self._rate_guess = np.ones(self.nv)
+        # Pinocchio's mass matrix (as its C-ordered transpose) and bias forces, views that crba
+        # and nonLinearEffects update in place.
+        self._mass, self._bias = self.data.M.T, self.data.nle
+
+    def _stage_arguments(self) -> tuple:
+        """Return the compiled stage's arguments after (s, h), as they stand for this step."""
+        chain, muscles = self.chain, self.muscles
+        return (self._x, self._acc, self._mass, self._bias, self._tau_slow, self._ints,
+                self._floats, self.soles.rows(), self.soles.target, self.soles.slide_force,
+                self.soles.touching, self.cushion.anchor_x, chain.angles, chain.a_sin,
+                chain.a_cos, chain.fixed, chain.carrier, muscles.angle_index,
+                muscles.torque_table(), muscles.action, self.joints, self._p_table, self._pvd,
+                self._jac, self._tau, self._a, self._lam, self._out)
+
+    def _stage(self, s: int, h: float, arguments: Optional[tuple] = None) -> int:
+        """Run RK4 stage ``s`` of a step of ``h`` from the state in x[2], x[3] (compiled)."""
+        self.evaluations += 1
+        x = self._x
+        pin.crba(self.model, self.data, x[2])
+        pin.nonLinearEffects(self.model, self.data, x[2], x[3])
+        return stage.stage(s, h, *(arguments or self._stage_arguments()))
+
+    def _first_stage(self, h: float) -> int:
+        """Evaluate stage 0 at (x[0], x[1]) under the present contact set."""
+        x = self._x
+        x[2] = x[0]
+        x[3] = x[1]
+        self._ints[stage.I_SLIDING] = self.soles.sliding.any()
+        return self._stage(0, h)
 
     def _evaluate(self, q: np.ndarray, v: np.ndarray) -> Tuple[np.ndarray, tuple]:
-        """Return the accelerations at (q, v) under the present contact set and held forces."""
-        self.evaluations += 1
-        tau = self._tau_slow.copy()
-        if self.options.passive or self.options.damping:
-            self._passive(q, v, tau)
-        if self.options.muscles:
-            # At every stage: the eccentric torque-velocity slope is a stiff damper.
-            tau += self.muscles.joint_torques(q, v)
-        points = self._points(q, v)
-        pos, vel = points.position, points.velocity
-        seat = None
-        if self.options.seat:
-            fx, fz = self.cushion.forces(pos[self._seat_x], pos[self._seat_z],
-                                         vel[self._seat_x], vel[self._seat_z])
-            tau += points.jacobian[self._seat_rows].T @ np.concatenate((fx, fz))
-            seat = (fx, fz)
-        tether = self._tether(q, v, tau) if self.options.arms else (0.0, 0.0)
-        if self.soles.sliding.any():
-            tau += points.jacobian[self._sole_x].T @ self.soles.slide_force
-        rows = self.soles.rows()
-        jac = points.jacobian[rows]
-        # Pinocchio's drift of each row: J a = -gamma, with Baumgarte's terms for the error
-        # (the last row is the obliquity constraint, whose position is q_left + q_right).
-        w = contact.BAUMGARTE_RATE_1_S
-        pos[-1] = q[self.carriers].sum()
-        gamma = (points.drift + 2.0 * w * vel + w * w * (pos - self.soles.target))[rows]
-        # A copy: Pinocchio returns its data.ddq, which the next stage overwrites.
-        a = pin.forwardDynamics(self.model, self.data, q, v, tau, jac, gamma, 0.0).copy()
-        return a, (self.data.lambda_c.copy(), points, seat, tether)
+        """Return the accelerations at (q, v) and (constraint forces, points, seat, arm pull)."""
+        self._x[0], self._x[1] = q, v
+        self._first_stage(0.0)
+        k = len(self.soles.rows())
+        out = self._out
+        seat = (out[stage.O_SEAT_X:stage.O_SEAT_X + 4].copy(),
+                out[stage.O_SEAT_Z:stage.O_SEAT_Z + 4].copy())
+        return self._a.copy(), (self._lam[:k].copy(), self.chain.evaluate(q, v), seat,
+                                (out[stage.O_TETHER], out[stage.O_TETHER + 1]))
 
-    def _start_step(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Settle the contact set at a step's start (lift-offs, slips); return the first stage."""
+    def _start_step(self, h: float) -> None:
+        """Settle the contact set at a step's start (lift-offs, slips) and run stage 0."""
+        status = self._first_stage(h)
         for _ in range(8):
-            a, extra = self._evaluate(q, v)
-            x = extra[1].position[self._sole_x]
-            if not self.options.ground or not self.soles.release(extra[0], x):
+            if status != stage.RELEASE:
                 break
-        if self.soles.sliding.any() and self.soles.hold_slides(
-                extra[0], x, extra[1].velocity[self._sole_x]) or self.soles.sliding.any():
-            a, extra = self._evaluate(q, v)
-        lam, _, seat, tether = extra
-        sole = self.soles.forces(lam)
-        self.min_sole_force_n = min(self.min_sole_force_n, float(np.min(sole.normal)))
-        self._stage = (sole, seat, tether)
-        return a
+            # A point pulls or a foot leaves its friction cone: the soles decide which.
+            x = self._pvd[0, self._sole_x].copy()
+            if not self.soles.release(self._lam[:len(self.soles.rows())].copy(), x):
+                break
+            status = self._first_stage(h)
+        if self.soles.sliding.any():
+            lam = self._lam[:len(self.soles.rows())].copy()
+            x, vx = self._pvd[0, self._sole_x].copy(), self._pvd[1, self._sole_x].copy()
+            self.soles.hold_slides(lam, x, vx)
+            self._first_stage(h)
+        self.min_sole_force_n = min(self.min_sole_force_n,
+                                    float(self._out[stage.O_MIN_NORMAL]))
 
-    def _end_step(self, points) -> None:
-        """Slide the seat anchors and land the sole points that reached the floor."""
-        pos, vel = points.position, points.velocity
-        if self.options.seat:
-            self.cushion.slide_anchors(pos[self._seat_x], pos[self._seat_z], vel[self._seat_x],
-                                       vel[self._seat_z])
-        if not self.options.ground:
-            return
-        x = pos[self._sole_x]
-        if not self.soles.land(x, pos[self._sole_z]):
+    def _land(self) -> None:
+        """Land the free sole points that reached the floor (plastic impacts)."""
+        pos = self._pvd[0]
+        x = pos[self._sole_x].copy()
+        if not self.soles.land(x, pos[self._sole_z].copy()):
             return
         for _ in range(8):
             v_after = pin.impulseDynamics(self.model, self.data, self.q, self.v,
-                                          points.jacobian[self.soles.rows()], 0.0, 0.0).copy()
+                                          self._jac[self.soles.rows()], 0.0, 0.0).copy()
             if not self.soles.lift_pulled(self.data.impulse_c, x):
                 break
         self.v = v_after
 
-    def damping_rate(self) -> float:
-        """
-        Return the fastest damping rate of the motion (1/s) at the present state.
+    def _period_steps(self, chunk: float) -> int:
+        """Return the RK4 steps for the coming period (stage.period_steps: stiffness, damping)."""
+        chain, muscles = self.chain, self.muscles
+        pin.crba(self.model, self.data, self.q)
+        return stage.period_steps(self.q, self.v, self._mass, self._ints, self._floats,
+                                  self.soles.rows(), self.soles.touching, chain.angles,
+                                  chain.a_sin, chain.a_cos, chain.fixed, chain.carrier,
+                                  muscles.angle_index, muscles.torque_table(), self.joints,
+                                  self._p_table, self._rate_guess, self._pvd, self._jac, chunk,
+                                  self.options.dt_s, self.options.free_dt_s, STIFF_STOP_X,
+                                  STIFF_MARGIN_M, RK4_DAMPING_LIMIT)
 
-        The largest eigenvalue of (constrained inverse inertia) x (viscous slopes of the
-        muscles, the joints' damping and the range ends' Hunt-Crossley damping).
-        """
-        q, v = self.q, self.v
-        slopes = np.zeros(self.nv)
-        if self.options.muscles:
-            np.add.at(slopes, self.muscles.angle_index, self.muscles.damping(q, v))
-        if self.options.passive or self.options.damping:
-            angle = q[self.joints]
-            stops = self._k_low * _exp_linear(self._slope * (self._low - angle)) + \
-                self._k_high * _exp_linear(self._slope * (angle - self._high))
-            slopes[self.joints] += self._joint_damping + self._stop_damping * stops
-        inverse = pin.computeMinverse(self.model, self.data, q)
-        inverse = np.triu(inverse) + np.triu(inverse, 1).T
-        rows = self.soles.rows()
-        jac = self._points(q, v).jacobian[rows]
-        through = inverse @ jac.T
-        inverse = inverse - through @ np.linalg.solve(jac @ through, through.T)
-        return float(np.max(np.linalg.eigvals(inverse * slopes).real))
-
-    def _stiff_engaged(self) -> bool:
-        """Return whether the seat, a deep range end or a lifted foot needs the fine step."""
-        # A foot that rocks or swings moves its own small inertia against the ankle's damping.
-        if self.options.ground and not self.soles.touching.all():
-            return True
-        angle = self.q[self.joints]
-        if np.any(self._slope * (self._low - angle) > STIFF_STOP_X) or \
-                np.any(self._slope * (angle - self._high) > STIFF_STOP_X):
-            return True
-        if not self.options.seat:
-            return False
-        pos = self._points(self.q, self.v).position
-        return self.cushion.engaged(pos[self._seat_x], pos[self._seat_z], STIFF_MARGIN_M)
-
-    def _rk4(self, h: float) -> None:
-        q, v = self.q, self.v
-        f = self._evaluate
-        a1 = self._start_step(q, v)
-        v2 = v + 0.5 * h * a1
-        a2 = f(q + 0.5 * h * v, v2)[0]
-        v3 = v + 0.5 * h * a2
-        a3 = f(q + 0.5 * h * v2, v3)[0]
-        v4 = v + h * a3
-        a4 = f(q + h * v3, v4)[0]
-        c = h / 6.0
-        self.q = q + c * (v + 2.0 * v2 + 2.0 * v3 + v4)
-        self.v = v + c * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+    def _rk4(self, h: float) -> int:
+        """One classical RK4 step from (q, v); return the compiled stage's end status."""
+        self._x[0], self._x[1] = self.q, self.v
+        self._start_step(h)
+        # The contact set is fixed from here to the step's end.
+        arguments = self._stage_arguments()
+        self._stage(1, h, arguments)
+        self._stage(2, h, arguments)
+        status = self._stage(3, h, arguments)
+        self.q, self.v = self._x[2].copy(), self._x[3].copy()
+        return status
 
     def _rk4_step(self, h: float, splits: int = 3) -> None:
         """One RK4 step; a free sole point that would sink into the floor lands on time."""
         q, v = self.q, self.v
-        before = self._points(q, v).position[self._sole_z].copy() if self.options.ground \
-            else None
-        self._rk4(h)
-        points = self._points(self.q, self.v)
-        if before is not None and splits > 0:
-            z = points.position[self._sole_z]
-            sinking = (~self.soles.touching) & (z < -LANDING_TOLERANCE_M)
-            if sinking.any():
+        status = self._rk4(h)
+        if status == stage.SINKING:
+            if splits > 0:
                 # Linear estimate of the landing time within the step, then the rest of it.
+                z = self._pvd[0, self._sole_z]
+                before = self._out[stage.O_SOLE_Z0:stage.O_SOLE_Z0 + len(self._sole_z)]
+                sinking = (~self.soles.touching) & (z < -LANDING_TOLERANCE_M)
                 fall = np.maximum(before[sinking] - z[sinking], 1e-12)
                 share = min(1.0, max(0.05, float(np.min(before[sinking] / fall))))
                 self.q, self.v = q, v
                 self._rk4_step(share * h, splits - 1)
                 self._rk4_step((1.0 - share) * h, splits - 1)
                 return
-        self._end_step(points)
+            if self.options.seat:
+                pos, vel = self._pvd[0], self._pvd[1]
+                self.cushion.slide_anchors(pos[self._seat_x], pos[self._seat_z],
+                                           vel[self._seat_x], vel[self._seat_z])
+            self._land()
+        elif status == stage.LANDING:
+            self._land()
 
     def advance(self, duration_s: float) -> None:
         """Integrate ``duration_s`` with the present stimulation (in control-period chunks)."""
-        dt = self.options.dt_s
         remaining = duration_s
         while remaining > 1e-12:
             chunk = min(CONTROL_CHUNK_S, remaining)
             self._update_slow(chunk)
-            step = dt if self._stiff_engaged() else max(dt, self.options.free_dt_s)
-            steps = max(1, int(round(chunk / step)),
-                        math.ceil(chunk * self.damping_rate() / RK4_DAMPING_LIMIT))
+            steps = self._period_steps(chunk)
             h = chunk / steps
             for index in range(steps):
                 self._rk4_step(h)
@@ -634,16 +693,26 @@ class Plant:
         self._cache = None
 
     def _record_forces(self) -> None:
-        sole, seat, tether = self._stage
-        count = 2 * len(SEAT_POINTS)
-        seat_x, seat_z = seat if seat is not None else (np.zeros(count), np.zeros(count))
-        self.forces = Forces(sole.normal, sole.horizontal, seat_x, seat_z, tether)
+        """Keep the external forces at the last step's start (its stage 0)."""
+        out = self._out
+        soles = len(self._sole_x)
+        self._set_forces(Forces(
+            out[stage.O_NORMAL:stage.O_NORMAL + soles].copy(),
+            out[stage.O_HORIZONTAL:stage.O_HORIZONTAL + soles // 2].copy(),
+            out[stage.O_SEAT_X:stage.O_SEAT_X + 4].copy(),
+            out[stage.O_SEAT_Z:stage.O_SEAT_Z + 4].copy(),
+            (float(out[stage.O_TETHER]), float(out[stage.O_TETHER + 1]))))
+
+    def _set_forces(self, forces: Forces) -> None:
+        self.forces = forces
+        self._seat_total = (float(forces.seat_x.sum()), float(forces.seat_z.sum()))
 
     # --------------------------------------------------------------------------- outputs
     def current_forces(self) -> Forces:
         """Return the external forces at the present state (evaluated once per state)."""
         if self._cache is None:
-            self._start_step(self.q, self.v)
+            self._x[0], self._x[1] = self.q, self.v
+            self._start_step(0.0)
             self._record_forces()
             self._cache = self.forces
         return self._cache
@@ -651,7 +720,7 @@ class Plant:
     @property
     def seat_force(self) -> Tuple[float, float]:
         """Return the seat's total force on the body (x, z; N) at the last step's start."""
-        return float(np.sum(self.forces.seat_x)), float(np.sum(self.forces.seat_z))
+        return self._seat_total
 
     def seat_forces_per_side(self) -> np.ndarray:
         """Return the seat's vertical force under each thigh (N), left then right."""
