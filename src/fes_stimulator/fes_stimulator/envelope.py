@@ -3,7 +3,7 @@ The safety envelope: what may reach the patient, whatever the controller asks fo
 
 A pure class (no ROS) with the API of docs/contracts.md: ``command(t_s, pulse_width_us,
 current_ma)`` for each command received and ``output(t_s)`` for what may be delivered at ``t_s``.
-It applies, in this order (DESIGN.md, "Safety behaviour"): NaN/inf replaced by zero, negative
+It applies, in this order (docs/architecture.md, "Safety"): NaN/inf replaced by zero, negative
 values raised to zero, the per-channel patient limits under the device's absolute limits, a
 bounded rate of increase, the command timeout (hold, then a linear ramp-down of the pulse width),
 and the emergency-stop and fault latches, which only ``rearm`` clears. Outputs are whole numbers
@@ -16,26 +16,7 @@ import enum
 import math
 from typing import List, Optional, Sequence, Tuple
 
-from fes_stimulator import sciencemode1, sciencemode2
-
-NUM_CHANNELS = 8
-
-
-@dataclass(frozen=True)
-class DeviceLimits:
-    """The device's absolute limits (docs/sciencemode.md)."""
-
-    max_pulse_width_us: float
-    min_pulse_width_us: float   # smallest non-zero pulse width
-    max_current_ma: float
-
-
-DEVICE_LIMITS = {
-    'sciencemode1': DeviceLimits(sciencemode1.MAX_PULSE_WIDTH_US,
-                                 sciencemode1.MIN_PULSE_WIDTH_US, sciencemode1.MAX_CURRENT_MA),
-    'sciencemode2': DeviceLimits(sciencemode2.MAX_PULSE_WIDTH_US, 0,
-                                 sciencemode2.MAX_CURRENT_MA),
-}
+from fes_common.contract import DeviceLimits, NUM_CHANNELS
 
 
 class EnvelopeState(enum.IntEnum):
@@ -203,17 +184,7 @@ class SafetyEnvelope:
         return self._quantised()
 
     def _quantised(self) -> Tuple[List[float], List[float]]:
-        minimum = self.config.device.min_pulse_width_us
-        width = []
-        current = []
-        for w, c in zip(self._width, self._current):
-            w = float(math.floor(w))
-            c = float(math.floor(c))
-            if w < minimum or c == 0.0:
-                w = 0.0
-            width.append(w)
-            current.append(c if w > 0.0 else 0.0)
-        return width, current
+        return quantise(self._width, self._current, self.config.device.min_pulse_width_us)
 
     def emergency_stop(self, reason: str = 'emergency stop') -> None:
         """Latch the emergency stop: output zero at once until ``rearm``."""
@@ -240,6 +211,23 @@ class SafetyEnvelope:
             self._zero()
             self.state = EnvelopeState.TRACKING
             self.reason = ''
+
+
+def quantise(width: Sequence[float], current: Sequence[float],
+             min_pulse_width_us: float) -> Tuple[List[float], List[float]]:
+    """
+    Return what goes on the wire for these levels: whole us and mA, floored (never above a limit).
+
+    A pulse width below the device's minimum, or a channel without current, is off (both zero).
+    """
+    out_width, out_current = [], []
+    floor = math.floor
+    for w, c in zip(width, current):
+        w, c = floor(w), floor(c)
+        on = w > 0 and w >= min_pulse_width_us and c > 0
+        out_width.append(float(w) if on else 0.0)
+        out_current.append(float(c) if on else 0.0)
+    return out_width, out_current
 
 
 def _rise(level: List[float], target: List[float], max_step: float) -> List[float]:

@@ -1,7 +1,7 @@
 """
 ScienceMode2 (RehaStim 2) codec: packet framing, command encoders and an incremental parser.
 
-Every fact here is from docs/sciencemode.md, section "ScienceMode2". A packet is
+Every fact here is from docs/protocols.md, section "ScienceMode2". A packet is
 ``F0 | 81 CRC^55 | 81 LEN^55 | packet number | command | data ... | 0F``; any F0, 0F or 81 in the
 number, command or data is sent as 81 followed by the byte XOR 55; CRC-8 (polynomial 0x07, init 0)
 and LEN cover the stuffed bytes from the packet number up to the stop byte. Multi-byte fields are
@@ -11,7 +11,7 @@ MSB first. The same parser serves both ends of the link (host replies, device co
 from dataclasses import dataclass
 from typing import List, Sequence, Tuple
 
-NUM_CHANNELS = 8
+from fes_common.contract import DEVICE_LIMITS, NUM_CHANNELS, SCIENCEMODE2
 
 START = 0xF0
 STOP = 0x0F
@@ -23,7 +23,7 @@ MAX_DATA = 60               # command data < 61 bytes
 # Longest frame between start and stop: CRC and LEN (2 bytes each) and a fully stuffed body.
 MAX_FRAME = 4 + 2 * (2 + MAX_DATA)
 
-# Command numbers (sciencemode.md, command table)
+# Command numbers (docs/protocols.md, command table)
 INIT = 1
 INIT_ACK = 2
 UNKNOWN_COMMAND = 3
@@ -58,8 +58,7 @@ MODE_INITIALIZED = 1
 MODE_STARTED = 2
 
 PROTOCOL_VERSION = 1
-MAX_PULSE_WIDTH_US = 500
-MAX_CURRENT_MA = 130
+_LIMITS = DEVICE_LIMITS[SCIENCEMODE2]   # pulse width 0..500 us, current 0..130 mA
 MAX_PULSE_MODE = 2          # 0 single, 1 doublet, 2 triplet
 MAX_LF_FACTOR = 7
 MIN_T2_CODE = 13            # firmware minimum t2 = 8 ms = 13 * 0.5 ms + 1.5 ms
@@ -145,10 +144,12 @@ def check_pulse(mode: int, pulse_width_us: int, current_ma: int) -> None:
     """Raise ScienceMode2Error unless the pulse parameters are in the protocol's ranges."""
     if not 0 <= mode <= MAX_PULSE_MODE:
         raise ScienceMode2Error(f'mode {mode} is not 0 (single), 1 (doublet) or 2 (triplet)')
-    if not 0 <= pulse_width_us <= MAX_PULSE_WIDTH_US:
-        raise ScienceMode2Error(f'pulse width {pulse_width_us} us is outside 0..500')
-    if not 0 <= current_ma <= MAX_CURRENT_MA:
-        raise ScienceMode2Error(f'current {current_ma} mA is outside 0..130')
+    if not 0 <= pulse_width_us <= _LIMITS.max_pulse_width_us:
+        raise ScienceMode2Error(f'pulse width {pulse_width_us} us is outside '
+                                f'0..{_LIMITS.max_pulse_width_us:.0f}')
+    if not 0 <= current_ma <= _LIMITS.max_current_ma:
+        raise ScienceMode2Error(f'current {current_ma} mA is outside '
+                                f'0..{_LIMITS.max_current_ma:.0f}')
 
 
 def t1_ms(code: int) -> float:

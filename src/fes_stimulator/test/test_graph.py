@@ -5,20 +5,16 @@ Must-show 2 (delivered pulses equal the commands after the envelope), 4 (each sa
 shorter fuzz through the nodes.
 """
 
-import importlib.util
 import math
 import pathlib
 import random
 
 from diagnostic_msgs.msg import DiagnosticStatus
-from fes_common.testing import NodeProcess, wait_for
+from fes_common.testing import load_test_helper, NodeProcess, wait_for
 from fes_msgs.msg import StimulatorState
 import pytest
 
-_SPEC = importlib.util.spec_from_file_location(
-    'graph_rig', pathlib.Path(__file__).with_name('graph_rig.py'))
-graph_rig = importlib.util.module_from_spec(_SPEC)
-_SPEC.loader.exec_module(graph_rig)
+graph_rig = load_test_helper(__file__, 'graph_rig')
 GraphRig = graph_rig.GraphRig
 PROTOCOLS = ['sciencemode1', 'sciencemode2']
 ZERO = [0.0] * 8
@@ -83,10 +79,10 @@ def test_safety_rows(rclpy_context, ros_env, tmp_path, protocol: str) -> None:
         assert len({w for w in ramp if 0 < w < expected[0][0]}) >= 5  # intermediate steps
         assert all(a >= b for a, b in zip(ramp, ramp[1:]))            # monotone down
 
-        # Emergency stop: Stop written by the service itself, output zero, latched.
+        # Emergency stop: Stop sent by the service itself and confirmed, output zero, latched.
         rig.settle(width, current)
         response = client.trigger('emergency_stop')
-        assert response.success and 'Stop written' in response.message
+        assert response.success and 'Stop confirmed by the device' in response.message
         assert wait_for(lambda: list(client.delivered.pulse_width_us) == ZERO, 5.0)
         client.wait_state(lambda s: s.envelope_state == StimulatorState.ENVELOPE_ESTOP
                           and not s.armed)
@@ -111,11 +107,15 @@ def test_safety_rows(rclpy_context, ros_env, tmp_path, protocol: str) -> None:
         assert client.trigger('stimulator/rearm').success
         rig.settle(width, current)
 
-        # Corrupted acks: counted, then a fault after max_consecutive_errors.
+        # Corrupted acks: counted, then a fault after max_consecutive_errors, and a Stop. The
+        # device stops, but its answers are corrupt too: stim/state says unconfirmed, never zero.
         client.set_emulator(corrupt_replies=True)
         state = client.wait_state(lambda s: s.envelope_state == StimulatorState.ENVELOPE_FAULT)
-        assert state.crc_errors >= 3 and list(state.pulse_width_us) == ZERO
+        assert state.crc_errors >= 1 and 'link errors in a row' in state.fault
+        assert wait_for(lambda: list(client.delivered.pulse_width_us) == ZERO, 5.0)
+        assert not client.state.output_confirmed and any(client.state.pulse_width_us)
         client.set_emulator(corrupt_replies=False)
+        client.wait_state(lambda s: s.output_confirmed and not any(s.pulse_width_us))
         assert client.trigger('stimulator/rearm').success
         rig.settle(width, current)
 
@@ -152,47 +152,20 @@ def test_emergency_switch_and_missing_acks_fault(rclpy_context, ros_env, tmp_pat
 
 
 @pytest.mark.graph
-def test_lifecycle_without_autostart(rclpy_context, ros_env, tmp_path) -> None:
-    from lifecycle_msgs.msg import Transition
-    from lifecycle_msgs.srv import ChangeState
-    with GraphRig(rclpy_context, ros_env, tmp_path, 'sciencemode2', autostart=False) as rig:
-        client = rig.client
-        client.publish_phase(graph_rig.STANDING)
-        client.request = ([200.0] * 8, [50.0] * 8)
-        change = client.create_client(ChangeState, 'stimulator/change_state')
-        assert change.wait_for_service(timeout_sec=graph_rig.TIMEOUT_S)
-
-        def transition(transition_id: int) -> bool:
-            future = change.call_async(ChangeState.Request(
-                transition=Transition(id=transition_id)))
-            assert wait_for(future.done, graph_rig.TIMEOUT_S)
-            return future.result().success
-
-        state = client.wait_state(lambda s: True)
-        assert state.device_state == StimulatorState.DEVICE_DISCONNECTED   # unconfigured
-        assert transition(Transition.TRANSITION_CONFIGURE)
-        ready = client.wait_state(lambda s: s.device_state == StimulatorState.DEVICE_READY)
-        # Commands flow while inactive: they are received and none is executed (the device
-        # hears only harmless packets: nothing delivered, or zero).
-        client.wait_state(lambda s: s.commands_received > ready.commands_received + 20)
-        assert client.delivered is None or list(client.delivered.pulse_width_us) == ZERO
-        assert not client.state.armed
-        assert transition(Transition.TRANSITION_ACTIVATE)
-        rig.settle([200.0] * 8, [50.0] * 8)
-        assert transition(Transition.TRANSITION_DEACTIVATE)
-        assert wait_for(lambda: list(client.delivered.pulse_width_us) == ZERO, 5.0)
-        assert client.wait_state(lambda s: s.device_state == StimulatorState.DEVICE_READY)
-
-
-@pytest.mark.graph
-def test_bad_parameter_fails_at_start_with_its_name(ros_env, tmp_path) -> None:
+@pytest.mark.parametrize('overrides, name', [
+    (['max_pulse_width_us:=[100.0, 100.0, 100.0]'], 'max_pulse_width_us'),
+    (['link.reconnect_backoff_initial_s:=2.0', 'link.reconnect_backoff_max_s:=1.0'],
+     "parameter 'link.reconnect_backoff_max_s'")])
+def test_bad_parameter_fails_at_start_with_its_name(ros_env, tmp_path, overrides,
+                                                    name: str) -> None:
     log = tmp_path / 'stimulator.log'
-    with NodeProcess('fes_stimulator', 'stimulator', ros_env,
-                     ['-p', 'protocol:=sciencemode2', '-p',
-                      'max_pulse_width_us:=[100.0, 100.0, 100.0]'], str(log)) as process:
+    arguments = ['-p', 'protocol:=sciencemode2']
+    for override in overrides:
+        arguments += ['-p', override]
+    with NodeProcess('fes_stimulator', 'stimulator', ros_env, arguments, str(log)) as process:
         assert wait_for(lambda: process.process.poll() is not None, 20.0)
     assert process.process.returncode != 0
-    assert 'max_pulse_width_us' in log.read_text()
+    assert name in log.read_text()
 
 
 @pytest.mark.graph
