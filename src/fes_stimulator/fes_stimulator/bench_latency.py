@@ -21,6 +21,7 @@ import tempfile
 import time
 from typing import Dict, List
 
+from fes_common.contract import PROTOCOLS
 from fes_common.host import describe_machine
 from fes_common.ros_env import default_to_localhost_discovery
 
@@ -72,7 +73,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--duration', type=float, default=60.0, help='seconds of commands')
     parser.add_argument('--protocol', default='sciencemode2',
-                        choices=['sciencemode1', 'sciencemode2'])
+                        choices=PROTOCOLS)
     parser.add_argument('--ack-timeout', type=float, default=0.2,
                         help='link.ack_timeout_s (raise it on a loaded machine, where the '
                         "emulator's acks come late and the link rightly faults)")

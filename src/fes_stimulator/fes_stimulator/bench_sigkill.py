@@ -26,6 +26,7 @@ import tempfile
 import time
 from typing import Dict, List, Optional
 
+from fes_common.contract import PROTOCOLS
 from fes_common.host import describe_machine
 from fes_stimulator.pty_device import PtyDevice
 
@@ -145,7 +146,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--kills', type=int, default=50)
     parser.add_argument('--protocol', default='sciencemode2',
-                        choices=['sciencemode1', 'sciencemode2'])
+                        choices=PROTOCOLS)
     parser.add_argument('--profile', default=None,
                         help="Fast DDS XML profile for every process ('none': shared memory)")
     parser.add_argument('--realtime', type=int, default=None,
