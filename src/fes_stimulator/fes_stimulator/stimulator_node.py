@@ -14,6 +14,7 @@ while stimulating, ``EnvelopeClock`` advances on wall time so the command timeou
 output down.
 """
 
+import os
 import time
 from typing import List, Optional
 
@@ -40,6 +41,9 @@ from std_srvs.srv import Trigger
 
 DIAGNOSTIC_LEVELS = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}
 ESTOP_CONFIRM_WAIT_S = 0.2    # the emergency_stop service waits this long for the device's answer
+# While the device link is down, at most one error line per this many seconds (chosen): a wrong
+# port is said at once and again while it lasts, not only on /diagnostics.
+LINK_DOWN_LOG_PERIOD_S = 5.0
 
 
 def check_muscle(name: str, index: int) -> None:
@@ -243,6 +247,10 @@ class StimulatorNode(Node):
             self.core.set_phase(self._now(), self._phase)
         self.get_logger().info(f'configured: {self.protocol} on {self.port} '
                                f'(device I/O process {self.io.process.pid})')
+        if not os.path.exists(self.port):
+            # Said now: the device I/O process needs a moment to start and try the port itself.
+            self.get_logger().error(f'device port {self.port} does not exist: check `port` '
+                                    '(the device I/O process keeps retrying)')
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: State) -> TransitionCallbackReturn:
@@ -343,6 +351,10 @@ class StimulatorNode(Node):
         self.core.tick(self._now())
         if self.core.io.connected:
             self.io.reset_backoff()
+        elif self.core.io.last_open_error:
+            self.get_logger().error(
+                f'device link down on {self.port}: {self.core.io.last_open_error}; retrying',
+                throttle_duration_sec=LINK_DOWN_LOG_PERIOD_S)
         if self.autostart and self._lifecycle_state() == 'inactive' and self.core.io.connected:
             self.autostart = False
             self.trigger_activate()

@@ -169,6 +169,29 @@ def test_bad_parameter_fails_at_start_with_its_name(ros_env, tmp_path, overrides
 
 
 @pytest.mark.graph
+def test_a_wrong_port_is_an_error_line_at_once(ros_env, tmp_path, capsys) -> None:
+    log = tmp_path / 'stimulator.log'
+    port = tmp_path / 'no_such_stimulator'
+    with NodeProcess('fes_stimulator', 'stimulator', ros_env,
+                     ['-p', 'protocol:=sciencemode2', '-p', f'port:={port}',
+                      '-p', 'autostart:=true'], str(log)):
+        # At once from the node, then from the device I/O process's own attempts.
+        assert wait_for(lambda: 'device link down' in log.read_text(), 20.0)
+    lines = log.read_text().splitlines()
+
+    def stamp_s(line: str) -> float:
+        return float(line.split('] [')[1].split(']')[0])
+    configured = next(line for line in lines if 'configured' in line)
+    first = next(line for line in lines if 'does not exist' in line)
+    retry = next(line for line in lines if 'device link down' in line)
+    for error in (first, retry):
+        assert error.startswith('[ERROR]') and str(port) in error, error
+    with capsys.disabled():
+        print(f'\nwrong port: error lines {stamp_s(first) - stamp_s(configured):.3f} s and '
+              f'{stamp_s(retry) - stamp_s(configured):.3f} s after configured: {retry[:140]}')
+
+
+@pytest.mark.graph
 @pytest.mark.slow
 def test_fuzz_through_the_nodes(rclpy_context, ros_env, tmp_path) -> None:
     """Hostile commands at 100 Hz through the real nodes; every delivery within the limits."""
