@@ -21,6 +21,7 @@ COPIES = {
     r"'quadriceps_left',\s*'hamstrings_left',\s*'gluteal_left'": 'the channel map',
     r"'hip_left',\s*'knee_left',\s*'ankle_left'": 'the joint names',
     r"'SITTING',\s*'STANDING_UP',\s*'STANDING'": 'the phase names',
+    r"'pelvis',\s*'thigh_left',\s*'shank_left'": 'the gyroscope segments',
     r"'sciencemode1',\s*'sciencemode2'": 'the protocol names',
     r'\b(MAX|max)_CURRENT_MA\s*=\s*1[23][0-9]': 'a device current limit',
     r'\b(MAX|max)_PULSE_WIDTH_US\s*=\s*500\b': 'a device pulse-width limit',

@@ -89,3 +89,7 @@ ANY_DEVICE_MAX_CURRENT_MA = max(d.max_current_ma for d in DEVICE_LIMITS.values()
 # --- sensor boards (raw acquisition frames, docs/contracts.md) --------------------------------
 
 SENSOR_BOARDS: Tuple[str, ...] = ('goniometer', 'insole', 'gyro', 'handle')
+# The gyroscope board's segments, in its channel order (paper 002: gyroscopes at the pelvis,
+# thighs, shanks and feet).
+GYRO_SEGMENTS: Tuple[str, ...] = ('pelvis',) + tuple(
+    f'{segment}_{side}' for side in SIDES for segment in ('thigh', 'shank', 'foot'))

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import math
 from typing import Dict, Optional, Tuple
 
-from fes_common.contract import JOINT_NAMES, SENSOR_BOARDS
+from fes_common.contract import GYRO_SEGMENTS, JOINT_NAMES, SENSOR_BOARDS
 from fes_plant_sim.plant import Plant
 import numpy as np
 
@@ -38,8 +38,6 @@ BOARDS: Dict[str, Board] = {
                  math.radians(0.5)),
     _HANDLE: Board(_HANDLE, 100.0, 2000.0 / 4095.0, -1000.0, 0, 4095, 2.0),
 }
-GYRO_SEGMENTS = ('pelvis', 'thigh_left', 'shank_left', 'foot_left', 'thigh_right',
-                 'shank_right', 'foot_right')
 
 
 def encode(board: Board, values_si: np.ndarray, rng: Optional[np.random.Generator]) -> np.ndarray:

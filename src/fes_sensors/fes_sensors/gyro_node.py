@@ -3,6 +3,7 @@
 from typing import List, Optional
 
 from fes_common import parameters
+from fes_common.contract import GYRO_SEGMENTS
 from fes_common.node_main import run_node
 from fes_common.parameters import ParameterError
 from fes_common.qos import SENSOR_QOS
@@ -11,9 +12,7 @@ from fes_sensors.sensor_node import SensorNode
 from rclpy.time import Time
 from sensor_msgs.msg import Imu
 
-# Paper 002: gyroscopes at pelvis, thighs, shanks and feet; channel order of docs/contracts.md.
-SEGMENTS = ('pelvis', 'thigh_left', 'shank_left', 'foot_left', 'thigh_right', 'shank_right',
-            'foot_right')
+SEGMENTS = GYRO_SEGMENTS   # channel order of docs/contracts.md
 AXES = ('x', 'y', 'z')
 # Full scale is +-2000 deg/s = +-34.91 rad/s; a saturated axis is out of range (a choice).
 FULL_SCALE_RAD_S = 34.9
