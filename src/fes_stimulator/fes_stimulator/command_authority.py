@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from typing import List, Optional, Sequence
 
 REACTIONS = ('refuse', 'fault')
-UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'   # what the graph shows before the rmw learns the name
+UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'   # the graph's node name before the rmw learns it
 NAME_GRACE_S = 1.0      # a publisher without a known node name is tolerated this long
 
 
@@ -35,6 +35,11 @@ class Endpoint:
 
     node: str
     gid: str
+
+
+def _unknown(endpoint: Endpoint) -> bool:
+    # Qualified, it reads '_NODE_NAMESPACE_UNKNOWN_/_NODE_NAME_UNKNOWN_'.
+    return endpoint.node.endswith(UNKNOWN_NODE)
 
 
 def fully_qualified(name: str, namespace: str) -> str:
@@ -62,7 +67,7 @@ class PublisherWatch:
         self.endpoints = list(endpoints)
         self.matched = matched
         self._updated_s = now_s
-        if any(e.node == UNKNOWN_NODE for e in self.endpoints):
+        if any(_unknown(e) for e in self.endpoints):
             if self._unknown_since_s is None:
                 self._unknown_since_s = now_s
         else:
@@ -84,7 +89,7 @@ class PublisherWatch:
     def foreign(self) -> List[Endpoint]:
         """Return the other publishers, but not one whose name the rmw may still be learning."""
         tolerated = self._unknown_tolerated()
-        return [e for e in self.others() if not (tolerated and e.node == UNKNOWN_NODE)]
+        return [e for e in self.others() if not (tolerated and _unknown(e))]
 
     def sole(self) -> bool:
         """Whether the allowed node is the one publisher, and the subscription matched only it."""

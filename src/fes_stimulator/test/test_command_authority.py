@@ -59,7 +59,7 @@ def test_a_publisher_the_graph_does_not_show_is_contested() -> None:
 
 def test_an_unknown_name_gets_a_grace_then_is_foreign() -> None:
     auth = authority()
-    unknown = Endpoint(UNKNOWN_NODE, 'cc')
+    unknown = Endpoint(fully_qualified(UNKNOWN_NODE, '_NODE_NAMESPACE_UNKNOWN_'), 'cc')
     auth.commands.update(1.0, [CONTROLLER, unknown], 2)
     assert not auth.commands.foreign() and auth.alarm() == ''
     assert auth.contested()                    # but nothing rises meanwhile
