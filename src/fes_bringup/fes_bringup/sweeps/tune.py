@@ -402,6 +402,8 @@ def write_outputs(study: optuna.Study, settings: Settings, dimensions: Sequence[
     (output / 'summary.md').write_text('\n'.join(['# ' + lines[0], ''] + [
         f'- {line.strip()}' for line in lines[1:]]) + '\n')
     if best is None:
+        # A file left by an earlier run in this directory must not look like this run's result.
+        (output / 'params.yaml').unlink(missing_ok=True)
         return
     values = candidate_values(dict(settings.base), dimensions, best.params)
     values['sit_down_strategy'] = settings.strategy
