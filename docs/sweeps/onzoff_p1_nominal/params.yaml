@@ -1,15 +1,15 @@
 # Sit-down tuning of onzoff: the nominal conditions of p1_paper002_female
 # command: ./fes run fes_bringup tune_sit_down --strategy onzoff --profile p1_paper002_female --nominal --candidates 48 --output docs/sweeps/onzoff_p1_nominal --quiet
-# written 2026-12-17 20:36 UTC; git b4700ad04aff (uncommitted changes: false); trials ran on local Ray, 2 worker processes, loopback only
+# written 2026-12-17 23:33 UTC; git bbd0b70802b7 (uncommitted changes: false); trials ran on local Ray, 2 worker processes, loopback only
 # machine: AMD EPYC, 2 cores, 24 GiB RAM, Linux 6.18.44-fc-v2836, Python 3.11.7
 # search: Optuna 5.1.0 TPE with constraints, 48 candidates in 002's ranges: sit_down.unlock_knee_deg 0..10, sit_down.seat_knee_deg 80..90, onzoff.max_velocity_deg_s 110..130, onzoff.ox_low_deg -10..0, onzoff.ox_high_deg 90..100, onzoff.zone_width_deg_s 30..70
 # objective: mean knee angular velocity at seat contact (faster knee), deg/s; constraint: every trial seated with knee re-extension <= 5 deg
 # paper 002 (the parameter file), candidate 0: sit_down.unlock_knee_deg 10, sit_down.seat_knee_deg 80, onzoff.max_velocity_deg_s 120, onzoff.ox_low_deg -10, onzoff.ox_high_deg 100, onzoff.zone_width_deg_s 70
-#   same trials: 71.1 +- 0.0 deg/s (worst 71.1), seated 1/1, largest re-extension 18.1 deg, knee end velocity 54.1 deg/s, peak seat force 1986 N (fails the constraint)
-#   20 other trials (seed 1): 101.6 +- 21.0 deg/s (worst 150.0), seated 17/20, largest re-extension 47.9 deg, knee end velocity 58.5 deg/s, peak seat force 2078 N
-# tuned, candidate 31: sit_down.unlock_knee_deg 7.5, sit_down.seat_knee_deg 81, onzoff.max_velocity_deg_s 129, onzoff.ox_low_deg -1, onzoff.ox_high_deg 98.5, onzoff.zone_width_deg_s 33
-#   same trials: 34.2 +- 0.0 deg/s (worst 34.2), seated 1/1, largest re-extension 3.1 deg, knee end velocity 70.8 deg/s, peak seat force 3540 N
-#   20 other trials (seed 1): 93.1 +- 19.3 deg/s (worst 140.8), seated 20/20, largest re-extension 27.1 deg, knee end velocity 71.4 deg/s, peak seat force 2156 N
+#   same trials: 156.4 +- 0.0 deg/s (worst 156.4), seated 1/1, largest re-extension 0.1 deg, knee end velocity 28.7 deg/s, peak seat force 1619 N
+#   20 other trials (seed 1): 143.2 +- 13.8 deg/s (worst 165.1), seated 20/20, largest re-extension 6.3 deg, knee end velocity 28.7 deg/s, peak seat force 1629 N
+# tuned, candidate 40: sit_down.unlock_knee_deg 9, sit_down.seat_knee_deg 88, onzoff.max_velocity_deg_s 122, onzoff.ox_low_deg -4, onzoff.ox_high_deg 92, onzoff.zone_width_deg_s 59
+#   same trials: 46.8 +- 0.0 deg/s (worst 46.8), seated 1/1, largest re-extension 0.0 deg, knee end velocity 30.9 deg/s, peak seat force 870 N
+#   20 other trials (seed 1): 71.5 +- 16.5 deg/s (worst 109.2), seated 19/20, largest re-extension 3.7 deg, knee end velocity 20.0 deg/s, peak seat force 1090 N
 #
 # Load: ./fes run fes_control controller --ros-args --params-file docs/sweeps/onzoff_p1_nominal/params.yaml
 /**:
@@ -58,25 +58,25 @@
         gluteal_us: 250.0
         hamstrings_max_us: 250.0
         hamstrings_min_us: 0.0
-        max_velocity_deg_s: 129.0  # tuned (file given: 120.0)
-        ox_high_deg: 98.5  # tuned (file given: 100.0)
-        ox_low_deg: -1.0  # tuned (file given: -10.0)
+        max_velocity_deg_s: 122.0  # tuned (file given: 120.0)
+        ox_high_deg: 92.0  # tuned (file given: 100.0)
+        ox_low_deg: -4.0  # tuned (file given: -10.0)
         quadriceps_max_us: 320.0
         quadriceps_min_us: 0.0
         zone_above_fraction: 0.0
-        zone_width_deg_s: 33.0  # tuned (file given: 70.0)
+        zone_width_deg_s: 59.0  # tuned (file given: 70.0)
       right:
         buckle1_ramp_s: 0.5
         gluteal_us: 250.0
         hamstrings_max_us: 250.0
         hamstrings_min_us: 0.0
-        max_velocity_deg_s: 129.0  # tuned (file given: 120.0)
-        ox_high_deg: 98.5  # tuned (file given: 100.0)
-        ox_low_deg: -1.0  # tuned (file given: -10.0)
+        max_velocity_deg_s: 122.0  # tuned (file given: 120.0)
+        ox_high_deg: 92.0  # tuned (file given: 100.0)
+        ox_low_deg: -4.0  # tuned (file given: -10.0)
         quadriceps_max_us: 320.0
         quadriceps_min_us: 0.0
         zone_above_fraction: 0.0
-        zone_width_deg_s: 33.0  # tuned (file given: 70.0)
+        zone_width_deg_s: 59.0  # tuned (file given: 70.0)
     open_loop:
       left:
         ramp_time_s: 2.0
@@ -104,12 +104,12 @@
     sit_down:
       left:
         ramp_down_s: 0.5
-        seat_knee_deg: 81.0  # tuned (file given: 80.0)
-        unlock_knee_deg: 7.5  # tuned (file given: 10.0)
+        seat_knee_deg: 88.0  # tuned (file given: 80.0)
+        unlock_knee_deg: 9.0  # tuned (file given: 10.0)
       right:
         ramp_down_s: 0.5
-        seat_knee_deg: 81.0  # tuned (file given: 80.0)
-        unlock_knee_deg: 7.5  # tuned (file given: 10.0)
+        seat_knee_deg: 88.0  # tuned (file given: 80.0)
+        unlock_knee_deg: 9.0  # tuned (file given: 10.0)
     sit_down_strategy: "onzoff"
     stand_up:
       left:

@@ -113,6 +113,19 @@ def test_an_onoff_search_runs_and_writes_values_on_the_step_grid(
     assert 'sit_down_strategy: "onoff"' in text
 
 
+def test_a_run_with_no_feasible_candidate_leaves_no_parameter_file(
+        tmp_path: pathlib.Path) -> None:
+    # An earlier run's file in the same directory, then a new study there that nothing passes:
+    # 002's values alone, with no knee re-extension allowed at all.
+    (tmp_path / 'params.yaml').write_text('/**:\n  ros__parameters: {}\n')
+    strict = ['--candidates', '1', '--re-extension-deg', '0', '--no-validation'] + TINY[:6] + \
+        TINY[10:]
+    assert tune.main(['--output', str(tmp_path)] + strict) == 1
+    assert [r['feasible'] for r in rows(tmp_path)] == ['False']
+    assert not (tmp_path / 'params.yaml').exists()
+    assert 'fails the constraint' in (tmp_path / 'summary.md').read_text()
+
+
 def test_a_stopped_search_resumes_to_the_same_result(tmp_path: pathlib.Path) -> None:
     straight, resumed = tmp_path / 'straight', tmp_path / 'resumed'
     quick = TINY + ['--no-validation']
