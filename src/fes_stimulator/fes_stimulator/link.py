@@ -12,7 +12,9 @@ a packet that may change the output is unanswered, or went missing, after that o
 then delivers either the confirmed output or that of such a packet. Whatever the device has not
 confirmed is repaired: a Stop is written again every ``stop_retry_s`` until answered (and, on
 ScienceMode2, no keep-alive goes out meanwhile, so if the line is really broken the device's own
-watchdog stops it); an update answered negatively or not at all is written again at once (on
+watchdog stops it; and a Stop the device refuses ``max_consecutive_errors`` times is not written
+again for longer than that watchdog period, since each refused one feeds it); an update
+answered negatively or not at all is written again at once (on
 ScienceMode1 as soon as the previous Update is answered). ``max_consecutive_errors`` failures in
 a row latch a FAULT, which stops the channel list (a Stop, repaired in the same way); a Stop that
 cannot get through latches a FAULT saying so. When nothing was written for ``keepalive_s`` the
@@ -120,6 +122,8 @@ class StimulatorLink:
         self._confirmed_seq = -1
         self._missing_seq = -1         # newest output packet that went unanswered
         self._stop_failures = 0        # Stops missing or refused since the last confirmed one
+        self._stop_refusals = 0        # of which answered negatively (the device heard them)
+        self._quiet_until_s = float('-inf')   # nothing is written before this
         self._view_key: Optional[tuple] = None
         self._view: Optional[DeviceView] = None
 
@@ -162,6 +166,7 @@ class StimulatorLink:
             self._known = True
         if self._confirmed_output == STOPPED:
             self._stop_failures = 0
+            self._stop_refusals = 0
 
     def _device_stopped_itself(self) -> None:
         """Record that the device stopped on its own (reset, StimulationError)."""
@@ -213,6 +218,21 @@ class StimulatorLink:
         else:
             self.fault += f'; {message}'
 
+    def _stop_refused(self) -> None:
+        """
+        Go silent once the device refused Stop ``max_consecutive_errors`` times (ScienceMode2).
+
+        A refused Stop is a valid packet, so retrying it would feed the very watchdog that can
+        still stop the device: nothing is written for longer than the watchdog period instead.
+        """
+        self._stop_refusals += 1
+        watchdog_s = self.protocol.watchdog_s
+        if watchdog_s is None or self._stop_refusals < self.config.max_consecutive_errors:
+            return
+        self._stop_refusals = 0
+        self._quiet_until_s = self._now + watchdog_s + self.config.keepalive_s
+        self.fault += '; silent so that the watchdog of the device stops it'
+
     def _lost(self, error: Exception) -> None:
         """Close the vanished port, latch the fault and retry with back-off."""
         if self._transport is not None:
@@ -229,7 +249,7 @@ class StimulatorLink:
     # --- writing ------------------------------------------------------------------------------
 
     def _write(self, data: bytes, now_s: float) -> bool:
-        if self._transport is None:
+        if self._transport is None or now_s < self._quiet_until_s:
             return False
         try:
             self._transport.write(data)
@@ -435,6 +455,7 @@ class StimulatorLink:
             if answer.fatal and not sent.stale:
                 self.counters.device_errors += 1
             self._stop_failed(answer.detail)
+            self._stop_refused()
             return
         if sent.stale:
             return            # e.g. -3 from a device that stopped on its own meanwhile
@@ -446,10 +467,13 @@ class StimulatorLink:
 
     def _device_event(self, event: DeviceEvent, now_s: float) -> None:
         if event.kind == 'init':
+            self._quiet_until_s = float('-inf')     # a device that reset is stopped: answer it
+            # Recorded before the latch writes its Stop, so that Stop is judged on its own: an
+            # Init that was no reset (a stale or duplicated one) leaves the device running.
+            self._device_stopped_itself()
             if self.state == LinkState.STIMULATING:
                 self.counters.device_errors += 1
                 self._latch('device reset (Init while stimulating)')
-            self._device_stopped_itself()
             self._write(self.protocol.init_ack(), now_s)
             if self.state == LinkState.CONNECTING:
                 self._connected()

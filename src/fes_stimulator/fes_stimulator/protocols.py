@@ -113,6 +113,7 @@ class _Protocol:
 
     name = ''
     has_keepalive = False
+    watchdog_s: Optional[float] = None   # the device's own: silent this long, it stops
 
     def __init__(self, active_channels: Sequence[int]) -> None:
         self.channels = sorted(active_channels)
@@ -224,6 +225,7 @@ class ScienceMode2Protocol(_Protocol):
 
     name = SCIENCEMODE2
     has_keepalive = True
+    watchdog_s = 1.2        # no valid packet for 1200 ms: stop (docs/protocols.md)
 
     def __init__(self, active_channels: Sequence[int], frequency_hz: float) -> None:
         super().__init__(active_channels)

@@ -183,3 +183,27 @@ def test_a_late_sciencemode1_answer_and_a_lost_update_are_put_right_by_the_keep_
     assert rig.delivered() == ZERO
     assert false, 'the scenario did not produce the false claim it is about'
     assert false[-1] - false[0] <= rig.link.config.keepalive_s + rig.link.config.ack_timeout_s
+
+
+def test_the_stop_after_a_device_init_is_repaired_if_that_init_was_no_reset() -> None:
+    """ScienceMode2: an Init while stimulating (stale, no reset behind it), its Stop lost."""
+    rig = stimulating('sciencemode2')
+    assert rig.delivered()[0] == 200.0
+    rig.device.faults.command_kind = 'stop'
+    rig.device.faults.drop_commands = 1
+    rig.transport.inject(sm2.encode_packet(0, sm2.INIT, bytes([1])))
+    rig.advance(0.5, check=rig.check_claims)
+    assert rig.delivered() == ZERO and rig.link.faulted and 'reset' in rig.link.fault
+    assert rig.device.watchdog_resets == 0        # the repaired Stop did it, not the watchdog
+
+
+def test_a_device_that_refuses_every_stop_is_left_to_its_watchdog() -> None:
+    """ScienceMode2 answers every Stop -8 (busy): each refused Stop would feed its watchdog."""
+    rig = stimulating('sciencemode2')
+    rig.device.faults.command_kind = 'stop'
+    rig.device.faults.refuse_commands = 10 ** 6
+    rig.core.emergency_stop(rig.t)
+    time_until(rig, lambda: not any(rig.delivered()), 2.5, width=WIDTH, current=CURRENT)
+    assert rig.device.watchdog_resets == 1 and 'watchdog' in rig.link.fault
+    rig.advance(2.0, WIDTH, CURRENT, check=rig.check_claims)
+    assert not any(rig.delivered()) and rig.core.output_confirmed()
