@@ -36,12 +36,18 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple
 from fes_common.contract import DEVICE_LIMITS, NUM_CHANNELS
 from fes_stimulator.envelope import quantise
 from fes_stimulator.link import LinkConfig, LinkState, StimulatorLink
+from fes_stimulator.log_writer import BackgroundLog
 from fes_stimulator.silence_bound import SilenceBound
 from fes_stimulator.transport import open_serial
 
 STATUS_PERIOD_S = 0.05     # the guardian's own heartbeat to the node
 LOOP_PERIOD_S = 0.005      # the longest wait of the loop (ramps are written at this step)
 STOPPED_CHECK_S = 0.05     # how often a quiet node's process state is read
+# The node's longest message is an output of 16 values (about 200 bytes): a line longer than
+# this is refused unread, so that no message can make the loop's work grow.
+MAX_MESSAGE_BYTES = 4096
+EXIT_STOP_UNCONFIRMED = 3  # exit code: finished without the device confirming its Stop
+LOG_FLUSH_S = 0.5          # at exit, the longest wait for queued log lines to be written
 
 
 @dataclass(frozen=True)
@@ -115,18 +121,48 @@ def process_stopped(pid: int) -> bool:
     return state in ('T', 't')
 
 
+# The node's messages: for each op, its fields and their types (``seq`` numbers the messages
+# that may change the output; ``bool`` is not taken for a whole number).
+MESSAGE_FIELDS: Dict[str, Dict[str, type]] = {
+    'output': {'op': str, 'seq': int, 'w': list, 'c': list, 'fresh': bool, 'answer': bool},
+    'arm': {'op': str, 'seq': int, 'id': int},
+    'stop': {'op': str, 'seq': int},
+    'close': {'op': str},
+    'hb': {'op': str},
+}
+REQUIRED_FIELDS = {'output': ('w', 'c'), 'arm': ('id',)}
+
+
+def _malformed(message: Dict) -> str:
+    """Return why a node message is malformed (unknown op or field, a wrong type), or ''."""
+    op = message.get('op')
+    fields = MESSAGE_FIELDS.get(op) if isinstance(op, str) else None
+    if fields is None:
+        return 'unknown op'
+    for key, value in message.items():
+        kind = fields.get(key)
+        if kind is None:
+            return f'unknown field {key!r}'
+        if type(value) is not kind:
+            return f'{key!r} is not {kind.__name__}'
+    missing = [key for key in REQUIRED_FIELDS.get(op, ()) if key not in message]
+    return f'no {missing[0]!r}' if missing else ''
+
+
 class Guardian:
     """The device-facing logic of the guardian process (see the module docstring)."""
 
     def __init__(self, config: GuardianConfig, link: StimulatorLink,
                  node_stopped: Callable[[], bool] = lambda: False,
-                 log: Callable[[str], None] = lambda text: None) -> None:
+                 log: Callable[[str], None] = lambda text: None,
+                 log_dropped: Callable[[], int] = lambda: 0) -> None:
         self.config = config
         self.link = link
         self.bound = SilenceBound(config.command_timeout_s, config.hold_s, config.ramp_down_s,
                                   config.min_pulse_width_us)
         self._node_stopped = node_stopped
-        self._log = log
+        self._log = log       # must never wait (``log_writer.BackgroundLog`` in the process)
+        self._log_dropped = log_dropped
         self._requested: Tuple[List[float], List[float]] = ([0.0] * NUM_CHANNELS,
                                                             [0.0] * NUM_CHANNELS)
         self._applied: Optional[Tuple[List[float], List[float]]] = None
@@ -138,6 +174,8 @@ class Guardian:
         self._orphan_current: List[int] = [0] * NUM_CHANNELS
         self.node_gone = False
         self.finished = False
+        self.stop_confirmed = False   # when finished: whether the device confirmed its Stop
+        self._may_deliver = False     # the channel list ran since the device last confirmed Stop
         self.limited = False
         self.arm_id = 0
         self.node_seq = 0
@@ -155,12 +193,14 @@ class Guardian:
         """Take one message of the node (a malformed one is counted and dropped)."""
         self._last_message_s = now_s
         op = message.get('op')
-        if op == 'output' and not self._valid_output(message):
+        malformed = _malformed(message)
+        if not malformed and op == 'output' and not self._valid_output(message):
+            malformed = 'output refused (not 8 whole values within the device limits)'
+        if malformed:
             self.bad_messages += 1
-            self._log(f'output message refused (not 8 whole values within the device limits): '
-                      f'{str(message)[:120]}')
+            self._log(f'message refused ({malformed}): {str(message)[:120]}')
             return
-        if isinstance(message.get('seq'), int):
+        if 'seq' in message:
             self.node_seq = message['seq']
         if op == 'output':
             # On the wire grid whatever the node sent: whole units, off below the minimum width.
@@ -170,15 +210,12 @@ class Guardian:
                 self.bound.fresh(now_s)
             self._apply(now_s, bool(message.get('answer')))
         elif op == 'arm':
-            self._arm(int(message.get('id', 0)), now_s)
+            self._arm(message['id'], now_s)
         elif op == 'stop':
             self._requested = ([0.0] * NUM_CHANNELS, [0.0] * NUM_CHANNELS)
             self.link.stop(now_s)
         elif op == 'close':
             self.close(now_s)
-        elif op != 'hb':
-            self.bad_messages += 1
-            self._log(f'unknown message ignored: {str(message)[:120]}')
 
     def _valid_output(self, message: Dict) -> bool:
         """Whether an output message holds values the device may be sent."""
@@ -200,6 +237,7 @@ class Guardian:
         self._requested = ([0.0] * NUM_CHANNELS, [0.0] * NUM_CHANNELS)
         self.bound.reset(now_s)
         if self.link.clear_fault() and self.link.state == LinkState.READY:
+            self._may_deliver = True
             self.link.start([0] * NUM_CHANNELS, [0] * NUM_CHANNELS, now_s)
 
     def _apply(self, now_s: float, answer: bool) -> None:
@@ -223,10 +261,10 @@ class Guardian:
                 self.link.idle(now_s)
 
     def close(self, now_s: float) -> None:
-        """Stop, and finish once the device confirmed it (or after 1 s)."""
+        """Stop, and finish once the device confirmed it (or after ``linger_s``)."""
         if self._closing_until is None:
             self.link.stop(now_s)
-            self._closing_until = now_s + 1.0
+            self._closing_until = now_s + self.config.linger_s
 
     def node_lost(self, now_s: float) -> None:
         """Take the news that the node's end of the socket closed: it exited or died."""
@@ -240,6 +278,11 @@ class Guardian:
         """Poll the device, apply the wall-clock guards, end when asked to or orphaned."""
         self._now = now_s
         self.link.poll(now_s)
+        view = self.link.device
+        if self.link.state == LinkState.STIMULATING:
+            self._may_deliver = True
+        elif view.confirmed and not view.output.running:
+            self._may_deliver = False
         if self.orphaned:
             self._orphan_ramp(now_s)
         else:
@@ -252,12 +295,14 @@ class Guardian:
             self._orphan_s + self.config.linger_s if self.node_gone else None)
         if done_s is None:
             return
-        stopped = self.link.device.confirmed and not self.link.device.output.running
-        if stopped or not self.link.connected or now_s >= done_s:
-            if not stopped and self.link.connected:
-                self._log('closing without a confirmed Stop')
+        # A device that may deliver gets its Stop written (the port reopened if it was lost)
+        # until it confirms it: on ScienceMode1 nothing else would ever stop it.
+        if not self._may_deliver or now_s >= done_s:
             self.link.close()
             self.finished = True
+            self.stop_confirmed = not self._may_deliver
+            if self._may_deliver:
+                self._log('closing without a confirmed Stop: the device may still stimulate')
 
     def _check_node(self, now_s: float) -> None:
         if self._last_message_s is None or now_s < self._next_check_s or \
@@ -275,8 +320,8 @@ class Guardian:
         running = desired is not None and desired.running
         self._orphan_from = list(desired.width) if running else [0] * NUM_CHANNELS
         self._orphan_current = list(desired.current) if running else [0] * NUM_CHANNELS
-        self._log(f'{reason}: ramping down over {self.config.orphan_ramp_s} s, then Stop')
         self._orphan_ramp(now_s)
+        self._log(f'{reason}: ramping down over {self.config.orphan_ramp_s} s, then Stop')
 
     def _orphan_ramp(self, now_s: float) -> None:
         if self.link.state != LinkState.STIMULATING or self.link.faulted:
@@ -307,7 +352,45 @@ class Guardian:
             arm_id=self.arm_id, node_seq=self.node_seq, bad_messages=self.bad_messages,
             t_s=self._now, longest_wait_s=self.longest_wait_s,
             longest_work_s=self.longest_work_s, scheduler=self.scheduler,
-            counters=dict(vars(link.counters)))
+            counters={**vars(link.counters), 'log_lines_dropped': self._log_dropped()})
+
+
+class MessageReader:
+    """
+    Split the node's byte stream into lines, each byte looked at once.
+
+    A line longer than ``max_bytes`` is refused: dropped as it arrives, up to its newline, and
+    counted in ``refused``. So the buffer stays under ``max_bytes`` whatever the node sends.
+    """
+
+    def __init__(self, max_bytes: int = MAX_MESSAGE_BYTES) -> None:
+        self.max_bytes = max_bytes
+        self.refused = 0
+        self._partial = bytearray()
+        self._dropping = False     # inside a refused line, until its newline
+
+    def feed(self, data: bytes) -> List[bytes]:
+        """Take what the socket gave; return the whole lines it completed."""
+        lines: List[bytes] = []
+        start = 0
+        while start <= len(data):
+            end = data.find(b'\n', start)
+            piece = memoryview(data)[start:len(data) if end < 0 else end]
+            if not self._dropping:
+                if len(self._partial) + len(piece) > self.max_bytes:
+                    self._dropping = True
+                    self._partial.clear()
+                    self.refused += 1
+                else:
+                    self._partial += piece
+            if end < 0:
+                break
+            if not self._dropping:
+                lines.append(bytes(self._partial))
+            self._partial.clear()
+            self._dropping = False
+            start = end + 1
+        return lines
 
 
 class LocalPort:
@@ -316,6 +399,8 @@ class LocalPort:
     def __init__(self, guardian: Guardian, clock: Callable[[], float]) -> None:
         self.guardian = guardian
         self.clock = clock
+        self.deaths = 0
+        self.last_death = ''
 
     def send(self, message: Dict) -> bool:
         """Hand a message to the guardian at once (after reading the device, as ``serve``)."""
@@ -333,15 +418,16 @@ class LocalPort:
         return not self.guardian.finished
 
     def tick(self, now_s: float) -> None:
-        """Run the guardian's clock to ``now_s``."""
-        self.guardian.tick(now_s)
+        """Run the guardian's clock to ``now_s`` (nothing once it finished, as ``serve``)."""
+        if not self.guardian.finished:
+            self.guardian.tick(now_s)
 
 
 def serve(sock: socket.socket, guardian: Guardian, clock: Callable[[], float] = time.monotonic,
           stop_requested: Callable[[], bool] = lambda: False) -> None:
     """Run the guardian: wait on the node's socket and the port, tick, report, until finished."""
     sock.setblocking(False)
-    inbox = bytearray()
+    reader = MessageReader()
     outbox = bytearray()
     last_report: Optional[IoStatus] = None
     last_report_s = float('-inf')
@@ -370,11 +456,12 @@ def serve(sock: socket.socket, guardian: Guardian, clock: Callable[[], float] = 
             if data == b'':
                 guardian.node_lost(now)
             elif data:
-                inbox += data
-                *lines, rest = inbox.split(b'\n')
-                inbox = bytearray(rest)
-                for line in lines:
+                refused = reader.refused
+                for line in reader.feed(data):
                     _take(guardian, line, now)
+                if reader.refused > refused:
+                    guardian.bad_messages += reader.refused - refused
+                    guardian._log(f'message longer than {reader.max_bytes} bytes refused')
         if stop_requested():
             guardian.close(now)
         if guardian.node_gone:
@@ -398,7 +485,7 @@ def serve(sock: socket.socket, guardian: Guardian, clock: Callable[[], float] = 
 def _take(guardian: Guardian, line: bytes, now_s: float) -> None:
     try:
         message = json.loads(line)
-    except ValueError:
+    except (ValueError, RecursionError):     # not JSON, or nested too deep to parse
         message = None
     if isinstance(message, dict):
         guardian.message(message, now_s)
@@ -430,11 +517,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     signal.signal(signal.SIGTERM, lambda signum, frame: terminate.append(signum))
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # the node shuts it down, not the terminal
 
+    # Never a blocking write to the node's stderr: a pipe nobody drains would hold the Stop.
+    writer = BackgroundLog(sys.stderr.fileno())
+
     def log(text: str) -> None:
-        print(f'[stimulator guardian {os.getpid()}] {text}', file=sys.stderr, flush=True)
+        writer(f'[stimulator guardian {os.getpid()}] {text}')
 
     link = StimulatorLink(config.link, open_serial(config.port, config.link.protocol))
-    guardian = Guardian(config, link, lambda: process_stopped(args.node_pid), log)
+    guardian = Guardian(config, link, lambda: process_stopped(args.node_pid), log,
+                        lambda: writer.dropped)
     guardian.scheduler = realtime(config.realtime_priority)
     log(f'{config.link.protocol} on {config.port} for node {args.node_pid}, scheduled '
         f'{guardian.scheduler}')
@@ -444,8 +535,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         # A bug must not leave the device stimulating: one last Stop, then fail loudly.
         link.close()
         raise
-    log('stopped')
-    return 0
+    log('stopped' if guardian.stop_confirmed else 'stopped, the Stop not confirmed by the device')
+    writer.close(LOG_FLUSH_S)
+    return 0 if guardian.stop_confirmed else EXIT_STOP_UNCONFIRMED
 
 
 if __name__ == '__main__':

@@ -21,7 +21,8 @@ import time
 from typing import Callable, Dict, Optional
 
 from fes_common.backoff import Backoff
-from fes_stimulator.guardian import GuardianConfig, IoStatus, process_stopped
+from fes_stimulator.guardian import (EXIT_STOP_UNCONFIRMED, GuardianConfig, IoStatus,
+                                     process_stopped)
 
 HEARTBEAT_S = 0.05
 READ_WAIT_S = 0.5
@@ -63,6 +64,8 @@ class GuardianProcess:
         self._alive = False
         self._closing = False
         self.starts = 0
+        self.deaths = 0             # guardians that died (not asked to exit): each one a FAULT
+        self.last_death = ''
         self.exit_code: Optional[int] = None
 
     def start(self) -> None:
@@ -174,7 +177,9 @@ class GuardianProcess:
                 process.kill()
                 self.exit_code = process.wait()
         if not self._closing:
-            self._log(f'the device I/O process died ({why}, exit code {self.exit_code})')
+            self.deaths += 1
+            self.last_death = f'{why}, exit code {self.exit_code}'
+            self._log(f'the device I/O process died ({self.last_death})')
 
     # --- lifetime -------------------------------------------------------------------------------
 
@@ -190,13 +195,20 @@ class GuardianProcess:
         """Let the next restart come without delay again (the link came up)."""
         self._backoff.reset()
 
-    def close(self, timeout_s: float = 2.0) -> None:
-        """Ask the guardian to Stop and exit; wait for it (then terminate, then kill)."""
+    def close(self, timeout_s: Optional[float] = None) -> None:
+        """
+        Ask the guardian to Stop and exit; wait for it (then terminate, then kill).
+
+        It writes Stop until the device confirms it, for up to ``linger_s``: the default
+        ``timeout_s`` leaves it that long and 1 s more.
+        """
         self._closing = True
         process, sock = self.process, self._sock
         if process is None:
             return
         self.send({'op': 'close'})
+        if timeout_s is None:
+            timeout_s = self.config.linger_s + 1.0
         for wait_s, action in ((timeout_s, process.terminate), (1.0, process.kill)):
             try:
                 process.wait(timeout=wait_s)
@@ -204,6 +216,9 @@ class GuardianProcess:
             except subprocess.TimeoutExpired:
                 action()
         self.exit_code = process.wait()
+        if self.exit_code == EXIT_STOP_UNCONFIRMED:
+            self._log('the device did not confirm the Stop: it may still stimulate (a RehaStim 1 '
+                      'has no watchdog): switch it off')
         self._alive = False
         if sock is not None:
             sock.close()

@@ -26,7 +26,15 @@ SEQUENCE_MODULUS = 2 ** 32
 
 
 class DevicePort(Protocol):
-    """The device I/O as the core sees it: messages out, status in."""
+    """
+    The device I/O as the core sees it: messages out, status in.
+
+    ``deaths`` counts the device I/O processes that died (``last_death`` says how): a successor
+    may already run, so the core judges a death by this count, not by ``alive``.
+    """
+
+    deaths: int
+    last_death: str
 
     def send(self, message: Dict) -> bool:
         """Send one message to the device I/O."""
@@ -126,6 +134,18 @@ class LastCommand:
     t_s: Optional[float] = None
 
 
+@dataclass(frozen=True)
+class OutputReport:
+    """The output as stim/state reports it, derived from one status of the device I/O."""
+
+    io: IoStatus
+    device_state: int
+    pulse_width_us: List[float]
+    current_ma: List[float]
+    output_confirmed: bool
+    current_density_ma_cm2: List[float]
+
+
 class StimulatorCore:
     """The stimulator's logic: lifecycle activity, commands, e-stop, re-arm, periodic tick."""
 
@@ -144,6 +164,7 @@ class StimulatorCore:
         self.last_rejection = ''
         self.last = LastCommand()
         self._arm_id = 0
+        self._deaths_at_arm = port.deaths
         self._seq = 0          # of the messages sent that may change the output
         self._sent_output: Optional[Tuple[List[int], List[int]]] = None
 
@@ -158,19 +179,22 @@ class StimulatorCore:
         message['seq'] = self._seq
         return self.port.send(message)
 
-    def output_confirmed(self) -> bool:
+    def output_confirmed(self, io: Optional[IoStatus] = None) -> bool:
         """
         Return whether ``delivered`` is what the device delivers.
 
         The device confirmed it, in a status that reflects every message this core sent (a
-        status from before the latest output message cannot speak for it).
+        status from before the latest output message cannot speak for it). Every reporting
+        method takes an ``io`` snapshot: the status is replaced at any moment by the thread
+        that reads the device I/O, and one report must come from one status.
         """
-        io = self.io
+        io = self.io if io is None else io
         return io.confirmed and io.node_seq >= self._seq
 
-    def device_may_deliver(self) -> bool:
+    def device_may_deliver(self, io: Optional[IoStatus] = None) -> bool:
         """Return whether the device may be stimulating (unless it confirmed it stopped)."""
-        return not (self.output_confirmed() and not self.io.running)
+        io = self.io if io is None else io
+        return not (self.output_confirmed(io) and not io.running)
 
     # --- lifecycle ------------------------------------------------------------------------
 
@@ -242,6 +266,7 @@ class StimulatorCore:
             return False, 'device link is not up'
         self.envelope.rearm()
         self._arm_id += 1
+        self._deaths_at_arm = self.port.deaths
         self._sent_output = None
         if not self._send({'op': 'arm', 'id': self._arm_id}):
             self.envelope.fault('could not reach the device I/O process')
@@ -257,6 +282,12 @@ class StimulatorCore:
 
     def _latch_io_fault(self) -> None:
         if self.envelope.state in LATCHED:
+            return
+        if self.port.deaths != self._deaths_at_arm:
+            # Latched on the death itself: the node may have started a successor already, whose
+            # status (arm_id 0, its Stop) says nothing of the output this arm started.
+            self.envelope.fault(f'the device I/O process died ({self.port.last_death}); a new '
+                                'one stopped the device: re-arm to resume')
             return
         if not self.port.alive():
             self.envelope.fault('the device I/O process died')
@@ -277,16 +308,16 @@ class StimulatorCore:
 
     # --- reporting ------------------------------------------------------------------------
 
-    def delivered(self) -> Tuple[List[float], List[float]]:
+    def delivered(self, io: Optional[IoStatus] = None) -> Tuple[List[float], List[float]]:
         """Return what the device confirmed it delivers (zero unless its channel list runs)."""
-        io = self.io
+        io = self.io if io is None else io
         if not io.running:
             return [0.0] * NUM_CHANNELS, [0.0] * NUM_CHANNELS
         return [float(w) for w in io.width], [float(c) for c in io.current]
 
-    def current_density(self) -> List[float]:
+    def current_density(self, io: Optional[IoStatus] = None) -> List[float]:
         """Return the rms current density of what is delivered, per channel (mA/cm^2)."""
-        width, current = self.delivered()
+        width, current = self.delivered(io)
         return current_density_ma_cm2(current, width, self.frequency_hz,
                                       self.electrode_area_cm2)
 
@@ -295,16 +326,23 @@ class StimulatorCore:
         return [c for c, d in enumerate(self.current_density())
                 if d > self.density_warning_ma_cm2]
 
-    def device_state(self) -> int:
+    def device_state(self, io: Optional[IoStatus] = None) -> int:
         """Return the DEVICE_* state of fes_msgs/StimulatorState."""
-        io = self.io
+        io = self.io if io is None else io
         if not self.port.alive() or io.link_state == LinkState.DISCONNECTED:
             return int(LinkState.DISCONNECTED)
         if io.faulted:
             return 4
         if io.link_state == LinkState.CONNECTING:
             return int(LinkState.CONNECTING)
-        return int(LinkState.STIMULATING if self.device_may_deliver() else LinkState.READY)
+        return int(LinkState.STIMULATING if self.device_may_deliver(io) else LinkState.READY)
+
+    def report(self) -> 'OutputReport':
+        """Return what stim/state says of the output, all of it from one status."""
+        io = self.io
+        width, current = self.delivered(io)
+        return OutputReport(io, self.device_state(io), width, current,
+                            self.output_confirmed(io), self.current_density(io))
 
     def command_age_s(self, t_s: float) -> float:
         """Return the time since the last accepted command (inf if none)."""

@@ -378,18 +378,18 @@ class StimulatorNode(Node):
             msg.command_age_s = float('inf')
             self._state_pub.publish(msg)
             return
-        envelope, io = core.envelope, core.io
+        envelope, report = core.envelope, core.report()   # one status for the whole message
+        io = report.io
         now = self._now()
-        msg.device_state = core.device_state()
+        msg.device_state = report.device_state
         msg.envelope_state = int(envelope.state)
         msg.armed = envelope.armed
-        width, current = core.delivered()
-        msg.pulse_width_us = width
-        msg.current_ma = current
-        msg.output_confirmed = core.output_confirmed()
+        msg.pulse_width_us = report.pulse_width_us
+        msg.current_ma = report.current_ma
+        msg.output_confirmed = report.output_confirmed
         msg.unanswered_packets = io.unanswered
         msg.io_limited = io.limited
-        msg.current_density_ma_cm2 = core.current_density()
+        msg.current_density_ma_cm2 = report.current_density_ma_cm2
         msg.last_command_source = core.last.source
         msg.last_command_phase = core.last.phase
         msg.last_command_sequence = core.last.sequence

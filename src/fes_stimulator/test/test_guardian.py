@@ -8,6 +8,7 @@ The node falling behind (no messages: a blocked executor, a DDS stall), the node
 (SIGSTOP), the node gone (its socket closed), each judged on what the device delivers.
 """
 
+from dataclasses import replace
 import json
 import os
 import select
@@ -19,12 +20,14 @@ from typing import List, Tuple
 
 from fes_common.contract import DEVICE_LIMITS
 from fes_common.testing import load_test_helper, wait_for
+from fes_stimulator import guardian as guardian_module
 from fes_stimulator.device_emulator import make_device
 from fes_stimulator.envelope import EnvelopeState
-from fes_stimulator.guardian import (Guardian, GuardianConfig, IoStatus, process_stopped,
-                                     serve)
+from fes_stimulator.guardian import (Guardian, GuardianConfig, IoStatus, LocalPort,
+                                     process_stopped, serve)
 from fes_stimulator.guardian_client import GuardianProcess
 from fes_stimulator.link import LinkConfig, LinkState, StimulatorLink
+from fes_stimulator.log_writer import BackgroundLog
 from fes_stimulator.pty_device import PtyDevice
 from fes_stimulator.silence_bound import SilenceBound
 from fes_stimulator.transport import LoopbackTransport
@@ -288,3 +291,161 @@ def test_a_dead_or_stopped_guardian_is_restarted_and_its_successor_stops_the_dev
         if io is not None:
             io.close()
         pty.close()
+
+
+class RestartingPort(LocalPort):
+    """The rig's in-process guardian, which can die and be replaced as the node replaces it."""
+
+    def __init__(self, rig: Rig) -> None:
+        super().__init__(rig.guardian, lambda: rig.wall)
+        self.rig = rig
+
+    def die_and_restart(self) -> None:
+        """Kill the guardian; start a new one on the same port (before the node's next tick)."""
+        self.deaths += 1
+        self.last_death = 'its connection closed, exit code -9'
+        rig = self.rig
+        link = StimulatorLink(rig.link.config, rig._open)
+        self.guardian = Guardian(replace(rig.guardian.config), link, lambda: False,
+                                 rig.logs.append)
+        rig.link, rig.guardian = link, self.guardian
+
+
+@pytest.mark.parametrize('protocol', PROTOCOLS)
+def test_a_guardian_that_dies_latches_a_fault_although_its_successor_runs(protocol: str) -> None:
+    """The node restarts a dead guardian before its tick: the FAULT comes from the death."""
+    rig = Rig(protocol)
+    port = RestartingPort(rig)
+    rig.port = rig.core.port = port
+    rig.start()
+    rig.advance(0.3, WIDTH, CURRENT)
+    assert rig.delivered()[0] == 200.0
+    port.die_and_restart()
+    rig.step()
+    assert rig.delivered() == ZERO                   # the successor's first act: a Stop
+    rig.advance(1.0, WIDTH, CURRENT)       # the controller goes on commanding
+    assert rig.envelope.state == EnvelopeState.FAULT and not rig.envelope.armed
+    assert 'device I/O process died' in rig.envelope.reason
+    assert rig.delivered() == ZERO and rig.core.io.connected
+    assert rig.core.commands_rejected > 0            # nothing more is stimulated...
+    rig.advance(0.5, WIDTH, CURRENT)
+    assert rig.delivered() == ZERO
+    ok, message = rig.core.rearm(rig.t)              # ...until the re-arm
+    assert ok, message
+    rig.advance(0.3, WIDTH, CURRENT)
+    assert rig.envelope.state == EnvelopeState.TRACKING and rig.delivered()[0] == 200.0
+
+
+@pytest.mark.parametrize('line', [
+    b'{"op": "arm", "id": "x"}', b'{"op": "arm", "id": null}', b'{"op": "arm", "id": [1]}',
+    b'{"op": "arm", "id": true}', b'{"op": "arm"}', b'{"op": ["arm"]}', b'{"op": null}',
+    b'{"op": "stop", "seq": "7"}', b'{"op": "hb", "extra": 1}', b'[' * 100000,
+    b'{"a": ' * 5000, b'null', b'[1, 2]', b'"output"', b'\xff\xfe'])
+def test_a_malformed_message_is_counted_and_dropped_and_the_guardian_goes_on(
+        line: bytes) -> None:
+    rig = loopback_rig.stimulating('sciencemode2')
+    before = list(rig.delivered())
+    guardian_module._take(rig.guardian, line, rig.wall)
+    assert rig.guardian.bad_messages == 1 and rig.guardian.arm_id == 1
+    rig.advance(0.1, WIDTH, CURRENT)
+    assert rig.delivered() == before and not rig.link.faulted    # it goes on, unchanged
+    rig.core.emergency_stop(rig.t)
+    rig.step()
+    assert rig.delivered() == ZERO
+
+
+def test_a_line_longer_than_the_bound_is_refused_and_the_buffer_stays_bounded() -> None:
+    """An 8 MiB line in 64 KiB pieces between two good messages: refused, counted, bounded."""
+    reader = guardian_module.MessageReader()
+    good = b'{"op": "hb"}'
+    chunks = [good + b'\n{"op": "output", "w": [' + b'1, ' * 100]
+    chunks += [b'1, ' * 21845 + b'1'] * 128
+    chunks += [b']}\n' + good + b'\n', good[:5], good[5:] + b'\n']
+    lines: List[bytes] = []
+    for chunk in chunks:
+        lines += reader.feed(chunk)
+        assert len(reader._partial) <= reader.max_bytes
+    assert lines == [good] * 3 and reader.refused == 1
+    exact = b'x' * reader.max_bytes
+    assert reader.feed(exact + b'\n' + exact + b'y\n') == [exact] and reader.refused == 2
+
+
+@pytest.mark.parametrize('protocol', PROTOCOLS)
+def test_the_guardian_stops_the_device_while_its_stderr_is_a_full_pipe(protocol: str) -> None:
+    """Nobody drains the guardian's stderr: its log drops lines, its ramp and Stop go on."""
+    read_end, write_end = os.pipe()
+    os.set_blocking(write_end, False)
+    try:
+        while True:
+            os.write(write_end, b'x' * 4096)        # fill the pipe
+    except BlockingIOError:
+        pass
+    os.set_blocking(write_end, True)                 # as the node's stderr: writes block
+    log = BackgroundLog(write_end, capacity=4)
+    try:
+        log('the first line')
+        assert wait_for(lambda: log._writing, 5.0)    # its thread waits in the full pipe
+        for n in range(4 + 3):
+            log(f'line {n}')
+        assert log.dropped == 3 and log.pending() == 5
+        rig = loopback_rig.stimulating(protocol)
+        rig.guardian._log = log
+        rig.guardian._log_dropped = lambda: log.dropped
+        rig.guardian.node_lost(rig.wall)             # logs, ramps, latches and Stops
+        rig.advance(1.0, node=False)
+        assert rig.delivered() == ZERO and rig.guardian.finished
+        assert log.dropped > 3 and rig.guardian.status().counters['log_lines_dropped'] > 3
+        drained = b''
+        os.set_blocking(read_end, False)
+        while True:                                   # drain: the queued lines follow
+            busy = log.pending()
+            try:
+                drained += os.read(read_end, 1 << 16)
+            except BlockingIOError:
+                if not busy:
+                    break
+                select.select([read_end], [], [], 0.05)
+        assert drained.replace(b'x', b'') == b''.join(
+            f'{text}\n'.encode() for text in ['the first line'] + [f'line {n}' for n in range(4)])
+    finally:
+        log.close(1.0)
+        os.close(read_end)
+        os.close(write_end)
+
+
+@pytest.mark.parametrize('protocol', PROTOCOLS)
+def test_closing_writes_stop_until_the_device_confirms_it(protocol: str) -> None:
+    """Every Stop lost for 1.5 s after the node asks to close: the guardian does not give up."""
+    rig = loopback_rig.stimulating(protocol)
+    rig.device.faults.command_kind = 'stop'
+    rig.device.faults.drop_commands = 15         # Stops are written again every 0.1 s
+    rig.guardian.close(rig.wall)
+    finished_on: List[List[float]] = []
+
+    def check() -> None:
+        if rig.guardian.finished and not finished_on:
+            finished_on.append(list(rig.delivered()))
+    rig.advance(2.5, node=False, check=check)
+    assert finished_on == [ZERO] and rig.guardian.stop_confirmed   # (ScienceMode2: its watchdog)
+    assert rig.delivered() == ZERO
+
+
+def test_a_port_error_after_the_node_is_gone_reopens_the_port_to_stop_the_device() -> None:
+    """ScienceMode1 (no watchdog): the adapter re-enumerates while the guardian is orphaned."""
+    rig = loopback_rig.stimulating('sciencemode1')
+    rig.guardian.node_lost(rig.wall)
+    rig.transport.broken = OSError('Input/output error')
+    rig.step()
+    assert not rig.guardian.finished and rig.delivered()[0] > 0
+    rig.advance(2.0, node=False)              # reopened (back-off), its first act a Stop
+    assert rig.opens == 2 and rig.delivered() == ZERO
+    assert rig.guardian.finished and rig.guardian.stop_confirmed
+
+
+def test_a_guardian_that_never_stimulated_closes_at_once_without_a_device() -> None:
+    rig = Rig('sciencemode1')
+    rig.vanished = True
+    rig.advance(0.5)
+    rig.guardian.close(rig.wall)
+    rig.step()
+    assert rig.guardian.finished and rig.guardian.stop_confirmed

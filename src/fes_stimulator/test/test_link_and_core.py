@@ -5,11 +5,13 @@ Each row of the safety table (README.md) is shown here on the logic, and again o
 test_graph.py.
 """
 
+from dataclasses import replace
 
 from fes_common.testing import load_test_helper
 from fes_stimulator import sciencemode1 as sm1
 from fes_stimulator import sciencemode2 as sm2
 from fes_stimulator.envelope import EnvelopeState
+from fes_stimulator.guardian import IoStatus, LocalPort
 from fes_stimulator.link import LinkState
 from fes_stimulator.stimulator_core import CommandFilter, EnvelopeClock, FilterConfig
 import pytest
@@ -382,3 +384,35 @@ def test_staleness_is_judged_on_the_node_clock() -> None:
     # Envelope time 3 s ahead of the node clock after a stall; the stamp is on the node clock.
     assert command_filter.check(13.0, 10.0, 'a', STANDING, 1, clock_s=10.02) == ''
     assert command_filter.check(13.01, 10.0, 'a', STANDING, 2, clock_s=10.5).startswith('stale')
+
+
+class FlippingPort(LocalPort):
+    """A device I/O whose status changes between any two reads (its reader thread's work)."""
+
+    def __init__(self, guardian, clock, statuses) -> None:
+        super().__init__(guardian, clock)
+        self.statuses = statuses
+        self.reads = 0
+
+    def status(self) -> IoStatus:
+        self.reads += 1
+        return self.statuses[self.reads % 2]
+
+
+def test_the_state_report_comes_from_one_status_of_the_device_io() -> None:
+    """Confirmed zero (message 4), then a rise to 200 us acknowledged (message 5)."""
+    rig = Rig('sciencemode2')
+    rig.start()
+    rig.core._seq = 5
+    zero = IoStatus(link_state=3, known=True, running=True, confirmed=True, node_seq=4)
+    rise = replace(zero, width=[200] * 8, current=[50] * 8, node_seq=5)
+    for first in (0, 1):
+        port = FlippingPort(rig.guardian, lambda: rig.wall, [zero, rise])
+        port.reads = first
+        rig.core.port = port
+        report = rig.core.report()
+        assert report.io in (zero, rise)
+        confirmed = report.io is rise               # message 5 is the latest one sent
+        assert report.output_confirmed == confirmed
+        assert report.pulse_width_us == [float(w) for w in report.io.width]
+        assert report.current_density_ma_cm2 == rig.core.current_density(report.io)
