@@ -169,9 +169,18 @@ class StimulatorLink:
             self._stop_refusals = 0
 
     def _device_stopped_itself(self) -> None:
-        """Record that the device stopped on its own (reset, StimulationError)."""
+        """
+        Record that the device stopped on its own (reset, StimulationError).
+
+        Packets still waiting for their answer stay unresolved: the device may have read them
+        after it stopped (a device that takes commands before its InitAck can be started again
+        by them), and an Init on the line may be a stale one, from a device that runs: so a
+        Stop in flight, too, is confirmed only by its own answer (-3 from a device that did
+        reset), and written again if it is lost.
+        """
+        waiting = [s.seq for s in self.protocol.waiting if s.output is not None]
         self._confirmed_output = STOPPED
-        self._confirmed_seq = self._seq
+        self._confirmed_seq = max(self._confirmed_seq, min(waiting) - 1 if waiting else self._seq)
         self._known = True
 
     # --- faults -------------------------------------------------------------------------------

@@ -87,8 +87,10 @@ def test_a_stop_that_never_gets_through_latches_a_fault_and_is_never_claimed(
         assert not any(p.command == sm2.WATCHDOG for p in packets)
         rig.advance(0.5, check=rig.check_claims)
         assert rig.device.watchdog_resets == 1 and rig.delivered() == ZERO
-        rig.advance(1.0, check=rig.check_claims)     # its Init after the reset: stopped
-        assert rig.core.delivered()[0] == ZERO and rig.core.output_confirmed()
+        # Its Init after the reset: stopped, but the Stops in flight are still lost, and an
+        # Init may be a stale one: confirmed only by a Stop's answer, which never comes.
+        rig.advance(1.0, check=rig.check_claims)
+        assert rig.delivered() == ZERO and rig.core.io.fault
     else:
         # No watchdog on a RehaStim 1: it goes on, and stim/state says so (unconfirmed).
         assert rig.delivered() == ON and rig.core.delivered()[0] == ON
@@ -207,3 +209,16 @@ def test_a_device_that_refuses_every_stop_is_left_to_its_watchdog() -> None:
     assert rig.device.watchdog_resets == 1 and 'watchdog' in rig.link.fault
     rig.advance(2.0, WIDTH, CURRENT, check=rig.check_claims)
     assert not any(rig.delivered()) and rig.core.output_confirmed()
+
+
+def test_a_stale_init_while_the_emergency_stop_is_in_flight_does_not_confirm_it() -> None:
+    """ScienceMode2: the e-stop's Stop is lost, and an Init (no reset) arrives before its ack."""
+    rig = stimulating('sciencemode2')
+    rig.device.faults.command_kind = 'stop'
+    rig.device.faults.drop_commands = 1
+    rig.core.emergency_stop(rig.t)
+    assert rig.link.waiting and rig.delivered() == ON      # the Stop waits for its answer
+    rig.transport.inject(sm2.encode_packet(0, sm2.INIT, bytes([1])))
+    rig.advance(0.5, check=rig.check_claims)
+    assert rig.delivered() == ZERO and rig.core.output_confirmed()
+    assert rig.device.watchdog_resets == 0        # the repaired Stop did it, not the watchdog
