@@ -133,7 +133,13 @@ def test_bad_input_is_named() -> None:
 
 
 def test_recorded_sessions_decode_as_rclpy_decodes_them() -> None:
-    """Every fixture's replay topics, read in blocks, against rclpy one message at a time."""
+    """
+    Every fixture's replay topics, read in blocks, against an independent decoder.
+
+    rclpy (the type support) where the recorded schema is today's definition; where the message
+    has changed since the fixture was recorded (StimulatorState gained fields), rclpy cannot
+    read the old bytes, and the mcap_ros2 decoder of the recorded schema is the reference.
+    """
     import pathlib
     from fes_recording.replay.open_loop import FIELDS
     from fes_recording.schemas import import_message_class
@@ -152,8 +158,12 @@ def test_recorded_sessions_decode_as_rclpy_decodes_them() -> None:
                                         block.stacks, paths)
                 raw = list(recording.messages([topic]))
                 assert block.log_ns.tolist() == [m.log_time_ns for m in raw]
-                cls = import_message_class(info.type_name)
                 picked = list(range(0, len(raw), 23))
-                decoded = [deserialize_message(raw[i].data, cls) for i in picked]
+                if info.schema_text == ros2msg_schema(info.type_name):
+                    cls = import_message_class(info.type_name)
+                    decoded = [deserialize_message(raw[i].data, cls) for i in picked]
+                else:
+                    everything = [m for _, _, m in bag_reader.iter_decoded(str(bag), [topic])]
+                    decoded = [everything[i] for i in picked]
                 assert_columns_equal({p: [columns[p][i] for i in picked] for p in paths},
                                      decoded, paths)
