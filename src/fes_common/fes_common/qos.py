@@ -16,6 +16,16 @@ COMMAND_QOS = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 
+# What a device delivered (stim/delivered): reliable with a deep history. A reliable writer
+# with a short history drops what a lagging reader has not acknowledged yet, and a lost zero
+# report reads as output that never stopped (the soak's monitor lost 4 to 12 in 4,000 so).
+DELIVERY_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
 # State a late joiner needs at once (phase, stimulator state, sensor health): latched.
 LATCHED_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,

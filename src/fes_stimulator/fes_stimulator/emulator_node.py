@@ -24,7 +24,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from fes_common import parameters as p
 from fes_common.contract import PROTOCOLS, SCIENCEMODE2
 from fes_common.node_main import run_node
-from fes_common.qos import COMMAND_QOS
+from fes_common.qos import DELIVERY_QOS
 from fes_msgs.msg import StimulationPulses
 from fes_stimulator import sciencemode2
 from fes_stimulator.device_emulator import COMMAND_KINDS, Delivery, make_device
@@ -67,7 +67,7 @@ class EmulatorNode(Node):
             for name, verb in zip(HOST_FAULTS, ('lost on the line', 'corrupted on the line',
                                                 'refused (answered negatively)'))}
         self._lock = threading.Lock()
-        self._publisher = self.create_publisher(StimulationPulses, 'stim/delivered', COMMAND_QOS)
+        self._publisher = self.create_publisher(StimulationPulses, 'stim/delivered', DELIVERY_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._pty: Optional[DeviceTerminal] = None
         self._reconnect_at = 0.0
