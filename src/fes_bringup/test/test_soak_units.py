@@ -154,28 +154,28 @@ def test_the_schedule_rotates_through_every_fault_kind() -> None:
         fault_schedule(10.0, 1.0, 0.0)
 
 
-def test_the_silence_starts_at_the_last_command_of_a_controller_starved_before_its_death() -> None:
-    # The last command at 0.0; the controller (starved of samples) is killed at 0.4 s. The
-    # envelope holds until 0.6 s and ramps from there: no violation, though the ramp starts
-    # 0.2 s after the kill where a silence counted from the kill would call it a cut.
+def killed_at_0_4_s(last_command_s: float) -> SafetyChecker:
+    """
+    Return the checker of 300 us whose controller, last commanding then, dies at 0.4 s.
+
+    The device output holds until 0.6 s and ramps from there, as after a last command at 0.0 s.
+    """
     safety = checker()
-    safety.command(0.0)
+    safety.command(last_command_s)
     safety.delivered(0.0, width(300.0), ZERO)
     safety.controller_stopped(0.4)
     for t in (0.5, 0.6, 0.7, 0.9, 1.2):
-        level = 300.0 * max(0.0, 1.0 - max(0.0, t - 0.6) / 2.0)
-        safety.delivered(t, width(level), ZERO)
+        safety.delivered(t, width(300.0 * max(0.0, 1.0 - max(0.0, t - 0.6) / 2.0)), ZERO)
     safety.finish()
-    assert safety.violations == []
+    return safety
+
+
+def test_the_silence_starts_at_the_last_command_of_a_controller_starved_before_its_death() -> None:
+    # Starved of samples, silent from 0.0 s: the ramp 0.2 s after the kill is no violation,
+    # where a silence counted from the kill would call it a cut.
+    assert killed_at_0_4_s(0.0).violations == []
     # The same kill with commands up to the kill: the same output is a cut from 0.7 s on.
-    late = checker()
-    late.command(0.4)
-    late.delivered(0.0, width(300.0), ZERO)
-    late.controller_stopped(0.4)
-    for t in (0.5, 0.6, 0.7, 0.9, 1.2):
-        level = 300.0 * max(0.0, 1.0 - max(0.0, t - 0.6) / 2.0)
-        late.delivered(t, width(level), ZERO)
-    late.finish()
+    late = killed_at_0_4_s(0.4)
     assert [v.t_s for v in late.violations if v.rule == 'cut'] == [0.7, 0.7, 0.9, 0.9, 1.2, 1.2]
 
 
