@@ -18,6 +18,7 @@ import signal
 from fes_bringup import graph, session, session_report
 from fes_common.config import config_path
 from fes_msgs.msg import Phase
+from fes_plant_sim.batch import CONTROL_PERIOD_S
 from fes_recording import bag_reader
 from fes_recording.replay import open_loop
 from fes_recording.replay.cli import DEFAULT_FACTORY, run_replay
@@ -96,7 +97,10 @@ def test_a_whole_session_of_the_graph(ros_domain_id: int, tmp_path: pathlib.Path
     # The sit-down came with the Ctrl-C: the request is a service call in wall time, while the
     # lockstep graph runs up to about 10x faster than real time, so a 0.1 s wall delay is 1 s of
     # simulated time; a sit-down that did not come with the Ctrl-C would start after the 600 s.
-    assert 0.0 <= buckle - ctrl_c.pressed_at_s < 2.0, (buckle, ctrl_c.pressed_at_s, output)
+    # The phase carries the stamp of the sample it was decided on, which may be the sample of the
+    # period the operator's clock had just left (seen: BUCKLE1 at 9.85 for a press at 9.86).
+    assert -CONTROL_PERIOD_S - 1e-9 <= buckle - ctrl_c.pressed_at_s < 2.0, (
+        buckle, ctrl_c.pressed_at_s, output)
     for side in session_report.SIDES:
         # Measured on both sides (flexion positive). ONZOFF brakes the knee to near zero by the
         # seat angle and its zone may re-extend it a little (seen: -2.4 deg/s), so the sign is

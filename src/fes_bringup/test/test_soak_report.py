@@ -46,3 +46,17 @@ def test_a_reliable_gap_fails_and_best_effort_drops_fail_only_below_the_share() 
     lost.gaps = [Gap('stim/command (pid)', 2.0, 2.02)]
     assert not lost.ok
     assert 'reliable topics: 1 unexcused' in lost.text()
+
+
+def test_best_effort_messages_lost_inside_an_injected_window_do_not_count_against_the_share(
+        ) -> None:
+    # 1.5 % lost, all of it while a fault was injected (a restarted process loading the CPU).
+    excused = report({'plant/raw/goniometer': 4189}, {'plant/raw/goniometer': 4251},
+                     {'plant/raw/goniometer'})
+    assert excused.best_effort_short == ['plant/raw/goniometer']
+    excused.excused_missing = {'plant/raw/goniometer': 62}
+    assert excused.recorded_share('plant/raw/goniometer') == 1.0
+    assert excused.ok
+    # The same loss with only part of it inside the window still fails.
+    excused.excused_missing = {'plant/raw/goniometer': 20}
+    assert excused.best_effort_short == ['plant/raw/goniometer'] and not excused.ok

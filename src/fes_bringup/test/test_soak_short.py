@@ -55,5 +55,5 @@ def test_the_recording_lost_nothing_outside_the_injected_faults(
     for key, published in report.published.items():
         if key.startswith(RELIABLE_PREFIX):
             assert report.recorded[key] == published, key
-        else:
-            assert report.recorded[key] >= BEST_EFFORT_SHARE * published, key
+        else:   # outside the injected windows, as the gaps are judged
+            assert report.recorded_share(key) >= BEST_EFFORT_SHARE, (key, report.text())

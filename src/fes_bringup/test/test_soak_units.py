@@ -135,7 +135,7 @@ def test_memory_that_levels_off_is_bounded_and_a_steady_climb_is_not() -> None:
 def test_sequence_gaps_are_found_restarts_are_not_and_windows_excuse() -> None:
     items = [(0.0, 5), (0.1, 6), (0.2, 9), (0.3, 0), (0.4, 1), (0.5, 3)]
     gaps = sequence_gaps('t', items)
-    assert [(g.start_s, g.end_s) for g in gaps] == [(0.1, 0.2), (0.4, 0.5)]
+    assert [(g.start_s, g.end_s, g.missing) for g in gaps] == [(0.1, 0.2, 2), (0.4, 0.5, 1)]
     assert unexcused(gaps, [(0.45, 1.0)]) == [gaps[0]]
     assert published_from_sequences(('t', s) for _, s in items) == {'t': (9 - 5 + 1) + (3 + 1)}
 

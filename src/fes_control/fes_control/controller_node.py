@@ -43,10 +43,10 @@ from sensor_msgs.msg import JointState
 DIAGNOSTICS_PERIOD_S = 1.0
 # An alarm raised between the periodic statuses is published at once, at most this often.
 ALARM_REPEAT_S = 0.2
-# Lockstep: a sample the supervisor has not answered within this wall time is not waited for
-# any longer; if the supervisor's liveliness has lapsed too, it is lost (the plant's own wait for
-# the stimulator is 0.5 s too).
-VERDICT_WAIT_S = 0.5
+# Lockstep: a sample the supervisor has not answered within this wall time (default of
+# lockstep_answer_wait_s) is not waited for any longer; if the supervisor's liveliness has lapsed
+# too, it is lost (the plant's own wait for the stimulator is 0.5 s too).
+DEFAULT_ANSWER_WAIT_S = 0.5
 VERDICT_CHECK_PERIOD_S = 0.05
 # Samples queued while waiting for the supervisor, at most (lockstep runs one at a time).
 MAX_PENDING_SAMPLES = 20
@@ -108,6 +108,11 @@ class ControllerNode(Node):
             self, 'max_sample_lead_s', 0.1, 0.001, 1.0,
             'a sample stamped further ahead of the node clock is rejected (a clock fault), s',
             read_only=True)
+        self.answer_wait_s = declare_float(
+            self, 'lockstep_answer_wait_s', DEFAULT_ANSWER_WAIT_S, 0.05, 30.0,
+            "lockstep: wall time a sample waits for a live supervisor's answer to the sample "
+            'before it, then runs with the phase known, s (a test of the order on a loaded '
+            'machine waits longer)', read_only=True)
         self.lockstep = bool(self.get_parameter('use_sim_time').value)
         self.follower = PhaseFollower(self.lockstep, lost_hold, cfg.fallback_ramp_down_s)
         self.fallback_period_s = period
@@ -208,7 +213,7 @@ class ControllerNode(Node):
             self.publish_diagnostics()
         elif info.alive_count == 0 and self.follower.seen_alive and self.follower.loss is None:
             self.get_logger().warning('the liveliness of the supervisor lapsed: it is lost if '
-                                      f'it leaves a sample unanswered for {VERDICT_WAIT_S} s')
+                                      f'it leaves a sample unanswered for {self.answer_wait_s} s')
             self.publish_diagnostics()
         elif was_lost and info.alive_count > 0:
             self.get_logger().warning('the supervisor is alive again')
@@ -249,7 +254,7 @@ class ControllerNode(Node):
 
     def on_verdict_check(self) -> None:
         """Stop waiting for a supervisor that leaves a sample unanswered for long (lockstep)."""
-        if not (self.pending and time.monotonic() - self.pending[0][1] > VERDICT_WAIT_S):
+        if not (self.pending and time.monotonic() - self.pending[0][1] > self.answer_wait_s):
             return
         if self.follower.unanswered(self.now_s()):
             self.get_logger().error(f'ALARM: {self.follower.last_loss}')
@@ -257,7 +262,7 @@ class ControllerNode(Node):
         else:
             self.counters['verdict_wait_timeouts'] += 1
             self.get_logger().warning(
-                f'lockstep: no phase/per_sample answer within {VERDICT_WAIT_S} s from a live '
+                f'lockstep: no phase/per_sample answer within {self.answer_wait_s} s from a live '
                 'supervisor; running the sample with the phase known', throttle_duration_sec=1.0)
         self.process(self.pending.popleft()[0])
         self.drain()

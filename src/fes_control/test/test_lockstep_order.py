@@ -47,6 +47,9 @@ SCRIPT = [(0.1, REQUEST_STAND_UP), (2.0, REQUEST_STAND_UP), (3.3, REQUEST_SIT_DO
 PARAMS = {'stand_up.left.ramp_time_s': 0.5, 'stand_up.right.ramp_time_s': 0.5,
           'stand_up.left.gluteal_ramp_start_s': 0.2, 'stand_up.right.gluteal_ramp_start_s': 0.2}
 STAND_UP_TIMEOUT_S = 1.0
+# The wall-time valve stays shut however long a loaded machine stalls the supervisor: the order
+# is what this test checks, and a valve opened by a stall would change the run.
+ANSWER_WAIT_S = 20.0
 TIMEOUT_S = 20.0
 
 
@@ -161,7 +164,8 @@ def run_graph(context: Context, env: Dict[str, str], log_dir) -> Tuple[list, lis
     """Run the scenario once on fresh executables; return what it recorded."""
     world = LockstepWorld(context)
     params = ['-p', 'use_sim_time:=true',
-              '-p', f'supervisor:stand_up_timeout_s:={STAND_UP_TIMEOUT_S}']
+              '-p', f'supervisor:stand_up_timeout_s:={STAND_UP_TIMEOUT_S}',
+              '-p', f'controller:lockstep_answer_wait_s:={ANSWER_WAIT_S}']
     for name, value in PARAMS.items():
         params += ['-p', f'{name}:={value}']
     with SpinningExecutor(context, [world]), \

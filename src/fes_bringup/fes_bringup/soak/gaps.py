@@ -20,6 +20,7 @@ class Gap:
     topic: str
     start_s: float
     end_s: float
+    missing: int = 0      # messages published in it and not recorded (sequence gaps)
 
     @property
     def length_s(self) -> float:
@@ -65,4 +66,5 @@ def sequence_gaps(topic: str, items: Sequence[Tuple[float, int]]) -> List[Gap]:
     ``items`` are (log time, sequence) in recording order. A jump of more than one is a gap
     between the two messages' times; a smaller sequence is a restart of the publisher, no gap.
     """
-    return [Gap(topic, t_a, t_b) for (t_a, a), (t_b, b) in zip(items, items[1:]) if b > a + 1]
+    return [Gap(topic, t_a, t_b, b - a - 1)
+            for (t_a, a), (t_b, b) in zip(items, items[1:]) if b > a + 1]

@@ -111,6 +111,7 @@ class SoakReport:
     published: Dict[str, int] = field(default_factory=dict)
     gaps: List[Gap] = field(default_factory=list)           # in reliable topics
     excused_gaps: int = 0
+    excused_missing: Dict[str, int] = field(default_factory=dict)   # lost inside the windows
     best_effort_topics: Set[str] = field(default_factory=set)
     best_effort_gaps: List[Gap] = field(default_factory=list)
     claims_checked: int = 0
@@ -128,9 +129,14 @@ class SoakReport:
                 if trace.grows_without_bound(self.warmup_s)]
 
     def recorded_share(self, key: str) -> float:
-        """Return the share of a topic's published messages that were recorded."""
-        return self.recorded.get(key, 0) / self.published[key] if self.published.get(key) \
-            else 1.0
+        """
+        Return the share of a topic's messages recorded, outside the injected fault windows.
+
+        Messages lost inside a window are excused as its gaps are (a process started, a board
+        unplugged); they count neither as published nor as lost.
+        """
+        published = self.published.get(key, 0) - self.excused_missing.get(key, 0)
+        return self.recorded.get(key, 0) / published if published > 0 else 1.0
 
     @property
     def best_effort_short(self) -> List[str]:
@@ -180,7 +186,8 @@ class SoakReport:
         worst = min((self.recorded_share(k) for k in self.best_effort_topics), default=1.0)
         lines.append(f'  best-effort topics (sensor-data QoS, DDS may drop): '
                      f'{len(self.best_effort_gaps)} gaps outside fault windows, lowest share '
-                     f'recorded {100 * worst:.3f} % (pass: {100 * BEST_EFFORT_MIN_SHARE:.1f} %)')
+                     f'recorded outside them {100 * worst:.3f} % (pass: '
+                     f'{100 * BEST_EFFORT_MIN_SHARE:.1f} %)')
         for gap in self.best_effort_gaps[:8]:
             lines.append(f'    {gap.topic} {gap.start_s:.2f} .. {gap.end_s:.2f} s')
         longest = max((g.length_s for g in self.stalls), default=0.0)
@@ -267,18 +274,9 @@ class Soak:
         node = self.operator.node
         limits_us, limits_ma, timing = channel_limits()
         self.safety = SafetyChecker(limits_us, limits_ma, timing)
+        # The soak's time base, set once when the graph is up (run); the monitors start then.
         self.wall0 = time.time()
         self.t0 = time.monotonic()
-        # Deep queues: a monitor that lags on a loaded machine must not lose the deliveries
-        # (a lost zero would look like a false claim) nor the states it judges.
-        node.create_subscription(StimulationPulses, 'stim/delivered', self._on_delivered,
-                                 QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-        node.create_subscription(StimulationCommand, 'stim/command', self._on_command,
-                                 COMMAND_QOS)
-        node.create_subscription(StimulatorState, 'stim/state', self._on_stimulator_state,
-                                 QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                                            durability=DurabilityPolicy.TRANSIENT_LOCAL))
-        node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
         self.device_resets = 0
         self.triggers = {name: node.create_client(Trigger, name) for name in (
             'emergency_stop', 'stimulator/rearm', '/board_emulator/unplug')}
@@ -301,6 +299,26 @@ class Soak:
         self.restarts = 0
 
     # --- time and monitors --------------------------------------------------------------
+
+    def _start_monitors(self) -> None:
+        """
+        Subscribe the monitors, once the time base is set.
+
+        Every time they store is soak time: a message taken before the base was set would be
+        placed seconds away from the ones after it (a zero state of the seated start judged
+        against the deliveries of the first stand-up). Deep queues: a monitor that lags on a
+        loaded machine must not lose the deliveries (a lost zero would look like a false claim)
+        nor the states it judges.
+        """
+        node = self.operator.node
+        node.create_subscription(StimulationPulses, 'stim/delivered', self._on_delivered,
+                                 QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        node.create_subscription(StimulationCommand, 'stim/command', self._on_command,
+                                 COMMAND_QOS)
+        node.create_subscription(StimulatorState, 'stim/state', self._on_stimulator_state,
+                                 QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                                            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
 
     def now(self) -> float:
         """Return the soak time, s."""
@@ -565,6 +583,7 @@ class Soak:
                            check)
         self.t0 = self.operator.t0 = time.monotonic()
         self.wall0 = time.time()
+        self._start_monitors()
         self.stage_t = 0.0
         # Every scheduled fault is injected, even one a recovery has pushed past the duration.
         while self.now() < self.args.duration or self.active is not None or self.schedule:
@@ -611,6 +630,10 @@ def analyse_bag(bag: pathlib.Path, t0_wall_s: float, windows: List[Tuple[float, 
         missing += sequence_gaps(key, items)
     outside = unexcused(missing, windows)
     report.excused_gaps = len(missing) - len(outside)
+    for gap in missing:
+        if gap not in outside:
+            report.excused_missing[gap.topic] = report.excused_missing.get(gap.topic, 0) + \
+                gap.missing
     channels = read_channels(str(bag))
     report.best_effort_topics = {key for key in sequenced if best_effort(channels, key)}
     report.gaps = [g for g in outside if g.topic not in report.best_effort_topics]
