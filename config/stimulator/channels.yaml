@@ -19,9 +19,15 @@ stimulator:
     command_max_age_s: 0.1
     clock_stall_s: 0.5
     current_density_warning_ma_cm2: 2.0
-    envelope:
+    envelope:                        # rises at most this fast (at most the device maximum in 0.1 s)
       max_rise_pulse_width_us_s: 2000.0   # 0 -> 320 us takes at least 0.16 s
-      max_rise_current_ma_s: 500.0
+      max_rise_current_ma_s: 500.0        # 0 -> 110 mA at least 0.22 s
+      max_rise_charge_nc_s: 200000.0      # charge per pulse: 0 -> 320 us x 110 mA at least 0.18 s
+    command_max_sequence_step: 100   # a bigger sequence step of one source is refused
+    authority:                       # docs/contracts.md, "Command authority"
+      controller_node: controller    # the only node obeyed on stim/command (in this namespace)
+      supervisor_node: supervisor    # the only node followed on phase
+      reaction: refuse               # another publisher: refuse (no rise) or fault (latch FAULT)
     timeout:
       command_timeout_s: 0.1         # 10 control periods at 100 Hz
       hold_s: 0.5

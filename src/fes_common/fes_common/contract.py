@@ -7,7 +7,7 @@ imports them from here; a test fails if one of them is written out anywhere else
 """
 
 from dataclasses import dataclass
-from typing import Dict, Tuple
+from typing import Dict, Optional, Tuple
 
 # --- stimulation channels ---------------------------------------------------------------------
 
@@ -81,6 +81,9 @@ DEVICE_LIMITS: Dict[str, DeviceLimits] = {
     SCIENCEMODE2: DeviceLimits(max_pulse_width_us=500.0, min_pulse_width_us=0.0,
                                max_current_ma=130.0),
 }
+# The device's own watchdog: without a valid packet for this long it stops stimulating and
+# resets (RehaStim 2, ScienceMode2 description); the RehaStim 1 has none.
+DEVICE_WATCHDOG_S: Dict[str, Optional[float]] = {SCIENCEMODE1: None, SCIENCEMODE2: 1.2}
 # The largest values any supported device accepts: the bound of a controller's parameters,
 # which do not know the protocol (the stimulator clamps to its own device).
 ANY_DEVICE_MAX_PULSE_WIDTH_US = max(d.max_pulse_width_us for d in DEVICE_LIMITS.values())

@@ -48,3 +48,10 @@ uint32 unanswered_packets       # packets that change the output and still wait 
 bool io_limited                 # the device I/O process lowers the output on its own: this node is behind
                                 # wall time (silence bound), stopped or gone
 uint32 resends                  # packets written again because the device did not confirm them
+# Who may command (added after the fields above; docs/contracts.md, "Command authority").
+string authority_alarm          # a foreign publisher of stim/command or phase, or a lost supervisor; empty if none
+bool supervisor_alive           # the supervisor's phase publisher asserts its liveliness (PHASE_QOS)
+bool output_may_rise            # false: no channel may rise above what it is (a contested topic, or no
+                                # live supervisor seen; the ceiling only falls until this is true again)
+uint32 foreign_publishers       # publishers of stim/command or phase other than the configured nodes, now
+uint32 phases_refused           # phase messages not followed while the phase publishers were contested

@@ -43,12 +43,13 @@ def command_width(sequence: int) -> float:
 def run_publisher(duration_s: float) -> None:
     """Publish phase STANDING and a command every 10 ms for ``duration_s`` (child process)."""
     import rclpy
-    from fes_common.qos import COMMAND_QOS, LATCHED_QOS
+    from fes_common.qos import COMMAND_QOS
     from fes_msgs.msg import Phase, StimulationCommand
+    from fes_stimulator.phase_publisher import create_phase_publisher
     rclpy.init()
     node = rclpy.create_node('stim_latency_publisher')
     commands = node.create_publisher(StimulationCommand, 'stim/command', COMMAND_QOS)
-    phase = node.create_publisher(Phase, 'phase', LATCHED_QOS)
+    phase, _ = create_phase_publisher(node)
     phase.publish(Phase(phase=Phase.STANDING, previous_phase=Phase.STANDING, reason='bench'))
     sequence = [0]
 
@@ -117,7 +118,9 @@ def main() -> None:
             Parameter('protocol', value=args.protocol), Parameter('port', value=link),
             Parameter('autostart', value=True), Parameter('link.ack_timeout_s',
                                                           value=args.ack_timeout),
-            Parameter('envelope.max_rise_pulse_width_us_s', value=100000.0),
+            Parameter('envelope.max_rise_pulse_width_us_s', value=5000.0),
+            Parameter('authority.controller_node', value='/stim_latency_publisher'),
+            Parameter('authority.supervisor_node', value='/stim_latency_publisher'),
             Parameter('max_pulse_width_us', value=[300.0] * 8),
             Parameter('max_current_ma', value=[100.0] * 8)])
         executor = SingleThreadedExecutor()

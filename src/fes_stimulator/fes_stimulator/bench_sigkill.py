@@ -43,12 +43,13 @@ def run_commander(duration_s: float) -> None:
     from diagnostic_msgs.msg import DiagnosticArray
     from fes_common.qos import COMMAND_QOS, LATCHED_QOS
     from fes_msgs.msg import Phase, StimulationCommand, StimulatorState
+    from fes_stimulator.phase_publisher import create_phase_publisher
     stop = []
     signal.signal(signal.SIGTERM, lambda signum, frame: stop.append(signum))
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('stim_sigkill_commander')
     commands = node.create_publisher(StimulationCommand, 'stim/command', COMMAND_QOS)
-    phase = node.create_publisher(Phase, 'phase', LATCHED_QOS)
+    phase, _ = create_phase_publisher(node)
     phase.publish(Phase(phase=Phase.STANDING, previous_phase=Phase.STANDING, reason='bench'))
     gaps = {'last': None, 'longest': 0.0, 'over_200ms': 0}
     sequence = [0]
@@ -180,7 +181,10 @@ def main() -> None:
                              ['--params-file', str(CONFIG), '-p', f'protocol:={args.protocol}',
                               '-p', f'port:={link}', '-p', 'autostart:=true',
                               '-p', f'max_pulse_width_us:={[WIDTH_US] * 8}',
-                              '-p', f'max_current_ma:={[CURRENT_MA] * 8}']
+                              '-p', f'max_current_ma:={[CURRENT_MA] * 8}',
+                              # The commander commands and sends the phase.
+                              '-p', 'authority.controller_node:=/stim_sigkill_commander',
+                              '-p', 'authority.supervisor_node:=/stim_sigkill_commander']
                              + ([] if args.realtime is None else
                                 ['-p', f'guardian.realtime_priority:={args.realtime}']),
                              str(log))

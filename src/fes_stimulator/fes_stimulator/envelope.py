@@ -5,7 +5,8 @@ A pure class (no ROS) with the API of docs/contracts.md: ``command(t_s, pulse_wi
 current_ma)`` for each command received and ``output(t_s)`` for what may be delivered at ``t_s``.
 It applies, in this order (docs/architecture.md, "Safety"): NaN/inf replaced by zero, negative
 values raised to zero, the per-channel patient limits under the device's absolute limits, a
-bounded rate of increase, the command timeout (hold, then a linear ramp-down of the pulse width),
+bounded rate of increase of pulse width, current and charge per pulse, including from zero
+(``rise_bound``), the command timeout (hold, then a linear ramp-down of the pulse width),
 and the emergency-stop and fault latches, which only ``rearm`` clears. Outputs are whole numbers
 (floored, so never above a limit) and pulse widths below the device's minimum are zero: the
 output is exactly what goes on the wire.
@@ -17,6 +18,7 @@ import math
 from typing import List, Optional, Sequence, Tuple
 
 from fes_common.contract import DeviceLimits, NUM_CHANNELS
+from fes_stimulator.rise_bound import rise_channels, RiseRates
 
 
 class EnvelopeState(enum.IntEnum):
@@ -42,6 +44,7 @@ class EnvelopeConfig:
     device: DeviceLimits
     rise_pulse_width_us_s: float = 2000.0  # bound on the rate of increase
     rise_current_ma_s: float = 500.0
+    rise_charge_nc_s: float = 200000.0     # charge per pulse (us x mA = nC)
     command_timeout_s: float = 0.1         # silence after which the output is held
     hold_s: float = 0.5                    # how long it is held before the ramp-down
     ramp_down_s: float = 2.0               # pulse width ramps linearly to zero in this time
@@ -55,12 +58,18 @@ class EnvelopeConfig:
                 raise ValueError(f'{name}: expected {NUM_CHANNELS} values, got {len(values)}')
             if any(not math.isfinite(v) or v < 0 for v in values):
                 raise ValueError(f'{name}: every value must be finite and >= 0')
-        for name in ('rise_pulse_width_us_s', 'rise_current_ma_s', 'command_timeout_s',
-                     'ramp_down_s', 'max_rise_step_s'):
-            if not getattr(self, name) > 0:
-                raise ValueError(f'{name} must be > 0')
-        if not self.hold_s >= 0:
-            raise ValueError('hold_s must be >= 0')
+        for name in ('rise_pulse_width_us_s', 'rise_current_ma_s', 'rise_charge_nc_s',
+                     'command_timeout_s', 'ramp_down_s', 'max_rise_step_s'):
+            if not (getattr(self, name) > 0 and math.isfinite(getattr(self, name))):
+                raise ValueError(f'{name} must be finite and > 0')
+        if not (self.hold_s >= 0 and math.isfinite(self.hold_s)):
+            raise ValueError('hold_s must be finite and >= 0')
+
+    @property
+    def rise_rates(self) -> RiseRates:
+        """Return the rise bounds of a channel."""
+        return RiseRates(self.rise_pulse_width_us_s, self.rise_current_ma_s,
+                         self.rise_charge_nc_s)
 
     def limits(self) -> Tuple[List[float], List[float]]:
         """Return the effective per-channel maxima: patient limits under device limits."""
@@ -94,6 +103,7 @@ class SafetyEnvelope:
     def __init__(self, config: EnvelopeConfig) -> None:
         self.config = config
         self._max_width, self._max_current = config.limits()
+        self._rates = config.rise_rates
         self.state = EnvelopeState.DISARMED
         self.reason = 'not armed'
         self.commands_accepted = 0
@@ -172,10 +182,9 @@ class SafetyEnvelope:
                 self._ramp_from = list(self._width)
                 self._ramp_start_t = hold_end
         if self.state == EnvelopeState.TRACKING:
-            step = min(dt, cfg.max_rise_step_s)
-            self._width = _rise(self._width, self._target_width, cfg.rise_pulse_width_us_s * step)
-            self._current = _rise(self._current, self._target_current,
-                                  cfg.rise_current_ma_s * step)
+            self._width, self._current = rise_channels(
+                self._width, self._current, self._target_width, self._target_current,
+                min(dt, cfg.max_rise_step_s), self._rates, cfg.device.min_pulse_width_us)
         elif self.state == EnvelopeState.RAMPING_DOWN:
             fraction = max(0.0, 1.0 - (now - self._ramp_start_t) / cfg.ramp_down_s)
             self._width = [min(w, f * fraction) for w, f in zip(self._width, self._ramp_from)]
@@ -200,10 +209,16 @@ class SafetyEnvelope:
             self.reason = reason
 
     def disarm(self, reason: str = 'disarmed') -> None:
-        """Stop output without a latch reason beyond ``reason`` (lifecycle deactivation)."""
+        """Stop output (lifecycle deactivation); an e-stop or fault stays latched."""
         self._zero()
-        self.state = EnvelopeState.DISARMED
-        self.reason = reason
+        if self.state not in (EnvelopeState.ESTOP, EnvelopeState.FAULT):
+            self.state = EnvelopeState.DISARMED
+            self.reason = reason
+
+    def limit_targets(self, max_width: Sequence[float], max_current: Sequence[float]) -> None:
+        """Lower the targets to at most these levels (a ceiling while no rise is allowed)."""
+        self._target_width = [min(t, m) for t, m in zip(self._target_width, max_width)]
+        self._target_current = [min(t, m) for t, m in zip(self._target_current, max_current)]
 
     def rearm(self) -> None:
         """Clear every latch; output starts from zero and follows only new commands."""
@@ -228,8 +243,3 @@ def quantise(width: Sequence[float], current: Sequence[float],
         out_width.append(float(w) if on else 0.0)
         out_current.append(float(c) if on else 0.0)
     return out_width, out_current
-
-
-def _rise(level: List[float], target: List[float], max_step: float) -> List[float]:
-    """Move each level to its target, rising by at most ``max_step`` (falling at once)."""
-    return [t if t <= v else min(t, v + max_step) for v, t in zip(level, target)]

@@ -16,9 +16,10 @@ from dataclasses import dataclass
 import math
 from typing import Dict, List, Optional, Protocol, Sequence, Tuple
 
-from fes_common.contract import ESTOP, NUM_CHANNELS
+from fes_common.contract import ESTOP, FAULT, NUM_CHANNELS
+from fes_stimulator.command_authority import Authority
 from fes_stimulator.current_density import current_density_ma_cm2
-from fes_stimulator.envelope import LATCHED, SafetyEnvelope
+from fes_stimulator.envelope import EnvelopeState, LATCHED, SafetyEnvelope
 from fes_stimulator.guardian import IoStatus
 from fes_stimulator.link import LinkState
 
@@ -90,6 +91,8 @@ class FilterConfig:
 
     max_age_s: float = 0.1           # stamp older (or newer) than this: stale
     new_stream_after_s: float = 1.0  # silence after which a source may restart its sequence
+    max_sequence_step: int = 100     # a bigger step within a stream is refused (not a loss)...
+    max_sequence_rate_hz: float = 1000.0   # ...beyond what this many commands a second add
 
 
 class CommandFilter:
@@ -99,14 +102,18 @@ class CommandFilter:
         self.config = config
         self.phase: Optional[int] = None
         self._last: Dict[str, Tuple[int, float]] = {}
+        self._last_source: Optional[str] = None
 
     def check(self, t_s: float, stamp_s: float, source: str, phase: int,
-              sequence: int, clock_s: Optional[float] = None) -> str:
+              sequence: int, clock_s: Optional[float] = None,
+              only_continuation: bool = False) -> str:
         """
         Return why the command is rejected, or '' if it passes.
 
         Staleness compares the stamp with ``clock_s``, the node clock the stamps are on (it
         defaults to ``t_s``): the envelope time may have run ahead of it during a clock stall.
+        With ``only_continuation`` (a contested topic) only the next command of the stream
+        accepted last passes.
         """
         if self.phase is None:
             return 'no phase received yet'
@@ -120,8 +127,33 @@ class CommandFilter:
             step = (sequence - last[0]) % SEQUENCE_MODULUS
             if step == 0 or step >= SEQUENCE_MODULUS // 2:
                 return f'out of order: sequence {sequence} after {last[0]}'
+            if step > self._allowed_step(t_s, last[1]):
+                # Not the stream's next command: refused, and the stream's tracking untouched,
+                # so a forged high sequence cannot lock the genuine sender out.
+                return f'sequence jump: {sequence} after {last[0]}'
+        if only_continuation and not self.continues(t_s, source, sequence):
+            return 'contested: not the continuation of the last accepted stream'
         self._last[source] = (sequence, t_s)
+        self._last_source = source
         return ''
+
+    def continues(self, t_s: float, source: str, sequence: int) -> bool:
+        """Whether a command continues the stream of the last accepted one (same source)."""
+        last = self._last.get(source)
+        if source != self._last_source or last is None:
+            return False
+        step = (sequence - last[0]) % SEQUENCE_MODULUS
+        return 0 < step <= self._allowed_step(t_s, last[1])
+
+    def _allowed_step(self, t_s: float, last_t_s: float) -> float:
+        """
+        Return the largest sequence step taken as the same stream after ``t_s - last_t_s``.
+
+        Commands lost while this node was stalled (the subscription keeps the last few) make a
+        genuine stream jump by as many as its rate sent meanwhile: that is not refused.
+        """
+        return (self.config.max_sequence_step +
+                self.config.max_sequence_rate_hz * max(0.0, t_s - last_t_s))
 
 
 @dataclass
@@ -151,8 +183,12 @@ class StimulatorCore:
 
     def __init__(self, envelope: SafetyEnvelope, port: DevicePort,
                  command_filter: CommandFilter, frequency_hz: float,
-                 electrode_area_cm2: Sequence[float], density_warning_ma_cm2: float) -> None:
+                 electrode_area_cm2: Sequence[float], density_warning_ma_cm2: float,
+                 authority: Optional[Authority] = None) -> None:
         self.envelope = envelope
+        self.authority = authority       # None: no graph to judge (in-process use)
+        self.ceiling: Optional[Tuple[List[float], List[float]]] = None
+        self.phases_refused = 0
         self.port = port
         self.filter = command_filter
         self.frequency_hz = frequency_hz
@@ -199,27 +235,45 @@ class StimulatorCore:
     # --- lifecycle ------------------------------------------------------------------------
 
     def activate(self, t_s: float) -> Tuple[bool, str]:
-        """Arm: allowed only with the link up; output starts at zero."""
+        """
+        Arm: allowed only with the link up; output starts at zero.
+
+        An e-stop or fault latch survives the lifecycle: activation then leaves it latched
+        (only ``rearm`` clears it).
+        """
         if not self.port.alive() or not self.io.connected:
             return False, f'device link is not up ({self.io.last_open_error or "connecting"})'
         self.active = True
+        if self.envelope.state in (EnvelopeState.ESTOP, EnvelopeState.FAULT):
+            return True, f'active, still latched ({self.envelope.reason}): rearm resumes'
         return self.rearm(t_s)
 
     def deactivate(self, t_s: float) -> None:
-        """Stop output (Stop on the wire) and disarm."""
+        """Stop output (Stop on the wire) and disarm; a latch stays latched."""
         self.active = False
         self.envelope.disarm('inactive')
         self._send({'op': 'stop'})
 
     # --- inputs ---------------------------------------------------------------------------
 
-    def set_phase(self, t_s: float, phase: int) -> None:
-        """Take the supervisor's phase; entering ESTOP acts as an emergency stop."""
+    def set_phase(self, t_s: float, phase: int) -> bool:
+        """
+        Take the supervisor's phase; entering ESTOP acts as an emergency stop.
+
+        While the phase publishers are contested only ESTOP and FAULT (which never raise the
+        output) are followed; other phases are refused and counted. Return whether it was
+        followed.
+        """
+        if self.authority is not None and \
+                not self.authority.phase_allowed(phase, (ESTOP, FAULT)):
+            self.phases_refused += 1
+            return False
         entering = phase == ESTOP and self.filter.phase != ESTOP
         self.filter.phase = phase
         if entering:
             # Only entering ESTOP latches: a repeated ESTOP message must not undo a re-arm.
             self.emergency_stop(t_s, 'phase ESTOP')
+        return True
 
     def command(self, t_s: float, stamp_s: float, source: str, phase: int, sequence: int,
                 pulse_width_us: Sequence[float], current_ma: Sequence[float],
@@ -235,14 +289,23 @@ class StimulatorCore:
         wall-clock silence bound of the device I/O).
         """
         self.commands_received += 1
+        self.judge_authority(t_s)
         if not self.active:
             reason = 'stimulator is not active'
         elif self.filter.phase == ESTOP:
             # Re-arming is allowed in ESTOP (the supervisor waits for it before its RESET), but
             # nothing is stimulated until the supervisor has left ESTOP.
             reason = 'phase is ESTOP: output zero until the supervisor leaves it'
+        elif self.authority is not None and not (self.authority.commands.sole() or
+                                                 self.authority.commands.contested()):
+            reason = 'no publisher of stim/command from the configured controller in the graph'
         else:
-            reason = self.filter.check(t_s, stamp_s, source, phase, sequence, clock_s)
+            contested = self.authority is not None and self.authority.contested()
+            reason = self.filter.check(t_s, stamp_s, source, phase, sequence, clock_s,
+                                       only_continuation=contested)
+        if not reason and self.ceiling is not None:
+            pulse_width_us = [min(v, m) for v, m in zip(pulse_width_us, self.ceiling[0])]
+            current_ma = [min(v, m) for v, m in zip(current_ma, self.ceiling[1])]
         if not reason and not self.envelope.command(t_s, pulse_width_us, current_ma):
             reason = f'envelope refused it ({self.envelope.state.name.lower()})'
         if reason:
@@ -259,11 +322,18 @@ class StimulatorCore:
         return self._send({'op': 'stop'})
 
     def rearm(self, t_s: float) -> Tuple[bool, str]:
-        """Clear e-stop and fault latches if it is safe; restart the channel list at zero."""
+        """
+        Clear e-stop and fault latches if it is safe; restart the channel list at zero.
+
+        Armed already (nothing latched): nothing changes, so a re-arm neither cuts the output
+        of a standing patient nor lets it jump back from a restarted channel list.
+        """
         if not self.active:
             return False, 'stimulator is not active'
         if not self.port.alive() or not self.io.connected:
             return False, 'device link is not up'
+        if self.envelope.armed and self._arm_id > 0:
+            return True, 'already armed: nothing latched'
         self.envelope.rearm()
         self._arm_id += 1
         self._deaths_at_arm = self.port.deaths
@@ -276,9 +346,34 @@ class StimulatorCore:
     # --- periodic -------------------------------------------------------------------------
 
     def tick(self, t_s: float) -> None:
-        """Latch the device I/O's faults, send the output when it changed."""
+        """Latch the device I/O's faults and the authority's, send the output when it changed."""
         self._latch_io_fault()
+        self.judge_authority(t_s)
         self._send_output(t_s, fresh=False, answer=False)
+
+    def judge_authority(self, t_s: float) -> None:
+        """
+        Apply the graph's verdict: the ``fault`` reaction, the ceiling while no rise is allowed.
+
+        While a topic is contested or the supervisor is not seen alive, no channel may rise above
+        what was last sent (the ceiling only falls), so neither a foreign publisher nor a phase
+        from a supervisor that cannot be seen alive can raise the output.
+        """
+        if self.authority is None:
+            return
+        fault = self.authority.latch_fault()
+        if fault and self.envelope.state not in LATCHED:
+            self.envelope.fault(fault)
+        if self.authority.may_rise():
+            self.ceiling = None
+            return
+        sent = self._sent_output or ([0] * NUM_CHANNELS, [0] * NUM_CHANNELS)
+        if self.ceiling is None:
+            self.ceiling = ([float(w) for w in sent[0]], [float(c) for c in sent[1]])
+        else:
+            self.ceiling = ([min(m, float(w)) for m, w in zip(self.ceiling[0], sent[0])],
+                            [min(m, float(c)) for m, c in zip(self.ceiling[1], sent[1])])
+        self.envelope.limit_targets(*self.ceiling)
 
     def _latch_io_fault(self) -> None:
         if self.envelope.state in LATCHED:

@@ -20,13 +20,16 @@ from typing import List, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from fes_common import parameters as p
-from fes_common.contract import (DEFAULT_CHANNEL_MUSCLES, DEVICE_LIMITS, MUSCLE_GROUPS,
-                                 NO_MUSCLE, NUM_CHANNELS, PROTOCOLS, SCIENCEMODE2, SIDES)
+from fes_common.contract import (DEFAULT_CHANNEL_MUSCLES, DEVICE_LIMITS, ESTOP, FAULT,
+                                 MUSCLE_GROUPS, NO_MUSCLE, NUM_CHANNELS, PROTOCOLS,
+                                 SCIENCEMODE2, SIDES)
 from fes_common.node_main import run_node
-from fes_common.qos import COMMAND_QOS, LATCHED_QOS
+from fes_common.qos import COMMAND_QOS, LATCHED_QOS, PHASE_QOS
 from fes_msgs.msg import Phase, StimulationCommand, StimulatorState
-from fes_stimulator import sciencemode1, sciencemode2
-from fes_stimulator.envelope import EnvelopeConfig, SafetyEnvelope
+from fes_stimulator import parameter_checks, sciencemode1, sciencemode2
+from fes_stimulator.command_authority import (Authority, AuthorityConfig, Endpoint,
+                                              fully_qualified, REACTIONS)
+from fes_stimulator.envelope import EnvelopeConfig, EnvelopeState, SafetyEnvelope
 from fes_stimulator.guardian import GuardianConfig
 from fes_stimulator.guardian_client import GuardianProcess
 from fes_stimulator.link import LinkConfig
@@ -35,12 +38,14 @@ from fes_stimulator.stimulator_core import (CommandFilter, EnvelopeClock, Filter
                                             StimulatorCore)
 from lifecycle_msgs.srv import ChangeState
 import rclpy.clock
+from rclpy.event_handler import QoSLivelinessChangedInfo, SubscriptionEventCallbacks
 from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.lifecycle import Node, State, TransitionCallbackReturn
 from std_srvs.srv import Trigger
 
 DIAGNOSTIC_LEVELS = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}
 ESTOP_CONFIRM_WAIT_S = 0.2    # the emergency_stop service waits this long for the device's answer
+GRAPH_READ_PERIOD_S = 0.1     # the graph's publishers are read at least this often
 # While the device link is down, at most one error line per this many seconds (chosen): a wrong
 # port is said at once and again while it lasts, not only on /diagnostics.
 LINK_DOWN_LOG_PERIOD_S = 5.0
@@ -61,18 +66,27 @@ class StimulatorNode(Node):
     def __init__(self, **kwargs: object) -> None:
         super().__init__('stimulator', **kwargs)
         self._declare_parameters()
+        parameter_checks.freeze_use_sim_time(self)
+        parameter_checks.check_finite(self)
+        self.lockstep = bool(self.get_parameter('use_sim_time').value)
         self._steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
         self._envelope_clock = EnvelopeClock(self.clock_stall_s)
         self.core: Optional[StimulatorCore] = None
         self.io: Optional[GuardianProcess] = None
         self._phase: Optional[int] = None
+        self._latch: Optional[tuple] = None     # (state, reason) kept across cleanup
         self._last_fault = ''
+        self._last_alarm = ''
+        self.authority = Authority(self.authority_config)
+        self._graph_read_s = -GRAPH_READ_PERIOD_S
         self._guard_change_state()
         self._state_pub = self.create_publisher(StimulatorState, 'stim/state', LATCHED_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(StimulationCommand, 'stim/command', self._on_command,
-                                 COMMAND_QOS)
-        self.create_subscription(Phase, 'phase', self._on_phase, LATCHED_QOS)
+        self._command_sub = self.create_subscription(StimulationCommand, 'stim/command',
+                                                     self._on_command, COMMAND_QOS)
+        self._phase_refused = False
+        self._subscribe_phase()
+        self.incompatible_phase_publishers = 0
         self.create_service(Trigger, 'emergency_stop', self._on_emergency_stop)
         self.create_service(Trigger, 'stimulator/rearm', self._on_rearm)
         self.create_timer(self.update_period_s, self._on_tick, clock=self._steady)
@@ -101,6 +115,7 @@ class StimulatorNode(Node):
         if all(m == NO_MUSCLE for m in self.muscles):
             raise p.ParameterError('channel_muscles', 'no channel drives a muscle')
         device = DEVICE_LIMITS[self.protocol]
+        caps = parameter_checks.rise_caps(device)
         self.max_width = p.declare_float_list(
             self, 'max_pulse_width_us', [0.0] * NUM_CHANNELS,
             'patient maximum pulse width per channel (palpation test), us', NUM_CHANNELS, 0.0,
@@ -119,6 +134,7 @@ class StimulatorNode(Node):
                                                'envelope update and state period, s', True)
         self.diagnostics_period_s = p.declare_float(self, 'diagnostics_period_s', 1.0, 0.1,
                                                     10.0, '/diagnostics period, s', True)
+        parameter_checks.check_finite(self)    # before the envelope's own checks, by name
         self.envelope_config = EnvelopeConfig(
             max_pulse_width_us=[w if m != NO_MUSCLE else 0.0
                                 for w, m in zip(self.max_width, self.muscles)],
@@ -126,11 +142,17 @@ class StimulatorNode(Node):
                             for c, m in zip(self.max_current, self.muscles)],
             device=device,
             rise_pulse_width_us_s=p.declare_float(
-                self, 'envelope.max_rise_pulse_width_us_s', 2000.0, 1.0, 100000.0,
-                'bound on the rate of increase of pulse width, us/s', True),
+                self, 'envelope.max_rise_pulse_width_us_s', 2000.0, 1.0, caps.width_us_s,
+                'bound on the rate of increase of pulse width, us/s (at most the device '
+                f'maximum in {parameter_checks.SHORTEST_RAMP_S} s)', True),
             rise_current_ma_s=p.declare_float(
-                self, 'envelope.max_rise_current_ma_s', 500.0, 1.0, 100000.0,
-                'bound on the rate of increase of current, mA/s', True),
+                self, 'envelope.max_rise_current_ma_s', 500.0, 1.0, caps.current_ma_s,
+                'bound on the rate of increase of current, mA/s (at most the device maximum '
+                f'in {parameter_checks.SHORTEST_RAMP_S} s)', True),
+            rise_charge_nc_s=p.declare_float(
+                self, 'envelope.max_rise_charge_nc_s', 200000.0, 100.0, caps.charge_nc_s,
+                'bound on the rate of increase of charge per pulse (width x current), nC/s (at '
+                f'most the device maximum in {parameter_checks.SHORTEST_RAMP_S} s)', True),
             command_timeout_s=p.declare_float(
                 self, 'timeout.command_timeout_s', 0.1, 0.01, 5.0,
                 'silence of the controller after which the output is held, s', True),
@@ -141,7 +163,26 @@ class StimulatorNode(Node):
         self.filter_config = FilterConfig(
             max_age_s=p.declare_float(self, 'command_max_age_s', 0.1, 0.001, 10.0,
                                       'commands stamped further than this from now are stale, s',
-                                      read_only=True))
+                                      read_only=True),
+            max_sequence_step=p.declare_int(
+                self, 'command_max_sequence_step', 100, 1, 100000,
+                'a bigger sequence step within one source is refused (a forged or foreign '
+                'command), commands', True))
+        namespace = self.get_namespace()
+        self.authority_config = AuthorityConfig(
+            controller_node=fully_qualified(p.declare_string(
+                self, 'authority.controller_node', 'controller',
+                'the only node whose stim/command is obeyed (relative: in this namespace)',
+                read_only=True), namespace),
+            supervisor_node=fully_qualified(p.declare_string(
+                self, 'authority.supervisor_node', 'supervisor',
+                'the only node whose phase is followed (relative: in this namespace)',
+                read_only=True), namespace),
+            reaction=p.declare_string(
+                self, 'authority.reaction', 'refuse',
+                'another publisher of stim/command or phase: refuse (no rise, only the '
+                'continuation of the stream) or fault (latch FAULT)', REACTIONS, True),
+            lockstep=bool(self.get_parameter('use_sim_time').value))
         self.clock_stall_s = p.declare_float(
             self, 'clock_stall_s', 0.5, 0.05, 10.0,
             'wall time without node-clock progress after which the envelope runs on wall time, s',
@@ -168,6 +209,8 @@ class StimulatorNode(Node):
                                               0.01, 10.0, 'first reconnect delay, s', True),
             backoff_max_s=p.declare_float(self, 'link.reconnect_backoff_max_s', 4.0, 0.01, 60.0,
                                           'longest reconnect delay (doubling), s', True))
+        parameter_checks.check_watchdog(self.protocol, self.link_config.keepalive_s,
+                                        self.update_period_s)
         if self.link_config.backoff_max_s < self.link_config.backoff_initial_s:
             raise p.ParameterError('link.reconnect_backoff_max_s',
                                    f'{self.link_config.backoff_max_s} is below '
@@ -198,6 +241,15 @@ class StimulatorNode(Node):
     # --- lifecycle ----------------------------------------------------------------------------
 
     def _now(self) -> float:
+        """
+        Return the envelope's time: the steady clock live, the node clock in lockstep.
+
+        Live (use_sim_time false) nothing the node clock does (a system clock step, a /clock)
+        moves the rise bound or the timeouts; in lockstep the node clock is the truth while it
+        advances (``EnvelopeClock``), so a lockstep graph is deterministic.
+        """
+        if not self.lockstep:
+            return time.monotonic()
         return self._envelope_clock.now(self.get_clock().now().nanoseconds * 1e-9,
                                         time.monotonic())
 
@@ -240,9 +292,14 @@ class StimulatorNode(Node):
         self.io = GuardianProcess(self.guardian_config, self.link_config.backoff_initial_s,
                                   self.link_config.backoff_max_s, self.get_logger().error)
         self.io.start()
-        self.core = StimulatorCore(SafetyEnvelope(self.envelope_config), self.io,
-                                   CommandFilter(self.filter_config), self.frequency_hz,
-                                   self.area, self.density_warning)
+        envelope = SafetyEnvelope(self.envelope_config)
+        if self._latch is not None:
+            # A latch outlives cleanup and configure: only stimulator/rearm clears it.
+            state, reason = self._latch
+            (envelope.emergency_stop if state == EnvelopeState.ESTOP else envelope.fault)(reason)
+        self.core = StimulatorCore(envelope, self.io, CommandFilter(self.filter_config),
+                                   self.frequency_hz, self.area, self.density_warning,
+                                   self.authority)
         if self._phase is not None:
             self.core.set_phase(self._now(), self._phase)
         self.get_logger().info(f'configured: {self.protocol} on {self.port} '
@@ -259,7 +316,7 @@ class StimulatorNode(Node):
         if not ok:
             self.get_logger().warning(f'activation refused: {message}')
             return TransitionCallbackReturn.FAILURE
-        self.get_logger().info('active: stimulation armed')
+        self.get_logger().info(f'active: {message}')
         return super().on_activate(state)
 
     def on_deactivate(self, state: State) -> TransitionCallbackReturn:
@@ -279,6 +336,9 @@ class StimulatorNode(Node):
 
     def _close(self) -> None:
         if self.core is not None:
+            state = self.core.envelope.state
+            self._latch = ((state, self.core.envelope.reason)
+                           if state in (EnvelopeState.ESTOP, EnvelopeState.FAULT) else None)
             self.core.deactivate(self._now())
             self.core = None
         if self.io is not None:
@@ -292,16 +352,97 @@ class StimulatorNode(Node):
 
     # --- callbacks ----------------------------------------------------------------------------
 
+    def _watch_graph(self, now_s: float, commands_only: bool = False) -> None:
+        """
+        Give the authority the publishers of stim/command (and phase).
+
+        The subscription's matched count is cheap (1 us) and moves before a new publisher's
+        first message is delivered; the graph's list (0.5 ms on a loaded machine) is read when
+        that count changed, and every GRAPH_READ_PERIOD_S on the timer.
+        """
+        watches = [(self.authority.commands, self._command_sub)]
+        if not commands_only:
+            watches.append((self.authority.phases, self._phase_sub))
+        full = not commands_only and now_s - self._graph_read_s >= GRAPH_READ_PERIOD_S
+        if full:
+            self._graph_read_s = now_s
+        for watch, subscription in watches:
+            matched = subscription.get_publisher_count()
+            endpoints = watch.endpoints
+            if full or matched != watch.matched:
+                endpoints = [Endpoint(fully_qualified(e.node_name, e.node_namespace),
+                                      bytes(e.endpoint_gid).hex())
+                             for e in self.get_publishers_info_by_topic(subscription.topic_name)]
+            watch.update(now_s, endpoints, matched)
+
+    def _subscribe_phase(self) -> None:
+        # The supervisor's liveliness contract (docs/contracts.md): a phase publisher that does
+        # not offer it is not heard.
+        self._phase_sub = self.create_subscription(
+            Phase, 'phase', self._on_phase, PHASE_QOS,
+            event_callbacks=SubscriptionEventCallbacks(
+                liveliness=self._on_liveliness, incompatible_qos=self._on_incompatible_phase))
+
+    def _retake_phase(self) -> None:
+        """
+        Subscribe again once the phase publishers are no longer contested, if a phase was refused.
+
+        The phase is latched and sent on transitions only: a refused one (a publisher whose name
+        the rmw had not learnt yet at start-up, a stray) would otherwise be lost. A new
+        subscription receives the latched phase again, now from the sole publisher.
+        """
+        if self._phase_refused and self.authority.phases.sole():
+            self._phase_refused = False
+            self.destroy_subscription(self._phase_sub)
+            self._subscribe_phase()
+
+    def _on_liveliness(self, info: QoSLivelinessChangedInfo) -> None:
+        was_alive = self.authority.supervisor_alive
+        self.authority.on_liveliness(info.alive_count)
+        if was_alive and not self.authority.supervisor_alive:
+            self.get_logger().error("the supervisor's liveliness lapsed: "
+                                    + ('reported only (lockstep)' if self.lockstep else
+                                       'the output may not rise until it is back'))
+        elif self.authority.supervisor_alive and not was_alive:
+            self.get_logger().info('the supervisor is alive')
+        self._on_alarm_change()
+
+    def _on_incompatible_phase(self, info: object) -> None:
+        self.incompatible_phase_publishers += 1
+        self.get_logger().error('a publisher of phase without the liveliness contract '
+                                '(fes_common.qos.PHASE_QOS) is not heard')
+
+    def _on_alarm_change(self) -> None:
+        """Publish /diagnostics and stim/state at once when the authority alarm changes."""
+        alarm = self.authority.alarm()
+        if alarm != self._last_alarm:
+            if alarm:
+                self.get_logger().error(f'command authority: {alarm}')
+            self._last_alarm = alarm
+            if self.core is not None:
+                self.core.judge_authority(self._now())
+            self._publish_diagnostics()
+            self._publish_state()
+
     def _on_phase(self, msg: Phase) -> None:
         # Kept while unconfigured too: the latched phase arrives once, maybe before configure.
-        self._phase = int(msg.phase)
+        now, phase = self._now(), int(msg.phase)
+        self._watch_graph(time.monotonic())
+        if self.core is None:
+            followed = self.authority.phase_allowed(phase, (ESTOP, FAULT))
+        else:
+            followed = self.core.set_phase(now, phase)
+        if followed:
+            self._phase = phase
+        else:
+            self._phase_refused = True
         if self.core is not None:
-            self.core.set_phase(self._now(), self._phase)
             self._publish_state()
 
     def _on_command(self, msg: StimulationCommand) -> None:
         if self.core is None:
             return
+        self._watch_graph(time.monotonic(), commands_only=True)
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         clock_s = self.get_clock().now().nanoseconds * 1e-9
         self.core.command(self._now(), stamp, msg.source, int(msg.phase), int(msg.sequence),
@@ -338,6 +479,8 @@ class StimulatorNode(Node):
             response.success, response.message = False, 'not configured'
             return response
         response.success, response.message = self.core.rearm(self._now())
+        if response.success:
+            self._latch = None
         self.get_logger().info(f'rearm: {response.message}')
         self._publish_state()
         return response
@@ -345,9 +488,12 @@ class StimulatorNode(Node):
     def _on_tick(self) -> None:
         if self.io is not None and self.io.restart_if_dead(time.monotonic()):
             self.get_logger().warning('device I/O process restarted (its first act is a Stop)')
+        self._watch_graph(time.monotonic())
+        self._retake_phase()
         if self.core is None:
             self._publish_state()
             return
+        self._on_alarm_change()
         self.core.tick(self._now())
         if self.core.io.connected:
             self.io.reset_backoff()
@@ -406,6 +552,12 @@ class StimulatorNode(Node):
         msg.reconnects = counters.get('reconnects', 0)
         msg.packets_sent = counters.get('packets_sent', 0)
         msg.resends = counters.get('resends', 0)
+        msg.authority_alarm = self.authority.alarm()
+        msg.supervisor_alive = self.authority.supervisor_alive
+        msg.output_may_rise = core.ceiling is None
+        msg.foreign_publishers = (len(self.authority.commands.foreign()) +
+                                  len(self.authority.phases.foreign()))
+        msg.phases_refused = core.phases_refused
         self._state_pub.publish(msg)
 
     def _diagnostic_level(self) -> tuple:
@@ -414,6 +566,10 @@ class StimulatorNode(Node):
             return 1, 'unconfigured'
         if core.envelope.state >= 4:
             return 2, core.envelope.reason
+        alarm = self.authority.alarm()
+        if alarm:
+            lapse_only = self.lockstep and not self.authority.contested()
+            return (1 if lapse_only else 2), alarm
         if not core.io.connected:
             return 2, f'device link down: {core.io.last_open_error or "connecting"}'
         warnings: List[int] = core.density_warnings()
@@ -450,7 +606,16 @@ class StimulatorNode(Node):
                       'last_rejection': core.last_rejection,
                       'values_clamped': core.envelope.values_clamped,
                       'nonfinite_values': core.envelope.nonfinite_values,
-                      'max_current_density_ma_cm2': f'{max(core.current_density()):.3f}'}
+                      'max_current_density_ma_cm2': f'{max(core.current_density()):.3f}',
+                      'supervisor_alive': self.authority.supervisor_alive,
+                      'supervisor_liveliness_lapses': self.authority.liveliness_lapses,
+                      'output_may_rise': core.ceiling is None,
+                      'command_publishers': len(self.authority.commands.endpoints),
+                      'phase_publishers': len(self.authority.phases.endpoints),
+                      'foreign_command_publishers_seen': self.authority.commands.foreign_seen,
+                      'foreign_phase_publishers_seen': self.authority.phases.foreign_seen,
+                      'incompatible_phase_publishers': self.incompatible_phase_publishers,
+                      'phases_refused': core.phases_refused}
             values.update(io.counters)
             status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         array = DiagnosticArray(status=[status])

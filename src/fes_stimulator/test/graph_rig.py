@@ -18,6 +18,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from fes_common.qos import COMMAND_QOS, LATCHED_QOS
 from fes_common.testing import NodeProcess, SpinningExecutor, stop_all, wait_for
 from fes_msgs.msg import Phase, StimulationCommand, StimulationPulses, StimulatorState
+from fes_stimulator.phase_publisher import create_phase_publisher
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -31,6 +32,10 @@ MUSCLES = ['quadriceps_left', 'hamstrings_left', 'gluteal_left', 'none',
 WIDTH_LIMITS = [320.0, 250.0, 250.0, 0.0, 300.0, 200.0, 180.0, 0.0]
 CURRENT_LIMITS = [110.0, 100.0, 90.0, 0.0, 120.0, 80.0, 60.0, 0.0]
 TIMEOUT_S = 15.0
+CLIENT_NAME = 'stimulator_test_client'
+# The fastest rises the stimulator allows (the device maximum in 0.1 s, either protocol).
+FAST_RISE = {'envelope.max_rise_pulse_width_us_s': 5000.0,
+             'envelope.max_rise_current_ma_s': 1260.0, 'envelope.max_rise_charge_nc_s': 630000.0}
 
 
 def expected_output(width: List[float], current: List[float]) -> tuple:
@@ -54,10 +59,10 @@ class TestClient(Node):
     """Publishes phase and commands (a 100 Hz timer), records state and deliveries."""
 
     def __init__(self, context: Context) -> None:
-        super().__init__('stimulator_test_client', context=context)
+        super().__init__(CLIENT_NAME, context=context)
         self.command_pub = self.create_publisher(StimulationCommand, 'stim/command',
                                                  COMMAND_QOS)
-        self.phase_pub = self.create_publisher(Phase, 'phase', LATCHED_QOS)
+        self.phase_pub, self.liveliness_timer = create_phase_publisher(self)
         self.states: List[StimulatorState] = []
         self.deliveries: List[StimulationPulses] = []
         self._lock = threading.Lock()
@@ -69,8 +74,10 @@ class TestClient(Node):
         self.request_source: Optional[Callable[[], tuple]] = None
         self.sequence = 0
         self.phase = STANDING
-        # Lockstep-like sim time: when ``sim_time`` is set, /clock advances 20 ms every 10 ms.
+        # Lockstep-like sim time: when ``sim_time`` is set, /clock advances ``clock_step_s``
+        # (20 ms) every 10 ms.
         self.sim_time: Optional[float] = None
+        self.clock_step_s = 0.02
         self.clock_running = False
         self.clock_pub = self.create_publisher(Clock, '/clock', 10)
         self.timer = self.create_timer(0.01, self._publish_command)
@@ -125,7 +132,7 @@ class TestClient(Node):
 
     def _publish_command(self) -> None:
         if self.sim_time is not None and self.clock_running:
-            self.sim_time += 0.02
+            self.sim_time += self.clock_step_s
             self.clock_pub.publish(Clock(clock=_time_msg(self.sim_time)))
         if self.request_source is not None:
             self.request = self.request_source()
@@ -189,8 +196,10 @@ class GraphRig:
         parameters = {
             'protocol': protocol, 'port': self.link, 'autostart': autostart,
             'channel_muscles': MUSCLES, 'max_pulse_width_us': WIDTH_LIMITS,
-            'max_current_ma': CURRENT_LIMITS, 'envelope.max_rise_pulse_width_us_s': 100000.0,
-            'envelope.max_rise_current_ma_s': 100000.0, 'command_max_age_s': 0.5,
+            'max_current_ma': CURRENT_LIMITS, **FAST_RISE,
+            # The test client commands and sends the phase.
+            'authority.controller_node': f'/{CLIENT_NAME}',
+            'authority.supervisor_node': f'/{CLIENT_NAME}', 'command_max_age_s': 0.5,
             'timeout.command_timeout_s': 0.2, 'timeout.hold_s': 0.3, 'timeout.ramp_down_s': 1.0,
             'link.reconnect_backoff_max_s': 0.5,
             # A loaded 2-core CI machine can delay the emulator's answers well past the real
@@ -243,7 +252,8 @@ class GraphRig:
                         == expected
                         and (list(client.delivered.pulse_width_us),
                              list(client.delivered.current_ma)) == expected, TIMEOUT_S), \
-            f'expected {expected}; state {client.state}; delivered {client.delivered}'
+            f'expected {expected}; state {client.state}; delivered {client.delivered}; ' \
+            f'diagnostics {client.diagnostics[-1:]}'
         return expected
 
 

@@ -43,7 +43,8 @@ class Rig:
                                    self._open)
         settings = {'max_pulse_width_us': WIDTH_LIMITS, 'max_current_ma': CURRENT_LIMITS,
                     'device': DEVICE_LIMITS[protocol], 'rise_pulse_width_us_s': 1e5,
-                    'rise_current_ma_s': 1e5, 'command_timeout_s': 0.1, 'hold_s': 0.5,
+                    'rise_current_ma_s': 1e5, 'rise_charge_nc_s': 1e8, 'command_timeout_s': 0.1,
+                    'hold_s': 0.5,
                     'ramp_down_s': 1.0}
         settings.update(envelope_overrides)
         self.envelope = SafetyEnvelope(EnvelopeConfig(**settings))

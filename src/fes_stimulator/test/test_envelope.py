@@ -13,7 +13,8 @@ CURRENT_LIMITS = [110.0, 100.0, 90.0, 0.0, 120.0, 80.0, 60.0, 0.0]
 def make(protocol: str = 'sciencemode2', **overrides) -> SafetyEnvelope:
     settings = {'max_pulse_width_us': WIDTH_LIMITS, 'max_current_ma': CURRENT_LIMITS,
                 'device': DEVICE_LIMITS[protocol], 'rise_pulse_width_us_s': 1e6,
-                'rise_current_ma_s': 1e6, 'command_timeout_s': 0.125, 'hold_s': 0.5,
+                'rise_current_ma_s': 1e6, 'rise_charge_nc_s': 1e9, 'command_timeout_s': 0.125,
+                'hold_s': 0.5,
                 'ramp_down_s': 2.0}
     settings.update(overrides)
     envelope = SafetyEnvelope(EnvelopeConfig(**settings))
@@ -180,3 +181,40 @@ def test_malformed_commands_are_rejected_and_counted() -> None:
 def test_bad_configuration_fails_at_construction(overrides: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         make(**overrides)
+
+
+@pytest.mark.parametrize('first, then', [
+    # Width far ahead while there is no current, then the current comes.
+    (([320.0] * 8, [0.0] * 8), ([320.0] * 8, [5.0] * 8)),
+    # Current far ahead while there is no pulse width, then the width comes.
+    (([0.0] * 8, [110.0] * 8), ([20.0] * 8, [110.0] * 8)),
+])
+def test_a_channel_off_on_the_wire_turns_on_with_a_small_pulse(first, then) -> None:
+    envelope = make(rise_pulse_width_us_s=2000.0, rise_current_ma_s=500.0,
+                    rise_charge_nc_s=200000.0)
+    t = 0.0
+    for _ in range(100):            # 1 s of the first command: nothing on the wire
+        t += 0.01
+        envelope.command(t, *first)
+        assert envelope.output(t) == ([0.0] * 8, [0.0] * 8)
+    t += 0.01
+    envelope.command(t, *then)
+    width, current = envelope.output(t)
+    # One 10 ms step from zero: at most 20 us and 5 mA, whatever was asked for before.
+    assert max(width) <= 20.0 and max(current) <= 5.0
+    assert max(width) > 0.0         # and it does turn on
+
+
+def test_charge_per_pulse_rises_at_its_own_bound() -> None:
+    envelope = make(rise_pulse_width_us_s=1e6, rise_current_ma_s=1e6, rise_charge_nc_s=10000.0)
+    t = 0.0
+    charges = []
+    for _ in range(50):
+        t += 0.01
+        envelope.command(t, [300.0] * 8, [100.0] * 8)
+        width, current = envelope.output(t)
+        charges.append(width[0] * current[0])
+    steps = [b - a for a, b in zip(charges, charges[1:])]
+    assert max(steps) <= 10000.0 * 0.01 + 300.0 + 100.0   # plus the floor to whole units
+    # 0.5 s at 10 uC/s: the charge got there, no faster (width and current alone would have).
+    assert 4000.0 <= charges[-1] <= 10000.0 * 0.5

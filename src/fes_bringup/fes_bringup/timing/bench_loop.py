@@ -74,13 +74,16 @@ def project_nodes(gonio_link: str, stim_link: str) -> List[NodeSpec]:
         NodeSpec('fes_control', 'controller',
                  params_files=[default_parameter_file()],
                  params=controller_params),
-        # The rate bounds are lifted so the envelope passes each distinct command as it is
-        # (their maxima, 100000 us/s and mA/s); the limits still apply.
+        # The rate bounds at their maxima (the device's maximum in 0.1 s), far above the
+        # sawtooth's 4 us per sample, so the envelope passes each distinct command as it is;
+        # the limits still apply. The benchmark's own node sends the phase.
         NodeSpec('fes_stimulator', 'stimulator',
                  params_files=[stimulator_channels_file()],
                  params={'port': stim_link, 'autostart': True,
-                         'envelope.max_rise_pulse_width_us_s': 100000.0,
-                         'envelope.max_rise_current_ma_s': 100000.0}),
+                         'envelope.max_rise_pulse_width_us_s': 5000.0,
+                         'envelope.max_rise_current_ma_s': 1260.0,
+                         'envelope.max_rise_charge_nc_s': 630000.0,
+                         'authority.supervisor_node': '/loop_bench_phase'}),
     ]
 
 
