@@ -27,6 +27,11 @@ from typing import List, Optional, Sequence
 REACTIONS = ('refuse', 'fault')
 UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'   # the graph's node name before the rmw learns it
 NAME_GRACE_S = 1.0      # a publisher without a known node name is tolerated this long
+# A topic stays contested this long after its other publisher left the graph: the subscription
+# may still hold the departed one's last commands, and any of them taken once the graph shows
+# the configured node alone would be obeyed. Far above the commands' staleness bound (0.1 s),
+# after which such a command is refused as stale anyway.
+CONTEST_DRAIN_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -59,6 +64,7 @@ class PublisherWatch:
     matched: int = 0
     foreign_seen: int = 0                  # distinct foreign endpoints seen since start
     _unknown_since_s: Optional[float] = None
+    _contested_s: Optional[float] = None   # the last update that found another publisher
     _updated_s: float = 0.0
     _foreign_gids: set = field(default_factory=set)
 
@@ -72,6 +78,8 @@ class PublisherWatch:
                 self._unknown_since_s = now_s
         else:
             self._unknown_since_s = None
+        if self.others() or self._hidden():
+            self._contested_s = now_s
         for endpoint in self.foreign():
             if endpoint.gid not in self._foreign_gids:
                 self._foreign_gids.add(endpoint.gid)
@@ -100,8 +108,13 @@ class PublisherWatch:
         return self.matched > max(1, len(self.endpoints))
 
     def contested(self) -> bool:
-        """Whether a publisher other than the allowed one is (or may be) in the graph."""
-        return bool(self.others()) or self._hidden()
+        """
+        Whether a publisher other than the allowed one is (or may be) in the graph.
+
+        Or was, less than CONTEST_DRAIN_S ago: its commands may still be queued.
+        """
+        return (self._contested_s is not None and
+                self._updated_s - self._contested_s < CONTEST_DRAIN_S)
 
     def describe(self) -> str:
         """Return the alarm text: '' unless a foreign publisher is known (past the name grace)."""

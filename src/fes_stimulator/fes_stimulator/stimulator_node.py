@@ -391,7 +391,8 @@ class StimulatorNode(Node):
         the rmw had not learnt yet at start-up, a stray) would otherwise be lost. A new
         subscription receives the latched phase again, now from the sole publisher.
         """
-        if self._phase_refused and self.authority.phases.sole():
+        if self._phase_refused and self.authority.phases.sole() and \
+                not self.authority.phases.contested():
             self._phase_refused = False
             self.destroy_subscription(self._phase_sub)
             self._subscribe_phase()

@@ -2,8 +2,9 @@
 
 from fes_common.contract import ESTOP, FAULT
 from fes_common.testing import load_test_helper
-from fes_stimulator.command_authority import (Authority, AuthorityConfig, Endpoint,
-                                              fully_qualified, NAME_GRACE_S, UNKNOWN_NODE)
+from fes_stimulator.command_authority import (Authority, AuthorityConfig, CONTEST_DRAIN_S,
+                                              Endpoint, fully_qualified, NAME_GRACE_S,
+                                              UNKNOWN_NODE)
 from fes_stimulator.envelope import EnvelopeState
 from fes_stimulator.stimulator_core import CommandFilter, FilterConfig
 import pytest
@@ -108,6 +109,22 @@ def test_commands_lost_in_a_stall_are_not_a_jump() -> None:
     assert command_filter.check(2.9, 2.9, 'pid', STANDING, 292, only_continuation=True) == ''
 
 
+def test_a_topic_stays_contested_while_a_departed_publisher_s_commands_may_be_queued() -> None:
+    auth = authority()
+    auth.commands.update(1.0, [CONTROLLER, Endpoint('/stray', 'cc')], 2)
+    auth.commands.update(1.2, [CONTROLLER], 1)          # the stray left the graph
+    assert auth.commands.sole() and auth.alarm() == ''  # no alarm: nobody else is there
+    assert auth.contested() and not auth.may_rise()     # but only the continuation passes
+    auth.commands.update(1.0 + CONTEST_DRAIN_S, [CONTROLLER], 1)
+    assert not auth.contested() and auth.may_rise()
+    # A publisher the graph showed only as a matched count drains the same way.
+    auth.commands.update(5.0, [CONTROLLER], 2)
+    auth.commands.update(5.1, [CONTROLLER], 1)
+    assert auth.contested()
+    auth.commands.update(5.0 + CONTEST_DRAIN_S, [CONTROLLER], 1)
+    assert not auth.contested()
+
+
 def test_contested_only_the_continuation_of_the_stream_passes() -> None:
     command_filter = CommandFilter(FilterConfig())
     command_filter.phase = STANDING
@@ -136,7 +153,10 @@ def test_no_rise_while_contested_and_the_genuine_stream_still_lowers() -> None:
     assert rig.delivered()[0] == 100.0
     rig.advance(0.3, [300.0] * 8, [80.0] * 8)      # the ceiling fell with it
     assert rig.delivered()[0] == 100.0
-    auth.commands.update(rig.t, [CONTROLLER], 1)   # the stray is gone: rises again
+    auth.commands.update(rig.t, [CONTROLLER], 1)   # the stray is gone
+    rig.advance(CONTEST_DRAIN_S / 2, [300.0] * 8, [80.0] * 8)
+    assert rig.delivered()[0] == 100.0              # its commands may still be queued
+    auth.commands.update(rig.t + CONTEST_DRAIN_S, [CONTROLLER], 1)   # drained: rises again
     rig.advance(0.3, [300.0] * 8, [80.0] * 8)
     assert rig.delivered()[0] == 300.0
 
@@ -152,6 +172,7 @@ def test_the_fault_reaction_latches_until_rearm() -> None:
     rig.advance(0.3, [200.0] * 8, [50.0] * 8)
     assert rig.core.envelope.state == EnvelopeState.FAULT and max(rig.delivered()) == 0.0
     assert rig.core.rearm(rig.t)[0]
+    auth.commands.update(rig.t + CONTEST_DRAIN_S, [CONTROLLER], 1)
     rig.advance(0.5, [200.0] * 8, [50.0] * 8)
     assert rig.delivered()[0] == 200.0
 

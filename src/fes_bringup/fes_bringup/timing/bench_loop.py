@@ -16,6 +16,7 @@ measured window. Figures are printed with the machine; nothing is asserted.
 
 import argparse
 import dataclasses
+import math
 import os
 import pathlib
 import signal
@@ -47,8 +48,10 @@ from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from std_srvs.srv import Trigger
 
 READY_TIMEOUT_S = 60.0    # graph start on a loaded 2-core machine
+REARM_RETRY_S = 2.0       # between re-arms of a stimulator that latched a fault at start-up
 WARMUP_S = 1.0            # discarded: current ramp-up, first discovery, caches
 
 
@@ -216,10 +219,21 @@ def run_project(rate_hz: float, seconds: float, env: Dict[str, str], context: Co
                 if process.process.poll() is not None:
                     raise RuntimeError(f'{name} exited; see {work}/{name}_{rate_hz:.0f}.log')
 
+        # A link fault at start-up (this process's emulated device answering late on a loaded
+        # machine) is latched by the stimulator, as it must be: re-armed, as an operator would.
+        rearm = node.create_client(Trigger, 'stimulator/rearm')
+        rearmed_at = -math.inf
         deadline = time.monotonic() + READY_TIMEOUT_S
         while not (states and states[-1].device_state == StimulatorState.DEVICE_STIMULATING):
             if time.monotonic() > deadline:
                 raise RuntimeError('the stimulator never reached STIMULATING')
+            faulted = states and (states[-1].device_state == StimulatorState.DEVICE_FAULT or
+                                  states[-1].envelope_state == StimulatorState.ENVELOPE_FAULT)
+            if faulted and time.monotonic() - rearmed_at > REARM_RETRY_S:
+                rearmed_at = time.monotonic()
+                print(f'start-up: the stimulator latched "{states[-1].fault}"; re-armed',
+                      flush=True)
+                rearm.call_async(Trigger.Request())
             check()
             executor.spin_once(timeout_sec=0.05)
         spinner = threading.Thread(target=lambda: _spin_until(executor, processes), daemon=True)
