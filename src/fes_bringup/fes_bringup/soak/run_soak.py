@@ -43,6 +43,7 @@ from rcl_interfaces.srv import SetParameters
 import rclpy
 from rclpy.context import Context
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from std_srvs.srv import Trigger
 import yaml
@@ -675,12 +676,18 @@ def run(args: argparse.Namespace) -> SoakReport:
           flush=True)
     nodes = Graph(specs, env, work)
     context = Context()
-    rclpy.init(context=context, domain_id=lease.domain_id)
+    # Ctrl-C stops the soak where it is, with the report of what ran (rclpy's own handler would
+    # shut the context down under the running loop).
+    rclpy.init(context=context, domain_id=lease.domain_id,
+               signal_handler_options=SignalHandlerOptions.NO)
     soak = None
     try:
         nodes.start()
         soak = Soak(args, context, nodes, env, work)
-        soak.run()
+        try:
+            soak.run()
+        except KeyboardInterrupt:
+            print(f'  Ctrl-C at t = {soak.now():.1f} s: the soak stops here', flush=True)
         soak.safety.finish()
     finally:
         if soak is not None:
