@@ -102,6 +102,9 @@ class SafetyEnvelope:
         self.nonfinite_values = 0
         self._zero()
         self._last_output_t: Optional[float] = None
+        # Up to when the rise toward the target has been applied: an ``output`` without the
+        # rise leaves it, so the next one with the rise covers that time (lockstep).
+        self._rise_t: Optional[float] = None
 
     def _zero(self) -> None:
         self._target_width = [0.0] * NUM_CHANNELS
@@ -148,16 +151,27 @@ class SafetyEnvelope:
             self.reason = ''
         return True
 
-    def output(self, t_s: float) -> Tuple[List[float], List[float]]:
-        """Advance to ``t_s`` and return (pulse widths us, currents mA) that may be delivered."""
-        if self._last_output_t is None or not t_s >= self._last_output_t:
-            dt = 0.0
-        else:
-            dt = t_s - self._last_output_t
+    def output(self, t_s: float, rise: bool = True) -> Tuple[List[float], List[float]]:
+        """
+        Advance to ``t_s`` and return (pulse widths us, currents mA) that may be delivered.
+
+        With ``rise`` false the command timeout (hold, ramp-down) and the latches are applied
+        but the rise toward the target is not: the time since the last rise is kept, and the
+        next ``output`` with ``rise`` covers it (at most ``max_rise_step_s`` of it, as always).
+        So in lockstep, where only a command's answer may move the output, the rise over a
+        period is applied at the period's command, whatever the timer did meanwhile. Time spent
+        holding, ramping down or latched is not kept: no rise is owed for it.
+        """
         if self._last_output_t is None or t_s > self._last_output_t:
             self._last_output_t = t_s
         now = self._last_output_t
+        if self._rise_t is None:
+            self._rise_t = now
+        dt = now - self._rise_t
+        if not dt > 0.0:
+            dt = 0.0          # (a time that is not a number never allows a rise)
         if not self.armed:
+            self._rise_t = now
             return [0.0] * NUM_CHANNELS, [0.0] * NUM_CHANNELS
         cfg = self.config
         if self.state == EnvelopeState.TRACKING and self._last_command_t is not None \
@@ -171,11 +185,15 @@ class SafetyEnvelope:
                 self.reason = 'command timeout: ramping down'
                 self._ramp_from = list(self._width)
                 self._ramp_start_t = hold_end
+        if self.state != EnvelopeState.TRACKING or rise:
+            self._rise_t = now
         if self.state == EnvelopeState.TRACKING:
-            step = min(dt, cfg.max_rise_step_s)
-            self._width = _rise(self._width, self._target_width, cfg.rise_pulse_width_us_s * step)
-            self._current = _rise(self._current, self._target_current,
-                                  cfg.rise_current_ma_s * step)
+            if rise:
+                step = min(dt, cfg.max_rise_step_s)
+                self._width = _rise(self._width, self._target_width,
+                                    cfg.rise_pulse_width_us_s * step)
+                self._current = _rise(self._current, self._target_current,
+                                      cfg.rise_current_ma_s * step)
         elif self.state == EnvelopeState.RAMPING_DOWN:
             fraction = max(0.0, 1.0 - (now - self._ramp_start_t) / cfg.ramp_down_s)
             self._width = [min(w, f * fraction) for w, f in zip(self._width, self._ramp_from)]

@@ -92,13 +92,45 @@ class FilterConfig:
     new_stream_after_s: float = 1.0  # silence after which a source may restart its sequence
 
 
-class CommandFilter:
-    """Reject commands of the wrong phase, stale commands and out-of-order sequences."""
+PHASE_HISTORY = 16   # lockstep: the supervisor's transitions kept to judge commands by stamp
 
-    def __init__(self, config: FilterConfig) -> None:
+
+class CommandFilter:
+    """
+    Reject commands of the wrong phase, stale commands and out-of-order sequences.
+
+    The phase a command must name: in real time the current phase (the newest heard). In
+    lockstep (``by_stamp``) the phase in force at the command's sample, from the transitions
+    heard and their stamps (a transition decided on sample k is stamped with it and applies
+    from sample k + 1 on, docs/contracts.md): the command of the sample a transition was
+    decided on names the phase before it, and may arrive after the transition, or before it.
+    Judged by stamp, whether a command passes depends on the samples alone, not on which of
+    the two messages the node took first. At a transition's own stamp both phases pass (the
+    supervisor also stamps transitions decided between samples, with its clock).
+    """
+
+    def __init__(self, config: FilterConfig, by_stamp: bool = False) -> None:
         self.config = config
+        self.by_stamp = by_stamp
         self.phase: Optional[int] = None
         self._last: Dict[str, Tuple[int, float]] = {}
+        self._history: List[Tuple[float, int]] = []   # (stamp, phase), in the order heard
+
+    def heard(self, phase: int, stamp_s: float) -> None:
+        """Take a phase message of the supervisor: the current phase and its stamp."""
+        self.phase = phase
+        self._history.append((stamp_s, phase))
+        del self._history[:-PHASE_HISTORY]
+
+    def phases_at(self, stamp_s: float) -> Tuple[int, ...]:
+        """Return the phases a command stamped ``stamp_s`` may name (see the class)."""
+        if not self.by_stamp or not self._history:
+            return () if self.phase is None else (self.phase,)
+        before = [p for s, p in self._history if s < stamp_s]
+        at = [p for s, p in self._history if s <= stamp_s]
+        # Stamped before every transition kept: only the oldest kept can be judged by.
+        in_force = before[-1] if before else self._history[0][1]
+        return tuple(dict.fromkeys([in_force] + at[-1:]))
 
     def check(self, t_s: float, stamp_s: float, source: str, phase: int,
               sequence: int, clock_s: Optional[float] = None) -> str:
@@ -110,8 +142,12 @@ class CommandFilter:
         """
         if self.phase is None:
             return 'no phase received yet'
-        if phase != self.phase:
-            return f'phase {phase} is not the current phase {self.phase}'
+        allowed = self.phases_at(stamp_s)
+        if phase not in allowed:
+            if not self.by_stamp:
+                return f'phase {phase} is not the current phase {self.phase}'
+            return (f'phase {phase} is not the phase in force at its stamp '
+                    f'({" or ".join(str(p) for p in allowed)})')
         age = (t_s if clock_s is None else clock_s) - stamp_s
         if not abs(age) <= self.config.max_age_s:
             return f'stale: stamp is {age:.3f} s from now'
@@ -151,8 +187,12 @@ class StimulatorCore:
 
     def __init__(self, envelope: SafetyEnvelope, port: DevicePort,
                  command_filter: CommandFilter, frequency_hz: float,
-                 electrode_area_cm2: Sequence[float], density_warning_ma_cm2: float) -> None:
+                 electrode_area_cm2: Sequence[float], density_warning_ma_cm2: float,
+                 lockstep: bool = False) -> None:
         self.envelope = envelope
+        # Lockstep: only a command's answer moves the output up (the rise is applied there);
+        # the tick still applies the command timeout (hold, ramp-down) and the latches.
+        self.lockstep = lockstep
         self.port = port
         self.filter = command_filter
         self.frequency_hz = frequency_hz
@@ -167,6 +207,9 @@ class StimulatorCore:
         self._deaths_at_arm = port.deaths
         self._seq = 0          # of the messages sent that may change the output
         self._sent_output: Optional[Tuple[List[int], List[int]]] = None
+        # The output sent in answer to the last command (what the device I/O writes for it).
+        self.last_answer: Tuple[List[int], List[int]] = ([0] * NUM_CHANNELS,
+                                                         [0] * NUM_CHANNELS)
 
     @property
     def io(self) -> IoStatus:
@@ -213,10 +256,14 @@ class StimulatorCore:
 
     # --- inputs ---------------------------------------------------------------------------
 
-    def set_phase(self, t_s: float, phase: int) -> None:
-        """Take the supervisor's phase; entering ESTOP acts as an emergency stop."""
+    def set_phase(self, t_s: float, phase: int, stamp_s: Optional[float] = None) -> None:
+        """
+        Take the supervisor's phase (``stamp_s``: its stamp); entering ESTOP is an e-stop.
+
+        The e-stop acts on arrival, whatever the stamp.
+        """
         entering = phase == ESTOP and self.filter.phase != ESTOP
-        self.filter.phase = phase
+        self.filter.heard(phase, t_s if stamp_s is None else stamp_s)
         if entering:
             # Only entering ESTOP latches: a repeated ESTOP message must not undo a re-arm.
             self.emergency_stop(t_s, 'phase ESTOP')
@@ -276,9 +323,15 @@ class StimulatorCore:
     # --- periodic -------------------------------------------------------------------------
 
     def tick(self, t_s: float) -> None:
-        """Latch the device I/O's faults, send the output when it changed."""
+        """
+        Latch the device I/O's faults, send the output when it changed.
+
+        In real time the tick moves the rise toward the target too; in lockstep only the
+        command timeout and the latches (the rise is applied at the next command's answer), so
+        each period's command gives exactly one output, whatever the wall-clock timer did.
+        """
         self._latch_io_fault()
-        self._send_output(t_s, fresh=False, answer=False)
+        self._send_output(t_s, fresh=False, answer=False, rise=not self.lockstep)
 
     def _latch_io_fault(self) -> None:
         if self.envelope.state in LATCHED:
@@ -298,13 +351,15 @@ class StimulatorCore:
         if io.faulted or io.link_state == LinkState.DISCONNECTED:
             self.envelope.fault(io.fault or 'serial port lost')
 
-    def _send_output(self, t_s: float, fresh: bool, answer: bool) -> None:
-        width, current = self.envelope.output(t_s)
+    def _send_output(self, t_s: float, fresh: bool, answer: bool, rise: bool = True) -> None:
+        width, current = self.envelope.output(t_s, rise)
         values = ([int(w) for w in width], [int(c) for c in current])
         if answer or values != self._sent_output:
             self._send({'op': 'output', 'w': values[0], 'c': values[1], 'fresh': fresh,
                         'answer': answer})
             self._sent_output = values
+        if answer:
+            self.last_answer = values
 
     # --- reporting ------------------------------------------------------------------------
 

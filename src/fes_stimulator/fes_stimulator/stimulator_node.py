@@ -23,8 +23,8 @@ from fes_common import parameters as p
 from fes_common.contract import (DEFAULT_CHANNEL_MUSCLES, DEVICE_LIMITS, MUSCLE_GROUPS,
                                  NO_MUSCLE, NUM_CHANNELS, PROTOCOLS, SCIENCEMODE2, SIDES)
 from fes_common.node_main import run_node
-from fes_common.qos import COMMAND_QOS, LATCHED_QOS
-from fes_msgs.msg import Phase, StimulationCommand, StimulatorState
+from fes_common.qos import COMMAND_QOS, DELIVERY_QOS, LATCHED_QOS
+from fes_msgs.msg import Phase, StimulationCommand, StimulationPulses, StimulatorState
 from fes_stimulator import sciencemode1, sciencemode2
 from fes_stimulator.envelope import EnvelopeConfig, SafetyEnvelope
 from fes_stimulator.guardian import GuardianConfig
@@ -67,12 +67,21 @@ class StimulatorNode(Node):
         self.io: Optional[GuardianProcess] = None
         self._phase: Optional[int] = None
         self._last_fault = ''
+        self._phase_stamp_s = 0.0
+        # Lockstep (use_sim_time): commands are judged by the phase in force at their stamp,
+        # only a command's answer moves the output up, and each answer is announced on
+        # stim/answer, so that the plant integrates each period with the delivery of its answer.
+        self.lockstep = bool(self.get_parameter('use_sim_time').value)
         self._guard_change_state()
         self._state_pub = self.create_publisher(StimulatorState, 'stim/state', LATCHED_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._answer_pub = self.create_publisher(StimulationPulses, 'stim/answer',
+                                                 DELIVERY_QOS) if self.lockstep else None
+        # The phase first: a transition and a command ready at once are taken in this order
+        # (the executor takes ready subscriptions in the order they were created).
+        self.create_subscription(Phase, 'phase', self._on_phase, LATCHED_QOS)
         self.create_subscription(StimulationCommand, 'stim/command', self._on_command,
                                  COMMAND_QOS)
-        self.create_subscription(Phase, 'phase', self._on_phase, LATCHED_QOS)
         self.create_service(Trigger, 'emergency_stop', self._on_emergency_stop)
         self.create_service(Trigger, 'stimulator/rearm', self._on_rearm)
         self.create_timer(self.update_period_s, self._on_tick, clock=self._steady)
@@ -241,10 +250,11 @@ class StimulatorNode(Node):
                                   self.link_config.backoff_max_s, self.get_logger().error)
         self.io.start()
         self.core = StimulatorCore(SafetyEnvelope(self.envelope_config), self.io,
-                                   CommandFilter(self.filter_config), self.frequency_hz,
-                                   self.area, self.density_warning)
+                                   CommandFilter(self.filter_config, by_stamp=self.lockstep),
+                                   self.frequency_hz, self.area, self.density_warning,
+                                   lockstep=self.lockstep)
         if self._phase is not None:
-            self.core.set_phase(self._now(), self._phase)
+            self.core.set_phase(self._now(), self._phase, self._phase_stamp_s)
         self.get_logger().info(f'configured: {self.protocol} on {self.port} '
                                f'(device I/O process {self.io.process.pid})')
         if not os.path.exists(self.port):
@@ -295,8 +305,9 @@ class StimulatorNode(Node):
     def _on_phase(self, msg: Phase) -> None:
         # Kept while unconfigured too: the latched phase arrives once, maybe before configure.
         self._phase = int(msg.phase)
+        self._phase_stamp_s = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         if self.core is not None:
-            self.core.set_phase(self._now(), self._phase)
+            self.core.set_phase(self._now(), self._phase, self._phase_stamp_s)
             self._publish_state()
 
     def _on_command(self, msg: StimulationCommand) -> None:
@@ -306,6 +317,14 @@ class StimulatorNode(Node):
         clock_s = self.get_clock().now().nanoseconds * 1e-9
         self.core.command(self._now(), stamp, msg.source, int(msg.phase), int(msg.sequence),
                           list(msg.pulse_width_us), list(msg.current_ma), clock_s=clock_s)
+        if self._answer_pub is not None:
+            # After the answer went to the device I/O: this publish cannot delay it.
+            width, current = self.core.last_answer
+            answer = StimulationPulses()
+            answer.header.stamp = msg.header.stamp
+            answer.pulse_width_us = [float(w) for w in width]
+            answer.current_ma = [float(c) for c in current]
+            self._answer_pub.publish(answer)
 
     def _on_emergency_stop(self, request: Trigger.Request,
                            response: Trigger.Response) -> Trigger.Response:

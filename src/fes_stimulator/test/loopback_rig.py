@@ -28,7 +28,8 @@ class Rig:
     """A core and its guardian logic on a loopback to an emulated device, on simulated clocks."""
 
     def __init__(self, protocol: str, link_overrides: Optional[dict] = None,
-                 guardian_overrides: Optional[dict] = None, **envelope_overrides) -> None:
+                 guardian_overrides: Optional[dict] = None, lockstep: bool = False,
+                 **envelope_overrides) -> None:
         self.protocol = protocol
         self.device = make_device(protocol)
         self.transport = LoopbackTransport(self.device)
@@ -56,8 +57,9 @@ class Rig:
                            **(guardian_overrides or {})),
             self.link, lambda: self.node_stopped, self.logs.append)
         self.port = LocalPort(self.guardian, lambda: self.wall)
-        self.core = StimulatorCore(self.envelope, self.port, CommandFilter(FilterConfig()),
-                                   20.0, [50.0] * 8, 2.0)
+        self.core = StimulatorCore(self.envelope, self.port,
+                                   CommandFilter(FilterConfig(), by_stamp=lockstep),
+                                   20.0, [50.0] * 8, 2.0, lockstep=lockstep)
 
     def _open(self) -> LoopbackTransport:
         if self.vanished:
