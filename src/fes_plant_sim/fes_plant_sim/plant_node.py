@@ -8,9 +8,13 @@ Two modes:
 
 * ``realtime``: a wall timer integrates one control period per tick;
 * ``lockstep``: the node owns ``/clock``. For each period it publishes ``/clock`` at the
-  period's start, then the period's raw frames, and integrates the period once a ``stim/delivered``
-  stamped at or after that start has arrived, or after ``lockstep.wait_timeout_s`` of wall time
-  (it then uses the last delivered pulses and counts a lockstep timeout).
+  period's start, then the period's raw frames, and integrates the period once the emulated
+  device has delivered the stimulator's answer to the period's command: once the stimulator
+  announces its answers (``stim/answer``, in lockstep), the delivery with the pulse widths and
+  currents of the period's answer; before that (or without such a stimulator), the first
+  ``stim/delivered`` stamped at or after the period's start. After ``lockstep.wait_timeout_s``
+  of wall time without it, it integrates with the newest delivered pulses and counts a lockstep
+  timeout.
 
 The physics is fes_plant_sim.plant.Plant; this node only moves messages.
 """
@@ -18,13 +22,13 @@ The physics is fes_plant_sim.plant.Plant; this node only moves messages.
 from dataclasses import replace
 import math
 import time
-from typing import List, Optional
+from typing import List, NamedTuple, Optional, Tuple
 
 from fes_common.contract import DEFAULT_CHANNEL_MUSCLES, JOINT_NAMES, SIDES
 from fes_common.node_main import run_node
 from fes_common.parameters import (declare_bool, declare_float, declare_int, declare_string,
                                    declare_string_list, ParameterError)
-from fes_common.qos import COMMAND_QOS, SENSOR_QOS
+from fes_common.qos import COMMAND_QOS, DELIVERY_QOS, SENSOR_QOS
 from fes_msgs.msg import AcquisitionFrame, StimulationPulses
 from fes_plant_sim import batch, patient, sensors
 from fes_plant_sim.plant import Plant, TrialConditions
@@ -39,6 +43,15 @@ from sensor_msgs.msg import JointState
 
 
 CLOCK_REPEAT_S = 0.1   # lockstep: repeat the waiting /clock this often (wall time)
+
+
+class Delivered(NamedTuple):
+    """One stim/delivered message, as the plant takes it."""
+
+    pulse_width_us: np.ndarray
+    current_ma: np.ndarray
+    frequency_hz: np.ndarray
+    pulses_per_period: List[int]
 
 
 def _stamp(seconds: float):
@@ -102,6 +115,15 @@ class PlantNode(Node):
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', 10) if lockstep else None
         self.create_subscription(StimulationPulses, 'stim/delivered', self._on_pulses,
                                  COMMAND_QOS)
+        # Lockstep: the stimulator's announcement of the output it wrote for each command.
+        # Once one has been heard, a period is integrated with the delivery of its answer.
+        self.answers_heard = False
+        self.answer: Optional[Tuple[np.ndarray, np.ndarray]] = None   # of the period waited on
+        self.since_advance: List[Delivered] = []     # deliveries since the last advance
+        self.latest: Optional[Delivered] = None      # the newest delivery
+        if lockstep:
+            self.create_subscription(StimulationPulses, 'stim/answer', self._on_answer,
+                                     DELIVERY_QOS)
         self.last_stamp_s = -math.inf
         self.bad_messages = 0
         self.lockstep_timeouts = 0
@@ -123,27 +145,85 @@ class PlantNode(Node):
             f'{", ".join(f"{x:.2f}" for x in conditions.strength_scale)}')
 
     # ------------------------------------------------------------------------- callbacks
-    def _on_pulses(self, msg: StimulationPulses) -> None:
-        pw = np.asarray(msg.pulse_width_us, float)
-        cur = np.asarray(msg.current_ma, float)
-        freq = np.asarray(msg.frequency_hz, float)
+    def _malformed(self, topic: str, pw: np.ndarray, cur: np.ndarray, freq: np.ndarray) -> bool:
         finite = bool(np.all(np.isfinite(pw)) and np.all(np.isfinite(cur)) and
                       np.all(np.isfinite(freq)))
-        if pw.shape != (8,) or cur.shape != (8,) or not finite:
-            self.bad_messages += 1
-            self.get_logger().warning(
-                f'stim/delivered: malformed message ignored ({self.bad_messages} so far)',
-                throttle_duration_sec=1.0)
+        if pw.shape == (8,) and cur.shape == (8,) and freq.shape == (8,) and finite:
+            return False
+        self.bad_messages += 1
+        self.get_logger().warning(
+            f'{topic}: malformed message ignored ({self.bad_messages} so far)',
+            throttle_duration_sec=1.0)
+        return True
+
+    def _on_pulses(self, msg: StimulationPulses) -> None:
+        delivered = Delivered(np.asarray(msg.pulse_width_us, float),
+                              np.asarray(msg.current_ma, float),
+                              np.asarray(msg.frequency_hz, float), list(msg.pulses_per_period))
+        if self._malformed('stim/delivered', delivered.pulse_width_us, delivered.current_ma,
+                           delivered.frequency_hz):
             return
-        self.plant.set_stimulation(pw, cur, freq, list(msg.pulses_per_period))
+        self.last_stamp_s = Time.from_msg(msg.header.stamp).nanoseconds * 1e-9
+        self.latest = delivered
+        if self.clock_pub is not None and self.answers_heard:
+            # The period waits for the delivery of its command's answer (_advance_if_answered).
+            self.since_advance.append(delivered)
+            self._advance_if_answered()
+            return
+        self._take(delivered)
+        if self.clock_pub is not None and self.last_stamp_s >= self.plant.t - 1e-9:
+            self._lockstep_advance()   # the awaited pulses: step now, not on the next tick
+
+    def _on_answer(self, msg: StimulationPulses) -> None:
+        """
+        Take the stimulator's answer to a command: the output it wrote to the device for it.
+
+        The period's answer is the first stamped at or after its start (its command's stamp is
+        the period's sample). Answers of earlier periods (late, after a lockstep timeout) are
+        ignored.
+        """
+        width = np.asarray(msg.pulse_width_us, float)
+        current = np.asarray(msg.current_ma, float)
+        if self._malformed('stim/answer', width, current, np.zeros(8)):
+            return
+        self.answers_heard = True
+        stamp_s = Time.from_msg(msg.header.stamp).nanoseconds * 1e-9
+        if self.answer is None and stamp_s >= self.plant.t - 1e-9:
+            self.answer = (width, current)
+            self._advance_if_answered()
+
+    def _advance_if_answered(self) -> None:
+        """
+        Integrate the period once the device has delivered what the stimulator wrote for it.
+
+        The device reports a delivery for every packet it executes, and the stimulator's link
+        writes some on the wall clock (the keep-alive; repairs): which of them come before the
+        answer, and so whether one is stamped in the period, depends on wall-clock timing. The
+        answer's delivery is the one with the answer's pulse widths and currents among those
+        since the period began (it cannot come earlier: its command answers this period's
+        sample). A delivery that does not match (the device I/O limiting the output on the wall
+        clock, a packet lost) leaves the period to the lockstep timeout, with the newest
+        delivery.
+        """
+        if self.answer is None:
+            return
+        width, current = self.answer
+        for delivered in self.since_advance:
+            if np.array_equal(delivered.pulse_width_us, width) and \
+                    np.array_equal(delivered.current_ma, current):
+                self._take(delivered)
+                self._lockstep_advance()
+                return
+
+    def _take(self, delivered: 'Delivered') -> None:
+        """Integrate from now on with these delivered pulses."""
+        self.plant.set_stimulation(delivered.pulse_width_us, delivered.current_ma,
+                                   delivered.frequency_hz, delivered.pulses_per_period)
         if self.periods == 0 and not self.settled:
             # Start of a session: the patient was already in the initial posture with this
             # stimulation (a standing start does not begin with relaxed muscles).
             self.plant.muscles.settle()
             self.settled = True
-        self.last_stamp_s = Time.from_msg(msg.header.stamp).nanoseconds * 1e-9
-        if self.clock_pub is not None and self.last_stamp_s >= self.plant.t - 1e-9:
-            self._lockstep_advance()   # the awaited pulses: step now, not on the next tick
 
     def _realtime_tick(self) -> None:
         self.plant.advance(self.period)
@@ -165,9 +245,13 @@ class PlantNode(Node):
             f'lockstep: no stim/delivered for t = {start:.3f} s within '
             f'{self.wait_timeout} s; integrating with the last pulses '
             f'({self.lockstep_timeouts} timeouts)', throttle_duration_sec=1.0)
+        if self.answers_heard and self.latest is not None:
+            self._take(self.latest)
         self._lockstep_advance()
 
     def _lockstep_advance(self) -> None:
+        self.answer = None
+        self.since_advance = []
         self.plant.advance(self.period)
         self.periods += 1
         self._publish_period()

@@ -210,3 +210,84 @@ def test_bad_channel_map_fails_at_start_with_the_parameter_name(ros_env: Dict[st
     assert code != 0
     text = log.read_text()
     assert "parameter 'channel_muscles'" in text and 'soleus_right' in text
+
+
+class AnsweringStimulator(Node):
+    """Stands in for the stimulator and its device: announces answers, publishes deliveries."""
+
+    def __init__(self, context: Context) -> None:
+        super().__init__('fake_stimulator', context=context)
+        self.lock = threading.Lock()
+        self.clocks: List[float] = []
+        reliable = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
+        self.delivered = self.create_publisher(StimulationPulses, 'stim/delivered', reliable)
+        self.answers = self.create_publisher(StimulationPulses, 'stim/answer', reliable)
+        self.create_subscription(Clock, '/clock', self._on_clock, 10)
+
+    def _on_clock(self, msg: Clock) -> None:
+        with self.lock:
+            self.clocks.append(Stimulator._seconds(msg.clock))
+
+    def sim_time(self) -> float:
+        with self.lock:
+            return max(self.clocks, default=-1.0)
+
+    @staticmethod
+    def pulses(width: float, stamp_s: float) -> StimulationPulses:
+        msg = StimulationPulses()
+        msg.header.stamp = Time(nanoseconds=int(round(stamp_s * 1e9))).to_msg()
+        msg.pulse_width_us = [width, 0.0, 0.0, 0.0, width, 0.0, 0.0, 0.0]
+        msg.current_ma = [100.0 if width else 0.0, 0.0, 0.0, 0.0, 100.0 if width else 0.0,
+                          0.0, 0.0, 0.0]
+        msg.pulses_per_period = [1 if width else 0, 0, 0, 0, 1 if width else 0, 0, 0, 0]
+        msg.frequency_hz = [20.0 if width else 0.0, 0.0, 0.0, 0.0, 20.0 if width else 0.0,
+                            0.0, 0.0, 0.0]
+        return msg
+
+    def deliver(self, width: float, stamp_s: float) -> None:
+        self.delivered.publish(self.pulses(width, stamp_s))
+
+    def answer(self, width: float, stamp_s: float) -> None:
+        self.answers.publish(self.pulses(width, stamp_s))
+
+
+def test_lockstep_integrates_each_period_with_the_delivery_of_its_answer(
+        rclpy_context: Context, ros_env: Dict[str, str], tmp_path) -> None:
+    probe = AnsweringStimulator(rclpy_context)
+    params = ['-p', 'mode:=lockstep', '-p', 'lockstep.wait_timeout_s:=5.0']
+    with SpinningExecutor(rclpy_context, [probe]), \
+            NodeProcess('fes_plant_sim', 'plant', ros_env, params, str(tmp_path / 'plant.log')):
+        assert wait_for(lambda: probe.delivered.get_subscription_count() >= 1 and
+                        probe.answers.get_subscription_count() >= 1, TIMEOUT_S)
+        # Wait out a period that began before we were heard (the 5 s timeout ends it).
+        assert wait_for(lambda: probe.sim_time() >= 0.0, TIMEOUT_S)
+        start = probe.sim_time()
+        # Once answers are announced, a period ends on the delivery of its answer...
+        probe.answer(100.0, start)
+        probe.deliver(100.0, start)
+        assert wait_for(lambda: probe.sim_time() >= start + 0.01 - 1e-9, 2.0)
+        t = start + 0.01
+        # ... and on no other delivery stamped in it: a keep-alive (the output before) or a
+        # write on the device I/O's own clock leaves the period waiting.
+        probe.answer(200.0, t)
+        probe.deliver(100.0, t)
+        probe.deliver(150.0, t)
+        assert not wait_for(lambda: probe.sim_time() > t + 1e-9, 0.5)
+        # The answer's delivery ends it, whatever the device's stamp (its clock may lag).
+        probe.deliver(200.0, t - 0.01)
+        assert wait_for(lambda: probe.sim_time() >= t + 0.01 - 1e-9, 2.0)
+        t += 0.01
+        # Delivered before its answer is announced: the period ends on the announcement.
+        probe.deliver(120.0, t)
+        assert not wait_for(lambda: probe.sim_time() > t + 1e-9, 0.3)
+        probe.answer(120.0, t)
+        assert wait_for(lambda: probe.sim_time() >= t + 0.01 - 1e-9, 2.0)
+        t += 0.01
+        # An announcement of an earlier period's answer (late) is not this period's.
+        probe.answer(130.0, t - 0.01)
+        probe.deliver(130.0, t)
+        assert not wait_for(lambda: probe.sim_time() > t + 1e-9, 0.3)
+        probe.answer(130.0, t)
+        assert wait_for(lambda: probe.sim_time() >= t + 0.01 - 1e-9, 2.0)
+    probe.destroy_node()
+    assert 'lockstep: no stim/delivered' not in (tmp_path / 'plant.log').read_text()
