@@ -113,6 +113,11 @@ class ControllerNode(Node):
             "lockstep: wall time a sample waits for a live supervisor's answer to the sample "
             'before it, then runs with the phase known, s (a test of the order on a loaded '
             'machine waits longer)', read_only=True)
+        self.sample_period_s = declare_float(
+            self, 'lockstep_sample_period_s', 0.01, 0.001, 0.1,
+            "lockstep: the sampling period of joint_states (the goniometer's 100 Hz); the "
+            "sequence of the controller's first command counts the samples since the session's "
+            'start, so no sequence depends on when the controller joined, s', read_only=True)
         self.lockstep = bool(self.get_parameter('use_sim_time').value)
         self.follower = PhaseFollower(self.lockstep, lost_hold, cfg.fallback_ramp_down_s)
         self.fallback_period_s = period
@@ -120,6 +125,7 @@ class ControllerNode(Node):
         self.phase_received = False
         self.stimulator_blocked = False
         self.sequences: Dict[str, int] = {}
+        self.first_sequence = 0     # of the first command (lockstep: the samples before it)
         self.pending: Deque[Tuple[JointState, float]] = deque()
         self.last_stamp_ns: Optional[int] = None
         self.last_step_s = -math.inf
@@ -284,6 +290,11 @@ class ControllerNode(Node):
                                       f"{self.counters['samples_rejected']} so far",
                                       throttle_duration_sec=1.0)
             return
+        if self.lockstep and not self.sequences:
+            # The first command counts from the session's first sample (stamp 0), as if this
+            # controller had answered every sample before it (sitting: nothing can have stood
+            # up before the graph was up), so its sequences repeat whenever it joined.
+            self.first_sequence = max(0, int(round(t_s / self.sample_period_s)))
         self.last_stamp_ns = stamp
         self.counters['samples'] += 1
         self.step_and_publish(msg.header.stamp, t_s, positions, velocities)
@@ -348,7 +359,7 @@ class ControllerNode(Node):
         against the phase it heard, accepts the fallback of a lost supervisor too.
         """
         source = self.switch.active.name
-        sequence = self.sequences.get(source, 0)
+        sequence = self.sequences.get(source, 0 if self.sequences else self.first_sequence)
         self.sequences[source] = (sequence + 1) % (1 << 32)
         msg = StimulationCommand()
         msg.header.stamp = stamp
