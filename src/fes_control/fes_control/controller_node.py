@@ -294,7 +294,7 @@ class ControllerNode(Node):
             # The first command counts from the session's first sample (stamp 0), as if this
             # controller had answered every sample before it (sitting: nothing can have stood
             # up before the graph was up), so its sequences repeat whenever it joined.
-            self.first_sequence = max(0, int(round(t_s / self.sample_period_s)))
+            self.first_sequence = max(0, int(round(t_s / self.sample_period_s))) % (1 << 32)
         self.last_stamp_ns = stamp
         self.counters['samples'] += 1
         self.step_and_publish(msg.header.stamp, t_s, positions, velocities)
