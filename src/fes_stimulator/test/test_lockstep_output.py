@@ -13,7 +13,6 @@ from fes_common.contract import DEVICE_LIMITS
 from fes_common.testing import load_test_helper
 from fes_stimulator.envelope import EnvelopeConfig, EnvelopeState, SafetyEnvelope
 from fes_stimulator.stimulator_core import CommandFilter, FilterConfig
-import pytest
 
 loopback_rig = load_test_helper(__file__, 'loopback_rig')
 Rig = loopback_rig.Rig
@@ -35,7 +34,7 @@ def envelope() -> SafetyEnvelope:
 
 
 def at_commands(ticks_per_period: int, periods: int = 30) -> list:
-    """Command TARGET every period; tick (no rise) in between; return the output at each command."""
+    """Command TARGET every period, tick (no rise) in between; return the outputs at commands."""
     env = envelope()
     outputs = []
     for k in range(periods):
