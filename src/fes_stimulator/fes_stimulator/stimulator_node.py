@@ -24,8 +24,8 @@ from fes_common.contract import (DEFAULT_CHANNEL_MUSCLES, DEVICE_LIMITS, ESTOP, 
                                  MUSCLE_GROUPS, NO_MUSCLE, NUM_CHANNELS, PROTOCOLS,
                                  SCIENCEMODE2, SIDES)
 from fes_common.node_main import run_node
-from fes_common.qos import COMMAND_QOS, LATCHED_QOS, PHASE_QOS
-from fes_msgs.msg import Phase, StimulationCommand, StimulatorState
+from fes_common.qos import COMMAND_QOS, DELIVERY_QOS, LATCHED_QOS, PHASE_QOS
+from fes_msgs.msg import Phase, StimulationCommand, StimulationPulses, StimulatorState
 from fes_stimulator import parameter_checks, sciencemode1, sciencemode2
 from fes_stimulator.command_authority import (Authority, AuthorityConfig, Endpoint,
                                               fully_qualified, REACTIONS)
@@ -77,15 +77,23 @@ class StimulatorNode(Node):
         self._latch: Optional[tuple] = None     # (state, reason) kept across cleanup
         self._last_fault = ''
         self._last_alarm = ''
+        self._phase_stamp_s = 0.0
         self.authority = Authority(self.authority_config)
         self._graph_read_s = -GRAPH_READ_PERIOD_S
         self._guard_change_state()
         self._state_pub = self.create_publisher(StimulatorState, 'stim/state', LATCHED_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self._command_sub = self.create_subscription(StimulationCommand, 'stim/command',
-                                                     self._on_command, COMMAND_QOS)
+        # Lockstep: each command's answer is announced on stim/answer, so that the plant
+        # integrates each period with the delivery of its answer.
+        self._answer_pub = self.create_publisher(StimulationPulses, 'stim/answer',
+                                                 DELIVERY_QOS) if self.lockstep else None
+        # The phase first: a transition and a command ready at once are taken in this order
+        # (the executor takes ready subscriptions in the order they were created; in lockstep
+        # commands are judged by the phase in force at their stamp, whatever the order).
         self._phase_refused = False
         self._subscribe_phase()
+        self._command_sub = self.create_subscription(StimulationCommand, 'stim/command',
+                                                     self._on_command, COMMAND_QOS)
         self.incompatible_phase_publishers = 0
         self.create_service(Trigger, 'emergency_stop', self._on_emergency_stop)
         self.create_service(Trigger, 'stimulator/rearm', self._on_rearm)
@@ -297,11 +305,12 @@ class StimulatorNode(Node):
             # A latch outlives cleanup and configure: only stimulator/rearm clears it.
             state, reason = self._latch
             (envelope.emergency_stop if state == EnvelopeState.ESTOP else envelope.fault)(reason)
-        self.core = StimulatorCore(envelope, self.io, CommandFilter(self.filter_config),
+        self.core = StimulatorCore(envelope, self.io,
+                                   CommandFilter(self.filter_config, by_stamp=self.lockstep),
                                    self.frequency_hz, self.area, self.density_warning,
-                                   self.authority)
+                                   self.authority, lockstep=self.lockstep)
         if self._phase is not None:
-            self.core.set_phase(self._now(), self._phase)
+            self.core.set_phase(self._now(), self._phase, self._phase_stamp_s)
         self.get_logger().info(f'configured: {self.protocol} on {self.port} '
                                f'(device I/O process {self.io.process.pid})')
         if not os.path.exists(self.port):
@@ -428,13 +437,14 @@ class StimulatorNode(Node):
     def _on_phase(self, msg: Phase) -> None:
         # Kept while unconfigured too: the latched phase arrives once, maybe before configure.
         now, phase = self._now(), int(msg.phase)
+        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         self._watch_graph(time.monotonic())
         if self.core is None:
             followed = self.authority.phase_allowed(phase, (ESTOP, FAULT))
         else:
-            followed = self.core.set_phase(now, phase)
+            followed = self.core.set_phase(now, phase, stamp)
         if followed:
-            self._phase = phase
+            self._phase, self._phase_stamp_s = phase, stamp
         else:
             self._phase_refused = True
         if self.core is not None:
@@ -448,6 +458,14 @@ class StimulatorNode(Node):
         clock_s = self.get_clock().now().nanoseconds * 1e-9
         self.core.command(self._now(), stamp, msg.source, int(msg.phase), int(msg.sequence),
                           list(msg.pulse_width_us), list(msg.current_ma), clock_s=clock_s)
+        if self._answer_pub is not None:
+            # After the answer went to the device I/O: this publish cannot delay it.
+            width, current = self.core.last_answer
+            answer = StimulationPulses()
+            answer.header.stamp = msg.header.stamp
+            answer.pulse_width_us = [float(w) for w in width]
+            answer.current_ma = [float(c) for c in current]
+            self._answer_pub.publish(answer)
 
     def _on_emergency_stop(self, request: Trigger.Request,
                            response: Trigger.Response) -> Trigger.Response:
