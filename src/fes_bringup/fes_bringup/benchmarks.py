@@ -37,6 +37,9 @@ BENCHMARKS: Dict[str, tuple] = {
                       'identical results'),
     'supervisor_loss': ('fes_control.bench_supervisor_loss',
                         'supervisor killed or stalled -> controller alarm and fallback command'),
+    'supervisor_loss_wire': ('fes_bringup.supervisor_loss_wire',
+                             'supervisor killed in each phase -> alarms, and what the emulated '
+                             'device delivers'),
 }
 
 

@@ -138,12 +138,16 @@ class Authority:
         self.supervisor_alive = False
         self.supervisor_seen_alive = False
         self.liveliness_lapses = 0
+        # Live: the supervisor's liveliness lapsed since the phase in force was followed (the
+        # core then defers a SITTING, see StimulatorCore.set_phase).
+        self.lost_since_phase = False
 
     def on_liveliness(self, alive_count: int) -> None:
         """Take a liveliness change of the phase publishers (DDS, wall clock)."""
         alive = alive_count > 0
         if self.supervisor_alive and not alive:
             self.liveliness_lapses += 1
+            self.lost_since_phase = not self.config.lockstep
         self.supervisor_alive = alive
         self.supervisor_seen_alive |= alive
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import math
 from typing import Dict, List, Optional, Protocol, Sequence, Tuple
 
-from fes_common.contract import ESTOP, FAULT, NUM_CHANNELS
+from fes_common.contract import ESTOP, FAULT, NUM_CHANNELS, SITTING
 from fes_stimulator.command_authority import Authority
 from fes_stimulator.current_density import current_density_ma_cm2
 from fes_stimulator.envelope import EnvelopeState, LATCHED, SafetyEnvelope
@@ -189,6 +189,8 @@ class StimulatorCore:
         self.authority = authority       # None: no graph to judge (in-process use)
         self.ceiling: Optional[Tuple[List[float], List[float]]] = None
         self.phases_refused = 0
+        self.deferred_phase: Optional[int] = None     # a SITTING after a loss, see set_phase
+        self.phases_deferred = 0
         self.port = port
         self.filter = command_filter
         self.frequency_hz = frequency_hz
@@ -262,18 +264,50 @@ class StimulatorCore:
 
         While the phase publishers are contested only ESTOP and FAULT (which never raise the
         output) are followed; other phases are refused and counted. Return whether it was
-        followed.
+        followed (or deferred).
+
+        SITTING after a lapse of the supervisor's liveliness (live), while the output is not
+        zero, is deferred until it is: a supervisor that says SITTING then has been restarted
+        and does not know the patient stands, and the controller keeps its reaction to the loss
+        (the standing pattern held, then ramped to zero), labelled with the phase before the
+        loss, until its output is zero (docs/contracts.md, "A lost supervisor"). Following
+        SITTING at once would refuse those commands, and the stimulator's own silence reaction
+        (hold, ramp-down) would cut the hold short. While deferred, commands labelled with
+        either phase are taken, and no channel may rise.
         """
         if self.authority is not None and \
                 not self.authority.phase_allowed(phase, (ESTOP, FAULT)):
             self.phases_refused += 1
             return False
+        if phase == SITTING and self.authority is not None and \
+                self.authority.lost_since_phase and self.filter.phase not in (None, SITTING) \
+                and self._output_on():
+            if self.deferred_phase is None:
+                self.phases_deferred += 1
+            self.deferred_phase = phase
+            self.judge_authority(t_s)
+            return True
+        self.deferred_phase = None
+        if self.authority is not None:
+            self.authority.lost_since_phase = False
         entering = phase == ESTOP and self.filter.phase != ESTOP
         self.filter.phase = phase
         if entering:
             # Only entering ESTOP latches: a repeated ESTOP message must not undo a re-arm.
             self.emergency_stop(t_s, 'phase ESTOP')
         return True
+
+    def _output_on(self) -> bool:
+        """Whether the output last sent to the device I/O is not zero."""
+        return self._sent_output is not None and any(self._sent_output[0])
+
+    def _apply_deferred(self, t_s: float) -> None:
+        """Follow a deferred SITTING once the output sent is zero."""
+        if self.deferred_phase is not None and not self._output_on():
+            phase, self.deferred_phase = self.deferred_phase, None
+            self.filter.phase = phase
+            if self.authority is not None:
+                self.authority.lost_since_phase = False
 
     def command(self, t_s: float, stamp_s: float, source: str, phase: int, sequence: int,
                 pulse_width_us: Sequence[float], current_ma: Sequence[float],
@@ -300,8 +334,16 @@ class StimulatorCore:
                                                  self.authority.commands.contested()):
             reason = 'no publisher of stim/command from the configured controller in the graph'
         else:
-            contested = self.authority is not None and self.authority.contested()
-            reason = self.filter.check(t_s, stamp_s, source, phase, sequence, clock_s,
+            # Only the continuation of the accepted stream while stim/command is contested (a
+            # stray might pose as a new source). A contested phase alone keeps the ceiling and
+            # refuses phases, but the sole controller may change its source: its reaction to a
+            # lost supervisor goes from fault_hold to fault_ramp_down while a restarted
+            # supervisor and the crashed one's endpoints are both in the graph.
+            contested = self.authority is not None and self.authority.commands.contested()
+            checked = phase
+            if self.deferred_phase is not None and phase == self.deferred_phase:
+                checked = self.filter.phase      # the controller already follows it
+            reason = self.filter.check(t_s, stamp_s, source, checked, sequence, clock_s,
                                        only_continuation=contested)
         if not reason and self.ceiling is not None:
             pulse_width_us = [min(v, m) for v, m in zip(pulse_width_us, self.ceiling[0])]
@@ -314,6 +356,7 @@ class StimulatorCore:
         else:
             self.last = LastCommand(source, phase, sequence, t_s)
         self._send_output(t_s, fresh=not reason, answer=True)
+        self._apply_deferred(t_s)
         return reason
 
     def emergency_stop(self, t_s: float, reason: str = 'emergency stop') -> bool:
@@ -350,6 +393,7 @@ class StimulatorCore:
         self._latch_io_fault()
         self.judge_authority(t_s)
         self._send_output(t_s, fresh=False, answer=False)
+        self._apply_deferred(t_s)
 
     def judge_authority(self, t_s: float) -> None:
         """
@@ -364,7 +408,7 @@ class StimulatorCore:
         fault = self.authority.latch_fault()
         if fault and self.envelope.state not in LATCHED:
             self.envelope.fault(fault)
-        if self.authority.may_rise():
+        if self.authority.may_rise() and self.deferred_phase is None:
             self.ceiling = None
             return
         sent = self._sent_output or ([0] * NUM_CHANNELS, [0] * NUM_CHANNELS)

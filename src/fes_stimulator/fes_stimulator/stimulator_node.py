@@ -85,6 +85,8 @@ class StimulatorNode(Node):
         self._command_sub = self.create_subscription(StimulationCommand, 'stim/command',
                                                      self._on_command, COMMAND_QOS)
         self._phase_refused = False
+        self._retake_sub = None           # see _retake_phase
+        self._retake_done = False
         self._subscribe_phase()
         self.incompatible_phase_publishers = 0
         self.create_service(Trigger, 'emergency_stop', self._on_emergency_stop)
@@ -385,16 +387,37 @@ class StimulatorNode(Node):
 
     def _retake_phase(self) -> None:
         """
-        Subscribe again once the phase publishers are no longer contested, if a phase was refused.
+        Read the latched phase again once the phase publishers are no longer contested.
 
         The phase is latched and sent on transitions only: a refused one (a publisher whose name
-        the rmw had not learnt yet at start-up, a stray) would otherwise be lost. A new
-        subscription receives the latched phase again, now from the sole publisher.
+        the rmw had not learnt yet at start-up, a stray, a restarted supervisor beside the
+        endpoints of a crashed one) would otherwise be lost. A second, short-lived subscription
+        (LATCHED_QOS: no liveliness lease) receives the latched phase again, now from the sole
+        publisher, and is destroyed after its first message. Not the liveliness subscription
+        itself: Fast DDS keeps the liveliness of remote writers per participant, and a
+        subscription re-created in this participant never hears a writer the participant
+        already knows alive (its alive_count stays 0), so the supervisor would never be seen
+        alive again and nothing could rise (measured: docs/contracts.md, "Command authority").
         """
-        if self._phase_refused and self.authority.phases.sole():
+        if self._retake_sub is not None and self._retake_done:
+            self.destroy_subscription(self._retake_sub)
+            self._retake_sub = None
+        if self._phase_refused and self._retake_sub is None and self.authority.phases.sole():
             self._phase_refused = False
-            self.destroy_subscription(self._phase_sub)
-            self._subscribe_phase()
+            self._retake_done = False
+            self._retake_sub = self.create_subscription(Phase, 'phase', self._on_retaken_phase,
+                                                        LATCHED_QOS)
+
+    def _on_retaken_phase(self, msg: Phase) -> None:
+        if self._retake_done or self._retake_sub is None:
+            return
+        self._retake_done = True          # destroyed on the next tick
+        if self._retake_sub.get_publisher_count() != 1:
+            # Another publisher (this subscription also hears one without the liveliness
+            # contract): not taken; taken again once the supervisor publishes alone.
+            self._phase_refused = True
+            return
+        self._on_phase(msg)
 
     def _on_liveliness(self, info: QoSLivelinessChangedInfo) -> None:
         was_alive = self.authority.supervisor_alive
@@ -615,7 +638,10 @@ class StimulatorNode(Node):
                       'foreign_command_publishers_seen': self.authority.commands.foreign_seen,
                       'foreign_phase_publishers_seen': self.authority.phases.foreign_seen,
                       'incompatible_phase_publishers': self.incompatible_phase_publishers,
-                      'phases_refused': core.phases_refused}
+                      'phases_refused': core.phases_refused,
+                      'phases_deferred': core.phases_deferred,
+                      'deferred_phase': '' if core.deferred_phase is None
+                      else core.deferred_phase}
             values.update(io.counters)
             status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         array = DiagnosticArray(status=[status])

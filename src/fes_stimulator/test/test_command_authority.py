@@ -1,6 +1,6 @@
 """Command authority without ROS: publisher watches, contested streams, the ceiling, latches."""
 
-from fes_common.contract import ESTOP, FAULT
+from fes_common.contract import ESTOP, FAULT, SITTING
 from fes_common.testing import load_test_helper
 from fes_stimulator.command_authority import (Authority, AuthorityConfig, Endpoint,
                                               fully_qualified, NAME_GRACE_S, UNKNOWN_NODE)
@@ -188,3 +188,93 @@ def test_deactivate_activate_keeps_the_latch_until_rearm(latch: str) -> None:
     assert rig.core.rearm(rig.t)[0]
     rig.advance(0.3, [200.0] * 8, [50.0] * 8)
     assert rig.delivered()[0] == 200.0
+
+
+def labelled(rig: 'loopback_rig.Rig', phase: int, width: float) -> str:
+    """Send one command labelled ``phase`` at ``width`` on every channel."""
+    rig.sequence += 1
+    return rig.core.command(rig.t, rig.t, 'test', phase, rig.sequence, [width] * 8, [50.0] * 8)
+
+
+def advance_labelled(rig: 'loopback_rig.Rig', seconds: float, phase: int, width: float) -> None:
+    end = rig.t + seconds
+    while rig.t < end - 1e-12:
+        rig.step()
+        labelled(rig, phase, width)
+
+
+def test_a_restarted_supervisor_saying_sitting_does_not_cut_the_held_pattern() -> None:
+    # The supervisor is lost while standing and a new one, which says SITTING, is alone and
+    # alive at once (it was stopped, not crashed: no endpoints left behind). The controller holds
+    # the standing pattern, labelled STANDING, then ramps it to zero: that must reach the
+    # device, not the stimulator's own silence reaction to refused commands.
+    auth = authority()
+    rig = rig_with(auth)
+    rig.advance(0.3, [200.0] * 8, [50.0] * 8)
+    auth.on_liveliness(0)                           # the old supervisor is gone
+    advance_labelled(rig, 0.2, STANDING, 200.0)
+    auth.on_liveliness(1)                           # the new one: alive, alone
+    assert rig.core.set_phase(rig.t, SITTING)
+    held = []
+    for _ in range(150):                            # 1.5 s of the controller's hold
+        rig.step()
+        held.append((labelled(rig, STANDING, 200.0), rig.delivered()[0]))
+    # Neither refused, nor cut or ramped down by the stimulator's silence reaction.
+    assert all(r == '' and w == 200.0 for r, w in held[20:]), held[20:30]
+    assert rig.core.deferred_phase == SITTING and rig.core.phases_deferred == 1
+    advance_labelled(rig, 0.3, STANDING, 300.0)     # no rise on the phase of a lost supervisor
+    assert rig.delivered()[0] == 200.0
+    for width in [150.0, 100.0, 50.0, 0.0, 0.0]:    # the controller's ramp, followed down
+        advance_labelled(rig, 0.1, STANDING, width)
+        assert rig.delivered()[0] == width
+    assert rig.core.deferred_phase is None and rig.core.filter.phase == SITTING
+    assert labelled(rig, SITTING, 0.0) == ''        # now the restarted supervisor's phase
+    assert labelled(rig, STANDING, 200.0) != ''
+
+
+def test_sitting_without_a_loss_or_with_the_output_zero_is_followed_at_once() -> None:
+    auth = authority()
+    rig = rig_with(auth)
+    rig.advance(0.3, [200.0] * 8, [50.0] * 8)
+    assert rig.core.set_phase(rig.t, SITTING)       # no loss: at once (SIT_DOWN -> SITTING)
+    assert rig.core.filter.phase == SITTING and rig.core.deferred_phase is None
+    rig.core.set_phase(rig.t, STANDING)
+    advance_labelled(rig, 0.3, STANDING, 0.0)
+    auth.on_liveliness(0)
+    auth.on_liveliness(1)
+    assert rig.core.set_phase(rig.t, SITTING)       # a loss, but the output is zero
+    assert rig.core.filter.phase == SITTING and rig.core.deferred_phase is None
+    # In lockstep a lapse is only reported: nothing deferred.
+    auth = authority(lockstep=True)
+    rig = rig_with(auth)
+    rig.advance(0.3, [200.0] * 8, [50.0] * 8)
+    auth.on_liveliness(0)
+    auth.on_liveliness(1)
+    assert rig.core.set_phase(rig.t, SITTING) and rig.core.filter.phase == SITTING
+
+
+def test_a_contested_phase_alone_lets_the_sole_controller_change_its_source() -> None:
+    # A supervisor restarted after a crash, beside the crashed one's endpoints: the controller's
+    # reaction goes from fault_hold to fault_ramp_down (a new source). That ramp must reach the
+    # device; only a contested stim/command restricts commands to the stream's continuation.
+    auth = authority()
+    rig = rig_with(auth)
+    rig.advance(0.3, [200.0] * 8, [50.0] * 8)
+    auth.on_liveliness(0)
+    auth.phases.update(rig.t, [SUPERVISOR, Endpoint('/supervisor', 'dd')], 2)
+    for k, width in enumerate([200.0, 150.0, 100.0, 50.0, 0.0]):
+        rig.step()
+        assert rig.core.command(rig.t, rig.t, 'fault_ramp_down', STANDING, k + 1,
+                                [width] * 8, [50.0] * 8) == '', width
+        rig.advance(0.05)
+        assert rig.delivered()[0] == width
+    # The ceiling still holds: no rise.
+    rig.step()
+    rig.core.command(rig.t, rig.t, 'fault_ramp_down', STANDING, 10, [100.0] * 8, [50.0] * 8)
+    rig.advance(0.05)
+    assert rig.delivered()[0] == 0.0
+    # A contested stim/command still takes only the continuation.
+    auth.commands.update(rig.t, [CONTROLLER, Endpoint('/stray', 'cc')], 2)
+    rig.step()
+    assert 'continuation' in rig.core.command(rig.t, rig.t, 'other', STANDING, 1,
+                                              [0.0] * 8, [50.0] * 8)
