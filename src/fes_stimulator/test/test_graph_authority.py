@@ -7,7 +7,8 @@ Who may command the stimulator, through the real nodes (the graph is the point h
 - use_sim_time and the timing parameters cannot be set at run time, and a /clock at 10x wall
   time in a live session does not make the wire rise faster than the configured bound (measured
   on the device side: the emulator's deliveries, stamped with its wall clock).
-- The supervisor's liveliness lost while stimulating: the alarm, the output held, not raised.
+- The supervisor's liveliness lost while stimulating: the alarm, the output held, not raised;
+  and still watched after a phase refused while contested has been taken again.
 """
 
 import pathlib
@@ -17,7 +18,9 @@ import time
 
 from fes_common.testing import load_test_helper, wait_for
 from fes_msgs.msg import StimulatorState
+from fes_stimulator.phase_publisher import create_phase_publisher
 import pytest
+import rclpy.node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rosgraph_msgs.msg import Clock
@@ -187,4 +190,48 @@ def test_lifecycle_transitions_after_an_estop_keep_it_latched(rclpy_context, ros
             assert state.envelope_state == StimulatorState.ENVELOPE_ESTOP and not state.armed
             assert all(not any(d.pulse_width_us) for d in client.deliveries[count:])
         assert client.trigger('stimulator/rearm').success
+        rig.settle(WIDTH, CURRENT)
+
+
+@pytest.mark.graph
+def test_after_a_refused_phase_is_taken_again_the_supervisor_is_still_watched(rclpy_context,
+                                                                              ros_env,
+                                                                              tmp_path) -> None:
+    # A second phase publisher (as when a supervisor is restarted beside a crashed one's
+    # endpoints) makes the supervisor's phase refused; once it is gone the latched phase is
+    # taken again. The stimulator must still see the supervisor's liveliness afterwards: it
+    # sees it alive (the output may rise again), it notices a lapse and the return. (Re-creating
+    # the liveliness subscription to take the phase again left it counting from the wrong
+    # base: after a lapse and a return it never saw the supervisor alive again.)
+    with GraphRig(rclpy_context, ros_env, tmp_path, 'sciencemode2') as rig:
+        client = rig.client
+        standing(rig)
+        client.wait_state(lambda s: s.supervisor_alive)
+        stray = rclpy.node.Node('stray_supervisor', context=rclpy_context)
+        rig.executor.executor.add_node(stray)
+        stray_pub, stray_timer = create_phase_publisher(stray)
+        client.wait_state(lambda s: 'publishers of phase' in s.authority_alarm)
+        refused = client.state.phases_refused
+        client.publish_phase(graph_rig.STANDING)     # refused while contested
+        client.wait_state(lambda s: s.phases_refused > refused)
+        stray.destroy_timer(stray_timer)
+        stray.destroy_publisher(stray_pub)
+        rig.executor.executor.remove_node(stray)
+        stray.destroy_node()
+        # Taken again: alive, no alarm, and the output rises again.
+        client.wait_state(lambda s: s.authority_alarm == '' and s.supervisor_alive
+                          and s.output_may_rise)
+        time.sleep(1.0)                              # the retake is done (and its reader gone)
+        assert client.state.supervisor_alive and client.state.output_may_rise, client.state
+        rig.settle([250.0] * 8, [60.0] * 8)
+        # And a lapse of the supervisor is still noticed, and its return (a stalled supervisor
+        # resuming).
+        mark = client.mark()
+        client.liveliness_timer.cancel()
+        client.wait_seen(lambda s: not s.supervisor_alive and
+                         'supervisor liveliness lost' in s.authority_alarm, mark)
+        time.sleep(0.5)
+        client.liveliness_timer.reset()
+        client.wait_state(lambda s: s.supervisor_alive and s.authority_alarm == ''
+                          and s.output_may_rise)
         rig.settle(WIDTH, CURRENT)
