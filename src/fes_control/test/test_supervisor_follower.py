@@ -230,3 +230,20 @@ def test_a_return_is_judged_on_a_phase_heard_after_it_not_on_the_last_one_before
     lockstep.on_liveliness(0.7, True)
     lockstep.on_verdict(20 * MS, SITTING, SITTING, sole=False)   # refused: no return
     assert lockstep.for_sample(30 * MS, 0.8) == (FAULT, STANDING)
+
+
+def test_answers_of_the_lost_supervisor_taken_late_do_not_bring_back_its_phase() -> None:
+    """Stopped while standing, its last answers queued: a restarted one must not be followed."""
+    f = follower(lockstep=False, phase=STANDING, previous=STANDING_UP)
+    f.on_verdict(990 * MS, STANDING, STANDING_UP)
+    f.on_liveliness(1.0, False)                  # stopped (SIGTERM): it left the graph
+    f.on_verdict(995 * MS, STANDING, STANDING_UP)   # its last answers, taken late
+    f.on_phase(STANDING, STANDING_UP)
+    f.on_liveliness(2.5, True)                   # a new supervisor
+    assert f.effective(2.6) == (FAULT, STANDING) and f.loss is not None   # still held
+    f.on_verdict(996 * MS, STANDING, STANDING_UP)   # and one taken after the new one is alive
+    assert f.effective(2.7) == (FAULT, STANDING) and f.loss is not None
+    f.on_verdict(2_600 * MS, SITTING, SITTING)   # the new one: SITTING, after the ramp
+    assert f.effective(2.8) == (FAULT, STANDING)
+    assert f.effective(1.0 + HOLD_S) == (FAULT, FAULT)
+    assert f.effective(1.0 + HOLD_S + RAMP_S) == (SITTING, SITTING) and f.loss is None

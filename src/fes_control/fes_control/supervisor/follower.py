@@ -125,6 +125,11 @@ class PhaseFollower:
         """
         if self._refused(phase, previous_phase, sole):
             return
+        if self.loss is not None and not self.lockstep and not self.alive:
+            # Heard while no supervisor is seen alive: the lost one's, taken late (a loaded
+            # executor), or a new one's before its liveliness: a return is judged on what comes
+            # once one is alive (its answers keep coming).
+            return
         if not self.lockstep or self.newest_verdict_ns is None:
             self.phase, self.previous_phase = phase, previous_phase
             if self.loss is not None:
@@ -144,9 +149,15 @@ class PhaseFollower:
             refused = True
         else:
             refused = False
-        if not refused and self.loss is not None and not self.lockstep:
+        if not refused and self.loss is not None and not self.lockstep and self.alive \
+                and stamp_ns >= self.loss.since_s * 1e9:
             # Real time follows `phase`; after a loss the answers say what the returned
-            # supervisor's phase is (a stalled one publishes no transition on its return).
+            # supervisor's phase is (a stalled one publishes no transition on its return). Only
+            # an answer taken while a supervisor is alive, to a sample stamped after the loss:
+            # the lost supervisor's last answers, queued and taken late by a loaded executor,
+            # said STANDING and brought back the standing controller before a restarted one's
+            # SITTING, which then cut the held pattern to zero (seen on the wire:
+            # fes_bringup/test/test_supervisor_lost_wire.py).
             self.phase, self.previous_phase = phase, previous_phase
             self.loss.heard = True
         self.verdicts.append(Verdict(stamp_ns, phase, previous_phase, self.counters['verdicts'],
