@@ -353,7 +353,7 @@ class ControllerNode(Node):
         msg = StimulationCommand()
         msg.header.stamp = stamp
         msg.source = source
-        msg.phase = self.follower.phase
+        msg.phase = self.follower.label()
         msg.sequence = sequence
         msg.pulse_width_us = [float(v) for v in pulse_width]
         msg.current_ma = [float(v) for v in current]

@@ -247,3 +247,17 @@ def test_answers_of_the_lost_supervisor_taken_late_do_not_bring_back_its_phase()
     assert f.effective(2.8) == (FAULT, STANDING)
     assert f.effective(1.0 + HOLD_S) == (FAULT, FAULT)
     assert f.effective(1.0 + HOLD_S + RAMP_S) == (SITTING, SITTING) and f.loss is None
+
+
+def test_the_reaction_keeps_the_lost_supervisors_phase_as_its_label() -> None:
+    """The commands' phase stays STANDING until the reaction ends, a restart heard or not."""
+    f = follower(lockstep=False, phase=STANDING, previous=STANDING_UP)
+    assert f.label() == STANDING
+    f.on_liveliness(1.0, False)
+    f.effective(1.0)
+    f.on_liveliness(2.0, True)                   # a restarted supervisor
+    f.on_verdict(2_000 * MS, SITTING, SITTING)
+    assert f.effective(2.1) == (FAULT, STANDING) and f.label() == STANDING
+    assert f.phase == SITTING                    # what the commands named before: refused
+    assert f.effective(1.0 + HOLD_S) == (FAULT, FAULT) and f.label() == STANDING
+    assert f.effective(1.0 + HOLD_S + RAMP_S) == (SITTING, SITTING) and f.label() == SITTING

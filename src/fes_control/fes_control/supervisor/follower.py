@@ -68,6 +68,7 @@ class Loss:
     ramp_since_s: Optional[float] = None
     heard: bool = False              # a phase has come from the supervisor since
     answers_before: int = 0          # answers (phase/per_sample) received before the loss
+    phase: int = SITTING             # the supervisor's phase when it was lost
 
 
 def interrupted_phase(phase: int, previous_phase: int) -> int:
@@ -194,10 +195,22 @@ class PhaseFollower:
             return
         interrupted = interrupted_phase(self.phase, self.previous_phase)
         self.loss = Loss(loss_reaction(interrupted), t_s, interrupted,
-                         answers_before=self.counters['verdicts'])
+                         answers_before=self.counters['verdicts'], phase=self.phase)
         self.counters['supervisor_losses'] += 1
         self.last_loss = f'supervisor lost in {NAMES.get(self.phase, self.phase)}: ' \
             f'{self.loss.reaction.replace("_", " ")}'
+
+    def label(self) -> int:
+        """
+        Return the phase a command names: the phase in force, or while lost the one lost in.
+
+        The stimulator checks it against the phase it heard: the reaction to a loss keeps the
+        lost supervisor's phase even once a restarted one has been heard (SITTING), until the
+        reaction ends, so the stimulator, which follows that SITTING only once the output is
+        zero (or not yet at all), does not refuse the hold and cut it short with its own
+        silence reaction (seen on the wire).
+        """
+        return self.loss.phase if self.loss is not None else self.phase
 
     # -- sequencing ------------------------------------------------------------------------
     def ready(self) -> bool:
