@@ -82,10 +82,11 @@ TOLERANCE = 1.0
 # 0.3 s without an accepted command, so that it does not shape what is judged here.
 STIMULATOR_OVERRIDES = {'link.ack_timeout_s': EMULATOR_ACK_TIMEOUT_S, 'command_max_age_s': 0.5,
                         'timeout.command_timeout_s': 0.3}
-# The controller and supervisor: bench_supervisor_loss's short timings, but a hold of 5 s, so that
-# a supervisor restarted after a stop is alive and alone within it (started in about 2 s on a
-# loaded machine): the stimulator must not follow its SITTING while the pattern is held.
-HOLD_S = 5.0
+# The controller and supervisor: bench_supervisor_loss's short timings, but a hold of 8 s, so that
+# a supervisor restarted after a stop is alive and alone within it (seen by the stimulator 1.1 to
+# 4.1 s after the stop at load averages 5 to 25): the stimulator must not follow its SITTING, nor
+# refuse the controller's hold, while the pattern is held.
+HOLD_S = 8.0
 ROS_ARGS = [item for name, value in {**PARAMETERS, 'controller:supervisor_lost_hold_s': HOLD_S}
             .items() for item in ('-p', f'{name}:={value}')]
 HOLD, RAMP, ZERO = 'hold', 'ramp', 'zero'
