@@ -90,6 +90,7 @@ HOLD_S = 8.0
 ROS_ARGS = [item for name, value in {**PARAMETERS, 'controller:supervisor_lost_hold_s': HOLD_S}
             .items() for item in ('-p', f'{name}:={value}')]
 HOLD, RAMP, ZERO = 'hold', 'ramp', 'zero'
+EXCUSED = 'EXCUSED (the device I/O process lowered the output on its own): '
 REACTION_OF = {STANDING: HOLD, BUCKLE2: RAMP, SITTING: ZERO}
 
 
@@ -130,7 +131,7 @@ def delivery_values(msg: StimulationPulses) -> List[float]:
 
 
 def judge(loss: Loss, deliveries: Sequence[Delivery], hold_s: float, ramp_s: float,
-          reaction: str) -> List[str]:
+          reaction: str, io_limited: bool = False) -> List[str]:
     """
     Return what in the deliveries after ``loss`` breaks the documented reaction ([]: nothing).
 
@@ -144,7 +145,11 @@ def judge(loss: Loss, deliveries: Sequence[Delivery], hold_s: float, ramp_s: flo
       END_SLACK_S`` on;
     - ``ramp``: the same without the hold;
     - ``zero``: nothing but zero after the kill (the level was zero).
-    The last delivery must be zero in every case.
+    The last delivery must be zero in every case. With ``io_limited`` (the stimulator's device
+    I/O process said it lowered the output on its own meanwhile: the stimulator node was behind
+    wall time, e.g. blocked by Fast DDS's shared-memory stall after the kill) a level below the
+    hold is reported with the prefix ``EXCUSED``: that is the stimulator's silence reaction
+    (README, "Safety behaviour"), not the reaction to the lost supervisor.
     """
     problems: List[str] = []
     if loss.controller_alarm_s is None:
@@ -180,7 +185,8 @@ def judge(loss: Loss, deliveries: Sequence[Delivery], hold_s: float, ramp_s: flo
             cut = [(t, values) for t, values in after if t <= alarm + hold - SLACK_S
                    and any(values[i] < level[i] - TOLERANCE for i in on)]
             if cut:
-                problems.append(f'{cut[0][0] - loss.killed_s:.3f} s after the kill, within the '
+                problems.append(f'{EXCUSED if io_limited else ""}'
+                                f'{cut[0][0] - loss.killed_s:.3f} s after the kill, within the '
                                 f'hold: {cut[0][1]} below the level {level}')
         ramp_from = alarm + hold
         for t, values in after:
@@ -352,6 +358,7 @@ class WireGraph:
         self.link = f'/tmp/fes_wire_{env["ROS_DOMAIN_ID"]}_{time.monotonic_ns()}'
         self.processes: List[NodeProcess] = []
         self.supervisors: List[NodeProcess] = []
+        self.notes: List[str] = []       # excused findings (see judge)
         self.probe = WireProbe(context)
         self.executor = SpinningExecutor(context, [self.probe])
 
@@ -540,6 +547,7 @@ def losses_in_each_phase(graph: WireGraph, log: Callable[[str], None] = print,
     probe = graph.probe
     losses: List[Loss] = []
     problems: List[str] = []
+    notes = graph.notes
     ghost = 0.0
     for phase, how in sequence:
         ghost = max(ghost, graph.wait_sole())
@@ -570,9 +578,13 @@ def losses_in_each_phase(graph: WireGraph, log: Callable[[str], None] = print,
             problems.append(f'{loss.name}: the new supervisor was not alive and alone within '
                             f'the hold ({loss.restarted_s} s after the stop): not the case '
                             'this loss is for (a slow start: rerun)')
+        with probe.lock:
+            limited = any(state.io_limited for when, state in probe.states
+                          if when >= loss.killed_s)
         found = judge(loss, probe.deliveries_since(loss.killed_s - 1.0), HOLD_S, RAMP_S,
-                      REACTION_OF[phase])
-        problems += [f'{loss.name}: {p}' for p in found]
+                      REACTION_OF[phase], limited)
+        problems += [f'{loss.name}: {p}' for p in found if not p.startswith(EXCUSED)]
+        notes += [f'{loss.name}: {p}' for p in found if p.startswith(EXCUSED)]
         restarted = ('never' if loss.restarted_s is None else f'{loss.restarted_s:.1f} s')
         log(f'  {loss.name}: controller alarm {loss.controller_alarm_s:.3f} s (stamped '
             f'{loss.controller_alarm_stamp_s:.3f} s), stimulator alarm '
@@ -641,6 +653,7 @@ def main() -> None:
     losses: List[Loss] = []
     problems: List[str] = []
     ghosts: List[float] = []
+    notes: List[str] = []
     started = time.monotonic()
     print(f'{describe_machine()}; load average {load()}', flush=True)
     work = pathlib.Path(tempfile.mkdtemp(prefix='fes_supervisor_loss_wire_'))
@@ -654,6 +667,7 @@ def main() -> None:
                 losses += found
                 problems += broken
                 ghosts.append(ghost)
+            notes = graph.notes
             write_trace(graph.probe, work / 'stimulator_trace.txt')
     finally:
         rclpy.try_shutdown(context=context)
@@ -668,6 +682,7 @@ def main() -> None:
           f'killed supervisor {max(ghosts):.1f} s; wall time {time.monotonic() - started:.0f} s')
     print(f'reaction on the wire: {len(problems)} problems' +
           ''.join(f'\n  {p}' for p in problems))
+    print(f'excused: {len(notes)}' + ''.join(f'\n  {n}' for n in notes))
     print(f'{describe_machine()}; load average {load()}')
     if args.json:
         pathlib.Path(args.json).write_text(json.dumps([dataclasses.asdict(x) for x in losses]))

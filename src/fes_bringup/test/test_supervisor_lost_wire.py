@@ -22,7 +22,7 @@ tests below check ``judge`` on made-up deliveries.
 from typing import List
 
 from fes_bringup.supervisor_loss_wire import HOLD, judge, Loss, losses_in_each_phase, RAMP
-from fes_bringup.supervisor_loss_wire import WireGraph, ZERO
+from fes_bringup.supervisor_loss_wire import EXCUSED, WireGraph, ZERO
 from fes_control.controllers.phases import BUCKLE2, SITTING, STANDING
 
 ALARM_BOUND_S = 1.5        # as test_supervisor_lost.py: the lease, not DDS's participant lease
@@ -36,6 +36,8 @@ def test_the_wire_reaction_to_losing_the_supervisor(rclpy_context, ros_env, tmp_
         except Exception:
             print(graph.logs()[-20000:])
             raise
+        for note in graph.notes:
+            print(note)
     print(f'longest wait for DDS to drop a killed supervisor: {ghost:.1f} s')
     assert [loss.phase for loss in losses] == [STANDING, STANDING, BUCKLE2, SITTING]
     assert not problems, problems
@@ -102,3 +104,11 @@ def test_judge_finds_a_raise_a_cut_a_late_or_missing_ramp() -> None:
     assert judge(loss(SITTING, [0.0] * 16), deliveries(lit), 1.0, 1.0, ZERO)
     assert judge(Loss(STANDING, 'killed', 10.0, LEVEL), deliveries(reaction(1.0, 1.0)), 1.0, 1.0,
                  HOLD) == ['no alarm of the controller']
+
+
+def test_judge_excuses_a_dip_in_the_hold_only_when_the_device_io_lowered_the_output() -> None:
+    dip = reaction(1.0, 1.0)
+    dip[150] = 298.0
+    assert judge(loss(), deliveries(dip), 1.0, 1.0, HOLD, io_limited=True)[0].startswith(
+        EXCUSED)
+    assert not judge(loss(), deliveries(dip), 1.0, 1.0, HOLD)[0].startswith(EXCUSED)
