@@ -21,8 +21,8 @@ tests below check ``judge`` on made-up deliveries.
 
 from typing import List
 
-from fes_bringup.supervisor_loss_wire import HOLD, judge, Loss, losses_in_each_phase, RAMP
-from fes_bringup.supervisor_loss_wire import EXCUSED, WireGraph, ZERO
+from fes_bringup.supervisor_loss_wire import EXCUSED, HOLD, judge, Loss, losses_in_each_phase
+from fes_bringup.supervisor_loss_wire import RAMP, WireGraph, ZERO
 from fes_control.controllers.phases import BUCKLE2, SITTING, STANDING
 
 ALARM_BOUND_S = 1.5        # as test_supervisor_lost.py: the lease, not DDS's participant lease
