@@ -68,6 +68,7 @@ class Loss:
     ramp_since_s: Optional[float] = None
     heard: bool = False              # a phase has come from the supervisor since
     answers_before: int = 0          # answers (phase/per_sample) received before the loss
+    phase: int = SITTING             # the supervisor's phase when it was lost
 
 
 def interrupted_phase(phase: int, previous_phase: int) -> int:
@@ -125,6 +126,11 @@ class PhaseFollower:
         """
         if self._refused(phase, previous_phase, sole):
             return
+        if self.loss is not None and not self.lockstep and not self.alive:
+            # Heard while no supervisor is seen alive: the lost one's, taken late (a loaded
+            # executor), or a new one's before its liveliness: a return is judged on what comes
+            # once one is alive (its answers keep coming).
+            return
         if not self.lockstep or self.newest_verdict_ns is None:
             self.phase, self.previous_phase = phase, previous_phase
             if self.loss is not None:
@@ -144,9 +150,15 @@ class PhaseFollower:
             refused = True
         else:
             refused = False
-        if not refused and self.loss is not None and not self.lockstep:
+        if not refused and self.loss is not None and not self.lockstep and self.alive \
+                and stamp_ns >= self.loss.since_s * 1e9:
             # Real time follows `phase`; after a loss the answers say what the returned
-            # supervisor's phase is (a stalled one publishes no transition on its return).
+            # supervisor's phase is (a stalled one publishes no transition on its return). Only
+            # an answer taken while a supervisor is alive, to a sample stamped after the loss:
+            # the lost supervisor's last answers, queued and taken late by a loaded executor,
+            # said STANDING and brought back the standing controller before a restarted one's
+            # SITTING, which then cut the held pattern to zero (seen on the wire:
+            # fes_bringup/test/test_supervisor_lost_wire.py).
             self.phase, self.previous_phase = phase, previous_phase
             self.loss.heard = True
         self.verdicts.append(Verdict(stamp_ns, phase, previous_phase, self.counters['verdicts'],
@@ -183,10 +195,22 @@ class PhaseFollower:
             return
         interrupted = interrupted_phase(self.phase, self.previous_phase)
         self.loss = Loss(loss_reaction(interrupted), t_s, interrupted,
-                         answers_before=self.counters['verdicts'])
+                         answers_before=self.counters['verdicts'], phase=self.phase)
         self.counters['supervisor_losses'] += 1
         self.last_loss = f'supervisor lost in {NAMES.get(self.phase, self.phase)}: ' \
             f'{self.loss.reaction.replace("_", " ")}'
+
+    def label(self) -> int:
+        """
+        Return the phase a command names: the phase in force, or while lost the one lost in.
+
+        The stimulator checks it against the phase it heard: the reaction to a loss keeps the
+        lost supervisor's phase even once a restarted one has been heard (SITTING), until the
+        reaction ends, so the stimulator, which follows that SITTING only once the output is
+        zero (or not yet at all), does not refuse the hold and cut it short with its own
+        silence reaction (seen on the wire).
+        """
+        return self.loss.phase if self.loss is not None else self.phase
 
     # -- sequencing ------------------------------------------------------------------------
     def ready(self) -> bool:
