@@ -91,6 +91,7 @@ ROS_ARGS = [item for name, value in {**PARAMETERS, 'controller:supervisor_lost_h
             .items() for item in ('-p', f'{name}:={value}')]
 HOLD, RAMP, ZERO = 'hold', 'ramp', 'zero'
 EXCUSED = 'EXCUSED (the device I/O process lowered the output on its own): '
+REJECTIONS_EXCUSED = 10     # stale commands on a loaded machine; a refused hold is ~100 a second
 REACTION_OF = {STANDING: HOLD, BUCKLE2: RAMP, SITTING: ZERO}
 
 
@@ -578,9 +579,14 @@ def losses_in_each_phase(graph: WireGraph, log: Callable[[str], None] = print,
             problems.append(f'{loss.name}: the new supervisor was not alive and alone within '
                             f'the hold ({loss.restarted_s} s after the stop): not the case '
                             'this loss is for (a slow start: rerun)')
+        # Excusable only if the device I/O lowered the output on its own while the stimulator
+        # took the controller's commands: refused commands make it lower too (no fresh command),
+        # and that is a defect of the reaction, not an excuse.
+        hold_end = loss.killed_s + (loss.controller_alarm_stamp_s or 0.0) + HOLD_S
         with probe.lock:
-            limited = any(state.io_limited for when, state in probe.states
-                          if when >= loss.killed_s)
+            window = [state for when, state in probe.states if loss.killed_s <= when <= hold_end]
+        limited = bool(window) and any(state.io_limited for state in window) and \
+            window[-1].commands_rejected - window[0].commands_rejected < REJECTIONS_EXCUSED
         found = judge(loss, probe.deliveries_since(loss.killed_s - 1.0), HOLD_S, RAMP_S,
                       REACTION_OF[phase], limited)
         problems += [f'{loss.name}: {p}' for p in found if not p.startswith(EXCUSED)]
