@@ -8,14 +8,31 @@ time both recorders certainly ran (the operator waits for the recorder before th
 which it schedules at least ``START_MARGIN_S`` ahead). The number of deliveries of the emulated
 device may differ (keep-alives are written on the wall clock); what the plant integrates may
 not.
+
+A stall of the loaded machine of half a second or more brings in the wall-clock guards, which
+then change the session, as they must (docs/contracts.md, "Lockstep simulation"; seen here at a
+load average of 25 to 31). So, as the soak's ``--tolerant-timing`` does, this test raises those
+bounds to 3 s for its own graph: the plant's lockstep wait, the stimulator's clock-stall guard,
+its hold (the envelope's in simulated time, never reached while commands come, and the device
+I/O's silence bound in wall time) and ack timeout, and the controller's wait for the
+supervisor. It judges the lockstep contract, not the machine's load; the production values, and
+what a session does with them, are unchanged.
 """
 
 import pathlib
 import time
 
-from fes_bringup import session
+from fes_bringup import graph, session
 from fes_recording import bag_compare
 import pytest
+
+TOLERANT_S = 3.0
+TOLERANT_TIMING = {
+    'plant': {'lockstep.wait_timeout_s': TOLERANT_S},
+    'stimulator': {'clock_stall_s': TOLERANT_S, 'timeout.hold_s': TOLERANT_S,
+                   'link.ack_timeout_s': TOLERANT_S},
+    'controller': {'lockstep_answer_wait_s': TOLERANT_S},
+}
 
 
 def run_session(name: str, directory: pathlib.Path) -> tuple:
@@ -30,7 +47,18 @@ def run_session(name: str, directory: pathlib.Path) -> tuple:
 @pytest.mark.graph
 @pytest.mark.slow
 def test_two_sessions_with_the_same_arguments_are_the_same(
-        ros_domain_id: int, tmp_path: pathlib.Path, capsys: pytest.CaptureFixture) -> None:
+        ros_domain_id: int, tmp_path: pathlib.Path, capsys: pytest.CaptureFixture,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    session_graph = graph.session_graph
+
+    def tolerant(options: graph.GraphOptions) -> list:
+        specs = session_graph(options)
+        for spec in specs:
+            spec.params.update(TOLERANT_TIMING.get(spec.executable, {}))
+        assert {spec.executable for spec in specs} >= set(TOLERANT_TIMING)
+        return specs
+
+    monkeypatch.setattr(graph, 'session_graph', tolerant)
     first, first_wall_s = run_session('repeat_a', tmp_path)
     second, second_wall_s = run_session('repeat_b', tmp_path)
     output = capsys.readouterr().out
