@@ -14,7 +14,6 @@ while stimulating, ``EnvelopeClock`` advances on wall time so the command timeou
 output down.
 """
 
-from collections import deque
 import os
 import time
 from typing import List, Optional
@@ -42,11 +41,6 @@ from std_srvs.srv import Trigger
 
 DIAGNOSTIC_LEVELS = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}
 ESTOP_CONFIRM_WAIT_S = 0.2    # the emergency_stop service waits this long for the device's answer
-# Lockstep: a command stamped ahead of this node's clock (its /clock, best effort, was lost or is
-# late) waits for the clock to reach its stamp, at most this long in wall time (chosen: the plant
-# repeats a waiting /clock every 0.1 s; under the guardian's 0.1 + 0.5 s silence bound).
-LOCKSTEP_CLOCK_WAIT_S = 0.3
-LOCKSTEP_MAX_WAITING = 100    # commands waiting for the clock, at most (the oldest goes on first)
 # While the device link is down, at most one error line per this many seconds (chosen): a wrong
 # port is said at once and again while it lasts, not only on /diagnostics.
 LINK_DOWN_LOG_PERIOD_S = 5.0
@@ -74,10 +68,6 @@ class StimulatorNode(Node):
         self._phase: Optional[int] = None
         self._last_fault = ''
         self._phase_stamp_s = 0.0
-        self._waiting_commands: deque = deque()   # lockstep: (command, wall time it came)
-        self._clock_waits = 0           # lockstep: commands that waited for the clock
-        self._clock_wait_timeouts = 0   # of which taken after LOCKSTEP_CLOCK_WAIT_S
-        self._counted_wait: Optional[StimulationCommand] = None
         # Lockstep (use_sim_time): commands are judged by the phase in force at their stamp,
         # only a command's answer moves the output up, and each answer is announced on
         # stim/answer, so that the plant integrates each period with the delivery of its answer.
@@ -323,38 +313,6 @@ class StimulatorNode(Node):
     def _on_command(self, msg: StimulationCommand) -> None:
         if self.core is None:
             return
-        if not self.lockstep:
-            self._take_command(msg)
-            return
-        # Lockstep: a command is taken at its sample's simulated time. The node clock follows a
-        # best-effort /clock, so it can still read the period before when the command comes; the
-        # envelope would then time the rise differently from run to run. The command waits
-        # (in order, the timer looks again) until the clock has reached its stamp, or for
-        # LOCKSTEP_CLOCK_WAIT_S of wall time.
-        self._waiting_commands.append((msg, time.monotonic()))
-        while len(self._waiting_commands) > LOCKSTEP_MAX_WAITING:
-            self._clock_wait_timeouts += 1
-            self._take_command(self._waiting_commands.popleft()[0])
-        self._take_waiting_commands()
-
-    def _take_waiting_commands(self) -> None:
-        while self._waiting_commands and self.core is not None:
-            msg, since = self._waiting_commands[0]
-            stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-            ahead = self.get_clock().now().nanoseconds < stamp_ns
-            if ahead and time.monotonic() - since < LOCKSTEP_CLOCK_WAIT_S:
-                if msg is not self._counted_wait:
-                    self._counted_wait = msg
-                    self._clock_waits += 1
-                return
-            if ahead:
-                self._clock_wait_timeouts += 1
-            self._waiting_commands.popleft()
-            self._take_command(msg)
-        if self.core is None:
-            self._waiting_commands.clear()
-
-    def _take_command(self, msg: StimulationCommand) -> None:
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         clock_s = self.get_clock().now().nanoseconds * 1e-9
         self.core.command(self._now(), stamp, msg.source, int(msg.phase), int(msg.sequence),
@@ -407,10 +365,8 @@ class StimulatorNode(Node):
         if self.io is not None and self.io.restart_if_dead(time.monotonic()):
             self.get_logger().warning('device I/O process restarted (its first act is a Stop)')
         if self.core is None:
-            self._waiting_commands.clear()
             self._publish_state()
             return
-        self._take_waiting_commands()
         self.core.tick(self._now())
         if self.core.io.connected:
             self.io.reset_backoff()
@@ -514,9 +470,6 @@ class StimulatorNode(Node):
                       'values_clamped': core.envelope.values_clamped,
                       'nonfinite_values': core.envelope.nonfinite_values,
                       'max_current_density_ma_cm2': f'{max(core.current_density()):.3f}'}
-            if self.lockstep:
-                values.update({'lockstep_clock_waits': self._clock_waits,
-                               'lockstep_clock_wait_timeouts': self._clock_wait_timeouts})
             values.update(io.counters)
             status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         array = DiagnosticArray(status=[status])
