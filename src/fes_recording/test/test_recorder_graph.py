@@ -373,12 +373,16 @@ def test_on_sim_time_log_times_are_dated_and_long_sessions_split(
                 return copy is not None and any(
                     m.log_time_ns % 10**9 == 0 for m in bag_reader.iter_raw(copy))
         assert wait_for(recorded_while_paused, 20.0, poll_s=0.1)
-        # Then the clock moves on: a file holds at most 1 s of log time.
+        # Then the clock moves on: a file holds at most 1 s of log time. Each time is sent
+        # several times before the message: the recorder takes /clock best effort (rclpy's
+        # time source), and one lost time would log the message at the previous one.
         for clock_ns in (1000_500_000_000, 1001_200_000_000, 1002_400_000_000):
-            clock_pub.publish(Clock(clock=Time(sec=clock_ns // 10**9,
-                                               nanosec=clock_ns % 10**9)))
-            time.sleep(0.3)
+            for _ in range(6):
+                clock_pub.publish(Clock(clock=Time(sec=clock_ns // 10**9,
+                                                   nanosec=clock_ns % 10**9)))
+                time.sleep(0.05)
             late.publish(String(data=f'at {clock_ns}'))
+            time.sleep(0.1)
         assert wait_for(lambda: (bag / 'sim_2.mcap').exists(), 10.0)
         time.sleep(0.3)
         assert recorder.stop() == 0
