@@ -74,22 +74,25 @@ def compare(path_a: str, path_b: str, topics: Sequence[str] = DEFAULT_TOPICS,
     """
     Compare ``topics`` of two recordings from stamp ``from_s`` on (up to ``until_s``).
 
-    Without ``until_s`` the comparison ends at the earlier of the two recordings' last stamps
-    over these topics, so a recorder that stopped a little later in one run is no difference.
+    Without ``until_s`` each topic is compared up to the earlier of its last stamps in the two
+    recordings, so a recorder that stopped a little later in one run (a topic's last message
+    recorded in one and not the other) is no difference.
     """
     with Recording(path_a) as first, Recording(path_b) as second:
         found_a, found_b = first.topics(list(topics)), second.topics(list(topics))
     runs: List[Dict[str, List[RawMessage]]] = [
         {topic: stamped_from(found.get(topic, []), from_s) for topic in topics}
         for found in (found_a, found_b)]
-    if until_s is None:
-        ends = [max((header_stamp_s(m) for messages in run.values() for m in messages),
-                    default=from_s) for run in runs]
-        until_s = min(ends)
-    return [compare_topic(topic,
-                          [m for m in runs[0][topic] if header_stamp_s(m) <= until_s + 1e-9],
-                          [m for m in runs[1][topic] if header_stamp_s(m) <= until_s + 1e-9])
-            for topic in topics]
+    comparisons = []
+    for topic in topics:
+        end_s = until_s
+        if end_s is None:
+            end_s = min(max((header_stamp_s(m) for m in run[topic]), default=from_s)
+                        for run in runs)
+        comparisons.append(compare_topic(
+            topic, [m for m in runs[0][topic] if header_stamp_s(m) <= end_s + 1e-9],
+            [m for m in runs[1][topic] if header_stamp_s(m) <= end_s + 1e-9]))
+    return comparisons
 
 
 def describe(comparisons: List[TopicComparison]) -> str:

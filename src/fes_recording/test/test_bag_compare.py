@@ -19,13 +19,16 @@ def stamped(sec: int, nanosec: int, value: float) -> bytes:
             b'\0' + b'\0' * 3 + struct.pack('<d', value))
 
 
-def write(path: pathlib.Path, values: list, log_offset_ns: int = 0, first_ms: int = 0) -> str:
+def write(path: pathlib.Path, values: list, log_offset_ns: int = 0, first_ms: int = 0,
+          also: dict = None) -> str:
+    """Write ``values`` on /stim/command, 10 ms apart, and ``also`` {topic: values} likewise."""
     writer = BagWriter(str(path), chunk_size_bytes=1 << 16, chunk_interval_s=3600.0)
-    channel = writer.add_channel('/stim/command', 'test_msgs/msg/Stamped', HEADER_SCHEMA, [QOS])
-    for index, value in enumerate(values):
-        ms = first_ms + 10 * index
-        writer.write(channel, log_offset_ns + ms * 1_000_000,
-                     stamped(ms // 1000, (ms % 1000) * 1_000_000, value))
+    for topic, topic_values in {'/stim/command': values, **(also or {})}.items():
+        channel = writer.add_channel(topic, 'test_msgs/msg/Stamped', HEADER_SCHEMA, [QOS])
+        for index, value in enumerate(topic_values):
+            ms = first_ms + 10 * index
+            writer.write(channel, log_offset_ns + ms * 1_000_000,
+                         stamped(ms // 1000, (ms % 1000) * 1_000_000, value))
     writer.close()
     return str(path)
 
@@ -63,3 +66,16 @@ def test_an_unreadable_file_is_exit_status_2(tmp_path) -> None:
     bad.write_bytes(b'not an mcap')
     good = write(tmp_path / 'a.mcap', [0.0])
     assert bag_compare.main([str(bad), good]) == 2
+
+
+def test_each_topic_is_compared_up_to_its_earlier_end(tmp_path) -> None:
+    # The recorder stopped between two topics' last messages in b: the missing last truth
+    # message is no difference, a changed one before it is.
+    truth = '/plant/truth/joint_states'
+    a = write(tmp_path / 'a.mcap', [0.0, 1.0, 2.0], also={truth: [5.0, 6.0, 7.0]})
+    b = write(tmp_path / 'b.mcap', [0.0, 1.0, 2.0], also={truth: [5.0, 6.0]})
+    results = bag_compare.compare(a, b, ['/stim/command', truth])
+    assert all(r.identical for r in results), results
+    assert [r.count_a for r in results] == [3, 2]
+    c = write(tmp_path / 'c.mcap', [0.0, 1.0, 2.0], also={truth: [5.0, 6.5]})
+    assert not bag_compare.compare(a, c, ['/stim/command', truth])[1].identical
