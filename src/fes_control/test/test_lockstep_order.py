@@ -180,6 +180,9 @@ def run_graph(context: Context, env: Dict[str, str], log_dir) -> Tuple[list, lis
         # The controller must hear the supervisor (alive, per-sample answers) before sample 0.
         assert wait_for(lambda: world.status().get('supervisor_alive') == 'True'
                         and world.status().get('per_sample_publishers') == '1', TIMEOUT_S)
+        # The world hears the supervisor's latched phase before sample 0: phase messages
+        # decided later are then received live, not as a late joiner's last one.
+        assert wait_for(lambda: len(world.phases) > 0, TIMEOUT_S)
         futures = []
         for at_s, kind in SCRIPT:
             request = RequestTransition.Request(request=kind)
