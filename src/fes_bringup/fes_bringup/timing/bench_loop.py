@@ -189,9 +189,12 @@ def run_project(rate_hz: float, seconds: float, env: Dict[str, str], context: Co
     cycle = pattern.TEETH ** 2
     widths = pattern.expected_pulse_widths(cycle, params)
 
+    last_packet: List[List[float]] = []
+
     def on_delivery(t_s: float, pulse_widths: List[float]) -> None:
         with lock:
             matcher.add_packet(t_s, [pulse_widths[c] for c in pattern.QUADRICEPS])
+            last_packet[:] = [pulse_widths]
 
     device.on_delivery = on_delivery
     device.start()
@@ -239,15 +242,31 @@ def run_project(rate_hz: float, seconds: float, env: Dict[str, str], context: Co
         spinner = threading.Thread(target=lambda: _spin_until(executor, processes), daemon=True)
         spinner.start()
         pids = {name: process.process.pid for name, process in processes}
-        return measure('project', rate_hz, seconds, matcher, lock,
-                       lambda k: gonio.write(gonio.encode(k, pattern.sample_counts(k))),
-                       lambda k: widths[k % cycle], pids, check)
+        try:
+            return measure('project', rate_hz, seconds, matcher, lock,
+                           lambda k: gonio.write(gonio.encode(k, pattern.sample_counts(k))),
+                           lambda k: widths[k % cycle], pids, check)
+        except RuntimeError as error:
+            with lock:
+                packet = last_packet[0] if last_packet else None
+            raise RuntimeError(f'{error}; last packet the device read: {packet}; last stim/state: '
+                               f'{describe_state(states[-1]) if states else None}') from error
     finally:
         stop_all(process for _, process in processes)
         executor.shutdown()
         node.destroy_node()
         device.stop()
         gonio.unplug()
+
+
+def describe_state(state: StimulatorState) -> str:
+    """Return the fields of a stim/state that say why the output is what it is."""
+    return (f'device {state.device_state}, envelope {state.envelope_state}, armed {state.armed}, '
+            f'pulse widths {list(state.pulse_width_us)}, source "{state.last_command_source}", '
+            f'command age {state.command_age_s:.3f} s, received {state.commands_received}, '
+            f'rejected {state.commands_rejected}, fault "{state.fault}", authority alarm '
+            f'"{state.authority_alarm}", supervisor alive {state.supervisor_alive}, may rise '
+            f'{state.output_may_rise}, foreign publishers {state.foreign_publishers}')
 
 
 def _spin_until(executor: SingleThreadedExecutor, processes: list) -> None:
