@@ -2,9 +2,11 @@
 Compare two recordings message by message (are two runs of the same session the same?).
 
 For each topic, the messages stamped (``header.stamp``) at or after ``--from-s`` are compared
-in recorded order, byte for byte as serialized (stamps included, so "the same" means the same
-content at the same simulated times). Log times are not compared: a recorder stamps them from
-the wall clock. Exit status 0 when every topic is identical, 1 when one differs, 2 when a file
+in recorded order, field by field as decoded from their schema (stamps included, so "the same"
+means the same content at the same simulated times; floats by their bits, so -0.0 is not 0.0).
+Not the serialized bytes: the middleware leaves CDR alignment padding uninitialised, so two
+equal messages can differ there. Log times are not compared: a recorder stamps them from the
+wall clock. Exit status 0 when every topic is identical, 1 when one differs, 2 when a file
 cannot be read.
 
     python -m fes_recording.bag_compare A.mcap B.mcap [--topics /stim/command /phase ...]
@@ -13,9 +15,10 @@ cannot be read.
 import argparse
 import struct
 import sys
-from typing import Dict, List, NamedTuple, Optional, Sequence
+import types
+from typing import Callable, Dict, List, NamedTuple, Optional, Sequence
 
-from fes_recording.bag_reader import BagError, RawMessage, Recording
+from fes_recording.bag_reader import BagError, decoders, RawMessage, Recording
 
 # The loop's messages: what a repeatable lockstep session must repeat.
 DEFAULT_TOPICS = ('/stim/command', '/phase', '/plant/truth/joint_states')
@@ -54,10 +57,26 @@ def stamped_from(messages: List[RawMessage], from_s: float) -> List[RawMessage]:
     return [m for m in messages if header_stamp_s(m) >= from_s - 1e-9]
 
 
-def compare_topic(topic: str, a: List[RawMessage], b: List[RawMessage]) -> TopicComparison:
-    """Compare two message lists of one topic."""
+def content(value: object) -> object:
+    """Return a decoded message as nested tuples that are equal exactly when the fields are."""
+    if isinstance(value, types.SimpleNamespace):
+        return tuple((name, content(getattr(value, name))) for name in value.__slots__)
+    if isinstance(value, (list, tuple)):
+        return tuple(content(item) for item in value)
+    if isinstance(value, float):
+        return struct.pack('<d', value)
+    return value
+
+
+Decode = Callable[[bytes], object]
+
+
+def compare_topic(topic: str, a: List[RawMessage], b: List[RawMessage], decode_a: Decode,
+                  decode_b: Decode) -> TopicComparison:
+    """Compare two message lists of one topic by their decoded content."""
     for index, (left, right) in enumerate(zip(a, b)):
-        if left.data != right.data:
+        if left.data != right.data and content(decode_a(left.data)) != content(
+                decode_b(right.data)):
             return TopicComparison(topic, len(a), len(b), index, header_stamp_s(left),
                                    header_stamp_s(right))
     if len(a) != len(b):
@@ -80,6 +99,7 @@ def compare(path_a: str, path_b: str, topics: Sequence[str] = DEFAULT_TOPICS,
     """
     with Recording(path_a) as first, Recording(path_b) as second:
         found_a, found_b = first.topics(list(topics)), second.topics(list(topics))
+        decode_a, decode_b = decoders(first), decoders(second)
     runs: List[Dict[str, List[RawMessage]]] = [
         {topic: stamped_from(found.get(topic, []), from_s) for topic in topics}
         for found in (found_a, found_b)]
@@ -89,9 +109,15 @@ def compare(path_a: str, path_b: str, topics: Sequence[str] = DEFAULT_TOPICS,
         if end_s is None:
             end_s = min(max((header_stamp_s(m) for m in run[topic]), default=from_s)
                         for run in runs)
+        missing = [path for path, found, decode in ((path_a, found_a, decode_a),
+                                                    (path_b, found_b, decode_b))
+                   if found.get(topic) and topic not in decode]
+        if missing:
+            raise BagError(f'{missing[0]}: {topic} was recorded without a schema')
         comparisons.append(compare_topic(
             topic, [m for m in runs[0][topic] if header_stamp_s(m) <= end_s + 1e-9],
-            [m for m in runs[1][topic] if header_stamp_s(m) <= end_s + 1e-9]))
+            [m for m in runs[1][topic] if header_stamp_s(m) <= end_s + 1e-9],
+            decode_a.get(topic), decode_b.get(topic)))
     return comparisons
 
 

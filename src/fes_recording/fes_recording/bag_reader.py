@@ -18,7 +18,7 @@ import os
 import pathlib
 import struct
 import tempfile
-from typing import Dict, Iterable, Iterator, List, NamedTuple, Optional, Sequence, Tuple
+from typing import Callable, Dict, Iterable, Iterator, List, NamedTuple, Optional, Sequence, Tuple
 import zlib
 
 from fes_recording import mcap_format as fmt
@@ -480,20 +480,26 @@ def iter_raw(path: str, topics: Optional[Iterable[str]] = None) -> Iterator[RawM
         yield from recording.messages(topics)
 
 
+def decoders(recording: Recording) -> Dict[str, Callable[[bytes], object]]:
+    """Return the mcap_ros2 decoder of each topic that was recorded with a schema."""
+    found = {}
+    factory = DecoderFactory()
+    for number, (topic, info) in enumerate(recording.channels().items(), start=1):
+        if info.schema_text is not None:
+            # The factory caches a decoder by schema id: one id per topic.
+            schema = Schema(id=number, name=info.type_name, encoding=info.schema_encoding,
+                            data=info.schema_text.encode())
+            found[topic] = factory.decoder_for('cdr', schema)
+    return found
+
+
 def iter_decoded(path: str, topics: Optional[Iterable[str]] = None
                  ) -> Iterator[Tuple[str, int, object]]:
     """Yield (topic, log time ns, decoded message) with the mcap_ros2 decoder of each schema."""
     with Recording(path) as recording:
-        decoders = {}
-        factory = DecoderFactory()
-        for number, (topic, info) in enumerate(recording.channels().items(), start=1):
-            if info.schema_text is not None:
-                # The factory caches a decoder by schema id: one id per topic.
-                schema = Schema(id=number, name=info.type_name, encoding=info.schema_encoding,
-                                data=info.schema_text.encode())
-                decoders[topic] = factory.decoder_for('cdr', schema)
+        decoders_by_topic = decoders(recording)
         for message in recording.messages(topics):
-            decode = decoders.get(message.topic)
+            decode = decoders_by_topic.get(message.topic)
             if decode is None:
                 raise BagError(f'{path}: {message.topic} was recorded without a schema')
             yield message.topic, message.log_time_ns, decode(message.data)

@@ -10,17 +10,21 @@ QOS = {'history': 'keep_last', 'depth': 10, 'reliability': 'reliable',
        'durability': 'volatile', 'deadline_ns': 9223372036854775807,
        'lifespan_ns': 9223372036854775807, 'liveliness': 'automatic',
        'liveliness_lease_duration_ns': 0, 'avoid_ros_namespace_conventions': False}
-HEADER_SCHEMA = 'std_msgs/Header header\nfloat64 value\n'
+SEPARATOR = '=' * 80
+HEADER_SCHEMA = ('std_msgs/Header header\nfloat64 value\n'
+                 f'{SEPARATOR}\nMSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\n'
+                 f'string frame_id\n{SEPARATOR}\nMSG: builtin_interfaces/Time\nint32 sec\n'
+                 'uint32 nanosec\n')
 
 
-def stamped(sec: int, nanosec: int, value: float) -> bytes:
+def stamped(sec: int, nanosec: int, value: float, padding: bytes = b'\0' * 3) -> bytes:
     """CDR of a message that is a Header (empty frame_id) and a float64."""
     return (b'\x00\x01\x00\x00' + struct.pack('<iI', sec, nanosec) + struct.pack('<I', 1) +
-            b'\0' + b'\0' * 3 + struct.pack('<d', value))
+            b'\0' + padding + struct.pack('<d', value))
 
 
 def write(path: pathlib.Path, values: list, log_offset_ns: int = 0, first_ms: int = 0,
-          also: dict = None) -> str:
+          also: dict = None, padding: bytes = b'\0' * 3) -> str:
     """Write ``values`` on /stim/command, 10 ms apart, and ``also`` {topic: values} likewise."""
     writer = BagWriter(str(path), chunk_size_bytes=1 << 16, chunk_interval_s=3600.0)
     for topic, topic_values in {'/stim/command': values, **(also or {})}.items():
@@ -28,7 +32,7 @@ def write(path: pathlib.Path, values: list, log_offset_ns: int = 0, first_ms: in
         for index, value in enumerate(topic_values):
             ms = first_ms + 10 * index
             writer.write(channel, log_offset_ns + ms * 1_000_000,
-                         stamped(ms // 1000, (ms % 1000) * 1_000_000, value))
+                         stamped(ms // 1000, (ms % 1000) * 1_000_000, value, padding))
     writer.close()
     return str(path)
 
@@ -79,3 +83,15 @@ def test_each_topic_is_compared_up_to_its_earlier_end(tmp_path) -> None:
     assert [r.count_a for r in results] == [3, 2]
     c = write(tmp_path / 'c.mcap', [0.0, 1.0, 2.0], also={truth: [5.0, 6.5]})
     assert not bag_compare.compare(a, c, ['/stim/command', truth])[1].identical
+
+
+def test_alignment_padding_is_not_content(tmp_path) -> None:
+    # The middleware leaves the padding before an aligned field uninitialised: equal messages
+    # may differ there, and are still the same; a sign of zero is content.
+    a = write(tmp_path / 'a.mcap', [0.0, 1.0])
+    b = write(tmp_path / 'b.mcap', [0.0, 1.0], padding=b'\x05\x00\x7f')
+    [result] = bag_compare.compare(a, b, ['/stim/command'])
+    assert result.identical and result.count_a == 2
+    c = write(tmp_path / 'c.mcap', [-0.0, 1.0], padding=b'\x05\x00\x7f')
+    [signed] = bag_compare.compare(a, c, ['/stim/command'])
+    assert signed.first_difference == 0
