@@ -16,6 +16,17 @@ COMMAND_QOS = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 
+# The stim/command writers: the same with a second of history at 100 Hz. A reliable writer
+# with a short history drops what a lagging reader has not acknowledged yet: a recorder stalled
+# for 1.5 s at start-up lost 12 commands of the stand-up from the recording. Readers keep
+# COMMAND_QOS (a stalled stimulator takes the newest few, not a second of stale commands).
+COMMAND_PUBLISHER_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
 # What a device delivered (stim/delivered): reliable with a deep history. A reliable writer
 # with a short history drops what a lagging reader has not acknowledged yet, and a lost zero
 # report reads as output that never stopped (the soak's monitor lost 4 to 12 in 4,000 so).

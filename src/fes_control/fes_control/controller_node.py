@@ -23,7 +23,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from fes_common.node_main import run_node
 from fes_common.parameters import declare_float, declare_string, declare_string_list
-from fes_common.qos import COMMAND_QOS, LATCHED_QOS, PER_SAMPLE_PHASE_QOS, PHASE_QOS
+from fes_common.qos import COMMAND_PUBLISHER_QOS, LATCHED_QOS, PER_SAMPLE_PHASE_QOS, PHASE_QOS
 from fes_common.qos import SENSOR_QOS
 from fes_control import diagnostics
 from fes_control.controllers.channels import DEFAULT_CHANNEL_MUSCLES
@@ -137,7 +137,8 @@ class ControllerNode(Node):
             ('samples', 'samples_rejected', 'samples_waited', 'verdict_wait_timeouts',
              'samples_dropped_waiting', 'commands', 'fallback_commands',
              'incompatible_phase_publishers'), 0)
-        self.publisher = self.create_publisher(StimulationCommand, 'stim/command', COMMAND_QOS)
+        self.publisher = self.create_publisher(StimulationCommand, 'stim/command',
+                                               COMMAND_PUBLISHER_QOS)
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(
             Phase, 'phase', self.on_phase, PHASE_QOS,

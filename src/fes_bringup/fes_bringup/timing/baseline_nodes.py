@@ -17,7 +17,7 @@ from typing import List, Optional
 
 from fes_common.contract import JOINT_NAMES
 from fes_common.node_main import run_node
-from fes_common.qos import COMMAND_QOS, SENSOR_QOS
+from fes_common.qos import COMMAND_PUBLISHER_QOS, COMMAND_QOS, SENSOR_QOS
 from fes_msgs.msg import StimulationCommand
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -72,7 +72,8 @@ class RelayMid(Node):
 
     def __init__(self) -> None:
         super().__init__('baseline_mid')
-        self.publisher = self.create_publisher(StimulationCommand, TOPIC_COMMANDS, COMMAND_QOS)
+        self.publisher = self.create_publisher(StimulationCommand, TOPIC_COMMANDS,
+                                               COMMAND_PUBLISHER_QOS)
         self.sequence = 0
         self.create_subscription(JointState, TOPIC_SAMPLES, self.on_sample, SENSOR_QOS)
 
