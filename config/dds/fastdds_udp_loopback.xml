@@ -7,9 +7,9 @@
   still set is where a participant asks to receive user data: here one UDPv4 locator on
   127.0.0.1, so no participant announces a shared-memory locator and no writer sends through
   shared memory. A writer whose shared-memory reader was SIGKILLed blocks in publish() for 1-2 s
-  (eProsima/Fast-DDS issues 5469, 6535); over UDP it does not (./fes bench dds_stall). Not the
-  stack's default yet: to use it, set FASTRTPS_DEFAULT_PROFILES_FILE to this file in every
-  process of a graph (a process without it announces shared memory again), with LOCALHOST only.
+  (eProsima/Fast-DDS issues 5469, 6535); over UDP it does not (./fes bench dds_stall). The
+  stack's default on a LOCALHOST graph: fes_common.ros_env points FASTRTPS_DEFAULT_PROFILES_FILE
+  at the installed copy in every process it starts, unless the user chose a profile.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>

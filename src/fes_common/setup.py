@@ -1,4 +1,6 @@
-"""Install fes_common (ament_python): the package, its marker, manifest and executables."""
+"""Install fes_common (ament_python): the package, its marker, manifest, DDS profiles."""
+
+import glob
 
 from setuptools import find_packages, setup
 
@@ -11,6 +13,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE_NAME]),
         ('share/' + PACKAGE_NAME, ['package.xml']),
+        (f'share/{PACKAGE_NAME}/config/dds', sorted(glob.glob('../../config/dds/*.xml'))),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

@@ -11,6 +11,8 @@ import pathlib
 import tempfile
 from typing import Dict, Mapping, Union
 
+from fes_common.ros_env import default_to_udp_loopback
+
 # Domain IDs 0 and 1 are left to users; Fast DDS allows up to 232 with default ports.
 FIRST_DOMAIN = 2
 LAST_DOMAIN = 200
@@ -57,6 +59,7 @@ def isolated_ros_environment(domain_id: int) -> Dict[str, str]:
     env['ROS_DOMAIN_ID'] = str(domain_id)
     env.pop('ROS_STATIC_PEERS', None)
     env['PYTHONUNBUFFERED'] = '1'
+    default_to_udp_loopback(env)
     return env
 
 
@@ -107,4 +110,5 @@ def session_environment(domain: Union[UserDomain, DomainLease]) -> Dict[str, str
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     env[DOMAIN_VARIABLE] = str(domain.domain_id)
     env['PYTHONUNBUFFERED'] = '1'
+    default_to_udp_loopback(env)
     return env

@@ -9,12 +9,14 @@ traffic leaves loopback. Use from a package's ``test/conftest.py``::
 """
 
 import importlib.util
+import os
 import pathlib
 from types import ModuleType
 from typing import Dict, Iterator
 
 from fes_common.domains import DomainLease, isolated_ros_environment, LOCK_DIR  # noqa: F401
 from fes_common.processes import node_executable, NodeProcess, stop_all  # noqa: F401 (re-exported)
+from fes_common.ros_env import default_to_udp_loopback, PROFILES_VARIABLES
 from fes_common.spinning import SpinningExecutor, wait_for  # noqa: F401 (re-exported)
 import pytest
 import rclpy
@@ -28,6 +30,12 @@ def ros_domain_id(monkeypatch: pytest.MonkeyPatch) -> Iterator[int]:
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     monkeypatch.setenv('ROS_DOMAIN_ID', str(lease.domain_id))
     monkeypatch.delenv('ROS_STATIC_PEERS', raising=False)
+    # Before this process's first participant: Fast DDS reads its profile once.
+    transport: Dict[str, str] = dict(os.environ)
+    default_to_udp_loopback(transport)
+    for name in PROFILES_VARIABLES:
+        if name in transport:
+            monkeypatch.setenv(name, transport[name])
     try:
         yield lease.domain_id
     finally:

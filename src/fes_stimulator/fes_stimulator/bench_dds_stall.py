@@ -144,11 +144,12 @@ def main() -> None:
         run_subscriber()
         return
     from fes_common.domains import DomainLease, isolated_ros_environment
+    from fes_common.ros_env import shared_memory_profile
     lease = DomainLease()
     try:
         base = isolated_ros_environment(lease.domain_id)
         settings = {'default': dict(base)}
-        settings['default'].pop('FASTRTPS_DEFAULT_PROFILES_FILE', None)
+        settings['default']['FASTRTPS_DEFAULT_PROFILES_FILE'] = shared_memory_profile()
         if args.profile:
             settings['profile'] = dict(base, FASTRTPS_DEFAULT_PROFILES_FILE=os.path.abspath(
                 args.profile))

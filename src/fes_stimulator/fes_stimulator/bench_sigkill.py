@@ -11,7 +11,8 @@ stalls), and ``--kills`` times a bare rclpy process subscribing to ``stim/state`
 reaching the device, the device's watchdog resets, the deliveries below the commanded output
 (the guardian's silence bound acting: a hold, then a ramp) and the cuts (to zero at once), and
 the stimulator's longest stim/state gap. With ``--profile`` every process uses that Fast DDS XML
-profile (FASTRTPS_DEFAULT_PROFILES_FILE); ``--profile none`` forces the shared-memory default.
+profile (FASTRTPS_DEFAULT_PROFILES_FILE; the stack's default is the UDP-loopback one);
+``--profile none`` forces Fast DDS's shared-memory default.
 """
 
 import argparse
@@ -117,10 +118,11 @@ def run_victim() -> None:
 def environment(profile: Optional[str]) -> Dict[str, str]:
     """Return the environment of every process of the run (its own domain)."""
     from fes_common.domains import DomainLease, isolated_ros_environment
+    from fes_common.ros_env import shared_memory_profile
     environment.lease = DomainLease()
     env = isolated_ros_environment(environment.lease.domain_id)
     if profile == 'none':
-        env.pop('FASTRTPS_DEFAULT_PROFILES_FILE', None)
+        env['FASTRTPS_DEFAULT_PROFILES_FILE'] = shared_memory_profile()
     elif profile:
         env['FASTRTPS_DEFAULT_PROFILES_FILE'] = os.path.abspath(profile)
     return env
