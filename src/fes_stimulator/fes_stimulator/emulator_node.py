@@ -20,6 +20,7 @@ import threading
 import time
 from typing import List, Optional
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from fes_common import parameters as p
 from fes_common.contract import PROTOCOLS, SCIENCEMODE2
@@ -167,6 +168,9 @@ class EmulatorNode(Node):
                     continue
                 resets = self.device.watchdog_resets
                 now = time.monotonic()
+                # The time the device takes the packets in, before its answer is written: the
+                # host may report a confirmed output as soon as it reads that answer.
+                stamp = self.get_clock().now().to_msg()
                 out = b''
                 if ready:
                     try:
@@ -178,16 +182,15 @@ class EmulatorNode(Node):
                 out += self.device.poll(now)
                 if out:
                     pty.write(out)
-                self._queue(self.device.pop_deliveries())
+                self._queue(stamp, self.device.pop_deliveries())
                 if self.device.watchdog_resets != resets:
                     self.get_logger().warning('watchdog reset: no valid packet for 1.2 s, '
                                               'stimulation stopped')
 
-    def _queue(self, deliveries: List[Delivery]) -> None:
-        """Stamp the deliveries now and hand them to the publishing thread."""
+    def _queue(self, stamp: Time, deliveries: List[Delivery]) -> None:
+        """Hand the deliveries, stamped, to the publishing thread."""
         if not deliveries:
             return
-        stamp = self.get_clock().now().to_msg()
         with self._outbox_ready:
             self._outbox += [(stamp, delivery) for delivery in deliveries]
             self._outbox_ready.notify()
@@ -223,8 +226,9 @@ class EmulatorNode(Node):
             if self._pty is None:
                 response.success, response.message = False, 'disconnected'
                 return response
+            stamp = self.get_clock().now().to_msg()
             self._pty.write(self.device.stimulation_error(code, time.monotonic()))
-            self._queue(self.device.pop_deliveries())
+            self._queue(stamp, self.device.pop_deliveries())
         response.success, response.message = True, f'StimulationError: {what}'
         self.get_logger().warning(response.message)
         return response
@@ -244,7 +248,7 @@ class EmulatorNode(Node):
             if self._pty is not None:
                 self._pty.close()
                 self._pty = None
-                self._queue([Delivery.off()])
+                self._queue(self.get_clock().now().to_msg(), [Delivery.off()])
             self._reconnect_at = time.monotonic() + self._disconnect_s
         response.success = True
         response.message = f'disconnected for {self._disconnect_s} s'
