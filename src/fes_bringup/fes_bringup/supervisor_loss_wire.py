@@ -32,14 +32,12 @@ stimulator's ``supervisor_alive`` false on stim/state) per phase, median and max
 import argparse
 import dataclasses
 import json
-import math
 import os
 import pathlib
 import shutil
 import signal
 import statistics
 import tempfile
-import threading
 import time
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
@@ -47,24 +45,21 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from fes_bringup.graph import EMULATOR_ACK_TIMEOUT_S, GraphOptions, NodeSpec, stimulator_node
 from fes_bringup.graph import stimulator_channels_file
 from fes_common.config import config_path
-from fes_common.contract import JOINT_NAMES, PHASE_LIVELINESS_LEASE_S
+from fes_common.contract import PHASE_LIVELINESS_LEASE_S
 from fes_common.domains import DomainLease, isolated_ros_environment
 from fes_common.host import describe_machine
 from fes_common.processes import NodeProcess, stop_all
-from fes_common.qos import COMMAND_QOS, DELIVERY_QOS, LATCHED_QOS, SENSOR_QOS
+from fes_common.qos import COMMAND_QOS, deep_history, DELIVERY_QOS, LATCHED_QOS
 from fes_common.ros_env import default_to_localhost_discovery
 from fes_common.spinning import SpinningExecutor, wait_for
-from fes_control.bench_supervisor_loss import deep, PARAMETERS, RAMP_S
+from fes_control.bench_supervisor_loss import KneeProbe, PARAMETERS, RAMP_S
 from fes_control.controllers.phases import BUCKLE2, NAMES, SITTING, STANDING
-from fes_msgs.msg import Phase, StimulationCommand, StimulationPulses, StimulatorState
+from fes_msgs.msg import StimulationCommand, StimulationPulses, StimulatorState
 from fes_msgs.srv import RequestTransition
 import rclpy
 from rclpy.context import Context
-from rclpy.node import Node
-from sensor_msgs.msg import JointState
 import yaml
 
-JOINTS = list(JOINT_NAMES)
 TIMEOUT_S = 30.0
 # DDS drops a SIGKILLed participant after at most 4 s (20 s with a profile of the user's own
 # that keeps Fast DDS's lease): ample either way.
@@ -221,15 +216,11 @@ def judge(loss: Loss, deliveries: Sequence[Delivery], hold_s: float, ramp_s: flo
     return problems
 
 
-class WireProbe(Node):
+class WireProbe(KneeProbe):
     """The goniometer and the operator; records deliveries, states, commands and alarms."""
 
     def __init__(self, context: Context) -> None:
-        super().__init__('wire_probe', context=context)
-        self.lock = threading.Lock()
-        self.knee_deg = 90.0
-        self.knee_velocity_deg_s = 0.0
-        self.phase: Optional[int] = None
+        super().__init__('wire_probe', context)
         self.deliveries: List[Delivery] = []
         self.states: List[Tuple[float, StimulatorState]] = []
         self.commands: List[Tuple[float, StimulationCommand]] = []
@@ -237,25 +228,13 @@ class WireProbe(Node):
         self.alarms: Dict[str, List[Tuple[float, float, str]]] = {'controller': [],
                                                                   'stimulator': []}
         self.stimulator_values: List[Tuple[float, Dict[str, str]]] = []   # its /diagnostics
-        self.joints = self.create_publisher(JointState, 'joint_states', SENSOR_QOS)
         self.create_subscription(StimulationPulses, 'stim/delivered', self.on_delivered,
                                  DELIVERY_QOS)
-        self.create_subscription(StimulatorState, 'stim/state', self.on_state, deep(LATCHED_QOS))
+        self.create_subscription(StimulatorState, 'stim/state', self.on_state,
+                                 deep_history(LATCHED_QOS))
         self.create_subscription(StimulationCommand, 'stim/command', self.on_command,
-                                 deep(COMMAND_QOS))
-        self.create_subscription(Phase, 'phase', self.on_phase, LATCHED_QOS)
+                                 deep_history(COMMAND_QOS))
         self.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, 100)
-        self.request_client = self.create_client(RequestTransition, 'supervisor/request')
-        self.create_timer(0.01, self.on_timer)
-
-    def on_timer(self) -> None:
-        """Publish one goniometer sample."""
-        msg = JointState(name=JOINTS)
-        msg.header.stamp = self.get_clock().now().to_msg()
-        angle, velocity = math.radians(self.knee_deg), math.radians(self.knee_velocity_deg_s)
-        msg.position = [0.0, angle, 0.0, 0.0, angle, 0.0]
-        msg.velocity = [0.0, velocity, 0.0, 0.0, velocity, 0.0]
-        self.joints.publish(msg)
 
     def on_delivered(self, msg: StimulationPulses) -> None:
         """Record what the device executed, at its stamp."""
@@ -271,10 +250,6 @@ class WireProbe(Node):
         """Record a controller command with its arrival time."""
         with self.lock:
             self.commands.append((time.time(), msg))
-
-    def on_phase(self, msg: Phase) -> None:
-        """Track the supervisor's phase."""
-        self.phase = msg.phase
 
     def on_diagnostics(self, msg: DiagnosticArray) -> None:
         """Record the ERROR statuses of the controller and the stimulator."""

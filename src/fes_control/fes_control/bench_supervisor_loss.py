@@ -28,7 +28,7 @@ from fes_common.contract import JOINT_NAMES, PHASE_LIVELINESS_LEASE_S
 from fes_common.domains import DomainLease, isolated_ros_environment
 from fes_common.host import describe_machine
 from fes_common.processes import NodeProcess
-from fes_common.qos import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
+from fes_common.qos import COMMAND_QOS, deep_history, LATCHED_QOS, SENSOR_QOS
 from fes_common.ros_env import default_to_localhost_discovery
 from fes_common.spinning import SpinningExecutor, wait_for
 from fes_control.controllers.phases import STANDING
@@ -37,7 +37,6 @@ from fes_msgs.srv import RequestTransition
 import rclpy
 from rclpy.context import Context
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -56,30 +55,17 @@ PARAMETERS = {'stand_up.left.ramp_time_s': 0.5, 'stand_up.right.ramp_time_s': 0.
 ROS_ARGS = [item for name, value in PARAMETERS.items() for item in ('-p', f'{name}:={value}')]
 
 
-def deep(qos: QoSProfile) -> QoSProfile:
-    """Return ``qos`` with a keep-last depth of 1000 (a recorder must not drop)."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=qos.reliability,
-                      durability=qos.durability)
+class KneeProbe(Node):
+    """The goniometer (both knees, 100 Hz) and the operator's client; tracks the phase."""
 
-
-class LossProbe(Node):
-    """Goniometer, stimulator stand-in and operator; records commands and the alarms."""
-
-    def __init__(self, context: Context) -> None:
-        super().__init__('loss_probe', context=context)
+    def __init__(self, name: str, context: Context) -> None:
+        super().__init__(name, context=context)
         self.lock = threading.Lock()
         self.knee_deg = 90.0
         self.knee_velocity_deg_s = 0.0
         self.phase: Optional[int] = None
-        self.commands: List[Tuple[float, StimulationCommand]] = []
-        self.alarms: List[Tuple[float, str]] = []     # the controller's ERROR statuses
         self.joints = self.create_publisher(JointState, 'joint_states', SENSOR_QOS)
-        self.stim_state = self.create_publisher(StimulatorState, 'stim/state', LATCHED_QOS)
-        self.create_subscription(StimulationCommand, 'stim/command', self.on_command,
-                                 deep(COMMAND_QOS))
         self.create_subscription(Phase, 'phase', self.on_phase, LATCHED_QOS)
-        self.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, 100)
-        self.create_service(Trigger, 'emergency_stop', self.on_estop)
         self.request_client = self.create_client(RequestTransition, 'supervisor/request')
         self.create_timer(0.01, self.on_timer)
 
@@ -92,14 +78,28 @@ class LossProbe(Node):
         msg.velocity = [0.0, velocity, 0.0, 0.0, velocity, 0.0]
         self.joints.publish(msg)
 
+    def on_phase(self, msg: Phase) -> None:
+        """Track the supervisor's phase."""
+        self.phase = msg.phase
+
+
+class LossProbe(KneeProbe):
+    """Goniometer, stimulator stand-in and operator; records commands and the alarms."""
+
+    def __init__(self, context: Context) -> None:
+        super().__init__('loss_probe', context)
+        self.commands: List[Tuple[float, StimulationCommand]] = []
+        self.alarms: List[Tuple[float, str]] = []     # the controller's ERROR statuses
+        self.stim_state = self.create_publisher(StimulatorState, 'stim/state', LATCHED_QOS)
+        self.create_subscription(StimulationCommand, 'stim/command', self.on_command,
+                                 deep_history(COMMAND_QOS))
+        self.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, 100)
+        self.create_service(Trigger, 'emergency_stop', self.on_estop)
+
     def on_command(self, msg: StimulationCommand) -> None:
         """Record a command with its arrival time."""
         with self.lock:
             self.commands.append((time.monotonic(), msg))
-
-    def on_phase(self, msg: Phase) -> None:
-        """Track the supervisor's phase."""
-        self.phase = msg.phase
 
     def on_diagnostics(self, msg: DiagnosticArray) -> None:
         """Record the controller's ERROR statuses with their arrival time."""

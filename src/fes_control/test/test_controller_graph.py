@@ -12,7 +12,7 @@ import math
 import threading
 from typing import Dict, Iterator, List, Optional
 
-from fes_common.qos import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
+from fes_common.qos import COMMAND_QOS, deep_history, LATCHED_QOS, SENSOR_QOS
 from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
 from fes_control.controllers.phases import BUCKLE1, BUCKLE2, ESTOP, FAULT, SITTING, STANDING
 from fes_control.controllers.phases import STANDING_UP
@@ -21,7 +21,6 @@ from fes_msgs.srv import RequestTransition
 import pytest
 from rclpy.context import Context
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -29,12 +28,6 @@ from std_srvs.srv import Trigger
 
 JOINTS = ['hip_left', 'knee_left', 'ankle_left', 'hip_right', 'knee_right', 'ankle_right']
 TIMEOUT_S = 15.0
-
-
-def deep(qos: QoSProfile) -> QoSProfile:
-    """Return ``qos`` with a keep-last depth of 1000."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=qos.reliability,
-                      durability=qos.durability)
 
 
 class Probe(Node):
@@ -56,9 +49,9 @@ class Probe(Node):
         self.joints = self.create_publisher(JointState, 'joint_states', SENSOR_QOS)
         self.stim_state = self.create_publisher(StimulatorState, 'stim/state', LATCHED_QOS)
         # Deep queues: under load a shallow reader would drop phases and commands it must see.
-        self.create_subscription(Phase, 'phase', self.on_phase, deep(LATCHED_QOS))
+        self.create_subscription(Phase, 'phase', self.on_phase, deep_history(LATCHED_QOS))
         self.create_subscription(StimulationCommand, 'stim/command', self.on_command,
-                                 deep(COMMAND_QOS))
+                                 deep_history(COMMAND_QOS))
         self.create_service(Trigger, 'emergency_stop', self.on_estop)
         self.create_service(Trigger, 'goniometer/zero', self.on_zero)
         self.request_client = self.create_client(RequestTransition, 'supervisor/request')

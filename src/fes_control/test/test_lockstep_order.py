@@ -20,7 +20,7 @@ import time
 from typing import Dict, List, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
-from fes_common.qos import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
+from fes_common.qos import COMMAND_QOS, deep_history, LATCHED_QOS, SENSOR_QOS
 from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
 from fes_control.controllers.factory import load_config
 from fes_control.controllers.phases import BUCKLE1, BUCKLE2, SIT_DOWN, SITTING, STANDING
@@ -33,7 +33,6 @@ from fes_msgs.srv import RequestTransition
 import numpy as np
 from rclpy.context import Context
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -82,11 +81,6 @@ class ToyKnee:
                 {'knee_left': velocity, 'knee_right': velocity})
 
 
-def deep(qos: QoSProfile) -> QoSProfile:
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000, reliability=qos.reliability,
-                      durability=qos.durability)
-
-
 class LockstepWorld(Node):
     """
     The lockstep world: /clock and a sample, then, on the sample's command, the next period.
@@ -108,8 +102,8 @@ class LockstepWorld(Node):
         self.joints = self.create_publisher(JointState, 'joint_states', SENSOR_QOS)
         self.stim_state = self.create_publisher(StimulatorState, 'stim/state', LATCHED_QOS)
         self.create_subscription(StimulationCommand, 'stim/command', self.on_command,
-                                 deep(COMMAND_QOS))
-        self.create_subscription(Phase, 'phase', self.on_phase, deep(LATCHED_QOS))
+                                 deep_history(COMMAND_QOS, 2000))
+        self.create_subscription(Phase, 'phase', self.on_phase, deep_history(LATCHED_QOS, 2000))
         self.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, 50)
         self.requests = self.create_client(RequestTransition, 'supervisor/request')
 
