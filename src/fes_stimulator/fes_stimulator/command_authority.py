@@ -164,6 +164,19 @@ class Authority:
         self.supervisor_alive = alive
         self.supervisor_seen_alive |= alive
 
+    def on_supervisor_phase(self) -> None:
+        """
+        Take a phase followed from the supervisor alone (no other publisher of ``phase``).
+
+        In lockstep, where a lapse of the liveliness is only reported, that phase shows that the
+        supervisor exists, as its first liveliness event would: Fast DDS at times sends no such
+        event to a reader that matched at start-up (seen once in 43 session starts), and the
+        simulated patient was then never stimulated. Live, only DDS's liveliness counts, since
+        only a writer it counts alive can be seen to lapse.
+        """
+        if self.config.lockstep and not self.phases.contested():
+            self.supervisor_seen_alive = True
+
     def contested(self) -> bool:
         """Whether either topic has a publisher besides the allowed one."""
         return self.commands.contested() or self.phases.contested()

@@ -468,6 +468,7 @@ class StimulatorNode(Node):
             followed = self.core.set_phase(now, phase, stamp)
         if followed:
             self._phase, self._phase_stamp_s = phase, stamp
+            self.authority.on_supervisor_phase()
         else:
             self._phase_refused = True
         if self.core is not None:

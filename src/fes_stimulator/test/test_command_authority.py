@@ -89,6 +89,20 @@ def test_a_lost_supervisor_stops_rises_live_and_is_reported_in_lockstep() -> Non
     assert not never_seen.may_rise()           # never seen alive: no rise in either mode
 
 
+@pytest.mark.parametrize('lockstep', [False, True])
+def test_a_phase_from_the_sole_supervisor_stands_for_its_liveliness_only_in_lockstep(
+        lockstep: bool) -> None:
+    auth = Authority(AuthorityConfig('/controller', '/supervisor', lockstep=lockstep))
+    auth.commands.update(0.0, [CONTROLLER], 1)
+    auth.phases.update(0.0, [SUPERVISOR, Endpoint('/stray', 'cc')], 2)
+    auth.on_supervisor_phase()                 # contested: not the supervisor's word alone
+    assert not auth.supervisor_seen_alive
+    auth.phases.update(CONTEST_DRAIN_S + 1.0, [SUPERVISOR], 1)
+    auth.on_supervisor_phase()                 # no liveliness event has come
+    assert auth.supervisor_seen_alive == lockstep
+    assert auth.may_rise() == lockstep         # live, only DDS's liveliness lets it rise
+
+
 def test_a_forged_high_sequence_does_not_lock_the_stream_out() -> None:
     command_filter = CommandFilter(FilterConfig(max_sequence_step=100))
     command_filter.phase = STANDING
