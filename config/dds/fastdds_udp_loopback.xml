@@ -15,19 +15,6 @@
   <profiles>
     <participant profile_name="fes_udp_loopback" is_default_profile="true">
       <rtps>
-        <builtin>
-          <discovery_config>
-            <!-- A participant that stops announcing itself (a process killed with SIGKILL)
-                 is dropped after 4 s instead of Fast DDS's 20 s: its endpoints, which the
-                 command authority counts, do not linger. Announced every second. -->
-            <leaseDuration>
-              <sec>4</sec>
-            </leaseDuration>
-            <leaseAnnouncement>
-              <sec>1</sec>
-            </leaseAnnouncement>
-          </discovery_config>
-        </builtin>
         <defaultUnicastLocatorList>
           <locator>
             <udpv4>

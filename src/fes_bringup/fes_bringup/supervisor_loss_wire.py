@@ -18,11 +18,10 @@ while standing, which leaves the graph at once, so the new supervisor is alone a
 - BUCKLE2 (a sit-down phase; ONZOFF in its ZONE, quadriceps 160 us): ramped to zero;
 - SITTING: zero, and nothing new: the new supervisor is asked to stand up while the dead one is
   still in the graph, and nothing is delivered.
-DDS keeps a SIGKILLed process's endpoints for up to 4 s (the participant lease of
-config/dds/fastdds_udp_loopback.xml; Fast DDS's own is 20 s): until then the stimulator and the
-controller see two phase publishers (contested: only FAULT and ESTOP are followed), so before
-the next stand-up the run waits until the ghost is gone and the new supervisor is followed by
-both (``wait_sole``). That wait is much of a run's wall time; a SIGSTOP
+DDS keeps a SIGKILLed process's endpoints for about 20 s (Fast DDS's participant lease): until
+then the stimulator and the controller see two phase publishers (contested: only FAULT and ESTOP
+are followed), so before the next stand-up the run waits until the ghost is gone and the new
+supervisor is followed by both (``wait_sole``). That wait is most of a run's wall time; a SIGSTOP
 would leave no ghost but is a stall, not a kill, and test_supervisor_lost.py covers it at the
 controller. ``judge`` turns a loss and the deliveries into the list of what broke the documented
 reaction (empty: none). The bench prints the alarm latencies (controller's ERROR on /diagnostics,
@@ -61,12 +60,10 @@ from rclpy.context import Context
 import yaml
 
 TIMEOUT_S = 30.0
-# DDS drops a SIGKILLed participant after at most 4 s (20 s with a profile of the user's own
-# that keeps Fast DDS's lease): ample either way.
-GHOST_TIMEOUT_S = 60.0
-# After a SITTING kill, how long a stand-up asked of the new supervisor is watched for output:
-# inside the 4 s lease that keeps the dead one in the graph (a followed request lights the
-# output within a control period or two).
+GHOST_TIMEOUT_S = 60.0      # DDS drops a SIGKILLed participant after about 20 s
+# After a SITTING kill, how long a stand-up asked of the new supervisor is watched for output
+# while the dead one is still in the graph (a followed request lights the output within a
+# control period or two).
 NOTHING_NEW_WATCH_S = 1.0
 ALARM_GOAL_S = 0.5          # docs/contracts.md: the alarm within 0.5 s of wall time
 STAND_KNEE_DEG = 5.0        # the PID's setpoint: a steady standing output before the kill
@@ -628,7 +625,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(prog='./fes bench supervisor_loss_wire',
                                      description=__doc__.split('\n\n')[0])
     parser.add_argument('--repeats', type=int, default=3,
-                        help='rounds of the three kills (each waits up to 4 s per kill for DDS '
+                        help='rounds of the three kills (each waits about 20 s per kill for DDS '
                         'to drop the dead supervisor)')
     parser.add_argument('--json', help='also write the losses to this file')
     args = parser.parse_args()

@@ -11,8 +11,8 @@ phase of a different documented reaction and replaced at once:
 - BUCKLE2, SIGKILLed: ramped to zero from the sit-down controller's level;
 - SITTING, SIGKILLed: zero; a stand-up asked of the new supervisor while the dead one is still
   in the graph delivers nothing.
-Between kills the run waits until DDS drops the dead supervisor (up to 4 s, the stack's
-participant lease; a contested phase is not followed). The alarms (the controller's ERROR on
+Between kills the run waits until DDS drops the dead supervisor (about 20 s; a contested phase
+is not followed): most of the test's wall time. The alarms (the controller's ERROR on
 /diagnostics, the stimulator's ``supervisor_alive`` false) must come within ALARM_BOUND_S, a
 generous bound that only says they come from the liveliness lease and not from DDS dropping the
 participant; the figures against 0.5 s are ``./fes bench supervisor_loss_wire``'s. The unit
