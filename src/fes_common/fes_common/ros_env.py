@@ -8,7 +8,8 @@ from fes_common.config import config_path
 DISCOVERY_RANGE_VARIABLE = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
 # The variables Fast DDS reads its XML profiles file from (2.x name, then the 3.x one).
 PROFILES_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
-FAST_DDS_RMW = 'rmw_fastrtps_cpp'   # Jazzy's default RMW_IMPLEMENTATION
+FAST_DDS_RMW = 'rmw_fastrtps_cpp'   # Jazzy's default RMW_IMPLEMENTATION (also when empty)
+FAST_DDS_RMW_PREFIX = 'rmw_fastrtps'  # rmw_fastrtps_cpp and rmw_fastrtps_dynamic_cpp
 
 
 def udp_loopback_profile() -> str:
@@ -35,7 +36,7 @@ def default_to_udp_loopback(env: MutableMapping[str, str]) -> None:
     """
     if env.get(DISCOVERY_RANGE_VARIABLE) != 'LOCALHOST':
         return
-    if env.get('RMW_IMPLEMENTATION', FAST_DDS_RMW) != FAST_DDS_RMW:
+    if not (env.get('RMW_IMPLEMENTATION') or FAST_DDS_RMW).startswith(FAST_DDS_RMW_PREFIX):
         return
     if any(env.get(name) for name in PROFILES_VARIABLES):
         return

@@ -31,6 +31,13 @@ def test_a_choice_of_the_user_or_another_network_is_left_alone(env: dict) -> Non
     assert env == before
 
 
+@pytest.mark.parametrize('rmw', ['', 'rmw_fastrtps_cpp', 'rmw_fastrtps_dynamic_cpp'])
+def test_every_fast_dds_rmw_gets_it(rmw: str) -> None:
+    env = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'RMW_IMPLEMENTATION': rmw}
+    ros_env.default_to_udp_loopback(env)
+    assert env[PROFILE].endswith('fastdds_udp_loopback.xml')
+
+
 def test_every_entry_point_default_sets_both(monkeypatch: pytest.MonkeyPatch) -> None:
     for name in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'RMW_IMPLEMENTATION') + \
             ros_env.PROFILES_VARIABLES:

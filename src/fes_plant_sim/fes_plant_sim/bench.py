@@ -27,6 +27,7 @@ from fes_common.domains import DomainLease
 from fes_common.domains import isolated_ros_environment
 from fes_common.host import describe_machine
 from fes_common.processes import NodeProcess
+from fes_common.ros_env import default_to_localhost_discovery
 from fes_common.spinning import wait_for
 from fes_msgs.msg import StimulationPulses
 from fes_plant_sim import batch
@@ -166,6 +167,7 @@ def bench_node(wall_seconds: float) -> Tuple[float, float, float]:
     context = Context()
     try:
         env = isolated_ros_environment(lease.domain_id)
+        default_to_localhost_discovery()   # this process too: the same transport as its nodes
         rclpy.init(context=context, domain_id=lease.domain_id)
         responder = Responder(context)
         executor = rclpy.executors.SingleThreadedExecutor(context=context)

@@ -24,6 +24,7 @@ from fes_common.domains import DomainLease, isolated_ros_environment
 from fes_common.host import describe_machine
 from fes_common.processes import NodeProcess
 from fes_common.qos import SENSOR_QOS
+from fes_common.ros_env import default_to_localhost_discovery
 from fes_common.spinning import SpinningExecutor, wait_for
 from fes_msgs.msg import AcquisitionFrame
 from fes_sensors.boards import board, BOARD_NAMES
@@ -68,6 +69,7 @@ def run(board_name: str, rate_hz: float, seconds: float, source: str) -> Dict[st
     lease = DomainLease()
     env = isolated_ros_environment(lease.domain_id)
     context = Context()
+    default_to_localhost_discovery()   # this process too: the same transport as its nodes
     rclpy.init(context=context, domain_id=lease.domain_id)
     workdir = tempfile.mkdtemp(prefix='fes_bench_')
     pty_board = PtyBoard(spec, f'{workdir}/board')

@@ -39,6 +39,7 @@ from fes_common.host import describe_machine
 from fes_common.processes import NodeProcess, stop_all
 from fes_common.pty_link import PtyLink
 from fes_common.qos import LATCHED_QOS, PHASE_QOS
+from fes_common.ros_env import default_to_localhost_discovery
 from fes_control.controllers.factory import default_parameter_file
 from fes_msgs.msg import Phase, StimulatorState
 from fes_sensors.boards import board
@@ -326,6 +327,7 @@ def run(rates: List[float], seconds: float) -> List[ChainResult]:
     env = isolated_ros_environment(lease.domain_id)
     work = pathlib.Path(tempfile.mkdtemp(prefix='fes_loop_bench_'))
     context = Context()
+    default_to_localhost_discovery()   # this process too: the same transport as its nodes
     rclpy.init(context=context, domain_id=lease.domain_id)
     results = []
     try:
