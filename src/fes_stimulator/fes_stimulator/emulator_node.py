@@ -168,17 +168,19 @@ class EmulatorNode(Node):
                     continue
                 resets = self.device.watchdog_resets
                 now = time.monotonic()
-                # The time the device takes the packets in, before its answer is written: the
-                # host may report a confirmed output as soon as it reads that answer.
-                stamp = self.get_clock().now().to_msg()
                 out = b''
+                data = b''
                 if ready:
                     try:
                         data = os.read(pty.master, READ_SIZE)
                     except (BlockingIOError, OSError):
                         data = b''
-                    if data:
-                        out += self.device.receive(data, now)
+                # The time the device has the packets, before its answer is written: the host
+                # may report a confirmed output as soon as it reads that answer, and cannot have
+                # written them later than this.
+                stamp = self.get_clock().now().to_msg()
+                if data:
+                    out += self.device.receive(data, now)
                 out += self.device.poll(now)
                 if out:
                     pty.write(out)
