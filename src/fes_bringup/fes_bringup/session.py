@@ -29,7 +29,7 @@ from fes_common.contract import phase_name, PROTOCOLS, SIT_DOWN_PHASES, STANDING
 from fes_common.domains import DomainLease, session_domain, session_environment, UserDomain
 from fes_common.processes import NodeProcess, stop_all
 from fes_common.qos import LATCHED_QOS
-from fes_common.ros_env import default_to_localhost_discovery
+from fes_common.ros_env import default_to_localhost_discovery, udp_loopback_profile
 from fes_control.controllers.factory import read_parameter_files
 from fes_msgs.msg import Phase, StimulatorState
 from fes_msgs.srv import RequestTransition
@@ -337,7 +337,9 @@ def watch_hint(domain: Union[UserDomain, DomainLease], options: graph.GraphOptio
         'a free domain of its own (set ROS_DOMAIN_ID to choose it)'
     lines = [f'watch it live: ROS domain {domain.domain_id}, {chosen}:',
              f'  ROS_DOMAIN_ID={domain.domain_id} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST '
-             'ros2 topic echo /phase']
+             f'FASTRTPS_DEFAULT_PROFILES_FILE={udp_loopback_profile()} ros2 topic echo /phase',
+             '  (the profile keeps your tool off shared memory: a tool on it that is killed can '
+             'stall the graph for a second)']
     if options.live_view:
         lines.append(f'  Foxglove: open a connection to ws://127.0.0.1:{options.live_view_port} '
                      f'and the layout {FOXGLOVE_LAYOUT}')
