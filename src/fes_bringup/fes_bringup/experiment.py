@@ -27,6 +27,7 @@ cluster at ``--address``, with the same per-trial results.
 
 import argparse
 from dataclasses import dataclass
+import math
 import sys
 import time
 from typing import Dict, List, Optional, Sequence
@@ -221,8 +222,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--quiet', action='store_true', help='no progress bars')
     trial_runner.add_arguments(parser)
     args = parser.parse_args(argv)
+    trial_runner.check_arguments(parser, args)
     if args.trials < 2:
         parser.error('--trials must be at least 2 (a standard deviation needs two)')
+    if not math.isfinite(args.stand_s) or args.stand_s <= 0.0:
+        parser.error(f'--stand-s must be a finite time above 0, got {args.stand_s}')
     values = read_parameter_files(args.params_file or [default_parameter_file()])
     with trial_runner.from_arguments(args) as runner:
         results = run(values, args.trials, args.seed, args.stand_s, args.profiles,

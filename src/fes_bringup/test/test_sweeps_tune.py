@@ -92,7 +92,7 @@ def test_a_tiny_search_writes_a_parameter_file_the_controllers_load(
         **{k: v for k, v in BASE.items() if k not in tuned}, 'sit_down_strategy': 'onzoff'}
     header = (output / 'params.yaml').read_text().split('/**:')[0]
     assert 'command: ./fes run fes_bringup tune_sit_down --candidates 4' in header
-    assert 'paper 002 (the parameter file), candidate 0' in header
+    assert "paper 002's values (fes_control's controllers.yaml), candidate 0" in header
     assert (output / 'sweep.png').stat().st_size > 10_000
     assert (output / 'summary.md').read_text().startswith('# Sit-down tuning of onzoff')
 
@@ -136,11 +136,15 @@ def test_a_stopped_search_resumes_to_the_same_result(tmp_path: pathlib.Path) -> 
     assert rows(resumed) == rows(straight)
 
 
-def test_resuming_with_other_settings_fails_naming_them(tmp_path: pathlib.Path) -> None:
+def test_resuming_with_other_settings_fails_naming_them(tmp_path: pathlib.Path,
+                                                         capsys: pytest.CaptureFixture) -> None:
     tune.main(['--candidates', '1', '--output', str(tmp_path), '--no-validation'] + TINY)
+    capsys.readouterr()
     other = ['--trials', '3'] + TINY[2:]
-    with pytest.raises(tune.SettingsMismatch, match='trials'):
-        tune.main(['--candidates', '2', '--output', str(tmp_path)] + other)
+    assert tune.main(['--candidates', '2', '--output', str(tmp_path)] + other) == 2
+    error = capsys.readouterr().err
+    assert error.startswith('tune_sit_down: error: ') and 'other settings (trials)' in error
+    assert len(rows(tmp_path)) == 1   # the study it holds is untouched
 
 
 def test_a_study_begun_on_another_model_is_not_resumed(tmp_path: pathlib.Path,
@@ -148,8 +152,9 @@ def test_a_study_begun_on_another_model_is_not_resumed(tmp_path: pathlib.Path,
     tune.main(['--candidates', '1', '--output', str(tmp_path), '--no-validation'] + TINY)
     # As if the plant, the controllers or the patient file had changed since.
     monkeypatch.setattr(tune, 'model_fingerprint', lambda profiles: 'another model')
-    with pytest.raises(tune.SettingsMismatch, match='model'):
-        tune.main(['--candidates', '2', '--output', str(tmp_path), '--no-validation'] + TINY)
+    assert tune.main(['--candidates', '2', '--output', str(tmp_path), '--no-validation']
+                     + TINY) == 2
+    assert len(rows(tmp_path)) == 1
 
 
 def test_the_model_fingerprint_follows_the_patient() -> None:
@@ -200,3 +205,36 @@ def test_runner_arguments_say_what_is_wrong() -> None:
     assert isinstance(runner.from_arguments(parser.parse_args(['--in-process'])),
                       runner.InProcessRunner)
     assert runner.from_arguments(parser.parse_args([])).workers == os.cpu_count()
+
+
+@pytest.mark.parametrize('wrong, named', [
+    (['--re-extension-deg', '-1'], '--re-extension-deg'),
+    (['--re-extension-deg', 'nan'], '--re-extension-deg'),
+    (['--stand-s', '-5'], '--stand-s'),
+    (['--stand-s', 'inf'], '--stand-s'),
+    (['--validation-trials', '0'], '--validation-trials'),
+    (['--workers', '0'], '--workers'),
+    (['--in-process', '--workers', '2'], '--in-process'),
+    (['--address', 'head:6379', '--workers', '2'], '--workers'),
+])
+def test_wrong_arguments_are_usage_errors_before_any_trial(
+        wrong: List[str], named: str, tmp_path: pathlib.Path,
+        capsys: pytest.CaptureFixture) -> None:
+    with pytest.raises(SystemExit) as stopped:
+        tune.parse(['--output', str(tmp_path / 'out')] + wrong)
+    assert stopped.value.code == 2
+    assert named in capsys.readouterr().err
+    assert not (tmp_path / 'out').exists()
+
+
+def test_the_report_names_the_parameter_files_it_started_from() -> None:
+    assert "paper 002's values" in tune.start_label(None)
+    assert tune.start_label(['/x/onzoff_p1/params.yaml']) == 'the given parameter file params.yaml'
+
+
+@pytest.mark.parametrize('wrong', [['--repeats', '0'], ['--trials', '0']])
+def test_the_worker_benchmark_refuses_nothing_to_measure(wrong: List[str]) -> None:
+    from fes_bringup.sweeps import bench_workers
+    with pytest.raises(SystemExit) as stopped:
+        bench_workers.main(wrong)
+    assert stopped.value.code == 2

@@ -50,6 +50,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--repeats', type=int, default=2, help='pairs of 1- and 2-worker runs')
     args = parser.parse_args(argv)
+    if args.trials < 1 or args.repeats < 1:
+        parser.error('--trials and --repeats must be at least 1')
     sets = trial_sets(args.trials, args.seed)
     total = sum(s.count for s in sets)
     print(f'{total} sit-down trials (ONZOFF and On/Off, {args.trials} each, seed {args.seed})')

@@ -11,7 +11,8 @@ import matplotlib.pyplot as plt  # noqa: E402,I202 (after choosing the non-inter
 
 def plot_sweep(rows: Sequence[Mapping[str, object]], keys: Sequence[str], outcome: str,
                path: pathlib.Path, title: str, baseline: Optional[int] = None,
-               best: Optional[int] = None, ylabel: str = '') -> pathlib.Path:
+               best: Optional[int] = None, ylabel: str = '',
+               re_extension_deg: float = 0.0) -> pathlib.Path:
     """
     Plot ``outcome`` of each row (one per candidate) against each of ``keys``; save ``path``.
 
@@ -27,7 +28,8 @@ def plot_sweep(rows: Sequence[Mapping[str, object]], keys: Sequence[str], outcom
     for axis, key in zip(axes.flat, keys):
         for feasible, style in (
                 (True, {'color': 'tab:blue', 'marker': 'o', 'linestyle': 'none',
-                        'markersize': 4, 'label': 'every trial seated, no re-extension'}),
+                        'markersize': 4, 'label': 'every trial seated, re-extension '
+                        f'<= {re_extension_deg:g} deg'}),
                 (False, {'markerfacecolor': 'none', 'markeredgecolor': 'tab:red',
                          'marker': 'o', 'linestyle': 'none', 'markersize': 4,
                          'label': 'a trial failed'})):

@@ -308,6 +308,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        help='no Ray: run the trials one after another in this process')
 
 
+def check_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """Refuse, as a usage error, what ``from_arguments`` could not run."""
+    if args.workers is not None and args.workers < 1:
+        parser.error(f'--workers must be at least 1, got {args.workers}')
+    if args.in_process and (args.address is not None or args.workers is not None):
+        parser.error('--in-process runs without Ray: no --address or --workers')
+    if args.address is not None and args.workers is not None:
+        parser.error('--workers is for a local Ray; a cluster uses the CPUs it has')
+
+
 def from_arguments(args: argparse.Namespace) -> Any:
     """Return the runner the parsed arguments ask for (not yet started)."""
     if args.in_process:

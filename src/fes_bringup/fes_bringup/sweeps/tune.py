@@ -350,11 +350,13 @@ def validate(settings: Settings, dimensions: Sequence[Dimension],
 def report_lines(study: optuna.Study, settings: Settings, dimensions: Sequence[Dimension],
                  argv: Sequence[str], where: str,
                  validation: Mapping[str, Mapping[str, float]], validation_seed: int,
-                 validation_trials: int, identity: Mapping[str, str]) -> List[str]:
+                 validation_trials: int, identity: Mapping[str, str],
+                 start: str = "paper 002's values") -> List[str]:
     """
     Return the self-describing report (the summary and the parameter file's header).
 
-    ``identity``: the software's git revision as the run started (fes_recording.session_info).
+    ``identity``: the software's git revision as the run started (fes_recording.session_info);
+    ``start``: what the parameter files the search started from are (the baseline's label).
     """
     best, baseline = best_feasible(study), baseline_trial(study)
     told = [t for t in study.get_trials(deepcopy=False) if t.state.is_finished()]
@@ -373,7 +375,7 @@ def report_lines(study: optuna.Study, settings: Settings, dimensions: Sequence[D
         f'objective: {OBJECTIVE_TEXT}; constraint: every trial seated with knee re-extension '
         f'<= {settings.re_extension_deg:g} deg',
     ]
-    for name, trial in (('paper 002 (the parameter file)', baseline), ('tuned', best)):
+    for name, trial in ((start, baseline), ('tuned', best)):
         if trial is None:
             lines.append(f'{name}: no feasible candidate' if name == 'tuned' else
                          f'{name}: not evaluated')
@@ -398,7 +400,8 @@ def write_outputs(study: optuna.Study, settings: Settings, dimensions: Sequence[
     plot_sweep(rows, [d.key for d in dimensions], OBJECTIVE, output / 'sweep.png',
                '\n'.join(textwrap.fill(line, 150) for line in (lines[0], lines[5])),
                baseline.number if baseline else None,
-               best.number if best else None, ylabel='knee velocity at seat contact, deg/s')
+               best.number if best else None, ylabel='knee velocity at seat contact, deg/s',
+               re_extension_deg=settings.re_extension_deg)
     (output / 'summary.md').write_text('\n'.join(['# ' + lines[0], ''] + [
         f'- {line.strip()}' for line in lines[1:]]) + '\n')
     if best is None:
@@ -449,8 +452,17 @@ def parse(argv: Optional[Sequence[str]]) -> argparse.Namespace:
     parser.add_argument('--quiet', action='store_true', help='no progress bars')
     trial_runner.add_arguments(parser)
     args = parser.parse_args(argv)
+    trial_runner.check_arguments(parser, args)
     if args.trials < 1 or args.candidates < 1 or args.batch < 1:
         parser.error('--trials, --candidates and --batch must be at least 1')
+    if not math.isfinite(args.re_extension_deg) or args.re_extension_deg < 0.0:
+        parser.error(f'--re-extension-deg must be a finite angle of at least 0, got '
+                     f'{args.re_extension_deg}')
+    if not math.isfinite(args.stand_s) or args.stand_s <= 0.0:
+        parser.error(f'--stand-s must be a finite time above 0, got {args.stand_s}')
+    if args.validation_trials is not None and args.validation_trials < 1:
+        parser.error(f'--validation-trials must be at least 1 (or give --no-validation), got '
+                     f'{args.validation_trials}')
     if args.validation_trials is None:
         args.validation_trials = 20 if args.nominal else args.trials
     if args.validation_seed is None:
@@ -458,6 +470,14 @@ def parse(argv: Optional[Sequence[str]]) -> argparse.Namespace:
     if args.nominal:
         args.trials = 1
     return args
+
+
+def start_label(params_files: Optional[Sequence[str]]) -> str:
+    """Name the starting parameter set in the report: 002's values, or the files given."""
+    if not params_files:
+        return "paper 002's values (fes_control's controllers.yaml)"
+    return 'the given parameter file' + ('s ' if len(params_files) > 1 else ' ') + \
+        ', '.join(pathlib.Path(name).name for name in params_files)
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -471,7 +491,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         tuple(sorted(base.items())))
     args.output.mkdir(parents=True, exist_ok=True)
     identity = software_identity()
-    study = open_study(args.output, settings, dimensions)
+    try:
+        study = open_study(args.output, settings, dimensions)
+    except SettingsMismatch as mismatch:
+        print(f'tune_sit_down: error: {mismatch}', file=sys.stderr)
+        return 2
     progress = not args.quiet
     with trial_runner.from_arguments(args) as runner:
         while True:
@@ -495,7 +519,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             if not args.no_validation else {}
         lines = report_lines(study, settings, dimensions, argv, runner.description,
                              validation, args.validation_seed, args.validation_trials,
-                             identity)
+                             identity, start_label(args.params_file))
     write_outputs(study, settings, dimensions, args.output, lines)
     print('\n'.join(lines))
     written = ['params.yaml'] if best is not None else []
