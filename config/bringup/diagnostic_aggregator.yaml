@@ -27,3 +27,13 @@ analyzers:
       path: Recording
       contains: ['recorder']
       timeout: 5.0
+    simulation:
+      type: diagnostic_aggregator/GenericAnalyzer
+      path: Simulation
+      contains: ['plant']
+      timeout: 5.0
+    live_view:
+      type: diagnostic_aggregator/GenericAnalyzer
+      path: Live view
+      contains: ['live_view']
+      timeout: 5.0

@@ -8,8 +8,11 @@ a hardware session drives the real stimulator and sensor boards on wall time.
 """
 
 import dataclasses
+import math
+import os
 import pathlib
 import re
+import tempfile
 from typing import Dict, List, Optional, Sequence
 
 from fes_common.config import config_path
@@ -18,6 +21,7 @@ from fes_control.controllers.factory import default_parameter_file, load_config
 from fes_control.controllers.factory import read_parameter_files
 from fes_control.controllers.factory import SIT_DOWN_STRATEGIES, STANDING_STRATEGIES
 from fes_plant_sim.patient import load_named, ProfileError
+from fes_recording.recording import MIN_SPLIT_SIZE_BYTES
 import yaml
 
 # The parts of a graph, each with a launch file of its own (fes_bringup/launch/<name>.launch.py).
@@ -80,6 +84,10 @@ class GraphOptions:
     stimulator_link: str = '/tmp/fes_session_stimulator'
     bags_dir: pathlib.Path = pathlib.Path('bags')
     session_name: str = ''
+    # Split the recording into a rosbag2 bag directory of files this long (s of log time) or
+    # this large (bytes), as ``ros2 bag record --max-bag-duration/--max-bag-size``; 0: one file.
+    max_bag_duration_s: float = 0.0
+    max_bag_size: int = 0
     seed: int = 0
     arm_share: Optional[float] = None
     controller_params: Sequence[pathlib.Path] = dataclasses.field(
@@ -132,8 +140,33 @@ def validate(options: GraphOptions) -> None:
                          "such as '/patient1'")
     if not 0 < options.live_view_port < 65536:
         raise GraphError(f'live view port: {options.live_view_port} is not a TCP port')
-    if options.record and options.bags_dir.exists() and not options.bags_dir.is_dir():
-        raise GraphError(f'bags directory: {options.bags_dir} is not a directory')
+    if options.record:
+        check_writable_directory(options.bags_dir)
+        if not (math.isfinite(options.max_bag_duration_s) and options.max_bag_duration_s >= 0):
+            raise GraphError(f'max bag duration: {options.max_bag_duration_s} s is not a '
+                             'finite duration of at least 0 (0: no split)')
+        if options.max_bag_size and options.max_bag_size < MIN_SPLIT_SIZE_BYTES:
+            raise GraphError(f'max bag size: {options.max_bag_size} bytes is below the '
+                             f'smallest split size ({MIN_SPLIT_SIZE_BYTES}); 0 means no split')
+
+
+def check_writable_directory(path: pathlib.Path) -> None:
+    """
+    Raise GraphError unless ``path`` is, or can be made as, a directory this process writes in.
+
+    Tried, not judged from permission bits (root passes those on /proc or a read-only mount):
+    a scratch directory is made in ``path`` or in its nearest existing parent, and removed.
+    """
+    existing = path
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise GraphError(f'bags directory: {existing} is not a directory')
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix='.fes_write_check_', dir=existing))
+    except OSError as error:
+        what = 'writable' if existing == path else f'creatable in {existing}'
+        raise GraphError(f'bags directory: {path} is not {what} ({error.strerror})') from None
 
 
 def graph_nodes(options: GraphOptions) -> List[NodeSpec]:
@@ -213,9 +246,12 @@ def output_nodes(options: GraphOptions, sim_time: Dict[str, object]) -> List[Nod
     """Return the recorder and the live view, as the options ask."""
     nodes = []
     if options.record:
+        split = {key: value for key, value in (
+            ('max_bag_duration', float(options.max_bag_duration_s)),
+            ('max_bag_size', int(options.max_bag_size))) if value}
         nodes.append(NodeSpec('fes_recording', 'recorder',
                               params={**sim_time, 'output_dir': str(options.bags_dir),
-                                      'session_name': options.session_name},
+                                      'session_name': options.session_name, **split},
                               subsystem=RECORDING))
     if options.live_view:
         # In simulation the model moves with the plant's true pose; on hardware, as measured.

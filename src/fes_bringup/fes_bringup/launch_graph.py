@@ -66,6 +66,10 @@ ARGUMENTS: Tuple[LaunchArgument, ...] = (
     LaunchArgument('record', 'true', 'record every topic to an MCAP file', BOOLEANS),
     LaunchArgument('bags_dir', 'bags', 'directory of the recordings'),
     LaunchArgument('session_name', '', 'name of the recording (empty: timestamped)'),
+    LaunchArgument('max_bag_duration', '0', 'split the recording into files of this many '
+                   'seconds, in a rosbag2 bag directory (0: one file)'),
+    LaunchArgument('max_bag_size', '0', 'split the recording into files of this many bytes, '
+                   'in a rosbag2 bag directory (0: one file)'),
     LaunchArgument('live_view', 'false', 'serve the graph to Foxglove over WebSocket on '
                    '127.0.0.1', BOOLEANS),
     LaunchArgument('live_view_port', str(graph.LIVE_VIEW_PORT), 'port of the live view'),
@@ -94,6 +98,15 @@ def _integer(values: Mapping[str, str], name: str, low: int, high: int) -> int:
     return number
 
 
+def _seconds(values: Mapping[str, str], name: str) -> float:
+    try:
+        number = float(values[name])
+    except ValueError:
+        raise LaunchArgumentError(f"launch argument '{name}': '{values[name]}' is not a "
+                                  'number of seconds') from None
+    return number
+
+
 def options_from_arguments(given: Mapping[str, str]) -> graph.GraphOptions:
     """Return the graph options that launch argument values ask for (defaults filled in)."""
     unknown = sorted(set(given) - set(ARGUMENT_NAMES))
@@ -115,6 +128,8 @@ def options_from_arguments(given: Mapping[str, str]) -> graph.GraphOptions:
         standing_strategy=values['standing'], protocol=values['protocol'],
         lockstep=_flag(values, 'lockstep') and not hardware, stimulator_link=port,
         bags_dir=pathlib.Path(values['bags_dir']), session_name=values['session_name'],
+        max_bag_duration_s=_seconds(values, 'max_bag_duration'),
+        max_bag_size=_integer(values, 'max_bag_size', 0, 1 << 50),
         seed=_integer(values, 'seed', 0, 2 ** 31 - 1), record=_flag(values, 'record'),
         namespace=values['namespace'], live_view=_flag(values, 'live_view'),
         live_view_port=_integer(values, 'live_view_port', 1, 65535),

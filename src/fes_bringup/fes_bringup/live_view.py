@@ -22,7 +22,9 @@ import json
 import math
 from typing import Dict, List, Optional
 
+from diagnostic_msgs.msg import DiagnosticArray
 from fes_bringup import graph, patient_scene
+from fes_common import diagnostics
 from fes_common.contract import DEFAULT_CHANNEL_MUSCLES, NO_MUSCLE, NUM_CHANNELS, phase_name
 from fes_common.contract import SIDES
 from fes_common.node_main import run_node
@@ -34,6 +36,7 @@ from fes_plant_sim.patient import load_named, ProfileError
 from fes_plant_sim.plant import Plant
 import foxglove
 from geometry_msgs.msg import WrenchStamped
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -199,6 +202,10 @@ class LiveViewNode(Node):
                                      lambda msg, side=side: self.on_handle(side, msg),
                                      SENSOR_QOS)
         self.create_timer(period, self.send_latched)
+        self.forwarded = dict.fromkeys(self.channels, 0)
+        self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_timer(diagnostics.PERIOD_S, self.publish_diagnostics,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.send_latched()
         self.get_logger().info(f'Foxglove live view on ws://{HOST}:{self.server.port}')
 
@@ -208,7 +215,7 @@ class LiveViewNode(Node):
 
     def on_joint_states(self, msg: JointState) -> None:
         """Forward the measured angles; pose the model with them unless told otherwise."""
-        self.channels['joints'].log(encode(joints_message(msg)), log_time=stamp_ns(msg.header))
+        self.log('joints', joints_message(msg), stamp_ns(msg.header))
         if self.pose_from_joint_states:
             self.on_pose(msg)
 
@@ -219,32 +226,43 @@ class LiveViewNode(Node):
             return
         transforms = patient_scene.joint_transforms(self.joints, angles)
         message = transforms_message(transforms, self.root, stamp_ns(msg.header))
-        self.channels['tf'].log(encode(message), log_time=stamp_ns(msg.header))
+        self.log('tf', message, stamp_ns(msg.header))
 
     def on_phase(self, msg: Phase) -> None:
         """Forward the phase and keep it for viewers that connect later."""
         self.last_phase = phase_message(msg, self.now_ns())
-        self.channels['phase'].log(encode(self.last_phase), log_time=self.now_ns())
+        self.log('phase', self.last_phase, self.now_ns())
 
     def on_stimulator(self, msg: StimulatorState) -> None:
         """Forward what the stimulator delivers."""
-        self.channels['stimulation'].log(encode(stimulation_message(msg, self.muscles)),
-                                         log_time=stamp_ns(msg.header))
+        self.log('stimulation', stimulation_message(msg, self.muscles), stamp_ns(msg.header))
 
     def on_handle(self, side: str, msg: WrenchStamped) -> None:
         """Forward both handles' forces, each message with the latest of the other side."""
         force = msg.wrench.force
         self.forces[side] = {'x': force.x, 'y': force.y, 'z': force.z}
-        self.channels['hand_forces'].log(encode({'timestamp': stamp(stamp_ns(msg.header)),
-                                                 **self.forces}), log_time=stamp_ns(msg.header))
+        self.log('hand_forces', {'timestamp': stamp(stamp_ns(msg.header)), **self.forces},
+                 stamp_ns(msg.header))
+
+    def log(self, channel: str, message: Dict[str, object], log_time: int) -> None:
+        """Send ``message`` to the viewers on ``channel``; count it."""
+        self.channels[channel].log(encode(message), log_time=log_time)
+        self.forwarded[channel] += 1
+
+    def publish_diagnostics(self) -> None:
+        """Publish the server's address and what it forwarded on /diagnostics."""
+        self._diagnostics.publish(diagnostics.diagnostic_array(
+            self.get_clock().now().to_msg(), self.get_name(), diagnostics.OK,
+            f'serving ws://{HOST}:{self.server.port}',
+            {'port': self.server.port, **{f'{name}_sent': count
+                                          for name, count in self.forwarded.items()}}))
 
     def send_latched(self) -> None:
         """Send the model and the last phase again, for viewers that connected since."""
         now = self.now_ns()
-        self.channels['description'].log(encode(self.description), log_time=now)
+        self.log('description', self.description, now)
         if self.last_phase is not None:
-            self.channels['phase'].log(encode({**self.last_phase, 'timestamp': stamp(now)}),
-                                       log_time=now)
+            self.log('phase', {**self.last_phase, 'timestamp': stamp(now)}, now)
 
     def destroy_node(self) -> None:
         """Stop the server, then the node."""

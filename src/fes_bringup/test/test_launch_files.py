@@ -133,6 +133,17 @@ def test_launch_arguments_reach_the_nodes(launch_api: None) -> None:
     assert {node.kwargs['namespace'] for node in nodes} == {'/bed2'}
 
 
+def test_a_long_recording_splits_as_rosbag2_does(launch_api: None) -> None:
+    _, nodes = launch('session_hardware.launch.py', max_bag_duration='600',
+                      max_bag_size='2000000000')
+    (recorder,) = [node for node in nodes if node.kwargs['executable'] == 'recorder']
+    params = dict(recorder.kwargs['parameters'][-1])
+    assert params['max_bag_duration'] == 600.0 and params['max_bag_size'] == 2_000_000_000
+    _, nodes = launch('session_hardware.launch.py')
+    (recorder,) = [node for node in nodes if node.kwargs['executable'] == 'recorder']
+    assert 'max_bag_duration' not in dict(recorder.kwargs['parameters'][-1])   # one file
+
+
 def test_the_subsystems_together_are_the_session(launch_api: None) -> None:
     _, whole = launch('session_simulation.launch.py', live_view='true')
     parts: List[Recorded] = []
@@ -167,6 +178,9 @@ def test_the_hardware_session_drives_serial_ports(launch_api: None) -> None:
     ({'seed': '-1'}, "'seed': -1 is outside"),
     ({'lockstep': 'yes'}, "'lockstep': 'yes' is not one of"),
     ({'namespace': 'bed 2'}, "namespace: 'bed 2' is not an absolute ROS namespace"),
+    ({'max_bag_duration': 'an hour'}, "'max_bag_duration': 'an hour' is not a number"),
+    ({'max_bag_duration': '-60'}, 'max bag duration: -60.0 s is not a finite duration'),
+    ({'max_bag_size': '100'}, 'max bag size: 100 bytes is below the smallest split size'),
 ])
 def test_a_bad_argument_fails_before_any_node(launch_api: None, arguments: Dict[str, str],
                                               message: str) -> None:

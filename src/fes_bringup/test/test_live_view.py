@@ -14,9 +14,10 @@ import time
 from typing import Dict, List
 import xml.etree.ElementTree as ElementTree
 
+from diagnostic_msgs.msg import DiagnosticArray
 from fes_bringup import live_view, patient_scene
 from fes_common.qos import LATCHED_QOS, SENSOR_QOS
-from fes_common.testing import NodeProcess
+from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
 from fes_msgs.msg import Phase, StimulatorState
 from fes_plant_sim.patient import load_named
 from fes_plant_sim.plant import Plant
@@ -115,6 +116,14 @@ class RosSide:
                         for side in ('left', 'right')}
         self.phase.publish(Phase(phase=Phase.STANDING, previous_phase=Phase.STANDING_UP,
                                  reason='upright'))
+        self.status: Dict[str, str] = {}
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, 10)
+
+    def on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name == 'live_view':
+                self.status = {'message': status.message,
+                               **{pair.key: pair.value for pair in status.values}}
 
     def publish(self, sequence: int) -> None:
         stamp = self.node.get_clock().now().to_msg()
@@ -178,6 +187,11 @@ def test_a_foxglove_client_receives_the_session(ros_env: Dict[str, str],
                 assert frame[0] == MESSAGE_DATA
                 subscription, _ = struct.unpack_from('<IQ', frame, 1)
                 received[subscribed[subscription]].append(json.loads(frame[13:]))
+        # Its own status on /diagnostics: the address, and what it sent.
+        with SpinningExecutor(rclpy_context, [ros.node]):
+            assert wait_for(lambda: int(ros.status.get('joints_sent', 0)) >= 2, 10.0)
+        assert ros.status['message'] == f'serving ws://127.0.0.1:{port}'
+        assert int(ros.status['stimulation_sent']) >= 2 and int(ros.status['tf_sent']) >= 2
     assert {channel['topic'] for channel in channels.values()} == set(TOPICS)
     assert {channel['encoding'] for channel in channels.values()} == {'json'}
     missing = [topic for topic, messages in received.items() if not messages]

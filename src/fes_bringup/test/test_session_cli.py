@@ -28,7 +28,9 @@ class NoNodeMayStart:
 def no_node_may_start(monkeypatch: pytest.MonkeyPatch) -> List[str]:
     NoNodeMayStart.started = []
     monkeypatch.setattr(session, 'NodeProcess', NoNodeMayStart)
-    monkeypatch.setattr(session, 'DomainLease', None)   # nor a domain be leased
+    def no_lease() -> None:
+        raise AssertionError('a domain was leased')
+    monkeypatch.setattr(domains, 'DomainLease', no_lease)   # nor a domain be leased
     return NoNodeMayStart.started
 
 
@@ -44,6 +46,20 @@ def test_a_bad_patient_fails_before_any_node_starts(no_node_may_start: List[str]
     assert message in capsys.readouterr().err
     assert no_node_may_start == []
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize('bags_dir, message', [
+    ('/proc/fes_bags', 'bags directory: /proc/fes_bags is not creatable in /proc'),
+    ('{tmp}/a_file/bags', 'is not a directory'),
+])
+def test_a_bags_directory_that_cannot_be_written_fails_before_any_node_starts(
+        no_node_may_start: List[str], tmp_path: pathlib.Path, capsys: pytest.CaptureFixture,
+        bags_dir: str, message: str) -> None:
+    (tmp_path / 'a_file').write_text('')
+    assert session.main(['--bags-dir', bags_dir.format(tmp=tmp_path)]) == 1
+    assert message in capsys.readouterr().err
+    assert no_node_may_start == []
+    assert [p.name for p in tmp_path.iterdir()] == ['a_file']
 
 
 @pytest.mark.parametrize('argv, message', [

@@ -6,8 +6,8 @@ driver, the sensor nodes, supervisor, controller and recorder, on the ROS_DOMAIN
 The operator presses Ctrl-C after 2 s of standing: the session must sit the patient down, go
 through every phase in order, never deliver above the configured limits, print its summary,
 and its recording, replayed through the recorded controller and parameters, must reproduce the
-recorded commands. Every diagnostic status it recorded has a group in the aggregator's
-configuration.
+recorded commands. Every node published a diagnostic status, and every status it recorded has
+a group in the aggregator's configuration.
 """
 
 import math
@@ -125,6 +125,10 @@ def test_a_whole_session_of_the_graph(ros_domain_id: int, tmp_path: pathlib.Path
     unmatched = [name for name in names
                  if not any(any(word in name for word in group) for group in groups)]
     assert not unmatched, unmatched
+    # And every node of the graph published one.
+    silent = [spec.executable for spec in graph.session_graph(graph.GraphOptions())
+              if not any(spec.executable in name for name in names)]
+    assert not silent, (silent, names)
 
     # Replayed through the recorded controller and parameters: the same commands.
     outcome = run_replay(str(bag))

@@ -21,11 +21,11 @@ from typing import Deque, Dict, Mapping, Optional, Tuple
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
+from fes_common import diagnostics
 from fes_common.node_main import run_node
 from fes_common.parameters import declare_float, declare_string, declare_string_list
 from fes_common.qos import COMMAND_PUBLISHER_QOS, LATCHED_QOS, PER_SAMPLE_PHASE_QOS, PHASE_QOS
 from fes_common.qos import SENSOR_QOS
-from fes_control import diagnostics
 from fes_control.controllers.channels import DEFAULT_CHANNEL_MUSCLES
 from fes_control.controllers.factory import GROUPS, load_config, SCALAR_SPECS
 from fes_control.controllers.factory import SIT_DOWN_STRATEGIES, STANDING_STRATEGIES
@@ -40,7 +40,6 @@ from rclpy.event_handler import QoSLivelinessChangedInfo, SubscriptionEventCallb
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-DIAGNOSTICS_PERIOD_S = 1.0
 # An alarm raised between the periodic statuses is published at once, at most this often.
 ALARM_REPEAT_S = 0.2
 # Lockstep: a sample the supervisor has not answered within this wall time (default of
@@ -151,7 +150,7 @@ class ControllerNode(Node):
         self.create_timer(period, self.on_timer)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(VERDICT_CHECK_PERIOD_S, self.on_verdict_check, clock=steady)
-        self.create_timer(DIAGNOSTICS_PERIOD_S, self.publish_diagnostics, clock=steady)
+        self.create_timer(diagnostics.PERIOD_S, self.publish_diagnostics, clock=steady)
         self.get_logger().info(
             f'standing: {self.switch.standing.name}, sitting down: {self.switch.sit_down.name}'
             f'{", lockstep: samples wait for the supervisor" if self.lockstep else ""}')

@@ -21,12 +21,12 @@ from typing import Dict, List, Optional
 
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray
+from fes_common import diagnostics
 from fes_common.contract import PHASE_LIVELINESS_ASSERT_S
 from fes_common.node_main import run_node
 from fes_common.parameters import declare_bool, declare_float, declare_string
 from fes_common.parameters import declare_string_list
 from fes_common.qos import LATCHED_QOS, PER_SAMPLE_PHASE_QOS, PHASE_QOS, SENSOR_QOS
-from fes_control import diagnostics
 from fes_control.controller_node import declare_controller_parameters, declare_specs
 from fes_control.controller_node import stamp_ns, stamp_seconds
 from fes_control.controllers.factory import load_config
@@ -44,7 +44,6 @@ from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-DIAGNOSTICS_PERIOD_S = 1.0
 
 
 class SupervisorNode(Node):
@@ -98,7 +97,7 @@ class SupervisorNode(Node):
         # Liveliness and diagnostics are the link's business: wall time, whatever /clock does.
         self.create_timer(PHASE_LIVELINESS_ASSERT_S, self.publisher.assert_liveliness,
                           clock=steady)
-        self.create_timer(DIAGNOSTICS_PERIOD_S, self.publish_diagnostics, clock=steady)
+        self.create_timer(diagnostics.PERIOD_S, self.publish_diagnostics, clock=steady)
         self.publish_phase()
 
     def now_s(self) -> float:

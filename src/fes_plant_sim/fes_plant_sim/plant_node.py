@@ -24,6 +24,8 @@ import math
 import time
 from typing import List, NamedTuple, Optional, Tuple
 
+from diagnostic_msgs.msg import DiagnosticArray
+from fes_common import diagnostics
 from fes_common.contract import DEFAULT_CHANNEL_MUSCLES, JOINT_NAMES, SIDES
 from fes_common.node_main import run_node
 from fes_common.parameters import (declare_bool, declare_float, declare_int, declare_string,
@@ -130,6 +132,9 @@ class PlantNode(Node):
         self.periods = 0
         self.settled = False
         wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._timeouts_reported = 0
+        self.create_timer(diagnostics.PERIOD_S, self.publish_diagnostics, clock=wall)
         if lockstep:
             self.waiting_since = time.monotonic()
             self.last_clock_repeat = 0.0
@@ -145,6 +150,20 @@ class PlantNode(Node):
             f'{", ".join(f"{x:.2f}" for x in conditions.strength_scale)}')
 
     # ------------------------------------------------------------------------- callbacks
+    def publish_diagnostics(self) -> None:
+        """Publish the simulated time, the lockstep timeouts and bad messages on /diagnostics."""
+        level, message = diagnostics.OK, f'{self.mode}: t = {self.plant.t:.2f} s'
+        if self.lockstep_timeouts > self._timeouts_reported:
+            level, message = diagnostics.WARN, (
+                f'lockstep: {self.lockstep_timeouts - self._timeouts_reported} periods without '
+                'stim/delivered since the last status')
+        self._timeouts_reported = self.lockstep_timeouts
+        self._diagnostics.publish(diagnostics.diagnostic_array(
+            self.get_clock().now().to_msg(), self.get_name(), level, message, {
+                'mode': self.mode, 'simulated_time_s': f'{self.plant.t:.3f}',
+                'periods': self.periods, 'lockstep_timeouts': self.lockstep_timeouts,
+                'bad_messages': self.bad_messages}))
+
     def _malformed(self, topic: str, pw: np.ndarray, cur: np.ndarray, freq: np.ndarray) -> bool:
         finite = bool(np.all(np.isfinite(pw)) and np.all(np.isfinite(cur)) and
                       np.all(np.isfinite(freq)))

@@ -109,6 +109,7 @@ class _Summary:
         self.channels: Dict[int, fmt.ChannelRecord] = {}
         self.statistics: Optional[fmt.StatisticsRecord] = None
         self.chunk_indexes: List[fmt.ChunkIndexRecord] = []
+        self.metadata_offsets: List[int] = []
         size = len(data)
         footer_at = size - len(fmt.MAGIC) - fmt.FOOTER_SIZE
         if footer_at < len(fmt.MAGIC) or data[size - len(fmt.MAGIC):] != fmt.MAGIC:
@@ -135,6 +136,8 @@ class _Summary:
                     self.statistics = fmt.read_statistics(cursor)
                 elif opcode == fmt.OP_CHUNK_INDEX:
                     self.chunk_indexes.append(fmt.read_chunk_index(cursor))
+                elif opcode == fmt.OP_METADATA_INDEX:
+                    self.metadata_offsets.append(fmt.read_metadata_index(cursor)[0])
                 position += 9 + length
         except (fmt.FormatError, IndexError):
             return
@@ -387,7 +390,27 @@ def _scan(path: str, data: bytes, destination: Optional[str]) -> RecoveryReport:
                     written[channel_id] = _register(writer, channel, schemas)
             writer.close()
     _account(report, summary, channels, counts, orphans)
+    _set_aside_index_damage(report, summary)
     return report
+
+
+def _set_aside_index_damage(report: RecoveryReport, summary: _Summary) -> None:
+    """
+    Move damage that held no data to ``repaired``: what lies between records the file indexes.
+
+    Only a finished file can show it: its summary lists where every chunk and metadata record
+    starts (schemas and channels are repeated there), so a damaged region that holds none of
+    them held only message indexes, which the copy rebuilds.
+    """
+    if not summary.valid or report.lost_messages:
+        return
+    starts = [index.chunk_start_offset for index in summary.chunk_indexes] + \
+        summary.metadata_offsets
+    for damage in list(report.damage):
+        if not any(damage.start <= start < damage.end for start in starts):
+            report.damage.remove(damage)
+            report.repaired.append(f'{damage.what} at bytes {damage.start}-{damage.end}, '
+                                   'between the indexed records: only message indexes')
 
 
 def _register(writer: BagWriter, channel: fmt.ChannelRecord,

@@ -18,6 +18,8 @@ import functools
 import time
 from typing import Callable, Dict, List, Optional, Set
 
+from diagnostic_msgs.msg import DiagnosticArray
+from fes_common import diagnostics
 from fes_common.node_main import run_node
 from fes_common.parameters import (
     declare_bool, declare_float, declare_int, declare_string, declare_string_list,
@@ -202,6 +204,8 @@ class RecorderNode(Node):
         self._flush_timer = self.create_timer(min(chunk_interval_s / 2.0, 0.1),
                                               self._on_flush_timer, clock=steady)
         self._files_reported = 1
+        self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_timer(diagnostics.PERIOD_S, self.publish_diagnostics, clock=steady)
         self.get_logger().info(f'recording to {self.path}')
         self.discover()
 
@@ -260,6 +264,22 @@ class RecorderNode(Node):
         if len(self._writer.files) != self._files_reported:
             self._files_reported = len(self._writer.files)
             self.get_logger().info(f'split: recording on in {self._writer.current_file}')
+
+    def publish_diagnostics(self) -> None:
+        """Publish what is being recorded where, and how much, on /diagnostics."""
+        writer = self._writer
+        if writer.closed:
+            return
+        level, message = diagnostics.OK, f'recording to {writer.current_file}'
+        if self._skipped:
+            level, message = diagnostics.WARN, f'not recording {", ".join(sorted(self._skipped))}'
+        self._diagnostics.publish(diagnostics.diagnostic_array(
+            self.get_clock().now().to_msg(), self.get_name(), level, message, {
+                'file': writer.current_file, 'files': len(writer.files),
+                'topics': len(self._channels), 'topics_not_recorded': len(self._skipped),
+                'messages_written': writer.messages_written,
+                'messages_pending': writer.pending_messages(),
+                'chunks_written': writer.chunks_flushed()}))
 
     def _query_new_nodes(self) -> None:
         """

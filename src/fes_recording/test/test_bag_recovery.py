@@ -229,3 +229,21 @@ def test_a_damaged_message_index_is_caught_and_rebuilt(session, tmp_path, capsys
     assert bag_reader.main([str(damaged), str(fixed)]) == 0      # nothing was lost
     assert 'intact but for its indexes' in capsys.readouterr().out
     assert messages(fixed) == messages(session)
+
+
+def test_damage_that_held_only_message_indexes_loses_nothing(session, tmp_path, capsys) -> None:
+    """A damaged index record's header (its opcode and length): the same verdict as its body."""
+    with open(session, 'rb') as stream:
+        summary = make_reader(stream).get_summary()
+    index = next(c for c in summary.chunk_indexes
+                 if summary.channels[next(iter(c.message_index_offsets))].topic == '/medium')
+    (at,) = index.message_index_offsets.values()
+    damaged, fixed = tmp_path / 'damaged.mcap', tmp_path / 'fixed.mcap'
+    damaged_copy(session, damaged, at, 9)
+    report = bag_recovery.recover(str(damaged), str(fixed))
+    assert not report.lost_anything and report.lost_messages == 0, report.damage
+    assert all(not account.lost_spans for account in report.topics.values()), report.topics
+    assert report.repaired and 'only message indexes' in report.repaired[-1]
+    assert bag_reader.main([str(damaged), str(tmp_path / 'again.mcap')]) == 0
+    assert 'intact but for its indexes' in capsys.readouterr().out
+    assert messages(fixed) == messages(session)

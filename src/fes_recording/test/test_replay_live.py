@@ -121,6 +121,31 @@ def test_player_publishes_the_bag_on_clock_time(rclpy_context, ros_env, tmp_path
     node.destroy_node()
 
 
+def test_with_loop_the_player_starts_the_bag_again_until_stopped(rclpy_context, ros_env,
+                                                                 tmp_path) -> None:
+    bag = tmp_path / 'looped.mcap'
+    write_bag(bag)
+    node = Node('loop_listener', context=rclpy_context)
+    positions: List[float] = []
+    node.create_subscription(JointState, 'joint_states',
+                             lambda m: positions.append(m.position[0]),
+                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    args = ['-p', f'bag:={bag}', '-p', 'rate:=10.0', '-p', 'loop:=true',
+            '-p', 'wait_for_subscribers:=["/joint_states"]']
+    log = tmp_path / 'player.log'
+    with SpinningExecutor(rclpy_context, [node]), \
+            NodeProcess('fes_recording', 'bag_player', ros_env, args, log_path=str(log)) as player:
+        assert wait_for(lambda: len(positions) >= 3 * COUNT or player.process.poll() is not None,
+                        30.0), log.read_text()
+        assert player.process.poll() is None, log.read_text()   # still playing
+    # Each pass is the whole bag in order, then it starts again from the first message.
+    passes = [positions[k:k + COUNT] for k in range(0, 2 * COUNT, COUNT)]
+    assert passes == [[0.01 * i for i in range(COUNT)]] * 2, positions[:2 * COUNT]
+    assert player.process.returncode == 0, log.read_text()   # stopped, not failed
+    assert 'finished' not in log.read_text()
+    node.destroy_node()
+
+
 def test_missing_or_cut_bag_fails_at_start_saying_what_is_wrong(rclpy_context,
                                                                 tmp_path) -> None:
     whole, cut = tmp_path / 'whole.mcap', tmp_path / 'cut.mcap'

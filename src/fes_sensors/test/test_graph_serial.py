@@ -6,7 +6,6 @@ the AcquisitionFrames of a known trajectory with its ground truth instead.
 """
 
 import pathlib
-import time
 from typing import Callable
 
 from fes_common.qos import LATCHED_QOS
@@ -15,6 +14,7 @@ from fes_msgs.msg import SensorHealth, SignalHealth
 from fes_sensors.boards import BOARDS
 from fes_sensors.graph_probes import call, Collector, joint_trajectory, ScriptedPlant
 from fes_sensors.graph_probes import set_parameters
+from fes_sensors.sensor_node import OPEN_ERROR_LOG_PERIOD_S
 from fes_sensors.velocity_filter import delay_samples, design_lowpass
 import numpy as np
 import pytest
@@ -30,23 +30,29 @@ pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 def test_a_wrong_port_is_an_error_line_at_once(ros_env: dict, tmp_path: pathlib.Path,
                                                capsys: pytest.CaptureFixture) -> None:
+    """An ERROR naming the port within 1 s of the node's start, then on the retries, throttled."""
     log = tmp_path / 'goniometer.log'
-    started = time.monotonic()
     with NodeProcess('fes_sensors', 'goniometer', ros_env, ros_args=[
             '--params-file', str(CONFIG / 'goniometer.yaml'), '-p', 'source:=serial',
             '-p', f'port:={tmp_path / "no_such_board"}'], log_path=str(log)):
-        assert wait_for(lambda: 'cannot open the board port' in log.read_text(), 20.0)
-        seen_s = time.monotonic() - started
+        assert wait_for(lambda: log.read_text().count('cannot open the board port') >= 2,
+                        4 * OPEN_ERROR_LOG_PERIOD_S)
     lines = log.read_text().splitlines()
-    line = next(line for line in lines if 'cannot open' in line)
-    assert line.startswith('[ERROR]') and 'no_such_board' in line, line
+    errors = [line for line in lines if 'cannot open' in line]
+    for line in errors:
+        assert line.startswith('[ERROR]') and 'no_such_board' in line, line
+
+    def stamp_s(line: str) -> float:
+        return float(line.split('] [')[1].split(']')[0])
     # From the node's first log line (the process is up) to the error, by the log's own stamps.
-    stamps = [float(text.split('] [')[1].rstrip(']').split(']')[0]) for text in lines
-              if text.startswith('[')]
-    node_s = float(line.split('] [')[1].split(']')[0]) - min(stamps)
+    first_s = min(stamp_s(line) for line in lines if line.startswith('['))
+    assert stamp_s(errors[0]) - first_s < 1.0, lines[:5]
+    gaps = [stamp_s(b) - stamp_s(a) for a, b in zip(errors, errors[1:])]
+    assert all(gap > 0.9 * OPEN_ERROR_LOG_PERIOD_S for gap in gaps), gaps
     with capsys.disabled():
-        print(f'\nwrong port: error line {seen_s:.2f} s after the process started, '
-              f'{node_s:.3f} s after its first log line: {line[:120]}')
+        print(f'\nwrong port: error line {stamp_s(errors[0]) - first_s:.3f} s after the node\'s '
+              f'first log line, then every {", ".join(f"{gap:.2f}" for gap in gaps)} s: '
+              f'{errors[0][:120]}')
 
 
 def start_pair(ros_env: dict, tmp_path: pathlib.Path, emulator_args: list = ()) -> tuple:

@@ -49,6 +49,9 @@ GRAPH_READ_PERIOD_S = 0.1     # the graph's publishers are read at least this of
 # While the device link is down, at most one error line per this many seconds (chosen): a wrong
 # port is said at once and again while it lasts, not only on /diagnostics.
 LINK_DOWN_LOG_PERIOD_S = 5.0
+# The device states of fes_msgs/StimulatorState by name, for /diagnostics (read by people).
+DEVICE_STATE_NAMES = {getattr(StimulatorState, name): name[len('DEVICE_'):]
+                      for name in dir(StimulatorState) if name.startswith('DEVICE_')}
 
 
 def check_muscle(name: str, index: int) -> None:
@@ -635,7 +638,7 @@ class StimulatorNode(Node):
         if self.core is not None:
             core, io = self.core, self.core.io
             values = {'lifecycle': self._lifecycle_state(),
-                      'device_state': core.device_state(),
+                      'device_state': DEVICE_STATE_NAMES.get(core.device_state(), 'UNKNOWN'),
                       'envelope_state': core.envelope.state.name,
                       'output_confirmed': core.output_confirmed(),
                       'unanswered_packets': io.unanswered,

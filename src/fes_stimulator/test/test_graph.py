@@ -12,6 +12,7 @@ import random
 from diagnostic_msgs.msg import DiagnosticStatus
 from fes_common.testing import load_test_helper, NodeProcess, wait_for
 from fes_msgs.msg import StimulatorState
+from fes_stimulator.stimulator_node import LINK_DOWN_LOG_PERIOD_S
 import pytest
 
 graph_rig = load_test_helper(__file__, 'graph_rig')
@@ -170,25 +171,33 @@ def test_bad_parameter_fails_at_start_with_its_name(ros_env, tmp_path, overrides
 
 @pytest.mark.graph
 def test_a_wrong_port_is_an_error_line_at_once(ros_env, tmp_path, capsys) -> None:
+    """An ERROR naming the port within 1 s of configuring, then again on the retries, throttled."""
     log = tmp_path / 'stimulator.log'
     port = tmp_path / 'no_such_stimulator'
     with NodeProcess('fes_stimulator', 'stimulator', ros_env,
                      ['-p', 'protocol:=sciencemode2', '-p', f'port:={port}',
                       '-p', 'autostart:=true'], str(log)):
         # At once from the node, then from the device I/O process's own attempts.
-        assert wait_for(lambda: 'device link down' in log.read_text(), 20.0)
+        assert wait_for(lambda: log.read_text().count('device link down') >= 2,
+                        4 * LINK_DOWN_LOG_PERIOD_S)
     lines = log.read_text().splitlines()
 
     def stamp_s(line: str) -> float:
         return float(line.split('] [')[1].split(']')[0])
     configured = next(line for line in lines if 'configured' in line)
     first = next(line for line in lines if 'does not exist' in line)
-    retry = next(line for line in lines if 'device link down' in line)
-    for error in (first, retry):
+    retries = [line for line in lines if 'device link down' in line]
+    for error in [first] + retries:
         assert error.startswith('[ERROR]') and str(port) in error, error
+    # By the node's own log stamps: from its first attempt, not a later retry.
+    assert stamp_s(first) - stamp_s(configured) < 1.0, (configured, first)
+    # Every retry keeps saying so, throttled (not a line per 10 ms tick).
+    gaps = [stamp_s(b) - stamp_s(a) for a, b in zip(retries, retries[1:])]
+    assert all(gap > 0.9 * LINK_DOWN_LOG_PERIOD_S for gap in gaps), gaps
     with capsys.disabled():
         print(f'\nwrong port: error lines {stamp_s(first) - stamp_s(configured):.3f} s and '
-              f'{stamp_s(retry) - stamp_s(configured):.3f} s after configured: {retry[:140]}')
+              f'{stamp_s(retries[0]) - stamp_s(configured):.3f} s after configured, then every '
+              f'{", ".join(f"{gap:.2f}" for gap in gaps)} s: {retries[0][:140]}')
 
 
 @pytest.mark.graph

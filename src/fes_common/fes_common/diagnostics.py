@@ -1,4 +1,4 @@
-"""The /diagnostics status of the supervisor and controller nodes (diagnostic_msgs, no rclpy)."""
+"""A /diagnostics array of one named status (diagnostic_msgs, no rclpy): every node's own."""
 
 from typing import Mapping
 
@@ -8,6 +8,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
 ERROR = DiagnosticStatus.ERROR
+# How often a node publishes its status (wall time), s: the aggregator's timeout is 5 s.
+PERIOD_S = 1.0
 
 
 def diagnostic_array(stamp: Time, name: str, level: bytes, message: str,
