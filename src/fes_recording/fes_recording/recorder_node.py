@@ -278,8 +278,8 @@ class RecorderNode(Node):
                 'file': writer.current_file, 'files': len(writer.files),
                 'topics': len(self._channels), 'topics_not_recorded': len(self._skipped),
                 'messages_written': writer.messages_written,
-                'messages_pending': writer.pending_messages(),
-                'chunks_written': writer.chunks_flushed()}))
+                'messages_pending': writer.pending_messages,
+                'chunks_written': writer.chunks_flushed}))
 
     def _query_new_nodes(self) -> None:
         """
