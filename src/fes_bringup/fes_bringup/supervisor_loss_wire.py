@@ -39,6 +39,7 @@ import statistics
 import tempfile
 import time
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
+import xml.etree.ElementTree as ElementTree
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from fes_bringup.graph import EMULATOR_ACK_TIMEOUT_S, GraphOptions, NodeSpec, stimulator_node
@@ -49,7 +50,8 @@ from fes_common.domains import DomainLease, isolated_ros_environment
 from fes_common.host import describe_machine
 from fes_common.processes import NodeProcess, stop_all
 from fes_common.qos import COMMAND_QOS, deep_history, DELIVERY_QOS, LATCHED_QOS
-from fes_common.ros_env import default_to_localhost_discovery
+from fes_common.ros_env import default_to_localhost_discovery, PROFILES_NAMESPACE
+from fes_common.ros_env import PROFILES_VARIABLES, udp_loopback_profile
 from fes_common.spinning import SpinningExecutor, wait_for
 from fes_control.bench_supervisor_loss import KneeProbe, PARAMETERS, RAMP_S
 from fes_control.controllers.phases import BUCKLE2, NAMES, SITTING, STANDING
@@ -329,12 +331,43 @@ def require(condition: Callable[[], bool], what: str, timeout_s: float = TIMEOUT
         raise RuntimeError(f'timed out waiting for {what}')
 
 
+def short_lease_profile(profile: str, lease_s: int, path: pathlib.Path) -> pathlib.Path:
+    """
+    Write to ``path`` the Fast DDS ``profile`` with a participant lease of ``lease_s``.
+
+    Announced every second. A participant that stops announcing (SIGKILLed) is dropped after
+    the lease; one stalled longer than it comes back as an unknown participant, which is why
+    the stack keeps the default.
+    """
+    tree = ElementTree.parse(profile)
+    namespace = {'dds': PROFILES_NAMESPACE}
+    rtps = tree.getroot().find('dds:profiles/dds:participant/dds:rtps', namespace)
+    builtin = ElementTree.Element(f'{{{PROFILES_NAMESPACE}}}builtin')
+    discovery = ElementTree.SubElement(builtin, f'{{{PROFILES_NAMESPACE}}}discovery_config')
+    for tag, seconds in (('leaseDuration', lease_s), ('leaseAnnouncement', 1)):
+        element = ElementTree.SubElement(discovery, f'{{{PROFILES_NAMESPACE}}}{tag}')
+        ElementTree.SubElement(element, f'{{{PROFILES_NAMESPACE}}}sec').text = str(seconds)
+    rtps.insert(0, builtin)
+    ElementTree.register_namespace('', PROFILES_NAMESPACE)
+    tree.write(path, encoding='UTF-8', xml_declaration=True)
+    return path
+
+
 class WireGraph:
     """Emulated device, stimulator, controller and the probe; supervisors started on demand."""
 
-    def __init__(self, context: Context, env: Dict[str, str], log_dir: pathlib.Path) -> None:
+    def __init__(self, context: Context, env: Dict[str, str], log_dir: pathlib.Path,
+                 supervisor_lease_s: Optional[int] = None) -> None:
+        """
+        ``supervisor_lease_s``: the DDS participant lease the supervisors announce (default:
+        the stack's, Fast DDS's 20 s), i.e. how long a SIGKILLed one lingers in the graph.
+        """
         self.env = env
         self.log_dir = log_dir
+        self.supervisor_env = env if supervisor_lease_s is None else {
+            **env, PROFILES_VARIABLES[0]: str(short_lease_profile(
+                env.get(PROFILES_VARIABLES[0]) or udp_loopback_profile(), supervisor_lease_s,
+                log_dir / 'supervisor_dds_profile.xml'))}
         self.link = f'/tmp/fes_wire_{env["ROS_DOMAIN_ID"]}_{time.monotonic_ns()}'
         self.processes: List[NodeProcess] = []
         self.supervisors: List[NodeProcess] = []
@@ -384,7 +417,8 @@ class WireGraph:
     def start_supervisor(self) -> NodeProcess:
         """Start a supervisor executable with the short timings; wait until it is followed."""
         index = len(self.supervisors)
-        self.supervisors.append(NodeProcess('fes_control', 'supervisor', self.env, ROS_ARGS,
+        self.supervisors.append(NodeProcess('fes_control', 'supervisor', self.supervisor_env,
+                                            ROS_ARGS,
                                             str(self.log_dir / f'supervisor{index}.log')))
         return self.supervisors[-1]
 

@@ -80,8 +80,10 @@ def test_a_whole_session_of_the_graph(ros_domain_id: int, tmp_path: pathlib.Path
     status = session.main(['--stand-s', '600', '--name', 'main_job_test', '--bags-dir',
                            str(tmp_path), '--plots-dir', str(tmp_path / 'plots'),
                            '--wall-timeout-s', '120'])
-    output = capsys.readouterr().out
+    captured = capsys.readouterr()
+    output = captured.out
     assert status == 0 and ctrl_c.pressed, output
+    assert 'Traceback' not in captured.err + output, captured.err
     assert f'ROS domain {ros_domain_id}, your ROS_DOMAIN_ID' in output
     assert 'Ctrl-C: sitting the patient down' in output
     assert 'Knee end velocity (entering SIT_DOWN)' in output   # the summary

@@ -11,12 +11,13 @@ phase of a different documented reaction and replaced at once:
 - BUCKLE2, SIGKILLed: ramped to zero from the sit-down controller's level;
 - SITTING, SIGKILLed: zero; a stand-up asked of the new supervisor while the dead one is still
   in the graph delivers nothing.
-Between kills the run waits until DDS drops the dead supervisor (about 20 s; a contested phase
-is not followed): most of the test's wall time. The alarms (the controller's ERROR on
-/diagnostics, the stimulator's ``supervisor_alive`` false) must come within ALARM_BOUND_S, a
-generous bound that only says they come from the liveliness lease and not from DDS dropping the
-participant; the figures against 0.5 s are ``./fes bench supervisor_loss_wire``'s. The unit
-tests below check ``judge`` on made-up deliveries.
+Between kills the run waits until DDS drops the dead supervisor (a contested phase is not
+followed); here the supervisors announce a DDS participant lease of SUPERVISOR_LEASE_S instead of
+Fast DDS's 20 s, so that wait is a few seconds and not most of the test's wall time. The alarms
+(the controller's ERROR on /diagnostics, the stimulator's ``supervisor_alive`` false) must come
+within ALARM_BOUND_S, a generous bound that only says they come from the liveliness lease and
+not from DDS dropping the participant; the figures against 0.5 s are ``./fes bench
+supervisor_loss_wire``'s. The unit tests below check ``judge`` on made-up deliveries.
 """
 
 from typing import List
@@ -26,10 +27,14 @@ from fes_bringup.supervisor_loss_wire import RAMP, WireGraph, ZERO
 from fes_control.controllers.phases import BUCKLE2, SITTING, STANDING
 
 ALARM_BOUND_S = 1.5        # as test_supervisor_lost.py: the lease, not DDS's participant lease
+# How long a killed supervisor lingers in the graph here (Fast DDS's 20 s in the stack and in
+# ./fes bench supervisor_loss_wire): the reactions are the same, the waits for the ghost shorter.
+SUPERVISOR_LEASE_S = 5
 
 
 def test_the_wire_reaction_to_losing_the_supervisor(rclpy_context, ros_env, tmp_path) -> None:
-    with WireGraph(rclpy_context, ros_env, tmp_path) as graph:
+    with WireGraph(rclpy_context, ros_env, tmp_path,
+                   supervisor_lease_s=SUPERVISOR_LEASE_S) as graph:
         graph.start_supervisor()
         try:
             losses, problems, ghost = losses_in_each_phase(graph)

@@ -8,6 +8,7 @@ from fes_common.config import config_path
 DISCOVERY_RANGE_VARIABLE = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
 # The variables Fast DDS reads its XML profiles file from (2.x name, then the 3.x one).
 PROFILES_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
+PROFILES_NAMESPACE = 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'   # their XML
 FAST_DDS_RMW = 'rmw_fastrtps_cpp'   # Jazzy's default RMW_IMPLEMENTATION (also when empty)
 FAST_DDS_RMW_PREFIX = 'rmw_fastrtps'  # rmw_fastrtps_cpp and rmw_fastrtps_dynamic_cpp
 

@@ -139,7 +139,11 @@ class PlantNode(Node):
             self.waiting_since = time.monotonic()
             self.last_clock_repeat = 0.0
             self._publish_period()
-            self.timer = self.create_timer(0.005, self._lockstep_tick, clock=wall)
+            # Timeouts and /clock repeats only (a delivery steps the plant from its callback):
+            # checked a few times per bound, not every few ms, so the executor is not woken
+            # for nothing between periods (a third of this node's CPU at 5 ms).
+            self.timer = self.create_timer(min(CLOCK_REPEAT_S, self.wait_timeout) / 4.0,
+                                           self._lockstep_tick, clock=wall)
         else:
             self.wall_start = self.get_clock().now().nanoseconds * 1e-9
             self.timer = self.create_timer(self.period, self._realtime_tick, clock=wall)
