@@ -359,8 +359,10 @@ class WireGraph:
     def __init__(self, context: Context, env: Dict[str, str], log_dir: pathlib.Path,
                  supervisor_lease_s: Optional[int] = None) -> None:
         """
-        ``supervisor_lease_s``: the DDS participant lease the supervisors announce (default:
-        the stack's, Fast DDS's 20 s), i.e. how long a SIGKILLed one lingers in the graph.
+        Start nothing yet; supervisors announce a DDS lease of ``supervisor_lease_s`` if given.
+
+        That lease (default: the stack's, Fast DDS's 20 s) is how long a SIGKILLed supervisor
+        lingers in the graph.
         """
         self.env = env
         self.log_dir = log_dir

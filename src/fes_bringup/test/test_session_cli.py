@@ -28,6 +28,7 @@ class NoNodeMayStart:
 def no_node_may_start(monkeypatch: pytest.MonkeyPatch) -> List[str]:
     NoNodeMayStart.started = []
     monkeypatch.setattr(session, 'NodeProcess', NoNodeMayStart)
+
     def no_lease() -> None:
         raise AssertionError('a domain was leased')
     monkeypatch.setattr(domains, 'DomainLease', no_lease)   # nor a domain be leased

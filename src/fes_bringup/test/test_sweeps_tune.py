@@ -137,7 +137,7 @@ def test_a_stopped_search_resumes_to_the_same_result(tmp_path: pathlib.Path) -> 
 
 
 def test_resuming_with_other_settings_fails_naming_them(tmp_path: pathlib.Path,
-                                                         capsys: pytest.CaptureFixture) -> None:
+                                                        capsys: pytest.CaptureFixture) -> None:
     tune.main(['--candidates', '1', '--output', str(tmp_path), '--no-validation'] + TINY)
     capsys.readouterr()
     other = ['--trials', '3'] + TINY[2:]

@@ -45,7 +45,6 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 
-
 class SupervisorNode(Node):
     """Publish the phase; serve transition requests and the e-stop."""
 

@@ -50,7 +50,7 @@ def test_a_wrong_port_is_an_error_line_at_once(ros_env: dict, tmp_path: pathlib.
     gaps = [stamp_s(b) - stamp_s(a) for a, b in zip(errors, errors[1:])]
     assert all(gap > 0.9 * OPEN_ERROR_LOG_PERIOD_S for gap in gaps), gaps
     with capsys.disabled():
-        print(f'\nwrong port: error line {stamp_s(errors[0]) - first_s:.3f} s after the node\'s '
+        print(f"\nwrong port: error line {stamp_s(errors[0]) - first_s:.3f} s after the node's "
               f'first log line, then every {", ".join(f"{gap:.2f}" for gap in gaps)} s: '
               f'{errors[0][:120]}')
 
