@@ -77,6 +77,16 @@ def damaged_copy(source: pathlib.Path, target: pathlib.Path, at: int, size: int)
     target.write_bytes(bytes(data))
 
 
+def first_message_index(path: pathlib.Path, topic: str) -> int:
+    """Return the byte offset of the message index of ``topic``'s first chunk."""
+    with open(path, 'rb') as stream:
+        summary = make_reader(stream).get_summary()
+    index = next(c for c in summary.chunk_indexes
+                 if summary.channels[next(iter(c.message_index_offsets))].topic == topic)
+    (at,) = index.message_index_offsets.values()
+    return at
+
+
 @pytest.fixture
 def session(tmp_path) -> pathlib.Path:
     path = tmp_path / 'whole.mcap'
@@ -214,11 +224,7 @@ def test_an_intact_file_recovers_whole(session, tmp_path) -> None:
 
 def test_a_damaged_message_index_is_caught_and_rebuilt(session, tmp_path, capsys) -> None:
     """Message indexes have no CRC: a reader must not follow a damaged one to wrong bytes."""
-    with open(session, 'rb') as stream:
-        summary = make_reader(stream).get_summary()
-    index = next(c for c in summary.chunk_indexes
-                 if summary.channels[next(iter(c.message_index_offsets))].topic == '/fast')
-    (at,) = index.message_index_offsets.values()
+    at = first_message_index(session, '/fast')
     damaged, fixed = tmp_path / 'damaged.mcap', tmp_path / 'fixed.mcap'
     damaged_copy(session, damaged, at + 9 + 6 + 16 + 8, 2)   # the second entry's offset
     with pytest.raises(bag_reader.BagError, match='does not match the chunk'):
@@ -233,11 +239,7 @@ def test_a_damaged_message_index_is_caught_and_rebuilt(session, tmp_path, capsys
 
 def test_damage_that_held_only_message_indexes_loses_nothing(session, tmp_path, capsys) -> None:
     """A damaged index record's header (its opcode and length): the same verdict as its body."""
-    with open(session, 'rb') as stream:
-        summary = make_reader(stream).get_summary()
-    index = next(c for c in summary.chunk_indexes
-                 if summary.channels[next(iter(c.message_index_offsets))].topic == '/medium')
-    (at,) = index.message_index_offsets.values()
+    at = first_message_index(session, '/medium')
     damaged, fixed = tmp_path / 'damaged.mcap', tmp_path / 'fixed.mcap'
     damaged_copy(session, damaged, at, 9)
     report = bag_recovery.recover(str(damaged), str(fixed))
