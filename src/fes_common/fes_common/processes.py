@@ -48,13 +48,18 @@ class NodeProcess:
         self.stop()
 
     def request_stop(self) -> None:
-        """Send SIGINT once (the node's Ctrl-C path); ``stop`` then waits for the exit."""
+        """
+        Send SIGTERM once; ``stop`` then waits for the exit.
+
+        A running node stops on it as on Ctrl-C (fes_common.node_main); one still importing
+        ends quietly, where SIGINT would print a KeyboardInterrupt traceback into its log.
+        """
         if self.process.poll() is None and not self._stop_requested:
             self._stop_requested = True
-            self.process.send_signal(signal.SIGINT)
+            self.process.send_signal(signal.SIGTERM)
 
     def stop(self, timeout_s: float = 5.0) -> Optional[int]:
-        """SIGINT, then SIGKILL after ``timeout_s``; return the exit code."""
+        """SIGTERM, then SIGKILL after ``timeout_s``; return the exit code."""
         self.request_stop()
         try:
             self.process.wait(timeout=timeout_s)
@@ -70,7 +75,7 @@ def stop_all(processes: Iterable[NodeProcess], timeout_s: float = 5.0) -> List[O
     """
     Stop several node processes at once and return their exit codes.
 
-    SIGINT goes to all of them first, so their shutdowns (about 0.3 s each, mostly DDS) overlap
+    SIGTERM goes to all of them first, so their shutdowns (about 0.3 s each, mostly DDS) overlap
     instead of adding up; each then gets ``timeout_s`` before SIGKILL.
     """
     processes = list(processes)
