@@ -48,6 +48,7 @@ from fes_common.config import config_path
 from fes_common.contract import PHASE_LIVELINESS_LEASE_S
 from fes_common.domains import DomainLease, isolated_ros_environment
 from fes_common.host import describe_machine
+from fes_common.parameter_files import load_yaml
 from fes_common.processes import NodeProcess, stop_all
 from fes_common.qos import COMMAND_QOS, deep_history, DELIVERY_QOS, LATCHED_QOS
 from fes_common.ros_env import default_to_localhost_discovery, PROFILES_NAMESPACE
@@ -59,7 +60,6 @@ from fes_msgs.msg import StimulationCommand, StimulationPulses, StimulatorState
 from fes_msgs.srv import RequestTransition
 import rclpy
 from rclpy.context import Context
-import yaml
 
 TIMEOUT_S = 30.0
 GHOST_TIMEOUT_S = 60.0      # DDS drops a SIGKILLed participant after about 20 s
@@ -473,7 +473,7 @@ class WireGraph:
         level before a kill is the phase's own, not one the stimulator is still moving from.
         """
         probe = self.probe
-        limits = yaml.safe_load(stimulator_channels_file().read_text())['stimulator'][
+        limits = load_yaml(stimulator_channels_file().read_text())['stimulator'][
             'ros__parameters']
         width_limits, current_limits = limits['max_pulse_width_us'], limits['max_current_ma']
 

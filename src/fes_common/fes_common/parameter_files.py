@@ -1,8 +1,17 @@
-"""Controller parameters for a replay: from ros__parameters YAML text, as one flat mapping."""
+"""YAML as the stack reads it, and a node's parameters from ros__parameters text (flat)."""
 
 from typing import Dict, Mapping
 
 import yaml
+
+# libyaml's parser when PyYAML has it (the same types: the constructor is the safe one); about
+# ten times faster than the pure-Python one, which was a sixth of an offline replay.
+_SAFE_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+
+
+def load_yaml(text: str) -> object:
+    """Return the YAML document in ``text``, as ``yaml.safe_load`` would."""
+    return yaml.load(text, Loader=_SAFE_LOADER)
 
 
 def flatten(tree: Mapping[str, object], prefix: str = '') -> Dict[str, object]:
@@ -24,7 +33,7 @@ def node_parameters(text: str, node_name: str) -> Dict[str, object]:
     As rcl applies a params file: the ``/**`` block first, then the node's own block (by plain
     or fully qualified name), later keys overriding earlier ones.
     """
-    document = yaml.safe_load(text) or {}
+    document = load_yaml(text) or {}
     if not isinstance(document, Mapping):
         raise ValueError('a parameter file must be a YAML mapping of node names')
     merged: Dict[str, object] = {}

@@ -14,6 +14,7 @@ from typing import Any, Dict, Mapping, Tuple, Union
 
 from fes_common.config import config_path, ConfigNotFound
 from fes_common.contract import JOINTS, MUSCLES, SIDES
+from fes_common.parameter_files import load_yaml
 import yaml
 
 PASSIVE_JOINTS = JOINTS
@@ -265,7 +266,7 @@ def load_profile(path: Union[str, pathlib.Path]) -> Profile:
     """Read and validate a profile YAML file; errors name the file and the key."""
     path = pathlib.Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        data = load_yaml(path.read_text())
     except OSError as error:
         raise ProfileError(f'{path}: cannot read ({error.strerror})') from None
     except yaml.YAMLError as error:

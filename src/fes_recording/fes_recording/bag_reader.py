@@ -21,6 +21,7 @@ import tempfile
 from typing import Callable, Dict, Iterable, Iterator, List, NamedTuple, Optional, Sequence, Tuple
 import zlib
 
+from fes_common.parameter_files import load_yaml
 from fes_recording import mcap_format as fmt
 from fes_recording import rosbag2_metadata
 import lz4.frame
@@ -103,8 +104,7 @@ def bag_files(path: str) -> List[str]:
         return [str(root)]
     listed = root / rosbag2_metadata.METADATA_FILE
     if listed.exists():
-        import yaml
-        info = (yaml.safe_load(listed.read_text()) or {}).get(rosbag2_metadata.BAG_FILE_KEY, {})
+        info = (load_yaml(listed.read_text()) or {}).get(rosbag2_metadata.BAG_FILE_KEY, {})
         names = [pathlib.PurePath(p).name for p in info.get('relative_file_paths', [])]
         files = [root / name for name in names if (root / name).exists()]
     else:

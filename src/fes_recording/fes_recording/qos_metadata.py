@@ -9,7 +9,7 @@ rosbag2 Jazzy spelling), ``depth``, the durations ``deadline_ns``, ``lifespan_ns
 
 from typing import Dict, List, Mapping, Sequence
 
-import yaml
+from fes_common.parameter_files import load_yaml
 
 NS_PER_S = 1_000_000_000
 DURATION_KEYS = ('deadline', 'lifespan', 'liveliness_lease_duration')
@@ -41,7 +41,7 @@ def _append_duration(lines: List[str], key: str, total_ns: int) -> None:
 
 def profiles_from_yaml(text: str) -> List[Dict[str, object]]:
     """Parse ``offered_qos_profiles`` YAML back into profile dicts (durations in ns)."""
-    items = yaml.safe_load(text) if text.strip() else []
+    items = load_yaml(text) if text.strip() else []
     if not isinstance(items, list):
         raise ValueError('offered_qos_profiles is not a YAML list')
     profiles: List[Dict[str, object]] = []

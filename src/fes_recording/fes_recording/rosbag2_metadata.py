@@ -12,6 +12,7 @@ import dataclasses
 import os
 from typing import Dict, List, Mapping, Optional, Sequence
 
+from fes_common.parameter_files import load_yaml
 import yaml
 
 VERSION = 9
@@ -107,7 +108,7 @@ def parse_record(entries: Mapping[str, str]) -> Dict[str, object]:
     """Return the BagMetadata of a ``rosbag2`` record (ValueError if it has none)."""
     if RECORD_KEY not in entries:
         raise ValueError(f"the {RECORD_NAME} record has no '{RECORD_KEY}'")
-    parsed = yaml.safe_load(entries[RECORD_KEY])
+    parsed = load_yaml(entries[RECORD_KEY])
     if not isinstance(parsed, dict) or 'version' not in parsed:
         raise ValueError(f'the {RECORD_NAME} record holds no bag metadata')
     return parsed

@@ -32,6 +32,7 @@ from fes_bringup.soak.schedule import FAULT_KINDS, fault_schedule, ScheduledFaul
 from fes_bringup.timing.proc_stats import rss_bytes
 from fes_common.contract import phase_name
 from fes_common.domains import DomainLease, isolated_ros_environment
+from fes_common.parameter_files import load_yaml
 from fes_common.processes import NodeProcess
 from fes_common.qos import COMMAND_QOS
 from fes_common.ros_env import default_to_localhost_discovery
@@ -229,7 +230,7 @@ def soak_graph(work: pathlib.Path, name: str, bags_dir: pathlib.Path,
 
 def channel_limits() -> Tuple[List[float], List[float], EnvelopeTiming]:
     """Return the patient limits and the silence timing the stimulator runs with."""
-    config = yaml.safe_load(graph.stimulator_channels_file().read_text())
+    config = load_yaml(graph.stimulator_channels_file().read_text())
     params = config['stimulator']['ros__parameters']
     timeout = params['timeout']
     return (params['max_pulse_width_us'], params['max_current_ma'],
@@ -605,7 +606,7 @@ def best_effort(channels: Dict[str, TopicInfo], key: str) -> bool:
     info = channels.get('/' + key.split(' ')[0])
     if info is None:
         return False
-    offered = yaml.safe_load(info.metadata.get('offered_qos_profiles', '')) or []
+    offered = load_yaml(info.metadata.get('offered_qos_profiles', '')) or []
     return any(profile.get('reliability') == 'best_effort' for profile in offered)
 
 

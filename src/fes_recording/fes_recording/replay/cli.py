@@ -20,11 +20,10 @@ import sys
 import time
 from typing import Callable, Dict, List, Mapping, Optional, Tuple
 
-from fes_common.parameter_files import node_parameters
+from fes_common.parameter_files import load_yaml, node_parameters
 from fes_recording.bag_reader import BagError
 from fes_recording.replay import open_loop
 from fes_recording.replay.output_bag import write_replay_bag
-import yaml
 
 # The stack's own controller: the phase switch the controller node runs.
 DEFAULT_FACTORY = 'fes_control.controllers.switch:phase_switch'
@@ -83,7 +82,7 @@ def load_patient(spec: str, metadata: Mapping[str, Mapping[str, str]]) -> Tuple[
         record = metadata.get('patient')
         if record and record.get('profile_yaml'):
             return (record.get('file') or 'the recorded patient',
-                    patient.profile_from_dict(yaml.safe_load(record['profile_yaml'])))
+                    patient.profile_from_dict(load_yaml(record['profile_yaml'])))
         spec = str(recorded_node_parameters(metadata, 'plant').get('profile', ''))
         if not spec:
             raise LookupError('the recording has no patient profile: pass --closed-loop NAME')
