@@ -1,13 +1,16 @@
-"""Parameters declared through fes_common fail at start, naming the parameter."""
+"""Parameters declared through fes_common fail at start, naming the parameter; YAML reading."""
 
+import pathlib
 from typing import List
 
 from fes_common import parameters
+from fes_common.parameter_files import load_yaml
 import pytest
 from rclpy.context import Context
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+import yaml
 
 
 def make_node(context: Context, overrides: List[Parameter]) -> Node:
@@ -81,3 +84,13 @@ def test_an_unknown_name_like_no_declared_one_still_names_the_nearest() -> None:
     assert "'bogus' (no declared name is like it; the nearest is 'port')" in str(error)
     close = parameters.UnknownParameterError('/stimulator', ['protocl'], ['port', 'protocol'])
     assert "'protocl' (did you mean 'protocol'?)" in str(close)
+
+
+def test_load_yaml_reads_every_config_file_as_safe_load_does() -> None:
+    files = sorted(pathlib.Path(__file__).resolve().parents[3].glob('config/**/*.yaml'))
+    assert len(files) > 10, files
+    for path in files:
+        text = path.read_text()
+        assert load_yaml(text) == yaml.safe_load(text), path
+    assert load_yaml('a: .inf\nb: 1e3\nc: 0x10\nd: yes\n') == yaml.safe_load(
+        'a: .inf\nb: 1e3\nc: 0x10\nd: yes\n')
