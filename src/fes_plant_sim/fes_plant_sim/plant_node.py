@@ -19,6 +19,7 @@ Two modes:
 The physics is fes_plant_sim.plant.Plant; this node only moves messages.
 """
 
+import array
 from dataclasses import replace
 import math
 import time
@@ -58,6 +59,18 @@ class Delivered(NamedTuple):
 
 def _stamp(seconds: float):
     return Time(nanoseconds=int(round(seconds * 1e9))).to_msg()
+
+
+def _set_stamp(stamp: object, seconds: float) -> None:
+    """Write ``seconds`` into a builtin_interfaces/Time in place (as ``_stamp`` would make it)."""
+    stamp.sec, stamp.nanosec = divmod(int(round(seconds * 1e9)), 1_000_000_000)
+
+
+def _counts(values: np.ndarray) -> array.array:
+    """Return int32 counts as the array the message field keeps (no conversion per element)."""
+    counts = array.array('i')
+    counts.frombytes(np.ascontiguousarray(values, dtype=np.int32).tobytes())
+    return counts
 
 
 class PlantNode(Node):
@@ -115,6 +128,20 @@ class PlantNode(Node):
         self.handle_pubs = {s: self.create_publisher(WrenchStamped, f'plant/truth/handles/{s}',
                                                      SENSOR_QOS) for s in SIDES}
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', 10) if lockstep else None
+        # The period's messages, built once and refilled each period (publish copies them out).
+        self.frames = {board: [AcquisitionFrame(board=board) for _ in sensors.sample_offsets(
+            board, self.period)] for board in sensors.BOARDS}
+        for board, frames in self.frames.items():
+            for frame in frames:
+                frame.header.frame_id = board
+        self.offsets = {board: sensors.sample_offsets(board, self.period)
+                        for board in sensors.BOARDS}
+        self.clock_msg = ClockMsg()
+        self.truth_msg = JointState(name=list(JOINT_NAMES))
+        self.pose_msg = JointState(name=list(self.plant.body_pose()))
+        self.wrench_msgs = {side: WrenchStamped() for side in SIDES}
+        for side, wrench in self.wrench_msgs.items():
+            wrench.header.frame_id = f'handle_{side}'
         self.create_subscription(StimulationPulses, 'stim/delivered', self._on_pulses,
                                  COMMAND_QOS)
         # Lockstep: the stimulator's announcement of the output it wrote for each command.
@@ -290,39 +317,34 @@ class PlantNode(Node):
         period's samples reach it: the emulated device then stamps the pulses it delivers for
         this period at or after the start, which is what the lockstep wait looks for.
         """
-        start = self.plant.t
-        stamp = _stamp(offset_s + start)
+        start_s = offset_s + self.plant.t
         if self.clock_pub is not None:
-            self.clock_pub.publish(ClockMsg(clock=stamp))
-        for board in sensors.BOARDS:
+            _set_stamp(self.clock_msg.clock, start_s)
+            self.clock_pub.publish(self.clock_msg)
+        for board, board_spec in sensors.BOARDS.items():
             values = sensors.true_values(board, self.plant)
-            for offset in sensors.sample_offsets(board, self.period):
-                frame = AcquisitionFrame()
-                frame.header.stamp = _stamp(offset_s + start + offset)
-                frame.header.frame_id = board
-                frame.board = board
+            for frame, offset in zip(self.frames[board], self.offsets[board]):
+                _set_stamp(frame.header.stamp, start_s + offset)
                 frame.sequence = self.sequence[board] % (2 ** 32)
-                frame.counts = sensors.encode(sensors.BOARDS[board], values, self.rng).tolist()
+                frame.counts = _counts(sensors.encode(board_spec, values, self.rng))
                 self.sequence[board] += 1
                 self.raw_pubs[board].publish(frame)
         angles, rates = self.plant.joint_states()
-        truth = JointState()
-        truth.header.stamp = stamp
-        truth.name = list(JOINT_NAMES)
+        truth = self.truth_msg
+        _set_stamp(truth.header.stamp, start_s)
         truth.position = [angles[n] for n in JOINT_NAMES]
         truth.velocity = [rates[n] for n in JOINT_NAMES]
         self.truth_pub.publish(truth)
-        pose = self.plant.body_pose()
-        body = JointState(name=list(pose), position=list(pose.values()))
-        body.header.stamp = stamp
+        body = self.pose_msg
+        _set_stamp(body.header.stamp, start_s)
+        body.position = list(self.plant.body_pose().values())
         self.pose_pub.publish(body)
         forces = self.plant.handle_forces()
         for index, side in enumerate(SIDES):
-            wrench = WrenchStamped()
-            wrench.header.stamp = stamp
-            wrench.header.frame_id = f'handle_{side}'
-            wrench.wrench.force.x, wrench.wrench.force.y, wrench.wrench.force.z = (
-                float(f) for f in forces[3 * index:3 * index + 3])
+            wrench = self.wrench_msgs[side]
+            _set_stamp(wrench.header.stamp, start_s)
+            force = wrench.wrench.force
+            force.x, force.y, force.z = (float(f) for f in forces[3 * index:3 * index + 3])
             self.handle_pubs[side].publish(wrench)
 
 
