@@ -168,7 +168,7 @@ class PlantNode(Node):
             self._publish_period()
             # Timeouts and /clock repeats only (a delivery steps the plant from its callback):
             # checked a few times per bound, not every few ms, so the executor is not woken
-            # for nothing between periods (a third of this node's CPU at 5 ms).
+            # for nothing between periods (at 5 ms, about a quarter of this node's CPU).
             self.timer = self.create_timer(min(CLOCK_REPEAT_S, self.wait_timeout) / 4.0,
                                            self._lockstep_tick, clock=wall)
         else:
