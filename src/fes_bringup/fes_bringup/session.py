@@ -52,6 +52,8 @@ FOXGLOVE_LAYOUT = 'docs/foxglove/session_layout.json'
 # The least simulated time between the graph being up and the stand-up it schedules, s: the
 # request must reach the supervisor before its sample (chosen: 50 control periods).
 START_MARGIN_S = 0.5
+# How long the emulated stimulator may take to make its pseudo-terminal, s (about 1 s here).
+EMULATOR_PORT_TIMEOUT_S = 30.0
 # How far ahead of its simulated time the operator sends a request, s (the supervisor takes
 # them up to 60 s ahead; a request must reach it before its sample, chosen).
 SCHEDULE_AHEAD_S = 10.0
@@ -234,11 +236,34 @@ class Graph:
         self.processes: List[NodeProcess] = []
 
     def start(self) -> None:
-        """Start every node, in order."""
+        """
+        Start every node, in order; the stimulator driver once the emulated device's port exists.
+
+        Started before it, the driver logs (rightly) that its port does not exist, and recovers
+        on its next attempt: an error line on every normal start, which a user must not learn to
+        ignore.
+        """
+        ports: List[pathlib.Path] = []
         for spec in self.specs:
+            if spec.executable == 'stimulator':
+                for port in ports:
+                    self._wait_for_port(port)
             log = self.log_dir / f'{spec.executable}.log'
             self.processes.append(NodeProcess(spec.package, spec.executable, self.env,
                                               ros_args=spec.ros_args(), log_path=str(log)))
+            if spec.executable == 'stimulator_emulator':
+                ports.append(pathlib.Path(str(spec.params['link'])))
+
+    def _wait_for_port(self, port: pathlib.Path) -> None:
+        """Wait until the emulated device has made ``port``; raise if it exits or never does."""
+        deadline = time.monotonic() + EMULATOR_PORT_TIMEOUT_S
+        while not port.exists():
+            self.check()
+            if time.monotonic() > deadline:
+                raise SessionError(f'the emulated stimulator made no port {port} within '
+                                   f'{EMULATOR_PORT_TIMEOUT_S:g} s; see '
+                                   f'{self.log_dir / "stimulator_emulator.log"}')
+            time.sleep(0.02)
 
     def check(self) -> None:
         """Raise if a node process has exited."""

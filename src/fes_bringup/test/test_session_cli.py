@@ -7,9 +7,10 @@ A start that fails leaves nothing behind; Ctrl-C sits the patient down before it
 import pathlib
 import socket
 import sys
+import threading
 from typing import List
 
-from fes_bringup import session
+from fes_bringup import graph, session
 from fes_common import domains
 import pytest
 
@@ -171,3 +172,32 @@ def test_a_failed_start_leaves_no_recording_and_uses_the_user_s_domain(
     assert list((tmp_path / 'bags').iterdir()) == []
     # ros_domain_id set ROS_DOMAIN_ID: the session used it rather than a domain of its own.
     assert f'ROS domain {ros_domain_id}, your ROS_DOMAIN_ID' in output.out
+
+
+class FakeNode:
+    """Stands in for NodeProcess: records each start; the emulator makes its port a bit later."""
+
+    started: List[tuple] = []
+    port: pathlib.Path = pathlib.Path()
+
+    def __init__(self, package: str, executable: str, *args: object, **kwargs: object) -> None:
+        FakeNode.started.append((executable, FakeNode.port.exists()))
+        if executable == 'stimulator_emulator':
+            threading.Timer(0.3, FakeNode.port.touch).start()
+        self.process = self
+
+    def poll(self) -> None:
+        return None
+
+
+def test_the_driver_starts_once_the_emulated_device_s_port_exists(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: pathlib.Path) -> None:
+    FakeNode.started, FakeNode.port = [], tmp_path / 'stimulator_pty'
+    monkeypatch.setattr(session, 'NodeProcess', FakeNode)
+    options = graph.GraphOptions(stimulator_link=str(FakeNode.port))
+    specs = graph.session_graph(options)
+    session.Graph(specs, {}, tmp_path).start()
+    order = [name for name, _ in FakeNode.started]
+    assert order == [spec.executable for spec in specs]
+    ports = dict(FakeNode.started)
+    assert not ports['stimulator_emulator'] and ports['stimulator'], FakeNode.started
