@@ -57,12 +57,8 @@ class Delivered(NamedTuple):
     pulses_per_period: List[int]
 
 
-def _stamp(seconds: float):
-    return Time(nanoseconds=int(round(seconds * 1e9))).to_msg()
-
-
 def _set_stamp(stamp: object, seconds: float) -> None:
-    """Write ``seconds`` into a builtin_interfaces/Time in place (as ``_stamp`` would make it)."""
+    """Write ``seconds`` into a builtin_interfaces/Time in place, to the nearest nanosecond."""
     stamp.sec, stamp.nanosec = divmod(int(round(seconds * 1e9)), 1_000_000_000)
 
 
@@ -288,7 +284,8 @@ class PlantNode(Node):
             # Repeat /clock (same time, harmless) in case a late joiner missed it.
             if waited - self.last_clock_repeat >= CLOCK_REPEAT_S:
                 self.last_clock_repeat = waited
-                self.clock_pub.publish(ClockMsg(clock=_stamp(start)))
+                _set_stamp(self.clock_msg.clock, start)
+                self.clock_pub.publish(self.clock_msg)
             return
         self.lockstep_timeouts += 1
         self.get_logger().warning(
