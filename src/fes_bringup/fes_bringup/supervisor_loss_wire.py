@@ -416,10 +416,16 @@ class WireGraph:
         return '\n'.join(f'--- {p.name}\n{p.read_text()}'
                          for p in sorted(self.log_dir.glob('*.log')))
 
-    def start_supervisor(self) -> NodeProcess:
-        """Start a supervisor executable with the short timings; wait until it is followed."""
+    def start_supervisor(self, lingers: bool = False) -> NodeProcess:
+        """
+        Start a supervisor executable with the short timings.
+
+        With ``lingers``, it announces the stack's DDS lease whatever ``supervisor_lease_s``:
+        one to be SIGKILLed for a check that needs its ghost in the graph for a while.
+        """
         index = len(self.supervisors)
-        self.supervisors.append(NodeProcess('fes_control', 'supervisor', self.supervisor_env,
+        env = self.env if lingers else self.supervisor_env
+        self.supervisors.append(NodeProcess('fes_control', 'supervisor', env,
                                             ROS_ARGS,
                                             str(self.log_dir / f'supervisor{index}.log')))
         return self.supervisors[-1]
@@ -494,8 +500,12 @@ class WireGraph:
                     and recent[-1][1] == expected())
         require(steady, "a steady delivered output at the controller's command")
 
-    def kill(self, phase: int, how: int = signal.SIGKILL) -> Loss:
-        """Signal the running supervisor in ``phase``; measure both alarms; start a new one."""
+    def kill(self, phase: int, how: int = signal.SIGKILL, next_lingers: bool = False) -> Loss:
+        """
+        Signal the running supervisor in ``phase``; measure both alarms; start a new one.
+
+        ``next_lingers``: the new one as ``start_supervisor``'s ``lingers``.
+        """
         probe = self.probe
         if probe.phase != phase:
             raise RuntimeError(f'the supervisor is in {NAMES.get(probe.phase)}, '
@@ -515,7 +525,7 @@ class WireGraph:
         arrival, stamp = probe.first_state_stamped(killed, lambda s: not s.supervisor_alive)
         loss.stimulator_alarm_s, loss.stimulator_alarm_stamp_s = arrival - killed, stamp - killed
         self.supervisors[-1].stop()        # SIGTERM: let it leave the graph before the new one
-        self.start_supervisor()
+        self.start_supervisor(next_lingers)
         return loss
 
     def restarted_after(self, loss: Loss) -> Optional[float]:
@@ -565,15 +575,20 @@ def losses_in_each_phase(graph: WireGraph, log: Callable[[str], None] = print,
     problems: List[str] = []
     notes = graph.notes
     ghost = 0.0
-    for phase, how in sequence:
+    def watched(phase: int, how: int) -> bool:
+        return phase == SITTING and nothing_new and how == signal.SIGKILL
+
+    for index, (phase, how) in enumerate(sequence):
         ghost = max(ghost, graph.wait_sole())
         if phase in (STANDING, BUCKLE2):
             graph.stand()
         if phase == BUCKLE2:
             graph.sit_down_to_buckle2()
-        loss = graph.kill(phase, how)
+        # A supervisor killed for the watch below keeps the stack's lease, so that its ghost
+        # outlasts the new one's start and the watch whatever lease the others announce.
+        loss = graph.kill(phase, how, index + 1 < len(sequence) and watched(*sequence[index + 1]))
         losses.append(loss)
-        if phase == SITTING and nothing_new and how == signal.SIGKILL:
+        if watched(phase, how):
             asked = time.time()
             response = probe.request(RequestTransition.Request.STAND_UP)
             time.sleep(NOTHING_NEW_WATCH_S)

@@ -13,7 +13,9 @@ phase of a different documented reaction and replaced at once:
   in the graph delivers nothing.
 Between kills the run waits until DDS drops the dead supervisor (a contested phase is not
 followed); here the supervisors announce a DDS participant lease of SUPERVISOR_LEASE_S instead of
-Fast DDS's 20 s, so that wait is a few seconds and not most of the test's wall time. The alarms
+Fast DDS's 20 s, so that wait is a few seconds and not most of the test's wall time; the one
+killed in SITTING keeps the 20 s, since the check of a stand-up asked while it lingers needs its
+ghost for the new supervisor's start and the watch (with 5 s, it had once gone). The alarms
 (the controller's ERROR on /diagnostics, the stimulator's ``supervisor_alive`` false) must come
 within ALARM_BOUND_S, a generous bound that only says they come from the liveliness lease and
 not from DDS dropping the participant; the figures against 0.5 s are ``./fes bench
