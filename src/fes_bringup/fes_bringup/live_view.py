@@ -28,6 +28,7 @@ from fes_common import diagnostics
 from fes_common.contract import DEFAULT_CHANNEL_MUSCLES, NO_MUSCLE, NUM_CHANNELS, phase_name
 from fes_common.contract import SIDES
 from fes_common.node_main import run_node
+from fes_common.nodes import Node
 from fes_common.parameters import declare_float, declare_int, declare_string
 from fes_common.parameters import declare_string_list, ParameterError
 from fes_common.qos import LATCHED_QOS, SENSOR_QOS
@@ -37,7 +38,6 @@ from fes_plant_sim.plant import Plant
 import foxglove
 from geometry_msgs.msg import WrenchStamped
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 # Loopback only (see the module docstring); not a parameter on purpose.

@@ -23,6 +23,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from fes_common import diagnostics
 from fes_common.node_main import run_node
+from fes_common.nodes import Node
 from fes_common.parameters import declare_float, declare_string, declare_string_list
 from fes_common.qos import COMMAND_PUBLISHER_QOS, LATCHED_QOS, PER_SAMPLE_PHASE_QOS, PHASE_QOS
 from fes_common.qos import SENSOR_QOS
@@ -37,7 +38,6 @@ from fes_msgs.msg import Phase, StimulationCommand, StimulatorState
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import QoSLivelinessChangedInfo, SubscriptionEventCallbacks
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 # An alarm raised between the periodic statuses is published at once, at most this often.
@@ -142,7 +142,8 @@ class ControllerNode(Node):
         self.create_subscription(
             Phase, 'phase', self.on_phase, PHASE_QOS,
             event_callbacks=SubscriptionEventCallbacks(
-                liveliness=self.on_liveliness, incompatible_qos=self.on_incompatible_phase))
+                liveliness=self.on_liveliness, incompatible_qos=self.on_incompatible_phase,
+                use_default_callbacks=False))
         self.create_subscription(Phase, 'phase/per_sample', self.on_verdict, PER_SAMPLE_PHASE_QOS)
         self.create_subscription(StimulatorState, 'stim/state', self.on_stimulator_state,
                                  LATCHED_QOS)

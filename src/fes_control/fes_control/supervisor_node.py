@@ -24,6 +24,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from fes_common import diagnostics
 from fes_common.contract import PHASE_LIVELINESS_ASSERT_S
 from fes_common.node_main import run_node
+from fes_common.nodes import Node
 from fes_common.parameters import declare_bool, declare_float, declare_string
 from fes_common.parameters import declare_string_list
 from fes_common.qos import LATCHED_QOS, PER_SAMPLE_PHASE_QOS, PHASE_QOS, SENSOR_QOS
@@ -38,7 +39,6 @@ from fes_msgs.msg import Phase, SensorHealth, StimulatorState
 from fes_msgs.srv import RequestTransition
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rclpy.task import Future
 from rclpy.time import Time
 from sensor_msgs.msg import JointState

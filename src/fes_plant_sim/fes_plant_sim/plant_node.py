@@ -29,6 +29,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from fes_common import diagnostics
 from fes_common.contract import DEFAULT_CHANNEL_MUSCLES, JOINT_NAMES, SIDES
 from fes_common.node_main import run_node
+from fes_common.nodes import Node
 from fes_common.parameters import (declare_bool, declare_float, declare_int, declare_string,
                                    declare_string_list, ParameterError)
 from fes_common.qos import COMMAND_QOS, DELIVERY_QOS, SENSOR_QOS
@@ -38,7 +39,6 @@ from fes_plant_sim.plant import Plant, TrialConditions
 from geometry_msgs.msg import WrenchStamped
 import numpy as np
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg

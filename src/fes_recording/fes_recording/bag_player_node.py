@@ -20,6 +20,7 @@ from typing import Dict, Iterator, List, Optional
 
 from builtin_interfaces.msg import Time
 from fes_common.node_main import run_node
+from fes_common.nodes import Node
 from fes_common.parameters import (
     declare_bool, declare_float, declare_int, declare_string, declare_string_list,
     ParameterError)
@@ -31,7 +32,6 @@ from fes_recording.schemas import import_message_class
 from fes_recording.topic_filter import TopicFilter
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMessage
 

@@ -21,6 +21,7 @@ from typing import Callable, Dict, List, Optional, Set
 from diagnostic_msgs.msg import DiagnosticArray
 from fes_common import diagnostics
 from fes_common.node_main import run_node
+from fes_common.nodes import Node
 from fes_common.parameters import (
     declare_bool, declare_float, declare_int, declare_string, declare_string_list,
     ParameterError)
@@ -32,7 +33,6 @@ from fes_recording.topic_filter import TopicFilter
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.client import Client
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription

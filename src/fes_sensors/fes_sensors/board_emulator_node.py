@@ -14,13 +14,13 @@ from typing import List, Optional
 
 from fes_common import parameters
 from fes_common.node_main import run_node
+from fes_common.nodes import Node
 from fes_common.qos import SENSOR_QOS
 from fes_msgs.msg import AcquisitionFrame
 from fes_sensors.boards import board, BOARD_NAMES
 from fes_sensors.frame_codec import HEADER_LEN, MAX_CHANNELS
 from fes_sensors.pty_board import PtyBoard
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger

@@ -11,6 +11,7 @@ from typing import List, Optional, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from fes_common import parameters
+from fes_common.nodes import Node
 from fes_common.parameters import ParameterError
 from fes_common.qos import LATCHED_QOS, SENSOR_QOS
 from fes_msgs.msg import AcquisitionFrame, SensorHealth, SignalHealth
@@ -21,7 +22,6 @@ from fes_sensors.latency_window import LatencyStats
 from fes_sensors.pipeline import BoardPipeline, Sample
 from fes_sensors.serial_link import Backoff, SerialReader
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 

@@ -25,13 +25,13 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from fes_common import parameters as p
 from fes_common.contract import PROTOCOLS, SCIENCEMODE2
 from fes_common.node_main import run_node
+from fes_common.nodes import Node
 from fes_common.qos import DELIVERY_QOS
 from fes_msgs.msg import StimulationPulses
 from fes_stimulator import sciencemode2
 from fes_stimulator.device_emulator import COMMAND_KINDS, Delivery, make_device
 from fes_stimulator.pty_device import DeviceTerminal
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 

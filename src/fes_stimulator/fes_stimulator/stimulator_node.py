@@ -24,6 +24,7 @@ from fes_common.contract import (DEFAULT_CHANNEL_MUSCLES, DEVICE_LIMITS, ESTOP, 
                                  MUSCLE_GROUPS, NO_MUSCLE, NUM_CHANNELS, PROTOCOLS,
                                  SCIENCEMODE2, SIDES)
 from fes_common.node_main import run_node
+from fes_common.nodes import LifecycleNode
 from fes_common.qos import COMMAND_QOS, DELIVERY_QOS, LATCHED_QOS, PHASE_QOS
 from fes_msgs.msg import Phase, StimulationCommand, StimulationPulses, StimulatorState
 from fes_stimulator import parameter_checks, sciencemode1, sciencemode2
@@ -40,7 +41,7 @@ from lifecycle_msgs.srv import ChangeState
 import rclpy.clock
 from rclpy.event_handler import QoSLivelinessChangedInfo, SubscriptionEventCallbacks
 from rclpy.impl.implementation_singleton import rclpy_implementation
-from rclpy.lifecycle import Node, State, TransitionCallbackReturn
+from rclpy.lifecycle import State, TransitionCallbackReturn
 from std_srvs.srv import Trigger
 
 DIAGNOSTIC_LEVELS = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}
@@ -63,7 +64,7 @@ def check_muscle(name: str, index: int) -> None:
                                f'<{"|".join(MUSCLE_GROUPS)}>_<{"|".join(SIDES)}>')
 
 
-class StimulatorNode(Node):
+class StimulatorNode(LifecycleNode):
     """Lifecycle driver node of the RehaStim with its safety envelope."""
 
     def __init__(self, **kwargs: object) -> None:
@@ -395,7 +396,8 @@ class StimulatorNode(Node):
         self._phase_sub = self.create_subscription(
             Phase, 'phase', self._on_phase, PHASE_QOS,
             event_callbacks=SubscriptionEventCallbacks(
-                liveliness=self._on_liveliness, incompatible_qos=self._on_incompatible_phase))
+                liveliness=self._on_liveliness, incompatible_qos=self._on_incompatible_phase,
+                use_default_callbacks=False))
 
     def _retake_phase(self) -> None:
         """
