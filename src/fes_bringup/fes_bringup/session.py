@@ -9,8 +9,8 @@ seconds, sit down. It writes the MCAP to bags/, prints the summary of
 ``fes_bringup.session_report`` and writes its plots.
 
 Its arguments, the patient and the controller files are checked before any node starts. A first
-Ctrl-C sits the patient down and ends the session with its summary; a second stops the
-stimulation at once (emergency stop) and ends it.
+Ctrl-C (or SIGTERM) sits the patient down and ends the session with its summary; a second stops
+the stimulation at once (emergency stop) and ends it.
 """
 
 import argparse
@@ -27,6 +27,7 @@ from builtin_interfaces.msg import Time
 from fes_bringup import graph, session_report
 from fes_common.contract import phase_name, PROTOCOLS, SIT_DOWN_PHASES, STANDING_PHASES
 from fes_common.domains import DomainLease, session_domain, session_environment, UserDomain
+from fes_common.nodes import Node
 from fes_common.processes import NodeProcess, stop_all
 from fes_common.qos import LATCHED_QOS
 from fes_common.ros_env import default_to_localhost_discovery, udp_loopback_profile
@@ -36,7 +37,6 @@ from fes_msgs.srv import RequestTransition
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
@@ -93,8 +93,16 @@ class StopRequested(Exception):
     """The operator pressed Ctrl-C again: stop the stimulation at once."""
 
 
-class CtrlC:
-    """SIGINT handler of the session: counts the presses; the operator's loop acts on them."""
+class StopSignals:
+    """
+    SIGINT and SIGTERM handler of the session: counts them; the operator's loop acts on them.
+
+    Either signal asks for the same as a Ctrl-C: the first sits the patient down and ends the
+    session normally, the second stops the stimulation at once. A service manager's SIGTERM
+    must not drop a standing patient.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
     def __init__(self) -> None:
         self.presses = 0
@@ -102,11 +110,12 @@ class CtrlC:
 
     def __call__(self, signum: int, frame: object) -> None:
         self.presses += 1
+        what = 'Ctrl-C' if signum == signal.SIGINT else signal.Signals(signum).name
         if self.presses == 1:
-            say('\nCtrl-C: sitting the patient down, then the summary (Ctrl-C again stops the '
-                'stimulation at once)')
+            say(f'\n{what}: sitting the patient down, then the summary (Ctrl-C or SIGTERM again '
+                'stops the stimulation at once)')
         elif self.presses == 2:
-            say('\nCtrl-C again: emergency stop, stimulation off')
+            say(f'\n{what} again: emergency stop, stimulation off')
 
     def check(self) -> None:
         """Raise once for each press not yet acted on."""
@@ -119,9 +128,9 @@ class Operator:
     """The person at the controls: asks the supervisor for transitions and waits on the phase."""
 
     def __init__(self, context: Context, wall_timeout_s: float,
-                 ctrl_c: Optional[CtrlC] = None) -> None:
+                 stop_signals: Optional[StopSignals] = None) -> None:
         self.node = Node('session_operator', context=context)
-        self.ctrl_c = ctrl_c or CtrlC()
+        self.stop_signals = stop_signals or StopSignals()
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
         self.phase: Optional[int] = None
@@ -156,7 +165,7 @@ class Operator:
         """Spin until ``predicate`` holds; ``check`` raises if the graph died."""
         deadline = time.monotonic() + self.wall_timeout_s
         while not predicate():
-            self.ctrl_c.check()
+            self.stop_signals.check()
             if self.phase in (Phase.FAULT, Phase.ESTOP):
                 raise SessionError(f'the supervisor entered {phase_name(self.phase)} while '
                                    f'waiting for {what}: {self.reason}')
@@ -471,12 +480,13 @@ def run(args: argparse.Namespace, outcome: Optional[Outcome] = None) -> pathlib.
     nodes = Graph(graph.session_graph(options), env, work)
     # The recorder never overwrites: it picks a free name, so look for the file it adds.
     existing = set(args.bags_dir.glob(f'{name}*.mcap'))
-    ctrl_c = CtrlC()
-    previous_handler = signal.signal(signal.SIGINT, ctrl_c)
+    stop_signals = StopSignals()
+    previous_handlers = {signum: signal.signal(signum, stop_signals)
+                         for signum in stop_signals.SIGNALS}
     context = Context()
     rclpy.init(context=context, domain_id=domain.domain_id,
                signal_handler_options=SignalHandlerOptions.NO)
-    operator = Operator(context, args.wall_timeout_s, ctrl_c)
+    operator = Operator(context, args.wall_timeout_s, stop_signals)
     started = time.monotonic()
     try:
         nodes.start()
@@ -494,7 +504,8 @@ def run(args: argparse.Namespace, outcome: Optional[Outcome] = None) -> pathlib.
         rclpy.try_shutdown(context=context)
         nodes.stop()
         domain.release()
-        signal.signal(signal.SIGINT, previous_handler)
+        for signum, handler in previous_handlers.items():
+            signal.signal(signum, handler)
         written = sorted(set(args.bags_dir.glob(f'{name}*.mcap')) - existing,
                          key=lambda path: path.stat().st_mtime)
         if not outcome.stood_up:

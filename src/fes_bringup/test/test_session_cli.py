@@ -123,13 +123,13 @@ def test_the_user_s_domain_is_used_and_only_an_unset_one_leased(
 
 
 def test_ctrl_c_asks_for_the_sit_down_first_then_the_stop() -> None:
-    ctrl_c = session.CtrlC()
+    ctrl_c = session.StopSignals()
     ctrl_c.check()                       # nothing pressed: nothing to do
     ctrl_c(2, None)
     with pytest.raises(session.SitDownRequested):
         ctrl_c.check()
     ctrl_c.check()                       # acted on once only
-    ctrl_c(2, None)
+    ctrl_c(15, None)                     # SIGTERM counts as a press too
     with pytest.raises(session.StopRequested):
         ctrl_c.check()
 
@@ -146,7 +146,7 @@ class GonePipe:
 
 def test_a_gone_terminal_does_not_stop_the_sit_down(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(sys, 'stdout', GonePipe())
-    ctrl_c = session.CtrlC()
+    ctrl_c = session.StopSignals()
     ctrl_c(2, None)                      # prints its notice: must not raise
     session.say('  t = 1.00 s  phase STANDING')
     with pytest.raises(session.SitDownRequested):

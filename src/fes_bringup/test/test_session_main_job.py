@@ -3,7 +3,8 @@ The main job end to end: every node of the graph as a process, a whole session, 
 
 ``./fes session``: the plant in lockstep, the emulated stimulator on a pty, the real stimulator
 driver, the sensor nodes, supervisor, controller and recorder, on the ROS_DOMAIN_ID the user set.
-The operator presses Ctrl-C after 2 s of standing: the session must sit the patient down, go
+After 2 s of standing the session is sent SIGTERM (a service manager's stop, which counts as a
+Ctrl-C; the next test presses Ctrl-C itself): the session must sit the patient down, go
 through every phase in order, never deliver above the configured limits, print its summary,
 and its recording, replayed through the recorded controller and parameters, must reproduce the
 recorded commands. Every node published a diagnostic status, and every status it recorded has
@@ -25,7 +26,7 @@ from fes_recording.replay.cli import DEFAULT_FACTORY, run_replay
 import pytest
 import yaml
 
-# The stand the operator interrupts with Ctrl-C, s of simulated time.
+# The stand the SIGTERM interrupts, s of simulated time.
 STAND_BEFORE_CTRL_C_S = 2.0
 
 EXPECTED_PHASES = ['SITTING', 'STANDING_UP', 'STANDING', 'BUCKLE1', 'BUCKLE2', 'SIT_DOWN',
@@ -44,8 +45,8 @@ def aggregator_groups() -> list:
     return [group['contains'] for group in analyzers.values() if isinstance(group, dict)]
 
 
-class CtrlCWhileStanding:
-    """Presses Ctrl-C once, after the patient has stood for STAND_BEFORE_CTRL_C_S."""
+class StopWhileStanding:
+    """Sends the session SIGTERM once, after the patient has stood for STAND_BEFORE_CTRL_C_S."""
 
     def __init__(self, monkeypatch: pytest.MonkeyPatch) -> None:
         self.standing_since = None
@@ -61,7 +62,7 @@ class CtrlCWhileStanding:
                     operator.sim_time_s >= self.standing_since + STAND_BEFORE_CTRL_C_S):
                 self.pressed = True
                 self.pressed_at_s = operator.sim_time_s
-                os.kill(os.getpid(), signal.SIGINT)
+                os.kill(os.getpid(), signal.SIGTERM)
 
         monkeypatch.setattr(session.Operator, '_on_clock', watch)
 
@@ -71,7 +72,7 @@ class CtrlCWhileStanding:
 def test_a_whole_session_of_the_graph(ros_domain_id: int, tmp_path: pathlib.Path,
                                       monkeypatch: pytest.MonkeyPatch,
                                       capsys: pytest.CaptureFixture) -> None:
-    ctrl_c = CtrlCWhileStanding(monkeypatch)
+    ctrl_c = StopWhileStanding(monkeypatch)
     reports = []   # the summary's own analysis of the recording, not done twice
     analyse = session_report.analyse
     monkeypatch.setattr(session_report, 'analyse',
@@ -85,7 +86,7 @@ def test_a_whole_session_of_the_graph(ros_domain_id: int, tmp_path: pathlib.Path
     assert status == 0 and ctrl_c.pressed, output
     assert 'Traceback' not in captured.err + output, captured.err
     assert f'ROS domain {ros_domain_id}, your ROS_DOMAIN_ID' in output
-    assert 'Ctrl-C: sitting the patient down' in output
+    assert 'SIGTERM: sitting the patient down' in output
     assert 'Knee end velocity (entering SIT_DOWN)' in output   # the summary
     assert (tmp_path / 'plots' / 'knee_and_pulse_width.png').stat().st_size > 0
     bag = tmp_path / 'main_job_test.mcap'
@@ -145,7 +146,8 @@ def test_a_second_ctrl_c_stops_the_stimulation_at_once(ros_domain_id: int,
                                                        tmp_path: pathlib.Path,
                                                        monkeypatch: pytest.MonkeyPatch,
                                                        capsys: pytest.CaptureFixture) -> None:
-    # Twice, 0.5 s into the stand-up, while the quadriceps are being ramped up.
+    # Ctrl-C, then SIGTERM (either counts as a press), 0.5 s into the stand-up, while the
+    # quadriceps are being ramped up.
     pressed_at = []
     on_clock = session.Operator._on_clock
 
@@ -155,14 +157,15 @@ def test_a_second_ctrl_c_stops_the_stimulation_at_once(ros_domain_id: int,
             pressed_at.append(operator.sim_time_s + 0.5)
         if pressed_at and len(pressed_at) < 3 and operator.sim_time_s >= pressed_at[0]:
             pressed_at.append(operator.sim_time_s)
-            os.kill(os.getpid(), signal.SIGINT)
+            os.kill(os.getpid(), signal.SIGINT if len(pressed_at) == 2 else signal.SIGTERM)
 
     monkeypatch.setattr(session.Operator, '_on_clock', watch)
     status = session.main(['--stand-s', '600', '--name', 'stopped', '--bags-dir', str(tmp_path),
                            '--wall-timeout-s', '120'])
     output = capsys.readouterr()
     assert status == session.EXIT_STOPPED, output
-    assert 'emergency stop' in output.out and 'stopped at once' in output.out
+    assert 'Ctrl-C: sitting the patient down' in output.out
+    assert 'SIGTERM again: emergency stop' in output.out and 'stopped at once' in output.out
     assert 'Traceback' not in output.out + output.err
     assert 'stimulator state ESTOP, output zero' in output.out
     stop_s = pressed_at[-1]
