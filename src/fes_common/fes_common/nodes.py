@@ -1,6 +1,5 @@
 """
-The base classes of the stack's nodes: rclpy's Node and lifecycle Node, without rclpy's default
-QoS-event handlers.
+The base classes of the stack's nodes: rclpy's, without its default QoS-event handlers.
 
 rclpy gives every publisher and subscription two event handlers by default (incompatible QoS,
 incompatible type: a warning when a mismatched endpoint appears). Each is a waitable that the
