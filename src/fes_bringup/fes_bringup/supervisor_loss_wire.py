@@ -575,6 +575,7 @@ def losses_in_each_phase(graph: WireGraph, log: Callable[[str], None] = print,
     problems: List[str] = []
     notes = graph.notes
     ghost = 0.0
+
     def watched(phase: int, how: int) -> bool:
         return phase == SITTING and nothing_new and how == signal.SIGKILL
 
