@@ -75,7 +75,10 @@ def torque_velocity(shortening_rad_s: np.ndarray, max_velocity_rad_s: np.ndarray
     """Return the torque-velocity factor: 1 isometric, 0 at max shortening, to 1.8 lengthening."""
     x = np.asarray(shortening_rad_s, float) / max_velocity_rad_s
     k = HILL_CURVATURE
-    shortening = np.clip((1.0 - x) / (1.0 + x / k), 0.0, None)
+    # Each branch on its own side of zero (np.where evaluates both): the shortening curve's
+    # pole at x = -k is never evaluated.
+    xs = np.maximum(x, 0.0)
+    shortening = np.clip((1.0 - xs) / (1.0 + xs / k), 0.0, None)
     xl = np.minimum(x, 0.0)
     lengthening = ECCENTRIC_ASYMPTOTE - (ECCENTRIC_ASYMPTOTE - 1.0) / (
         1.0 - ECCENTRIC_SLOPE * xl / k)
