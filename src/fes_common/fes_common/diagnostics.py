@@ -13,9 +13,9 @@ PERIOD_S = 1.0
 
 
 def diagnostic_array(stamp: Time, name: str, level: bytes, message: str,
-                     values: Mapping[str, object]) -> DiagnosticArray:
+                     values: Mapping[str, object], hardware_id: str = '') -> DiagnosticArray:
     """Return a DiagnosticArray with one status: ``values`` as key/value strings, in order."""
-    status = DiagnosticStatus(level=level, name=name, message=message, hardware_id='')
+    status = DiagnosticStatus(level=level, name=name, message=message, hardware_id=hardware_id)
     status.values = [KeyValue(key=key, value=str(value)) for key, value in values.items()]
     array = DiagnosticArray(status=[status])
     array.header.stamp = stamp

@@ -9,7 +9,8 @@ import threading
 import time
 from typing import List, Optional, Sequence
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
+from fes_common import diagnostics
 from fes_common import parameters
 from fes_common.nodes import Node
 from fes_common.parameters import ParameterError
@@ -229,21 +230,17 @@ class SensorNode(Node):
             self.diagnostics_pub.publish(self._diagnostics(msg))
 
     def _diagnostics(self, health: SensorHealth) -> DiagnosticArray:
-        status = DiagnosticStatus()
-        status.name = f'{self.get_fully_qualified_name()}: {self.spec.name} board'
-        status.hardware_id = self.port if self._reader else self.raw_topic
         combined = 0
         for signal in health.signals:
             combined |= signal.flags
         if combined & ~FLAG_CORRUPTED:
             # Stale, NaN, out of range, disconnected: the signal cannot be used.
-            status.level = DiagnosticStatus.ERROR
+            level = diagnostics.ERROR
         elif combined:
-            status.level = DiagnosticStatus.WARN
+            level = diagnostics.WARN
         else:
-            status.level = DiagnosticStatus.OK
+            level = diagnostics.OK
         bad = [f'{s.name}={s.flags}' for s in health.signals if s.flags]
-        status.message = 'ok' if not bad else 'flags: ' + ', '.join(bad)
         latency = self.latency.summary()
         values = {
             'frames_received': health.frames_received,
@@ -259,11 +256,10 @@ class SensorNode(Node):
             'callback_errors': self._reader.callback_errors if self._reader else 0,
             'last_error': self._reader.last_error if self._reader else '',
         }
-        status.values = [KeyValue(key=key, value=str(value)) for key, value in values.items()]
-        array = DiagnosticArray()
-        array.header.stamp = health.header.stamp
-        array.status = [status]
-        return array
+        return diagnostics.diagnostic_array(
+            health.header.stamp, f'{self.get_fully_qualified_name()}: {self.spec.name} board',
+            level, 'ok' if not bad else 'flags: ' + ', '.join(bad), values,
+            hardware_id=self.port if self._reader else self.raw_topic)
 
     def destroy_node(self) -> None:
         """Stop the serial thread before the node goes."""

@@ -21,7 +21,8 @@ import time
 from typing import List, Optional
 
 from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
+from fes_common import diagnostics
 from fes_common import parameters as p
 from fes_common.contract import PROTOCOLS, SCIENCEMODE2
 from fes_common.node_main import run_node
@@ -137,14 +138,9 @@ class EmulatorNode(Node):
             values = self.counters()
             faults = self.device.faults
             values.update({f'armed_{name}': getattr(faults, name) for name in HOST_FAULTS})
-        status = DiagnosticStatus(level=DiagnosticStatus.OK, name='stimulator_emulator',
-                                  message=f'{self.protocol} device on {self.link}',
-                                  hardware_id=self.link,
-                                  values=[KeyValue(key=k, value=str(v))
-                                          for k, v in values.items()])
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(array)
+        self._diag_pub.publish(diagnostics.diagnostic_array(
+            self.get_clock().now().to_msg(), 'stimulator_emulator', diagnostics.OK,
+            f'{self.protocol} device on {self.link}', values, hardware_id=self.link))
 
     # --- the device's serial line -------------------------------------------------------------
 

@@ -18,7 +18,8 @@ import os
 import time
 from typing import List, Optional
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
+from fes_common import diagnostics
 from fes_common import parameters as p
 from fes_common.contract import (DEFAULT_CHANNEL_MUSCLES, DEVICE_LIMITS, ESTOP, FAULT,
                                  MUSCLE_GROUPS, NO_MUSCLE, NUM_CHANNELS, PROTOCOLS,
@@ -44,7 +45,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.lifecycle import State, TransitionCallbackReturn
 from std_srvs.srv import Trigger
 
-DIAGNOSTIC_LEVELS = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}
+DIAGNOSTIC_LEVELS = {0: diagnostics.OK, 1: diagnostics.WARN, 2: diagnostics.ERROR}
 ESTOP_CONFIRM_WAIT_S = 0.2    # the emergency_stop service waits this long for the device's answer
 GRAPH_READ_PERIOD_S = 0.1     # the graph's publishers are read at least this often
 # While the device link is down, at most one error line per this many seconds (chosen): a wrong
@@ -146,8 +147,9 @@ class StimulatorNode(LifecycleNode):
                                             read_only=True)
         self.update_period_s = p.declare_float(self, 'update_period_s', 0.01, 0.002, 0.5,
                                                'envelope update and state period, s', True)
-        self.diagnostics_period_s = p.declare_float(self, 'diagnostics_period_s', 1.0, 0.1,
-                                                    10.0, '/diagnostics period, s', True)
+        self.diagnostics_period_s = p.declare_float(
+            self, 'diagnostics_period_s', diagnostics.PERIOD_S, 0.1, 10.0,
+            '/diagnostics period, s', True)
         parameter_checks.check_finite(self)    # before the envelope's own checks, by name
         self.envelope_config = EnvelopeConfig(
             max_pulse_width_us=[w if m != NO_MUSCLE else 0.0
@@ -635,8 +637,7 @@ class StimulatorNode(LifecycleNode):
 
     def _publish_diagnostics(self) -> None:
         level, message = self._diagnostic_level()
-        status = DiagnosticStatus(level=DIAGNOSTIC_LEVELS[level], name='stimulator',
-                                  message=message, hardware_id=f'{self.protocol}:{self.port}')
+        values = {}
         if self.core is not None:
             core, io = self.core, self.core.io
             values = {'lifecycle': self._lifecycle_state(),
@@ -668,10 +669,9 @@ class StimulatorNode(LifecycleNode):
                       'deferred_phase': '' if core.deferred_phase is None
                       else core.deferred_phase}
             values.update(io.counters)
-            status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(array)
+        self._diag_pub.publish(diagnostics.diagnostic_array(
+            self.get_clock().now().to_msg(), 'stimulator', DIAGNOSTIC_LEVELS[level], message,
+            values, hardware_id=f'{self.protocol}:{self.port}'))
 
 
 def main(args: Optional[list] = None) -> None:
