@@ -9,8 +9,9 @@ seconds, sit down. It writes the MCAP to bags/, prints the summary of
 ``fes_bringup.session_report`` and writes its plots.
 
 Its arguments, the patient and the controller files are checked before any node starts. A first
-Ctrl-C (or SIGTERM) sits the patient down and ends the session with its summary; a second stops
-the stimulation at once (emergency stop) and ends it.
+Ctrl-C (or SIGTERM, SIGHUP) sits the patient down, or cancels a stand-up not yet begun, and ends
+the session with its summary; a second stops the stimulation at once (emergency stop) and ends
+it.
 """
 
 import argparse
@@ -95,14 +96,14 @@ class StopRequested(Exception):
 
 class StopSignals:
     """
-    SIGINT and SIGTERM handler of the session: counts them; the operator's loop acts on them.
+    SIGINT, SIGTERM and SIGHUP handler of the session: counts them; the operator's loop acts.
 
-    Either signal asks for the same as a Ctrl-C: the first sits the patient down and ends the
-    session normally, the second stops the stimulation at once. A service manager's SIGTERM
-    must not drop a standing patient.
+    Each asks for the same as a Ctrl-C: the first sits the patient down and ends the session
+    normally, the second stops the stimulation at once. Neither a service manager's SIGTERM nor
+    a closed terminal's SIGHUP may drop a standing patient.
     """
 
-    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+    SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
     def __init__(self) -> None:
         self.presses = 0
@@ -140,6 +141,7 @@ class Operator:
         self.stimulator: Optional[StimulatorState] = None
         self.sim_time_s = 0.0
         self.wall_timeout_s = wall_timeout_s
+        self.pending: Optional[int] = None   # the request whose answer has not come
         self.node.create_subscription(Phase, 'phase', self._on_phase, LATCHED_QOS)
         self.node.create_subscription(StimulatorState, 'stim/state', self._on_stimulator,
                                       LATCHED_QOS)
@@ -186,22 +188,27 @@ class Operator:
                        for info in self.node.get_subscriptions_info_by_topic(topic))
                    for topic in topics)
 
-    def request(self, kind: int, check: Callable[[], None], at_s: float = 0.0) -> None:
+    def request(self, kind: int, check: Callable[[], None],
+                at_s: float = 0.0) -> RequestTransition.Response:
         """
-        Ask the supervisor for a transition; raise if it refuses.
+        Ask the supervisor for a transition; return its answer; raise if it refuses.
 
         With ``at_s``, the transition applies at the first sample stamped at or after that
-        simulated time, and the answer comes once it has been applied.
+        simulated time, and the answer comes once it has been applied; until then ``pending``
+        is the request (also when a stop signal interrupted the wait).
         """
         self.wait('the supervisor/request service', lambda: self.client.service_is_ready(),
                   check)
         apply_at = Time(sec=int(at_s), nanosec=int(round((at_s - int(at_s)) * 1e9)))
         future = self.client.call_async(RequestTransition.Request(request=kind,
                                                                   apply_at=apply_at))
+        self.pending = kind
         self.wait('the supervisor to answer', future.done, check)
+        self.pending = None
         answer = future.result()
         if not answer.accepted:
             raise SessionError(f'the supervisor refused request {kind}: {answer.message}')
+        return answer
 
     def emergency_stop(self) -> str:
         """
@@ -447,10 +454,18 @@ def finish_seated(operator: Operator, nodes: 'Graph') -> None:
 
 
 def sit_down_after_ctrl_c(operator: Operator, nodes: 'Graph', outcome: Outcome) -> None:
-    """After the first Ctrl-C, ask for the sit-down if the patient is up, and finish seated."""
-    if operator.phase in STANDING_PHASES or operator.phase == Phase.FAULT:
-        operator.request(RequestTransition.Request.SIT_DOWN, nodes.check)
-    if operator.phase in STANDING_PHASES or operator.phase in SIT_DOWN_PHASES:
+    """
+    After the first stop signal: sit the patient down if up, and finish seated.
+
+    Seated with the stand-up asked for but not yet begun, SIT_DOWN cancels it (and had it just
+    begun, sits the patient down again), so the graph is never stopped during a stand-up.
+    """
+    phase = operator.phase
+    stand_up_pending = (phase == Phase.SITTING and
+                        operator.pending == RequestTransition.Request.STAND_UP)
+    if phase in STANDING_PHASES or phase == Phase.FAULT or stand_up_pending:
+        phase = operator.request(RequestTransition.Request.SIT_DOWN, nodes.check).phase
+    if phase in STANDING_PHASES or phase in SIT_DOWN_PHASES:
         finish_seated(operator, nodes)
     outcome.completed = operator.phase == Phase.SITTING
 

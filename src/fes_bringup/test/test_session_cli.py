@@ -12,6 +12,8 @@ from typing import List
 
 from fes_bringup import graph, session
 from fes_common import domains
+from fes_msgs.msg import Phase
+from fes_msgs.srv import RequestTransition
 import pytest
 
 
@@ -132,6 +134,55 @@ def test_ctrl_c_asks_for_the_sit_down_first_then_the_stop() -> None:
     ctrl_c(15, None)                     # SIGTERM counts as a press too
     with pytest.raises(session.StopRequested):
         ctrl_c.check()
+
+
+class SeatedOperator:
+    """An operator seated with a stand-up asked for; the supervisor answers SIT_DOWN as told."""
+
+    def __init__(self, pending: object, answer_phase: int) -> None:
+        self.phase = Phase.SITTING
+        self.pending = pending
+        self.answer_phase = answer_phase
+        self.requests: List[int] = []
+        self.waited: List[str] = []
+
+    def request(self, kind: int, check: object, at_s: float = 0.0) -> object:
+        self.requests.append(kind)
+        self.phase = self.answer_phase
+        return RequestTransition.Response(accepted=True, phase=self.answer_phase)
+
+    def wait(self, what: str, condition: object, check: object) -> None:
+        self.waited.append(what)
+        self.phase = Phase.SITTING
+
+    def wait_sim(self, seconds: float, check: object) -> None:
+        self.waited.append(f'{seconds} s')
+
+
+class NoNodes:
+    """A graph whose nodes all run."""
+
+    def check(self) -> None:
+        pass
+
+
+@pytest.mark.parametrize('answer_phase, waits', [(Phase.SITTING, []),
+                                                 (Phase.BUCKLE1, ['sitting', '1.0 s'])])
+def test_a_stop_before_a_scheduled_stand_up_cancels_it(answer_phase: int,
+                                                       waits: List[str]) -> None:
+    # Stopped while the STAND_UP waits for its sample: SIT_DOWN cancels it (SITTING), or, had it
+    # just begun, sits the patient down (BUCKLE1), and the session finishes seated.
+    operator, outcome = SeatedOperator(RequestTransition.Request.STAND_UP, answer_phase), \
+        session.Outcome()
+    session.sit_down_after_ctrl_c(operator, NoNodes(), outcome)
+    assert operator.requests == [RequestTransition.Request.SIT_DOWN]
+    assert operator.waited == waits and outcome.completed
+
+
+def test_a_stop_while_seated_with_nothing_asked_asks_nothing() -> None:
+    operator, outcome = SeatedOperator(None, Phase.SITTING), session.Outcome()
+    session.sit_down_after_ctrl_c(operator, NoNodes(), outcome)
+    assert operator.requests == [] and outcome.completed
 
 
 class GonePipe:

@@ -308,3 +308,20 @@ def test_a_fault_cancels_scheduled_stand_ups_and_resets_but_not_a_sit_down() -> 
                                              'ESTOP')
     assert not supervisor.outcomes[reset][0] and sit_down not in supervisor.outcomes
     assert [item.ticket for item in supervisor.scheduled] == [sit_down]
+
+
+def test_a_sit_down_while_sitting_cancels_the_scheduled_stand_ups_only() -> None:
+    supervisor = make_supervisor()
+    supervisor.sample(0.0, knees(90.0, 90.0))
+    assert supervisor.request(0.1, REQUEST_SIT_DOWN)[0] is False      # nothing to cancel
+    first, _ = supervisor.schedule(0.1, 5.0, REQUEST_STAND_UP)
+    second, _ = supervisor.schedule(0.1, 6.0, REQUEST_STAND_UP)
+    reset, _ = supervisor.schedule(0.1, 5.0, REQUEST_RESET)
+    assert supervisor.request(0.2, REQUEST_SIT_DOWN) == (
+        True, SITTING, 'staying seated: 2 scheduled STAND_UP cancelled')
+    cancelled = (False, SITTING, 'cancelled: SIT_DOWN asked while sitting')
+    assert supervisor.outcomes[first] == cancelled and supervisor.outcomes[second] == cancelled
+    assert [item.ticket for item in supervisor.scheduled] == [reset]
+    supervisor.sample(5.0, knees(90.0, 90.0))
+    supervisor.sample(6.0, knees(90.0, 90.0))
+    assert supervisor.phase == SITTING and supervisor.transitions == []

@@ -28,7 +28,9 @@ Transitions (t is the caller's clock, seconds; the nodes pass a sample's stamp):
   FAULT for SITTING only once no standing pattern is held and the ramp-down is over.
 
 Entering FAULT or ESTOP cancels the scheduled STAND_UP and RESET requests (a fault needs a fresh
-decision); a scheduled SIT_DOWN stays.
+decision); a scheduled SIT_DOWN stays. A SIT_DOWN asked while SITTING cancels the scheduled
+STAND_UP requests (the operator changed their mind before the stand-up began); with none
+scheduled it is refused.
 
 Order within one sample (``sample``): the requests scheduled at or before the sample's time, then
 the knee transitions, then the timed ones (stand-up timeout, SitDown ramp end, calibration). So
@@ -239,12 +241,15 @@ class Supervisor:
         if phase in (FAULT, ESTOP):
             self._cancel_scheduled(f'cancelled: the supervisor entered {NAMES[phase]}')
 
-    def _cancel_scheduled(self, why: str) -> None:
-        """Refuse the scheduled requests that would raise the stimulation or leave a fault."""
-        for item in [item for item in self.scheduled if item.kind != REQUEST_SIT_DOWN]:
+    def _cancel_scheduled(self, why: str,
+                          kinds: Tuple[int, ...] = (REQUEST_STAND_UP, REQUEST_RESET)) -> int:
+        """Refuse the scheduled requests of ``kinds`` (those that raise or unlatch); count them."""
+        cancelled = [item for item in self.scheduled if item.kind in kinds]
+        for item in cancelled:
             self.scheduled.remove(item)
             self.outcomes[item.ticket] = (False, self.phase, why)
             self.counters['requests_refused'] += 1
+        return len(cancelled)
 
     # -- inputs ----------------------------------------------------------------------------
     def request(self, t_s: float, kind: int) -> Tuple[bool, int, str]:
@@ -328,6 +333,12 @@ class Supervisor:
             self._enter(t_s, FAULT, f'sit-down requested with a sensor fault ({self.sensor_fault})'
                         ': open-loop ramp-down')
             return True, self.phase, 'sitting down open-loop: every channel ramps to zero'
+        if self.phase == SITTING:
+            cancelled = self._cancel_scheduled('cancelled: SIT_DOWN asked while sitting',
+                                               (REQUEST_STAND_UP,))
+            if cancelled:
+                return True, self.phase, f'staying seated: {cancelled} scheduled STAND_UP ' \
+                    'cancelled'
         return False, self.phase, f'SIT_DOWN is not allowed in {NAMES[self.phase]}'
 
     def _request_reset(self, t_s: float) -> Tuple[bool, int, str]:
