@@ -12,6 +12,7 @@ import math
 import threading
 from typing import Dict, Iterator, List, Optional
 
+from diagnostic_msgs.msg import DiagnosticArray
 from fes_common.qos import COMMAND_QOS, deep_history, LATCHED_QOS, SENSOR_QOS
 from fes_common.testing import NodeProcess, SpinningExecutor, wait_for
 from fes_control.controllers.phases import BUCKLE1, BUCKLE2, ESTOP, FAULT, SITTING, STANDING
@@ -278,3 +279,37 @@ def test_supervisor_on_sim_time_waits_for_the_clock(rclpy_context: Context,
         assert wait_for(lambda: probe.phase() == STANDING_UP, TIMEOUT_S)
         probe.publishing = False
     probe.destroy_node()
+
+
+class PhaseWithoutLiveliness(Node):
+    """A phase publisher without the supervisor's liveliness contract, and a diagnostics reader."""
+
+    def __init__(self, context: Context) -> None:
+        super().__init__('stray_phase', context=context)
+        self.lock = threading.Lock()
+        self.controller_values: List[Dict[str, str]] = []
+        self.publisher = self.create_publisher(Phase, 'phase', LATCHED_QOS)
+        self.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, 10)
+
+    def on_diagnostics(self, msg: DiagnosticArray) -> None:
+        with self.lock:
+            self.controller_values += [{v.key: v.value for v in status.values}
+                                       for status in msg.status if 'controller' in status.name]
+
+    def counted(self) -> bool:
+        with self.lock:
+            return any(int(values.get('incompatible_phase_publishers', 0)) > 0
+                       for values in self.controller_values)
+
+
+def test_a_phase_publisher_without_the_liveliness_contract_is_reported(
+        rclpy_context: Context, ros_env: Dict[str, str], tmp_path) -> None:
+    # The controller keeps this one event handler of its phase subscription (fes_common.nodes
+    # leaves out rclpy's defaults): the stray is not heard, and it is counted on /diagnostics.
+    stray = PhaseWithoutLiveliness(rclpy_context)
+    log = tmp_path / 'controller.log'
+    with SpinningExecutor(rclpy_context, [stray]), \
+            NodeProcess('fes_control', 'controller', ros_env, [], str(log)):
+        stray.publisher.publish(Phase(phase=STANDING))
+        assert wait_for(stray.counted, TIMEOUT_S), log.read_text()[-3000:]
+    assert 'without the liveliness contract' in log.read_text()
