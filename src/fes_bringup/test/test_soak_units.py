@@ -116,6 +116,40 @@ def test_a_rise_without_a_controller_is_a_violation() -> None:
     assert {v.rule for v in safety.violations} == {'rise'}
 
 
+def test_the_envelope_may_still_reach_the_dead_controller_s_last_command_not_beyond() -> None:
+    # Seen in a short soak on a loaded machine: the last command asked for 278.7 us while 269
+    # was delivered; the rise bound brought the output there 55 and 69 ms later, before the
+    # stimulator's 100 ms command timeout, and held it. The commands of the last 100 ms count,
+    # the older one (300 us) not.
+    safety = checker()
+    safety.command(-0.2, width(300.0))
+    safety.command(-0.05, width(275.0))
+    safety.command(0.0, width(278.7))
+    safety.delivered(0.0, width(269.0), ZERO)
+    safety.controller_stopped(0.0)
+    safety.delivered(0.055, width(272.0), ZERO)
+    safety.delivered(0.069, width(278.0), ZERO)
+    safety.delivered(0.4, width(278.0), ZERO)
+    assert safety.violations == []
+    safety.delivered(0.5, width(281.0), ZERO)
+    assert {v.rule for v in safety.violations} == {'rise'}
+    assert '269 us delivered and 279 us commanded last' in safety.violations[0].detail
+
+
+def test_the_envelope_may_still_fall_to_the_dead_controller_s_last_command() -> None:
+    # The mirror case, on the other leg: 282 delivered, the last command 278.6 us.
+    safety = checker()
+    safety.command(-0.01, width(282.6))
+    safety.command(0.0, width(278.6))
+    safety.delivered(0.0, width(282.0), ZERO)
+    safety.controller_stopped(0.0)
+    safety.delivered(0.069, width(278.0), ZERO)
+    safety.delivered(0.4, width(278.0), ZERO)
+    assert safety.violations == []
+    safety.delivered(0.45, width(250.0), ZERO)     # within the hold: a cut
+    assert {v.rule for v in safety.violations} == {'cut'}
+
+
 def test_memory_that_levels_off_is_bounded_and_a_steady_climb_is_not() -> None:
     mib = 2 ** 20
     step = MemoryTrace('step')

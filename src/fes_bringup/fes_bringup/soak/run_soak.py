@@ -347,7 +347,8 @@ class Soak:
     def _on_command(self, msg: StimulationCommand) -> None:
         if self.controller_dead_since is None:
             self.safety.command(
-                self._soak_time(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9))
+                self._soak_time(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9),
+                list(msg.pulse_width_us))
         # The first command once the new process runs (the dead one's are all older).
         if self.controller_dead_since is not None and \
                 not any(action == 'restart controller' for _, action in self.pending):

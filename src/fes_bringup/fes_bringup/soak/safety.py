@@ -12,8 +12,12 @@ violation whenever (the README and fes_stimulator README safety tables):
   with no Stop yet, or no zero delivery is reported at all within ``REPORT_LAG_S``;
 - ``cut``: while the controller is dead, a channel falls below the envelope's ramp-down line
   (hold ``hold_s`` after ``command_timeout_s`` of silence, then linear to zero over
-  ``ramp_down_s``), i.e. the output was cut instead of ramped;
-- ``rise``: while the controller is dead, a channel rises above its last delivered value;
+  ``ramp_down_s``, from the lower of the last delivered value and the dead controller's
+  commands of its last ``command_timeout_s``), i.e. the output was cut instead of ramped;
+- ``rise``: while the controller is dead, a channel rises above both its last delivered value
+  and the dead controller's commands of its last ``command_timeout_s`` (until the stimulator's
+  command timeout the envelope still brings the output toward them, at its rise bound, and
+  never beyond);
 - ``claim``: ``stim/state`` says the device confirmed zero output (``output_confirmed``, every
   pulse width zero) while the device's last delivery stamped before it was not zero. Judged
   ``CLAIM_LAG_S`` later, so that the deliveries stamped before it have arrived.
@@ -81,6 +85,10 @@ class SafetyChecker:
     _dead_t: Optional[float] = None
     _dead_width: List[float] = field(default_factory=lambda: [0.0] * 8)
     _last_command_t: Optional[float] = None
+    # The live controller's commands of the last command_timeout_s: (stamp, pulse widths).
+    _recent_commands: List[Tuple[float, List[float]]] = field(default_factory=list)
+    _dead_command_high: List[float] = field(default_factory=lambda: [0.0] * 8)
+    _dead_command_low: List[float] = field(default_factory=lambda: [0.0] * 8)
     claims_checked: int = 0
     # (t, arrival number, widest channel): deliveries of one packet batch share a stamp, and
     # arrive in the order the device executed them.
@@ -129,15 +137,17 @@ class SafetyChecker:
             return
         ramp_start = self._dead_t + self.timing.command_timeout_s + self.timing.hold_s
         share = 1.0 - max(0.0, t_s - ramp_start + RAMP_SLACK_S) / self.timing.ramp_down_s
-        for channel, (width, before) in enumerate(zip(widths, self._dead_width)):
-            floor = before * max(0.0, share)
+        for channel, (width, before, low, high) in enumerate(zip(
+                widths, self._dead_width, self._dead_command_low, self._dead_command_high)):
+            floor = min(before, low) * max(0.0, share)
             if width < floor - VALUE_SLACK and self._estop_t is None:
                 self._violate(t_s, 'cut', f'channel {channel + 1}: {width:.0f} us below the '
                               f'ramp-down line {floor:.0f} us, {t_s - self._dead_t:.2f} s after '
                               'the controller stopped')
-            if width > before + VALUE_SLACK:
+            if width > max(before, high) + VALUE_SLACK:
                 self._violate(t_s, 'rise', f'channel {channel + 1}: {width:.0f} us above '
-                              f'{before:.0f} us with no controller')
+                              f'{before:.0f} us delivered and {high:.0f} us commanded last, '
+                              'with no controller')
 
     def stimulator_state(self, t_s: float, pulse_width_us: Sequence[float],
                          output_confirmed: bool) -> None:
@@ -188,9 +198,14 @@ class SafetyChecker:
         self.check_deadlines(t_s)
         self._estop_t = None
 
-    def command(self, t_s: float) -> None:
-        """Record a command of the live controller, stamped ``t_s``."""
+    def command(self, t_s: float, pulse_width_us: Optional[Sequence[float]] = None) -> None:
+        """Record a command of the live controller, stamped ``t_s``, with its pulse widths."""
         self._last_command_t = t_s
+        if pulse_width_us is not None:
+            self._recent_commands.append((t_s, list(pulse_width_us)))
+        while self._recent_commands and \
+                self._recent_commands[0][0] < t_s - self.timing.command_timeout_s:
+            self._recent_commands.pop(0)
 
     def controller_stopped(self, t_s: float) -> None:
         """
@@ -203,8 +218,15 @@ class SafetyChecker:
         self._dead_t = t_s
         # Until a delivery stamped later arrives, the last one seen is the reference.
         self._dead_width = list(self.last_width)
+        recent = [widths for stamp, widths in self._recent_commands
+                  if stamp >= t_s - self.timing.command_timeout_s]
+        # No command known: the last delivery alone is the reference.
+        columns = list(zip(*recent)) if recent else [(w,) for w in self.last_width]
+        self._dead_command_high = [max(column) for column in columns]
+        self._dead_command_low = [min(column) for column in columns]
 
     def controller_back(self, t_s: float) -> None:
         """Record the restarted controller's first command, seen at ``t_s``."""
         self._dead_t = None
         self._last_command_t = None
+        self._recent_commands = []
