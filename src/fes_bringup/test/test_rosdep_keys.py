@@ -17,7 +17,7 @@ ROS_PACKAGES = {
     'rosidl_default_generators', 'rosidl_default_runtime', 'sensor_msgs', 'std_msgs',
     'std_srvs'}
 PYTHON_KEYS = {
-    'mcap-ros2-support', 'python3-matplotlib', 'python3-numba', 'python3-numpy',
+    'mcap-ros2-support', 'python3-matplotlib', 'python3-mypy', 'python3-numba', 'python3-numpy',
     'python3-pytest', 'python3-rosbags-pip', 'python3-scipy', 'python3-serial',
     'python3-websockets', 'python3-yaml'}
 

@@ -235,8 +235,10 @@ def de_leva_principal_inertia(segment: str, body_mass_kg: float, length_m: float
     row = _de_leva_row(segment, sex)
     mass = de_leva_mass(segment, body_mass_kg, sex)
     _check_positive('length_m', length_m)
-    return tuple(mass * (r * length_m) ** 2
-                 for r in (row.sagittal, row.transverse, row.longitudinal))
+    sagittal, transverse, longitudinal = (mass * (r * length_m) ** 2
+                                          for r in (row.sagittal, row.transverse,
+                                                    row.longitudinal))
+    return sagittal, transverse, longitudinal
 
 
 def de_leva_segment(segment: str, body_mass_kg: float, length_m: float,

@@ -58,9 +58,9 @@ class Chain:
         self.angles[0, self.ip] = 1.0
         for leg, side in enumerate(SIDES):
             row = self.angles[0].copy()
-            for link, joint in enumerate(JOINTS):
+            for level, joint in enumerate(JOINTS):
                 row[index[f'{joint}_{side}']] = AXIS_SIGN[joint]
-                self.angles[1 + len(LINKS) * leg + link] = row.copy()
+                self.angles[1 + len(LINKS) * leg + level] = row.copy()
         n = len(points)
         self.count = n
         extra = np.zeros((0, nv)) if extra_rows is None else np.asarray(extra_rows, float)

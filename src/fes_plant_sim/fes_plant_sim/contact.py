@@ -22,7 +22,7 @@ is reached, so sticking and sliding follow without the stiff regularised frictio
 """
 
 from dataclasses import dataclass, field
-from typing import Optional, Sequence, Tuple
+from typing import Optional, Sequence, Tuple, Union
 
 from fes_plant_sim import stage
 import numpy as np
@@ -57,8 +57,9 @@ class Soles:
     ``extra_rows`` rows that are always active (the pelvic obliquity constraint).
     """
 
-    def __init__(self, friction: float, x_rows: Sequence[int], z_rows: Sequence[int],
-                 extra_rows: Sequence[int], row_count: int) -> None:
+    def __init__(self, friction: float, x_rows: Union[Sequence[int], np.ndarray],
+                 z_rows: Union[Sequence[int], np.ndarray], extra_rows: Sequence[int],
+                 row_count: int) -> None:
         self.friction = friction
         self.x_rows = np.array(x_rows, int)
         self.z_rows = np.array(z_rows, int)

@@ -23,7 +23,7 @@ muscle acts on its own side's joints only. A muscle shortens while its main join
 the muscle moves it (the quadriceps while the knee extends), and lengthens the other way.
 """
 
-from typing import Dict, Mapping, Optional, Sequence
+from typing import Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 from fes_common.contract import JOINT_NAMES, MUSCLE_GROUPS, MUSCLES
 from fes_plant_sim.patient import Muscle
@@ -44,9 +44,12 @@ ECCENTRIC_ASYMPTOTE = 1.8    # Thelen 2003, maximal lengthening force over isome
 ECCENTRIC_SLOPE = 7.56       # shape factor of the lengthening branch (Thelen 2003's value)
 CURVE = (HILL_CURVATURE, ECCENTRIC_ASYMPTOTE, ECCENTRIC_SLOPE)   # as the compiled code takes them
 
+# The curves take one value or an array of them (numpy broadcasting).
+Values = Union[float, np.ndarray]
 
-def recruitment(pulse_width_us: np.ndarray, current_ma: np.ndarray, threshold_us: np.ndarray,
-                saturation_us: np.ndarray, reference_current_ma: float) -> np.ndarray:
+
+def recruitment(pulse_width_us: Values, current_ma: Values, threshold_us: Values,
+                saturation_us: Values, reference_current_ma: float) -> np.ndarray:
     """Return the recruited fraction in [0, 1] (zero at and below threshold, one at saturation)."""
     effective = np.asarray(pulse_width_us, float) * np.asarray(current_ma, float) / \
         reference_current_ma
@@ -54,8 +57,8 @@ def recruitment(pulse_width_us: np.ndarray, current_ma: np.ndarray, threshold_us
     return x * x * (3.0 - 2.0 * x)
 
 
-def frequency_factor(frequency_hz: np.ndarray, pulses_per_period: np.ndarray,
-                     half_hz: np.ndarray, reference_hz: np.ndarray) -> np.ndarray:
+def frequency_factor(frequency_hz: Values, pulses_per_period: Values,
+                     half_hz: Values, reference_hz: Values) -> np.ndarray:
     """Return the force-frequency factor, 1 at the reference frequency, 0 without pulses."""
     per_period = np.asarray(pulses_per_period, float)
     effective = np.asarray(frequency_hz, float) * np.where(
@@ -65,13 +68,12 @@ def frequency_factor(frequency_hz: np.ndarray, pulses_per_period: np.ndarray,
     return fused / (reference_hz ** 2 / (reference_hz ** 2 + half_hz ** 2))
 
 
-def torque_angle(angle_rad: np.ndarray, optimal_rad: np.ndarray,
-                 width_rad: np.ndarray) -> np.ndarray:
+def torque_angle(angle_rad: Values, optimal_rad: Values, width_rad: Values) -> np.ndarray:
     """Return the torque-angle factor, 1 at the optimal angle."""
     return np.exp(-((angle_rad - optimal_rad) / width_rad) ** 2)
 
 
-def torque_velocity(shortening_rad_s: np.ndarray, max_velocity_rad_s: np.ndarray) -> np.ndarray:
+def torque_velocity(shortening_rad_s: Values, max_velocity_rad_s: Values) -> np.ndarray:
     """Return the torque-velocity factor: 1 isometric, 0 at max shortening, to 1.8 lengthening."""
     x = np.asarray(shortening_rad_s, float) / max_velocity_rad_s
     k = HILL_CURVATURE
@@ -89,7 +91,7 @@ class MuscleSet:
     """The six muscle groups of one patient, with their activation and fatigue states."""
 
     def __init__(self, muscles: Mapping[str, Muscle], reference_current_ma: float,
-                 strength_scale: Sequence[float] = None,
+                 strength_scale: Optional[Sequence[float]] = None,
                  joint_index: Optional[Mapping[str, int]] = None, dof: Optional[int] = None
                  ) -> None:
         """
@@ -103,6 +105,8 @@ class MuscleSet:
         if joint_index is None:
             joint_index = {name: i for i, name in enumerate(JOINT_NAMES)}
             dof = len(JOINT_NAMES)
+        if dof is None:
+            raise ValueError('MuscleSet: a joint_index needs the number of coordinates (dof)')
         self.names = MUSCLES
         self.reference_current_ma = reference_current_ma
         self.threshold = column('threshold_pw_us')
@@ -138,16 +142,17 @@ class MuscleSet:
         # Shortening velocity = (sign of the main action) * joint velocity: a muscle shortens
         # while its joint moves the way the muscle moves it (quadriceps: knee extending).
         self.main_sign = self.action[self.angle_index, np.arange(len(MUSCLES))]
-        self._strength = None   # activation * fitness * max torque, cached until they change
+        # activation * fitness * max torque, cached until they change
+        self._strength: Optional[np.ndarray] = None
         self.activation = np.zeros(len(MUSCLES))
         self.fitness = np.ones(len(MUSCLES))
         self.drive = np.zeros(len(MUSCLES))
         self._gain_dt = -1.0
-        self._stim_pack = None
+        self._stim_pack: Optional[List[Tuple[float, float, float, float]]] = None
         self._x_scale = self.main_sign / self.max_velocity
         self._inv_width = 1.0 / self.width
         self.angle_index = self.angle_index.astype(np.int64)
-        self._table = None
+        self._table: Optional[np.ndarray] = None
         # Imported here: the controllers use this module's curves without the compiled code.
         from fes_plant_sim import stage
         self._stage = stage
@@ -178,8 +183,9 @@ class MuscleSet:
         self.fitness = np.ones(len(MUSCLES))
         self.drive = np.zeros(len(MUSCLES))
 
-    def set_stimulation(self, pulse_width_us: np.ndarray, current_ma: np.ndarray,
-                        frequency_hz: np.ndarray, pulses_per_period: np.ndarray) -> None:
+    def set_stimulation(self, pulse_width_us: Sequence[float], current_ma: Sequence[float],
+                        frequency_hz: Sequence[float], pulses_per_period: Sequence[float]
+                        ) -> None:
         """Set the delivered pulses per muscle (sequences in MUSCLES order)."""
         # The formulas of recruitment() and frequency_factor(), per muscle in plain floats
         # (once per control period; tested equal to the vectorised functions).
@@ -226,9 +232,10 @@ class MuscleSet:
 
     def strength(self) -> np.ndarray:
         """Return activation * fitness * maximal torque per muscle (N m)."""
-        if self._strength is None:
-            self._strength = self.activation * self.fitness * self.max_torque
-        return self._strength
+        strength = self._strength
+        if strength is None:
+            strength = self._strength = self.activation * self.fitness * self.max_torque
+        return strength
 
     def muscle_torques(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Return each muscle's torque about its main joint (N m, >= 0)."""
@@ -244,10 +251,11 @@ class MuscleSet:
         Rows: shortening velocity per joint velocity (action sign / maximal velocity), optimal
         angle, 1 / angle width, strength (activation * fitness * maximal torque).
         """
-        if self._table is None or self._strength is None:
-            self._table = np.array([self._x_scale, self.optimal, self._inv_width,
-                                    self.strength()])
-        return self._table
+        table = self._table
+        if table is None or self._strength is None:
+            table = self._table = np.array([self._x_scale, self.optimal, self._inv_width,
+                                            self.strength()])
+        return table
 
     def joint_torques(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Return the generalised torques of all muscles, summed (the compiled formula)."""

@@ -232,7 +232,7 @@ def _per_side(cls: type, where: str, data: Any) -> Dict[str, Any]:
     return result
 
 
-def profile_from_dict(data: Mapping[str, Any]) -> Profile:
+def profile_from_dict(data: object) -> Profile:
     """Validate a parsed profile mapping and build the Profile (ProfileError names the key)."""
     data = _section('profile', data)
     for key in ('name', 'source', 'sex'):

@@ -31,7 +31,7 @@ Forces and why they are where they are:
 
 from dataclasses import dataclass, field
 import math
-from typing import Dict, Optional, Sequence, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple
 
 from fes_common.contract import (DEFAULT_CHANNEL_MUSCLES, JOINT_NAMES, JOINTS, MUSCLES,
                                  NO_MUSCLE, NUM_CHANNELS, SIDES)
@@ -264,8 +264,9 @@ class Plant:
         if q is None:
             if posture not in ('seated', 'standing'):
                 raise ValueError(f"posture must be 'seated' or 'standing', got {posture!r}")
-            q = self.seated_posture() if posture == 'seated' else self.standing_posture()
-        self.q = np.array(q, float)
+            self.q = self.seated_posture() if posture == 'seated' else self.standing_posture()
+        else:
+            self.q = np.array(q, float)
         self.v = np.zeros(self.nv) if v is None else np.array(v, float)
         self.t = 0.0
         self.muscles.rest()
@@ -287,8 +288,8 @@ class Plant:
         self._set_forces(self._zero_forces())
         self.min_sole_force_n = 0.0     # the most negative normal force any stage saw
         self.delivered = (np.zeros(NUM_CHANNELS), np.zeros(NUM_CHANNELS))
-        self._last_stimulation = None
-        self._cache = None
+        self._last_stimulation: Optional[Tuple[List[float], ...]] = None
+        self._cache: Optional[Forces] = None
 
     def _zero_forces(self) -> Forces:
         count = 2 * len(SEAT_POINTS)
@@ -710,12 +711,13 @@ class Plant:
     # --------------------------------------------------------------------------- outputs
     def current_forces(self) -> Forces:
         """Return the external forces at the present state (evaluated once per state)."""
-        if self._cache is None:
+        forces = self._cache
+        if forces is None:
             self._x[0], self._x[1] = self.q, self.v
             self._start_step(0.0)
             self._record_forces()
-            self._cache = self.forces
-        return self._cache
+            forces = self._cache = self.forces
+        return forces
 
     @property
     def seat_force(self) -> Tuple[float, float]:

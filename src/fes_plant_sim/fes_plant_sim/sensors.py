@@ -62,7 +62,7 @@ def true_values(board: str, plant: Plant) -> np.ndarray:
     if board == _INSOLE:
         return plant.insole_forces()
     if board == _HANDLE:
-        return plant.handle_forces()
+        return np.asarray(plant.handle_forces(), float)
     if board == _GYRO:
         rates = plant.segment_rates()
         values = []

@@ -3,6 +3,7 @@
 from typing import Optional, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
 class Calibration:
@@ -53,7 +54,7 @@ class Calibration:
         """Return the calibrated values of one frame's counts (NaN counts give NaN)."""
         return self.uncorrected(counts) - self._zero
 
-    def set_zero(self, uncorrected_values: Sequence[float],
+    def set_zero(self, uncorrected_values: ArrayLike,
                  max_correction: Optional[float] = None) -> np.ndarray:
         """
         Make ``uncorrected_values`` the new zero of every channel; return the new reference.

@@ -10,6 +10,7 @@ import math
 from typing import List, Optional, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 FLAG_STALE = 1
 FLAG_NAN = 2
@@ -102,8 +103,8 @@ class HealthMonitor:
         self.out_of_range_samples = 0
         self.disconnects = 0
 
-    def record_frame(self, values: Sequence[float], now_s: float,
-                     impossible: Optional[Sequence[bool]] = None) -> None:
+    def record_frame(self, values: ArrayLike, now_s: float,
+                     impossible: Optional[ArrayLike] = None) -> None:
         """Record one valid frame's SI values; ``impossible`` marks counts the ADC cannot give."""
         values_a = np.asarray(values, dtype=float)
         if values_a.shape != self._low.shape:

@@ -12,7 +12,7 @@ refused), and through ``stimulation_error`` (electrode, emergency switch, module
 """
 
 from dataclasses import dataclass
-from typing import List, Optional, Sequence, Tuple
+from typing import cast, List, Optional, Sequence, Tuple
 
 from fes_common.contract import DEVICE_WATCHDOG_S, NUM_CHANNELS, SCIENCEMODE1, SCIENCEMODE2
 from fes_stimulator import sciencemode1 as sm1
@@ -20,7 +20,8 @@ from fes_stimulator import sciencemode2 as sm2
 
 COMMAND_KINDS = ('any', 'stop', 'update', 'zero_update', 'watchdog', 'init')
 SM2_INIT_PERIOD_S = 0.5       # device Init every 500 ms until InitAck
-SM2_WATCHDOG_S = DEVICE_WATCHDOG_S[SCIENCEMODE2]  # no valid packet: stop, reset, Init again
+# No valid packet for this long: stop, reset, Init again (the RehaStim 2 has a watchdog).
+SM2_WATCHDOG_S = cast(float, DEVICE_WATCHDOG_S[SCIENCEMODE2])
 
 
 @dataclass

@@ -184,12 +184,15 @@ class SafetyEnvelope:
             self._rise_t = now
             return [0.0] * NUM_CHANNELS, [0.0] * NUM_CHANNELS
         cfg = self.config
-        if self.state == EnvelopeState.TRACKING and self._last_command_t is not None \
-                and now - self._last_command_t > cfg.command_timeout_s:
+        last = self._last_command_t
+        if self.state == EnvelopeState.TRACKING and last is not None \
+                and now - last > cfg.command_timeout_s:
             self.state = EnvelopeState.HOLDING
             self.reason = 'command timeout: holding'
         if self.state == EnvelopeState.HOLDING:
-            hold_end = self._last_command_t + cfg.command_timeout_s + cfg.hold_s
+            # Held only after a command timed out, so a command time exists (without one,
+            # the ramp down would start at once).
+            hold_end = now if last is None else last + cfg.command_timeout_s + cfg.hold_s
             if now >= hold_end:
                 self.state = EnvelopeState.RAMPING_DOWN
                 self.reason = 'command timeout: ramping down'

@@ -31,7 +31,7 @@ import signal
 import socket
 import sys
 import time
-from typing import Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, List, Optional, Sequence, Tuple, Union
 
 from fes_common.contract import DEVICE_LIMITS, NUM_CHANNELS
 from fes_stimulator.envelope import quantise
@@ -145,7 +145,7 @@ def _malformed(message: Dict) -> str:
             return f'unknown field {key!r}'
         if type(value) is not kind:
             return f'{key!r} is not {kind.__name__}'
-    missing = [key for key in REQUIRED_FIELDS.get(op, ()) if key not in message]
+    missing = [key for key in REQUIRED_FIELDS.get(str(op), ()) if key not in message]
     return f'no {missing[0]!r}' if missing else ''
 
 
@@ -317,9 +317,10 @@ class Guardian:
         self.orphaned = reason
         self._orphan_s = now_s
         desired = self.link.desired
-        running = desired is not None and desired.running
-        self._orphan_from = list(desired.width) if running else [0] * NUM_CHANNELS
-        self._orphan_current = list(desired.current) if running else [0] * NUM_CHANNELS
+        if desired is not None and desired.running:
+            self._orphan_from, self._orphan_current = list(desired.width), list(desired.current)
+        else:
+            self._orphan_from, self._orphan_current = [0] * NUM_CHANNELS, [0] * NUM_CHANNELS
         self._orphan_ramp(now_s)
         self._log(f'{reason}: ramping down over {self.config.orphan_ramp_s} s, then Stop')
 
@@ -436,7 +437,7 @@ def serve(sock: socket.socket, guardian: Guardian, clock: Callable[[], float] = 
     while not guardian.finished:
         if turn_start is not None:   # the last turn's own work: ticks, writes, logs, reports
             guardian.longest_work_s = max(guardian.longest_work_s, clock() - turn_start)
-        readable = [] if guardian.node_gone else [sock]
+        readable: List[Union[socket.socket, int]] = [] if guardian.node_gone else [sock]
         serial = guardian.link.fileno()
         if serial is not None:
             readable.append(serial)

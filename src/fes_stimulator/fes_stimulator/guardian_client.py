@@ -18,7 +18,7 @@ import subprocess
 import sys
 import threading
 import time
-from typing import Callable, Dict, Optional
+from typing import Callable, cast, Dict, Optional
 
 from fes_common.backoff import Backoff
 from fes_stimulator.guardian import (EXIT_STOP_UNCONFIRMED, GuardianConfig, IoStatus,
@@ -41,7 +41,7 @@ def _child_environment() -> Dict[str, str]:
     """Return os.environ with this package (and fes_common) importable by a plain python."""
     import fes_common
     import fes_stimulator
-    paths = [str(pathlib.Path(module.__file__).resolve().parents[1])
+    paths = [str(pathlib.Path(cast(str, module.__file__)).resolve().parents[1])
              for module in (fes_stimulator, fes_common)]
     env = dict(os.environ)
     env['PYTHONPATH'] = os.pathsep.join(paths + [p for p in [env.get('PYTHONPATH')] if p])

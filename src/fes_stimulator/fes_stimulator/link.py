@@ -145,15 +145,16 @@ class StimulatorLink:
         # Recomputed only when something it depends on changed (it is asked many times a poll).
         key = (self._seq, self._confirmed_seq, self._confirmed_output, self._missing_seq,
                self._known, len(self.protocol.waiting), id(self.protocol))
-        if self._view_key != key:
+        view = self._view
+        if view is None or self._view_key != key:
             waiting = [s for s in self.protocol.waiting
                        if s.output is not None and s.seq > self._confirmed_seq]
             unresolved = max([s.seq for s in waiting] + [self._missing_seq])
-            self._view = DeviceView(self._known, self._confirmed_output,
-                                    self._known and unresolved <= self._confirmed_seq,
-                                    len(waiting))
+            view = self._view = DeviceView(self._known, self._confirmed_output,
+                                           self._known and unresolved <= self._confirmed_seq,
+                                           len(waiting))
             self._view_key = key
-        return self._view
+        return view
 
     def _device_does(self, output: Output) -> bool:
         view = self.device
@@ -285,12 +286,15 @@ class StimulatorLink:
 
     def _send_desired(self, now_s: float) -> bool:
         """Write ``desired`` now if the protocol allows it, else hold it back until it does."""
-        kind = 'update' if self.desired.running else 'stop'
+        desired = self.desired
+        if desired is None:
+            return False      # nothing asked of the device yet
+        kind = 'update' if desired.running else 'stop'
         if not self.protocol.can_write(kind):
             self._held_back = True
             return False
         self._held_back = False
-        return self._send(kind, self.desired, now_s)
+        return self._send(kind, desired, now_s)
 
     def _stop_now(self, now_s: float) -> bool:
         self.desired = STOPPED
@@ -313,7 +317,7 @@ class StimulatorLink:
         self._send_desired(now_s)
         return self._transport is not None
 
-    def update(self, width: Sequence[int], current: Sequence[int], now_s: float,
+    def update(self, width: Sequence[float], current: Sequence[float], now_s: float,
                answer: bool = True) -> bool:
         """
         Make the running channel list deliver these values; False if not stimulating.
@@ -354,7 +358,10 @@ class StimulatorLink:
         kind = self.protocol.idle_kind()
         if kind == 'stop' or not self._device_does(STOPPED):
             return self._stop_now(now_s)
-        return self._write(self.protocol.keepalive(), now_s)
+        keepalive = self.protocol.keepalive()
+        if keepalive is None:
+            return self._stop_now(now_s)
+        return self._write(keepalive, now_s)
 
     def close(self) -> None:
         """Stop (best effort) and close the port."""
@@ -425,11 +432,15 @@ class StimulatorLink:
         taken for the next packet's, that packet lost). While stopped: a Watchdog (ScienceMode2
         only), but none while a Stop is unconfirmed.
         """
-        if self.state == LinkState.STIMULATING and not self.faulted and self.desired.running:
+        desired = self.desired
+        if (self.state == LinkState.STIMULATING and not self.faulted and desired is not None
+                and desired.running):
             if self.protocol.can_write('update'):
-                self._send('update', self.desired, now_s)
+                self._send('update', desired, now_s)
         elif self.protocol.has_keepalive and self._device_does(STOPPED):
-            self._write(self.protocol.keepalive(), now_s)
+            keepalive = self.protocol.keepalive()
+            if keepalive is not None:
+                self._write(keepalive, now_s)
 
     def _handle(self, event: object, now_s: float) -> None:
         if isinstance(event, Answer):

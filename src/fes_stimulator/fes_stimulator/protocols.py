@@ -119,9 +119,15 @@ class _Protocol:
         self.channels = sorted(active_channels)
         self.waiting: List[Sent] = []   # in writing order
 
-    def pulses(self, output: Output) -> List[Tuple[int, int, int]]:
+    def pulses(self, output: Optional[Output]) -> List[Tuple[int, int, int]]:
         """Return (mode, width, current) of the active channels, in channel order."""
+        if output is None:
+            raise ValueError(f'{self.name}: an update needs the output it sets')
         return [(0, output.width[c], output.current[c]) for c in self.channels]
+
+    def init_ack(self) -> bytes:
+        """Return the answer to the device's Init (only a device that sends Init has one)."""
+        raise ValueError(f'{self.name} has no InitAck')
 
     def register(self, sent: Sent) -> None:
         """Remember a packet just written, until its answer."""

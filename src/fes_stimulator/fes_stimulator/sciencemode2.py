@@ -309,7 +309,7 @@ class PacketParser:
     def feed(self, data: bytes) -> List[Packet]:
         """Consume bytes and return every packet (good or with a CRC/LEN error) completed."""
         self._buffer += data
-        packets = []
+        packets: List[Packet] = []
         while True:
             start = self._buffer.find(START)
             if start < 0:

@@ -383,7 +383,8 @@ class StimulatorCore:
             # supervisor and the crashed one's endpoints are both in the graph.
             contested = self.authority is not None and self.authority.commands.contested()
             checked = phase
-            if self.deferred_phase is not None and phase == self.deferred_phase:
+            if (self.deferred_phase is not None and phase == self.deferred_phase
+                    and self.filter.phase is not None):
                 checked = self.filter.phase      # the controller already follows it
             reason = self.filter.check(t_s, stamp_s, source, checked, sequence, clock_s,
                                        only_continuation=contested)

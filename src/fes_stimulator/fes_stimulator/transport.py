@@ -28,6 +28,16 @@ class Transport(Protocol):
         """Release the port."""
 
 
+class EmulatedDevice(Protocol):
+    """An in-process device (fes_stimulator.device_emulator): packets in, replies out."""
+
+    def receive(self, data: bytes, now_s: float) -> bytes:
+        """Execute the host's bytes at ``now_s``; return the immediate replies."""
+
+    def poll(self, now_s: float) -> bytes:
+        """Return what the device sends on its own by ``now_s``."""
+
+
 class SerialTransport:
     """
     A pyserial port with the serial settings of the protocol (docs/protocols.md).
@@ -120,7 +130,7 @@ class LoopbackTransport:
     independently.
     """
 
-    def __init__(self, device: object, record: bool = True) -> None:
+    def __init__(self, device: EmulatedDevice, record: bool = True) -> None:
         self.device = device
         self.t_s = 0.0
         self.wire = bytearray()

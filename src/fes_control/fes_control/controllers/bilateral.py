@@ -38,7 +38,7 @@ class BilateralController:
                  channel_map: Optional[ChannelMap] = None) -> None:
         self.name = name
         self._phase = phase
-        self.laws = dict(laws)
+        self.laws: Mapping[str, LegLaw] = dict(laws)
         self.channel_map = channel_map or ChannelMap()
         self.levels: Levels = zero_levels()
         self._t0: Optional[float] = None

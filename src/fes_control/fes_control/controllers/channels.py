@@ -5,7 +5,7 @@ Controllers compute one pulse width per (muscle, leg); the map turns those into 
 arrays of fes_msgs/StimulationCommand, with the configured current on every channel that pulses.
 """
 
-from typing import Dict, Mapping, Sequence, Tuple
+from typing import Dict, Mapping, Optional, Sequence, Tuple
 
 from fes_common.contract import ANY_DEVICE_MAX_CURRENT_MA, DEFAULT_CHANNEL_MUSCLES
 from fes_common.contract import MUSCLE_GROUPS as MUSCLES, NO_MUSCLE, NUM_CHANNELS
@@ -31,7 +31,7 @@ class ChannelMap:
     """Map per-(muscle, leg) pulse widths to the eight channels, with the per-leg currents."""
 
     def __init__(self, channel_muscles: Sequence[str] = DEFAULT_CHANNEL_MUSCLES,
-                 currents: Mapping[str, object] = None) -> None:
+                 currents: Optional[Mapping[str, object]] = None) -> None:
         if len(channel_muscles) != NUM_CHANNELS:
             raise ControllerConfigError(
                 'channel_muscles', f'expected {NUM_CHANNELS} entries, got {len(channel_muscles)}')

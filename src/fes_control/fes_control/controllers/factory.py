@@ -7,7 +7,7 @@ parameters in the controller node, so both validate through the same tables.
 
 from dataclasses import dataclass
 import pathlib
-from typing import Dict, Iterable, List, Mapping, Sequence, Union
+from typing import Any, Dict, Iterable, List, Mapping, Sequence, Union
 
 from fes_common.config import config_path
 from fes_common.parameter_files import node_parameters
@@ -20,7 +20,7 @@ from fes_control.controllers.open_loop import STAND_UP_SPECS, StandUpRamp
 from fes_control.controllers.params import check_value, ControllerConfigError, LEGS, ParamSpec
 from fes_control.controllers.params import validate_group
 from fes_control.controllers.phases import BUCKLE1, FAULT, SITTING, STANDING, STANDING_UP
-from fes_control.controllers.sit_down import OpenLoopSitDown, SIT_DOWN_SPECS
+from fes_control.controllers.sit_down import OpenLoopSitDown, SIT_DOWN_SPECS, SitDownLaw
 from fes_control.controllers.standing import KEC_SPECS, KneeExtensionController, KneePid
 from fes_control.controllers.standing import PID_SPECS
 
@@ -64,7 +64,7 @@ def choice(values: Mapping[str, object], name: str, default: str,
     return str(value)
 
 
-def load_config(values: Mapping[str, object]) -> ControllerConfig:
+def load_config(values: Mapping[str, Any]) -> ControllerConfig:
     """Validate a flat dotted mapping; missing parameters take the defaults of the tables."""
     groups = {name: validate_group(name, specs, values) for name, specs in GROUPS.items()}
     scalars = {spec.name: check_value(spec.name, values.get(spec.name, spec.default), spec)
@@ -93,6 +93,8 @@ def read_parameter_files(paths: Iterable[Union[str, pathlib.Path]],
 
 class SitDownController(BilateralController):
     """A sitting-down strategy; its phase is the stage of the leg furthest behind."""
+
+    laws: Mapping[str, SitDownLaw]
 
     @property
     def phase(self) -> int:

@@ -27,7 +27,7 @@ Paper 003's section V simulation with this law: ``./fes bench quiet_standing``
 from dataclasses import dataclass
 import math
 import pathlib
-from typing import Dict, Mapping, Optional, Sequence, Tuple
+from typing import Any, Dict, Mapping, Optional, Sequence, Tuple
 
 from fes_common.contract import ANY_DEVICE_MAX_CURRENT_MA, ANY_DEVICE_MAX_PULSE_WIDTH_US
 from fes_common.contract import DEFAULT_CHANNEL_MUSCLES, NO_MUSCLE, NUM_CHANNELS, SIDES
@@ -305,7 +305,7 @@ def controller_from_config(config: Mapping[str, object]) -> PdGravityController:
     """
     from fes_plant_sim import patient
 
-    def get(name: str, default: object) -> object:
+    def get(name: str, default: object) -> Any:
         return config.get(name, default)
 
     try:
@@ -333,7 +333,7 @@ def controller_from_config(config: Mapping[str, object]) -> PdGravityController:
                                          params.max_torque_nm, profile.reference_current_ma,
                                          muscle_model.OPTIMAL_ANGLE_RAD[group],
                                          params.angle_width_rad)
-    table: Dict[str, Dict[str, object]] = {}
+    table: Dict[str, Dict[str, Any]] = {}
     for key, value in config.items():
         group, _, rest = key.partition('.')
         muscle, _, field = rest.partition('.')
@@ -341,12 +341,12 @@ def controller_from_config(config: Mapping[str, object]) -> PdGravityController:
             if not muscle or not field:
                 raise ControllerConfigError(key, 'expected recruitment.<muscle>.<field>')
             table.setdefault(muscle, {})[field] = value
-    for muscle, params in table.items():
+    for muscle, fields in table.items():
         try:
-            curves[str(muscle)] = Recruitment(float(params['threshold_pw_us']),
-                                              float(params['saturation_pw_us']),
-                                              float(params['max_torque_nm']),
-                                              float(params.get('reference_current_ma', 110.0)))
+            curves[str(muscle)] = Recruitment(float(fields['threshold_pw_us']),
+                                              float(fields['saturation_pw_us']),
+                                              float(fields['max_torque_nm']),
+                                              float(fields.get('reference_current_ma', 110.0)))
         except (KeyError, TypeError, ValueError) as error:
             raise ControllerConfigError(f'recruitment.{muscle}', str(error)) from None
     return PdGravityController(law, curves,

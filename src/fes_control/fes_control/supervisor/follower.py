@@ -255,4 +255,5 @@ class PhaseFollower:
     def _may_follow_again(self, loss: Loss, t_s: float) -> bool:
         if loss.reaction == REACTION_ZERO or self.phase != SITTING:
             return True
-        return loss.reaction == REACTION_RAMP_DOWN and t_s - loss.ramp_since_s >= self.ramp_down_s
+        return (loss.reaction == REACTION_RAMP_DOWN and loss.ramp_since_s is not None
+                and t_s - loss.ramp_since_s >= self.ramp_down_s)

@@ -40,7 +40,7 @@ happened to arrive; docs/contracts.md says from which sample the controller appl
 
 from dataclasses import dataclass, field
 import math
-from typing import Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 from fes_control.controllers.factory import ControllerConfig, SCALAR_SPECS
 from fes_control.controllers.params import check_value, ControllerConfigError, LEGS, ParamSpec
@@ -118,7 +118,7 @@ class SupervisorConfig:
                                         f'upright_knee_deg ({self.upright_knee_deg})')
 
 
-def supervisor_config(controllers: ControllerConfig, **values: object) -> SupervisorConfig:
+def supervisor_config(controllers: ControllerConfig, **values: Any) -> SupervisorConfig:
     """Return the supervisor's configuration from the controllers' and its own parameters."""
     ramp = max(controllers.groups['stand_up'][leg]['ramp_time_s'] for leg in LEGS)
     return SupervisorConfig(sit_down=controllers.groups['sit_down'], stand_up_ramp_s=ramp,

@@ -21,7 +21,7 @@ continuous-time control as in the paper.
 """
 
 from dataclasses import dataclass
-from typing import Callable, Optional
+from typing import Any, Callable, Dict, List, Optional
 
 from fes_plant_sim.quiet_standing.model import QuietStandingModel
 import numpy as np
@@ -166,7 +166,8 @@ class ClosedChain:
         def deriv(t: float, q_: np.ndarray, v_: np.ndarray):
             return v_, self.accelerations(q_, v_, torque_law(t, q_, v_), wrench_at(t))
 
-        samples = {'t': [], 'q': [], 'v': [], 'u': [], 'lim': [], 'ep': [], 'er': []}
+        samples: Dict[str, List[Any]] = {'t': [], 'q': [], 'v': [], 'u': [], 'lim': [], 'ep': [],
+                                         'er': []}
 
         def record(t: float) -> None:
             error = self.constraint_error(q)

@@ -24,7 +24,7 @@ feet are massless in the tree root (welded) and carry Winter's foot parameters o
 
 from dataclasses import dataclass
 import math
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
 from fes_plant_sim import anthropometry as anth
 import numpy as np
@@ -243,7 +243,7 @@ class QuietStandingModel:
         out[self.paper_index] = np.asarray(paper_vector, dtype=float)
         return out
 
-    def from_mapping(self, values: Dict[str, float]) -> np.ndarray:
+    def from_mapping(self, values: Mapping[str, float]) -> np.ndarray:
         """Return the tree-ordered vector of a {joint name: value} mapping of all 12 DOF."""
         missing = [n for n in DOF_NAMES if n not in values]
         if missing:

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import itertools
 import math
 import sys
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
 from fes_plant_sim.quiet_standing import nakamura
 from fes_plant_sim.quiet_standing.closed_chain import (ChainParameters, ClosedChain,
@@ -88,16 +88,16 @@ def candidate_sets() -> List[Tuple[str, ...]]:
 
 
 def perturbed_postures(chain: ClosedChain,
-                       directions: Optional[Dict[str, Sequence[float]]] = None,
+                       directions: Optional[Mapping[str, Sequence[float]]] = None,
                        push_n: float = PUSH_N) -> Dict[str, Trace]:
     """Return the perturbed, gravity-compensated runs whose samples are the test postures."""
-    directions = DIRECTIONS if directions is None else directions
+    pushes: Mapping[str, Sequence[float]] = DIRECTIONS if directions is None else directions
 
     def law(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         return gravity_torque(chain, q) - DAMPING_NM_S_RAD * v
 
     runs = {}
-    for label, direction in directions.items():
+    for label, direction in pushes.items():
         wrench = np.concatenate([push_n * np.asarray(direction, dtype=float), np.zeros(3)])
         runs[label] = chain.simulate(law, DURATION_S, DT_S, wrench=pulse(wrench, 0.0, PUSH_S),
                                      record_every=SAMPLE_EVERY)
