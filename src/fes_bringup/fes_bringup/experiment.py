@@ -51,7 +51,7 @@ PAPER_P = 0.0002
 GRAVITY = 9.81
 
 
-# 002's suggested ranges (II.D; DESIGN.md), one end each away from the nominal Fig. 4 / Fig. 7
+# 002's suggested ranges (II.D), one end each away from the nominal Fig. 4 / Fig. 7
 # values of config/controllers/controllers.yaml: (strategy, parameter, value, label).
 SENSITIVITY = (
     ('onoff', 'onoff.{leg}.ox_deg', 90.0, 'On/Off Ox A = 90 deg (nominal 100)'),

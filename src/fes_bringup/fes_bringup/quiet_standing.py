@@ -15,7 +15,6 @@ from typing import Dict, Optional, Sequence, Tuple
 
 from fes_common.host import describe_machine
 from fes_control.controllers import pd_gravity
-from fes_control.controllers.factory import default_parameter_file
 from fes_plant_sim.quiet_standing import ChainParameters, ClosedChain, DOF_NAMES
 from fes_plant_sim.quiet_standing import QuietStandingModel, section_v
 import numpy as np
@@ -71,7 +70,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     print(section_v.format_report(run))
     steps = int(round(section_v.DURATION_S / args.dt))
     controller = pd_gravity.controller_from_config(pd_gravity.load_config(args.config))
-    config = args.config or default_parameter_file('quiet_standing.yaml')
+    config = args.config or 'the installed quiet_standing.yaml'
     print(f'through the stimulation channels ({config}, the muscle model of the plant, '
           'replayed open loop on this trajectory):')
     for name, (peak, share) in replay_through_channels(controller, run).items():

@@ -1,4 +1,4 @@
-"""Muscle model against the meaning of its parameters (issue 4, "Must show" 3)."""
+"""Muscle model against the meaning of its parameters."""
 
 import math
 

@@ -1,9 +1,9 @@
 """
 The recorder node against a live graph: two independent readers, and SIGKILL mid-session.
 
-Must show 1: every message published in the test is decoded from the file, message by message,
-by the ``mcap`` reader with ``mcap_ros2`` and by ``rosbags`` (from the embedded schemas), and
-equals what was published. Must show 2: a recorder killed with SIGKILL leaves a file whose
+Every message published in the test is decoded from the file, message by message, by the
+``mcap`` reader with ``mcap_ros2`` and by ``rosbags`` (from the embedded schemas), and equals
+what was published. A recorder killed with SIGKILL leaves a file whose
 complete chunks are recovered, and what is lost is only the chunk that was open.
 """
 

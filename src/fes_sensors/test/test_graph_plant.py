@@ -1,5 +1,5 @@
 """
-Must show 2 with the real plant: plant, board emulator, pty, goniometer, against the truth.
+The sensor chain with the real plant: plant, board emulator, pty, goniometer, against the truth.
 
 The plant (fes_plant_sim, real time, sensor noise off so that quantisation is the only
 measurement error) is driven by a quadriceps stimulation published here in place of the

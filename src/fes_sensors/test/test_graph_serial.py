@@ -1,5 +1,5 @@
 """
-Must show 2 and 3 over the serial path: scripted plant, board emulator, pty, goniometer node.
+The sensor chain over the serial path: scripted plant, board emulator, pty, goniometer node.
 
 The plant node (fes_plant_sim) was not in git when this was written; a scripted plant publishes
 the AcquisitionFrames of a known trajectory with its ground truth instead.

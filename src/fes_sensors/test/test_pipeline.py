@@ -1,4 +1,4 @@
-"""Must show 3 at the calibration level: NaN and out-of-range values through a board's chain."""
+"""At the calibration level: NaN and out-of-range values through a board's chain."""
 
 import math
 

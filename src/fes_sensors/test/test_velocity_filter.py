@@ -1,4 +1,4 @@
-"""Must show 1: the velocity FIR's magnitude response, and its error on a known trajectory."""
+"""The velocity FIR's magnitude response, and its error on a known trajectory."""
 
 import math
 

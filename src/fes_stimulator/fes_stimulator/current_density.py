@@ -9,15 +9,14 @@ otherwise, so its mean square is I^2 * 2 n pw / T and
 
     I_rms = I * sqrt(2 * n * pw * f).
 
-Dividing by the electrode area A gives the rms current density. Issue 3 (after IEC 60601-2-10,
-which asks for attention to electrodes above 2 mA rms per cm^2) sets the warning level at
-2 mA/cm^2.
+Dividing by the electrode area A gives the rms current density. The warning level is 2 mA/cm^2,
+after IEC 60601-2-10, which asks for attention to electrodes above 2 mA rms per cm^2.
 """
 
 import math
 from typing import List, Sequence
 
-WARNING_MA_CM2 = 2.0   # issue 3: warn above 2 mA/cm^2 rms
+WARNING_MA_CM2 = 2.0   # warn above 2 mA/cm^2 rms (IEC 60601-2-10)
 
 
 def rms_current_ma(current_ma: float, pulse_width_us: float, frequency_hz: float,

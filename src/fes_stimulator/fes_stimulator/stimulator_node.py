@@ -205,7 +205,7 @@ class StimulatorNode(LifecycleNode):
             read_only=True)
         self.density_warning = p.declare_float(
             self, 'current_density_warning_ma_cm2', 2.0, 0.1, 100.0,
-            'warn above this rms current density (issue 3: 2 mA/cm^2)', read_only=True)
+            'warn above this rms current density (IEC 60601-2-10: 2 mA/cm^2)', read_only=True)
         self.link_config = LinkConfig(
             protocol=self.protocol,
             active_channels=[c for c, m in enumerate(self.muscles) if m != NO_MUSCLE],

@@ -1,8 +1,8 @@
 """
 Stimulator and emulator nodes over a pseudo-terminal, for both protocols (real executables).
 
-Must-show 2 (delivered pulses equal the commands after the envelope), 4 (each safety row) and a
-shorter fuzz through the nodes.
+Delivered pulses equal the commands after the envelope, each safety row, and a shorter fuzz
+through the nodes.
 """
 
 import math

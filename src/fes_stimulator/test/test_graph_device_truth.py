@@ -45,7 +45,7 @@ def first_zero_after(deliveries, t_s: float) -> float:
 def test_lost_stops_and_lowering_updates_are_repaired(
         rclpy_context, ros_env, tmp_path, protocol: str) -> None:
     """
-    Must-show 1: the first Stop after an e-stop dropped, then corrupted, on its way to the device.
+    The first Stop after an e-stop dropped, then corrupted, on its way to the device.
 
     The device is not stimulating 1.5 s after the e-stop, and stim/state never claims zero while
     the device delivers. Then a dropped, and a refused, zero update followed by controller
@@ -102,7 +102,7 @@ class Sleeper:
 def test_a_blocked_executor_holds_then_ramps_on_the_wire(rclpy_context, ros_env,
                                                          tmp_path) -> None:
     """
-    Must-show 2: the stimulator node's executor blocked for 3 s while stimulating.
+    The stimulator node's executor blocked for 3 s while stimulating.
 
     On the wire: hold, then the ramp-down as configured, no cut, and no watchdog reset of the
     RehaStim 2 (the guardian keeps it fed). The node runs in this process, with a sleeping timer
@@ -207,7 +207,7 @@ def wait_gone(pid: int, timeout_s: float) -> bool:
 def test_sciencemode1_stimulator_process_stopped_or_killed_stops_the_device(
         rclpy_context, ros_env, tmp_path) -> None:
     """
-    Must-show 3: SIGSTOP of the stimulator process for 5 s, then SIGKILL, on ScienceMode1.
+    SIGSTOP of the stimulator process for 5 s, then SIGKILL, on ScienceMode1.
 
     Each time the emulated RehaStim 1 receives a Stop (after a short ramp) within 1 s.
     """
@@ -250,7 +250,7 @@ PRIMARY_VALID = {'unconfigured': {1, 5}, 'inactive': {2, 3, 6}, 'active': {4, 7}
 def test_invalid_lifecycle_transitions_are_refused_and_the_node_keeps_running(
         rclpy_context, ros_env, tmp_path) -> None:
     """
-    Must-show 4: every transition id invalid in each primary state: success false.
+    Every transition id invalid in each primary state: success false.
 
     On the way, the lifecycle without autostart: unconfigured = no device I/O; inactive = link
     up, commands received and never executed; active = stimulating; deactivated = Stop.
