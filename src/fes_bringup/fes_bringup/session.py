@@ -365,6 +365,9 @@ def graph_options(args: argparse.Namespace, name: str, link: str) -> graph.Graph
 def check_port_free(port: int) -> None:
     """Raise SessionError if the live view could not listen on 127.0.0.1:``port``."""
     with socket.socket() as probe:
+        # As the server binds (SO_REUSEADDR): a listener refuses the bind, the connections of
+        # a previous session waiting in TIME_WAIT do not.
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             probe.bind(('127.0.0.1', port))
         except OSError as error:

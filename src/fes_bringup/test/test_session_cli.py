@@ -103,6 +103,19 @@ def test_a_live_view_port_in_use_is_refused_before_any_node(
     assert no_node_may_start == []
 
 
+def test_a_port_left_in_time_wait_by_a_previous_session_is_free() -> None:
+    with socket.socket() as server:
+        server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        server.bind(('127.0.0.1', 0))
+        server.listen()
+        port = server.getsockname()[1]
+        with socket.create_connection(('127.0.0.1', port)) as client:
+            connection, _ = server.accept()
+            connection.close()            # the server closes first: its side waits in TIME_WAIT
+            assert client.recv(1) == b''
+    session.check_port_free(port)
+
+
 def test_the_user_s_domain_is_used_and_only_an_unset_one_leased(
         monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET')
