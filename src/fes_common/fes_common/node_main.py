@@ -61,13 +61,15 @@ class StopRequest:
 
 
 def run_node(make_node: Callable[[], Node], args: Optional[List[str]] = None,
-             executor: Optional[Executor] = None) -> None:
+             make_executor: Callable[[], Executor] = SingleThreadedExecutor) -> None:
     """
     Init rclpy, build the node, spin it until asked to stop, then clean up (ros2/demos idiom).
 
     ``make_node`` is called after ``rclpy.init`` so that a bad parameter file fails while the node
     is being built; a parameter the node does not declare is refused by name too. Either ends the
-    process with an error line naming the parameter and status EXIT_BAD_PARAMETERS.
+    process with an error line naming the parameter and status EXIT_BAD_PARAMETERS. The executor
+    (``make_executor``, after the node) is rclpy's SingleThreadedExecutor unless a node's
+    executable chooses another.
     """
     default_to_localhost_discovery()
     stop = StopRequest()
@@ -75,6 +77,7 @@ def run_node(make_node: Callable[[], Node], args: Optional[List[str]] = None,
     stop_with_parent(stop)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
+    executor: Optional[Executor] = None
     interrupted = False
     try:
         try:
@@ -83,8 +86,7 @@ def run_node(make_node: Callable[[], Node], args: Optional[List[str]] = None,
         except (ParameterError, ParameterException) as error:
             get_logger('fes').error(f'bad parameters: {error}')
             raise SystemExit(EXIT_BAD_PARAMETERS) from None
-        if executor is None:
-            executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(node)
         while not stop.requested and node.context.ok():
             executor.spin_once(timeout_sec=STOP_POLL_S)

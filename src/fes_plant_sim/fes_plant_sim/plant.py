@@ -196,6 +196,10 @@ class Plant:
         self.joint_chain = Chain(body, self.index, self.nv,
                                  [(link, leg, 0.0, 0.0) for leg in legs
                                   for link in ('thigh', 'shank', 'foot')])
+        # body_pose: every coordinate of the model by URDF joint name, in the model's order.
+        joints = range(1, self.model.njoints)
+        self._pose_names = [self.model.names[j] for j in joints]
+        self._pose_index = np.array([self.model.joints[j].idx_q for j in joints], np.int64)
         self.handle = (env.handle_forward_m, env.handle_height_m)
         self.reach_m = seg.upper_arm_m + seg.forearm_m
         self.seated_hip_z = env.seat_height_m + SEAT_TISSUE_M
@@ -361,8 +365,7 @@ class Plant:
 
     def body_pose(self) -> Dict[str, float]:
         """Return every coordinate of the model by URDF joint name (m or rad): the body's pose."""
-        return {self.model.names[j]: float(self.q[self.model.joints[j].idx_q])
-                for j in range(1, self.model.njoints)}
+        return dict(zip(self._pose_names, self.q[self._pose_index].tolist()))
 
     # --------------------------------------------------------------------- slow forces
     def _update_slow(self, dt: float) -> None:
@@ -745,8 +748,11 @@ class Plant:
 
         The centre of pressure is in world x (the ankles stand at 0); NaN for a foot in the air.
         """
+        return self._ground_reaction(self.chain.evaluate(self.q, self.v).position[self._sole_x])
+
+    def _ground_reaction(self, x: np.ndarray) -> np.ndarray:
+        """ground_reaction with the soles' x positions (heel, ball per side) given."""
         forces = self.current_forces()
-        x = self.chain.evaluate(self.q, self.v).position[self._sole_x]
         result = np.zeros((len(SIDES), 3))
         for foot in range(len(SIDES)):
             span = slice(2 * foot, 2 * foot + 2)
@@ -758,17 +764,18 @@ class Plant:
 
     def insole_forces(self) -> np.ndarray:
         """Return the six insole cell forces (N): left heel, 1st, 5th, right heel, 1st, 5th."""
-        reaction = self.ground_reaction()
-        points = self.points()
+        # One evaluation of the chain for the COP and the soles (positions depend on q only).
+        x = self.chain.evaluate(self.q, self.v).position[self._sole_x]
+        reaction = self._ground_reaction(x)
         cells = []
-        for foot, side in enumerate(SIDES):
+        for foot in range(len(SIDES)):
             _, fz, cop = reaction[foot]
             if not fz > 0.0:
                 cells += [0.0, 0.0, 0.0]
                 continue
             # The COP along the sole from the heel pad; the insole bends between its cells.
-            heel, ball = np.array(points[f'heel_{side}']), np.array(points[f'ball_{side}'])
-            along = HEEL_CONTACT_M + (cop - heel[0]) / (ball[0] - heel[0]) * (
+            heel_x, ball_x = x[2 * foot], x[2 * foot + 1]
+            along = HEEL_CONTACT_M + (cop - heel_x) / (ball_x - heel_x) * (
                 self.body.ball_x_m - self.body.heel_x_m)
             fore = min(1.0, max(0.0, (along - HEEL_CELL_M) / (FORE_CELL_M - HEEL_CELL_M)))
             cells += [fz * (1.0 - fore), 0.5 * fz * fore, 0.5 * fz * fore]

@@ -39,6 +39,7 @@ from fes_plant_sim.plant import Plant, TrialConditions
 from geometry_msgs.msg import WrenchStamped
 import numpy as np
 from rclpy.clock import Clock, ClockType
+from rclpy.experimental import EventsExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -346,8 +347,14 @@ class PlantNode(Node):
 
 
 def main(args: Optional[List[str]] = None) -> None:
-    """Run the plant node."""
-    run_node(PlantNode, args)
+    """Run the plant node (on rclpy's EventsExecutor)."""
+    # The EventsExecutor takes about a sixth off this node's time per lockstep period against
+    # the SingleThreadedExecutor (./fes bench plant). This node runs only in simulation, so no
+    # patient depends on it; the nodes of a real session keep the SingleThreadedExecutor:
+    # rclpy 7.1.6's EventsExecutor can crash when an entity with event callbacks is destroyed
+    # while it spins (ros2/rclpy#1644), as in the stimulator's lifecycle transitions. This node
+    # creates all its entities once, none with event callbacks.
+    run_node(PlantNode, args, make_executor=EventsExecutor)
 
 
 if __name__ == '__main__':

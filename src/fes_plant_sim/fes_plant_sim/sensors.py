@@ -46,7 +46,9 @@ def encode(board: Board, values_si: np.ndarray, rng: Optional[np.random.Generato
     if rng is not None and board.noise_sd > 0.0:
         values = values + rng.normal(0.0, board.noise_sd, values.shape)
     counts = np.rint((values - board.offset) / board.gain)
-    return np.clip(counts, board.low, board.high).astype(np.int32)
+    # maximum/minimum rather than np.clip: the same values, without clip's Python-level wrapper
+    # (this runs for every frame the plant publishes).
+    return np.minimum(np.maximum(counts, board.low), board.high).astype(np.int32)
 
 
 def decode(board: Board, counts: np.ndarray) -> np.ndarray:

@@ -163,10 +163,13 @@ def test_realtime_mode_streams_frames_with_consecutive_sequences(rclpy_context: 
             frames.append(msg)
 
     probe.create_subscription(AcquisitionFrame, 'plant/raw/handle', on_frame, SENSOR_QOS)
+    log = tmp_path / 'plant.log'
     with SpinningExecutor(rclpy_context, [probe]), \
             NodeProcess('fes_plant_sim', 'plant', ros_env, ['-p', 'mode:=realtime'],
-                        str(tmp_path / 'plant.log')):
+                        str(log)) as plant:
         assert wait_for(lambda: len(frames) >= 30, TIMEOUT_S)
+        # Its executor (rclpy's EventsExecutor) stops on SIGTERM as the others do: status 0.
+        assert plant.stop() == 0, log.read_text()
     probe.destroy_node()
     with lock:
         got = list(frames)
@@ -190,9 +193,10 @@ def test_lockstep_without_pulses_steps_on_timeout_and_says_so(rclpy_context: Con
     with SpinningExecutor(rclpy_context, [probe]), \
             NodeProcess('fes_plant_sim', 'plant', ros_env,
                         ['-p', 'mode:=lockstep', '-p', 'lockstep.wait_timeout_s:=0.05'],
-                        str(log)):
+                        str(log)) as plant:
         # Nobody answers: each period is integrated after the 50 ms timeout, with no pulses.
         assert wait_for(lambda: bool(clocks) and max(clocks) >= 0.1, TIMEOUT_S)
+        assert plant.stop() == 0, log.read_text()
     probe.destroy_node()
     assert 'lockstep: no stim/delivered' in log.read_text()
 
