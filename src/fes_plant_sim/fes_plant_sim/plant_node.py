@@ -350,10 +350,12 @@ def main(args: Optional[List[str]] = None) -> None:
     """Run the plant node (on rclpy's EventsExecutor)."""
     # The EventsExecutor takes about a sixth off this node's time per lockstep period against
     # the SingleThreadedExecutor (./fes bench plant). This node runs only in simulation, so no
-    # patient depends on it; the nodes of a real session keep the SingleThreadedExecutor:
-    # rclpy 7.1.6's EventsExecutor can crash when an entity with event callbacks is destroyed
-    # while it spins (ros2/rclpy#1644), as in the stimulator's lifecycle transitions. This node
-    # creates all its entities once, none with event callbacks.
+    # patient depends on it; the nodes of a real session keep the SingleThreadedExecutor.
+    # rclpy 7.1.6's EventsExecutor crashes when an entity with event callbacks is destroyed
+    # while it spins (ros2/rclpy#1644), as in the stimulator's lifecycle transitions, and when
+    # a task (a coroutine callback) raises in an executor of one node (ros2/rclpy#1641). This
+    # node creates all its entities once, none with event callbacks, and has no coroutine
+    # callbacks: keep it so.
     run_node(PlantNode, args, make_executor=EventsExecutor)
 
 
