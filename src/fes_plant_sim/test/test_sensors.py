@@ -2,6 +2,7 @@
 
 import math
 
+from fes_common.contract import SIDES
 from fes_plant_sim import plant as pl
 from fes_plant_sim import sensors
 from fes_plant_sim.patient import load_named
@@ -81,6 +82,35 @@ def test_feet_seat_and_hands_carry_the_body_weight_at_rest(posture: str, pw: flo
         # Seated the shoulders are near the arms' reach: the push fades (never exceeds it).
         assert 0.0 < hands[2] + hands[5] <= share * 1.001
         assert plant.seat_force[1] > 0.4 * plant.body.total_mass_kg * G
+
+
+@pytest.mark.parametrize('ankle_deg', [-4.0, 0.0, 4.0])
+def test_the_insole_cells_split_each_foot_s_load_at_its_centre_of_pressure(
+        ankle_deg: float) -> None:
+    # Standing, at three ankle angles (each loads the cells differently).
+    plant = pl.Plant(load_named('p1_paper002_female'))
+    upright = plant.standing_posture()
+    upright[[plant.index['ankle_left'], plant.index['ankle_right']]] = math.radians(ankle_deg)
+    plant.reset(q=upright)
+    cells = plant.insole_forces().reshape(len(SIDES), 3)
+    reaction = plant.ground_reaction()
+    points = plant.points()
+    between = 0
+    for foot, side in enumerate(SIDES):
+        fz, cop = reaction[foot, 1], reaction[foot, 2]
+        assert cells[foot].sum() == pytest.approx(fz)
+        assert cells[foot, 1] == cells[foot, 2]         # the 1st and 5th metatarsal cells
+        # Where the COP lies along the sole, from the named heel and ball points; the load
+        # goes linearly from the heel cell to the forefoot cells over the span between them.
+        heel, ball = points[f'heel_{side}'][0], points[f'ball_{side}'][0]
+        along = pl.HEEL_CONTACT_M + (cop - heel) / (ball - heel) * (
+            plant.body.ball_x_m - plant.body.heel_x_m)
+        fore = (cells[foot, 1] + cells[foot, 2]) / fz
+        if 0.0 < fore < 1.0:
+            between += 1
+            assert pl.HEEL_CELL_M + fore * (pl.FORE_CELL_M - pl.HEEL_CELL_M) == \
+                pytest.approx(along, abs=1e-9)
+    assert between == len(SIDES)
 
 
 def test_gyro_reads_the_segment_rates() -> None:
