@@ -301,7 +301,10 @@ def _gather(records: np.ndarray, starts: np.ndarray, size: int) -> np.ndarray:
     if len(starts) and (int(starts.max()) + size > len(records) or int(starts.min()) < 0):
         raise BagError('a message index points outside its chunk (damaged): '
                        f'{RECOVERY_COMMAND} rebuilds the indexes')
-    return records[starts[:, None] + np.arange(size)]
+    if not len(starts):
+        return np.zeros((0, size), records.dtype)
+    # Rows of a sliding-window view (no copy) rather than an index array of len(starts) * size.
+    return np.lib.stride_tricks.sliding_window_view(records, size)[starts]
 
 
 def _topic_block(records: np.ndarray, entries: List[tuple]) -> TopicBlock:
