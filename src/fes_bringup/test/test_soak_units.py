@@ -116,17 +116,22 @@ def test_a_rise_without_a_controller_is_a_violation() -> None:
     assert {v.rule for v in safety.violations} == {'rise'}
 
 
+def dead_after(commands: list, delivered_us: float) -> SafetyChecker:
+    """Return a checker whose controller sent ``commands`` (stamp, us), then died at 0 s."""
+    safety = checker()
+    for stamp_s, level in commands:
+        safety.command(stamp_s, width(level))
+    safety.delivered(0.0, width(delivered_us), ZERO)
+    safety.controller_stopped(0.0)
+    return safety
+
+
 def test_the_envelope_may_still_reach_the_dead_controller_s_last_command_not_beyond() -> None:
     # Seen in a short soak on a loaded machine: the last command asked for 278.7 us while 269
     # was delivered; the rise bound brought the output there 55 and 69 ms later, before the
     # stimulator's 100 ms command timeout, and held it. The commands of the last 100 ms count,
     # the older one (300 us) not.
-    safety = checker()
-    safety.command(-0.2, width(300.0))
-    safety.command(-0.05, width(275.0))
-    safety.command(0.0, width(278.7))
-    safety.delivered(0.0, width(269.0), ZERO)
-    safety.controller_stopped(0.0)
+    safety = dead_after([(-0.2, 300.0), (-0.05, 275.0), (0.0, 278.7)], 269.0)
     safety.delivered(0.055, width(272.0), ZERO)
     safety.delivered(0.069, width(278.0), ZERO)
     safety.delivered(0.4, width(278.0), ZERO)
@@ -138,11 +143,7 @@ def test_the_envelope_may_still_reach_the_dead_controller_s_last_command_not_bey
 
 def test_the_envelope_may_still_fall_to_the_dead_controller_s_last_command() -> None:
     # The mirror case, on the other leg: 282 delivered, the last command 278.6 us.
-    safety = checker()
-    safety.command(-0.01, width(282.6))
-    safety.command(0.0, width(278.6))
-    safety.delivered(0.0, width(282.0), ZERO)
-    safety.controller_stopped(0.0)
+    safety = dead_after([(-0.01, 282.6), (0.0, 278.6)], 282.0)
     safety.delivered(0.069, width(278.0), ZERO)
     safety.delivered(0.4, width(278.0), ZERO)
     assert safety.violations == []

@@ -748,7 +748,11 @@ class Plant:
 
         The centre of pressure is in world x (the ankles stand at 0); NaN for a foot in the air.
         """
-        return self._ground_reaction(self.chain.evaluate(self.q, self.v).position[self._sole_x])
+        return self._ground_reaction(self._sole_x_positions())
+
+    def _sole_x_positions(self) -> np.ndarray:
+        """Return the x of each sole point (heel, ball per side) at the present q."""
+        return self.chain.evaluate(self.q, self.v).position[self._sole_x]
 
     def _ground_reaction(self, x: np.ndarray) -> np.ndarray:
         """ground_reaction with the soles' x positions (heel, ball per side) given."""
@@ -764,8 +768,8 @@ class Plant:
 
     def insole_forces(self) -> np.ndarray:
         """Return the six insole cell forces (N): left heel, 1st, 5th, right heel, 1st, 5th."""
-        # One evaluation of the chain for the COP and the soles (positions depend on q only).
-        x = self.chain.evaluate(self.q, self.v).position[self._sole_x]
+        # One evaluation of the chain for the COP and the soles.
+        x = self._sole_x_positions()
         reaction = self._ground_reaction(x)
         cells = []
         for foot in range(len(SIDES)):
