@@ -458,8 +458,8 @@ class WireGraph:
                 and probe.last_command().source == 'stand_up_ramp'
                 and probe.last_command().pulse_width_us[0] >= 319.0, 'the stand-up ramp')
         probe.knee_deg = STAND_KNEE_DEG
-        require(lambda: probe.phase == STANDING and probe.last_command().source == 'pid',
-                'STANDING')
+        require(lambda: probe.phase == STANDING and probe.last_command().source == 'pid'
+                and probe.last_command().phase == STANDING, 'STANDING')
         self.settle()
 
     def sit_down_to_buckle2(self) -> None:
@@ -467,8 +467,12 @@ class WireGraph:
         probe = self.probe
         require(lambda: probe.request(RequestTransition.Request.SIT_DOWN).accepted, 'SIT_DOWN')
         probe.knee_deg, probe.knee_velocity_deg_s = ZONE
-        require(lambda: probe.phase == BUCKLE2 and probe.last_command().source == 'onzoff',
-                'BUCKLE2')
+        # The command computed in BUCKLE2, not only the supervisor's BUCKLE2: the sit-down
+        # controller's first command is its hand-over of the standing levels, and the phase can
+        # reach the probe before the command of the same sample, which would let ``settle``
+        # take the standing output, still delivered, for the phase's own.
+        require(lambda: probe.phase == BUCKLE2 and probe.last_command().source == 'onzoff'
+                and probe.last_command().phase == BUCKLE2, 'BUCKLE2')
         self.settle()
 
     def settle(self, quiet_s: float = 0.5) -> None:
@@ -507,8 +511,11 @@ class WireGraph:
         ``next_lingers``: the new one as ``start_supervisor``'s ``lingers``.
         """
         probe = self.probe
-        if probe.phase != phase:
-            raise RuntimeError(f'the supervisor is in {NAMES.get(probe.phase)}, '
+        command = probe.last_command()
+        if probe.phase != phase or command is None or command.phase != phase:
+            raise RuntimeError(f'the supervisor is in {NAMES.get(probe.phase)} and the last '
+                               f'command computed in '
+                               f'{NAMES.get(command.phase) if command else None}, '
                                f'not {NAMES[phase]}')
         require(lambda: bool(probe.deliveries_since(time.time() - 0.5)), 'deliveries')
         before = probe.deliveries_since(time.time() - 0.5)
