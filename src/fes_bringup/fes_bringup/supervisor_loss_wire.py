@@ -297,10 +297,15 @@ class WireProbe(KneeProbe):
                          if when >= t and predicate(s)), None)
 
     def alarm_since(self, who: str, t: float, text: str) -> Optional[Tuple[float, float]]:
-        """Return (arrival, stamp) of the first ERROR of ``who`` with ``text`` since ``t``."""
+        """
+        Return (arrival, stamp) of the first ERROR of ``who`` with ``text`` since ``t``.
+
+        Published since ``t`` too (by its stamp, on the same system clock): an alarm of an earlier
+        loss, repeated while that supervisor's ghost lingered, may arrive late.
+        """
         with self.lock:
             return next(((when, stamp) for when, stamp, message in self.alarms[who]
-                         if when >= t and text in message), None)
+                         if when >= t and stamp >= t and text in message), None)
 
     def last_command(self) -> Optional[StimulationCommand]:
         """Return the newest command."""
@@ -458,8 +463,9 @@ class WireGraph:
                 and probe.last_command().source == 'stand_up_ramp'
                 and probe.last_command().pulse_width_us[0] >= 319.0, 'the stand-up ramp')
         probe.knee_deg = STAND_KNEE_DEG
-        require(lambda: probe.phase == STANDING and probe.last_command().source == 'pid'
-                and probe.last_command().phase == STANDING, 'STANDING')
+        upright_s = time.time()
+        require(lambda: probe.phase == STANDING
+                and self.commanded_since(upright_s, 'pid', STANDING), 'STANDING')
         self.settle()
 
     def sit_down_to_buckle2(self) -> None:
@@ -467,13 +473,26 @@ class WireGraph:
         probe = self.probe
         require(lambda: probe.request(RequestTransition.Request.SIT_DOWN).accepted, 'SIT_DOWN')
         probe.knee_deg, probe.knee_velocity_deg_s = ZONE
-        # The command computed in BUCKLE2, not only the supervisor's BUCKLE2: the sit-down
-        # controller's first command is its hand-over of the standing levels, and the phase can
-        # reach the probe before the command of the same sample, which would let ``settle``
-        # take the standing output, still delivered, for the phase's own.
-        require(lambda: probe.phase == BUCKLE2 and probe.last_command().source == 'onzoff'
-                and probe.last_command().phase == BUCKLE2, 'BUCKLE2')
+        zone_s = time.time()
+        # A command of BUCKLE2 from a sample in the ZONE, not only the supervisor's BUCKLE2: the
+        # sit-down controller's first commands are its hand-over of the standing levels (on the
+        # samples before the knee moved, which may be labelled BUCKLE2 when the controller lags a
+        # sample), and the phase can reach the probe before the command of the same sample:
+        # ``settle`` would take the standing output, still delivered, for the phase's own.
+        require(lambda: probe.phase == BUCKLE2
+                and self.commanded_since(zone_s, 'onzoff', BUCKLE2), 'BUCKLE2')
         self.settle()
+
+    def commanded_since(self, t: float, source: str, phase: int) -> bool:
+        """
+        Say whether the last command is ``source``'s in ``phase``, on a sample stamped after ``t``.
+
+        The probe stamps its samples on the system clock after it reads the knee, and the
+        controller stamps each command with its sample's stamp.
+        """
+        command = self.probe.last_command()
+        return (command is not None and command.source == source and command.phase == phase
+                and stamp_s(command) > t)
 
     def settle(self, quiet_s: float = 0.5) -> None:
         """
