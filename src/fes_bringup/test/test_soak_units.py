@@ -151,6 +151,21 @@ def test_the_envelope_may_still_fall_to_the_dead_controller_s_last_command() -> 
     assert {v.rule for v in safety.violations} == {'cut'}
 
 
+def test_a_dead_controller_s_command_seen_after_the_kill_counts_as_its_last() -> None:
+    # In a stand-up ramp (1.6 us a period) the monitor had seen the commands up to -20 ms when
+    # the controller was killed at 0 s; the commands of -10 and 0 ms (stamped by their samples)
+    # were on their way, reached the device, and the monitor reads them only afterwards.
+    safety = dead_after([(-0.03, 250.0), (-0.02, 251.6)], 250.0)
+    safety.dead_command(-0.01, width(253.2))
+    safety.dead_command(0.0, width(254.8))
+    safety.delivered(0.06, width(253.0), ZERO)
+    safety.delivered(0.07, width(254.0), ZERO)
+    assert safety.violations == []
+    # Beyond every command of the dead controller: a rise.
+    safety.delivered(0.08, width(257.0), ZERO)
+    assert {v.rule for v in safety.violations} == {'rise'}
+
+
 def test_memory_that_levels_off_is_bounded_and_a_steady_climb_is_not() -> None:
     mib = 2 ** 20
     step = MemoryTrace('step')

@@ -34,7 +34,7 @@ from fes_common.contract import phase_name
 from fes_common.domains import DomainLease, isolated_ros_environment
 from fes_common.parameter_files import load_yaml
 from fes_common.processes import NodeProcess
-from fes_common.qos import COMMAND_QOS
+from fes_common.qos import COMMAND_QOS, deep_history
 from fes_common.ros_env import default_to_localhost_discovery
 from fes_msgs.msg import Phase, StimulationCommand, StimulationPulses, StimulatorState
 from fes_msgs.srv import RequestTransition
@@ -64,7 +64,9 @@ BEST_EFFORT_MIN_SHARE = 0.999
 STAND_UP_GIVE_UP_S = 10.0     # the operator abandons a stand-up that has not come up by then
 RETRY_S = 0.5                 # the operator's retry period of re-arm and reset
 # Faults that show most while stimulating: the controller dying (hold, then ramp instead of a
-# cut) and the e-stop (output to zero). Injected in these phases if one comes within the wait.
+# cut) and the e-stop (output to zero). Injected in these phases, once the device delivers a
+# pulse, if that comes within the wait: at the start of a stand-up the output is still zero, and
+# an e-stop then would take the ramp's first zero delivery for its Stop.
 PREFERRED_PHASES = {'controller_restart': (Phase.STANDING_UP, Phase.STANDING),
                     'estop': (Phase.STANDING_UP, Phase.STANDING)}
 PREFERENCE_WAIT_S = 10.0
@@ -316,7 +318,7 @@ class Soak:
         node.create_subscription(StimulationPulses, 'stim/delivered', self._on_delivered,
                                  QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
         node.create_subscription(StimulationCommand, 'stim/command', self._on_command,
-                                 COMMAND_QOS)
+                                 deep_history(COMMAND_QOS))
         node.create_subscription(StimulatorState, 'stim/state', self._on_stimulator_state,
                                  QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                                             durability=DurabilityPolicy.TRANSIENT_LOCAL))
@@ -345,10 +347,12 @@ class Soak:
                 self.device_resets = int(values.get('watchdog_resets', self.device_resets))
 
     def _on_command(self, msg: StimulationCommand) -> None:
+        stamp = self._soak_time(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
         if self.controller_dead_since is None:
-            self.safety.command(
-                self._soak_time(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9),
-                list(msg.pulse_width_us))
+            self.safety.command(stamp, list(msg.pulse_width_us))
+        elif stamp <= self.controller_dead_since:
+            # Stamped with a sample from before the kill: the dead process's, still in flight.
+            self.safety.dead_command(stamp, list(msg.pulse_width_us))
         # The first command once the new process runs (the dead one's are all older).
         if self.controller_dead_since is not None and \
                 not any(action == 'restart controller' for _, action in self.pending):
@@ -500,7 +504,8 @@ class Soak:
                 or self.operator.phase in (Phase.FAULT, Phase.ESTOP, None):
             return
         preferred = PREFERRED_PHASES.get(self.schedule[0].kind)
-        if preferred and self.operator.phase not in preferred \
+        if preferred and (self.operator.phase not in preferred
+                          or not any(self.safety.last_width)) \
                 and now < self.schedule[0].at_s + PREFERENCE_WAIT_S:
             return
         scheduled = self.schedule.pop(0)

@@ -225,6 +225,19 @@ class SafetyChecker:
         self._dead_command_high = [max(column) for column in columns]
         self._dead_command_low = [min(column) for column in columns]
 
+    def dead_command(self, t_s: float, pulse_width_us: Sequence[float]) -> None:
+        """
+        Take a command of the dead controller seen only after its death, stamped ``t_s``.
+
+        It was on its way when the process died, so the envelope may follow it as it follows
+        the dead controller's other last commands.
+        """
+        if self._dead_t is None or t_s < self._dead_t - self.timing.command_timeout_s:
+            return
+        high, low = self._dead_command_high, self._dead_command_low
+        self._dead_command_high = [max(h, w) for h, w in zip(high, pulse_width_us)]
+        self._dead_command_low = [min(m, w) for m, w in zip(low, pulse_width_us)]
+
     def controller_back(self, t_s: float) -> None:
         """Record the restarted controller's first command, seen at ``t_s``."""
         self._dead_t = None
