@@ -43,13 +43,16 @@ from std_srvs.srv import Trigger
 JOINTS = list(JOINT_NAMES)
 TIMEOUT_S = 20.0
 # Short stand-up ramp, hold and ramp-down so that a repeat takes a few seconds; a wide stale
-# window because wall-clock samples come late on a loaded machine.
+# window (the supervisor's widest) because wall-clock samples come late on a loaded machine, and
+# because a supervisor resumed after a stall (SIGSTOP for the alarm plus up to 0.5 s in
+# test_supervisor_lost.py) judges its last sample's age before it reads the queued ones: a stall
+# longer than the window would resume into FAULT.
 HOLD_S = 1.0
 RAMP_S = 1.0
 PARAMETERS = {'stand_up.left.ramp_time_s': 0.5, 'stand_up.right.ramp_time_s': 0.5,
               'stand_up.left.gluteal_ramp_start_s': 0.2,
               'stand_up.right.gluteal_ramp_start_s': 0.2, 'fallback_ramp_down_s': RAMP_S,
-              'controller:supervisor_lost_hold_s': HOLD_S, 'supervisor:sensor_timeout_s': 1.0}
+              'controller:supervisor_lost_hold_s': HOLD_S, 'supervisor:sensor_timeout_s': 2.0}
 # A parameter of one node only is addressed to it ('node:name'): every node refuses a parameter it
 # does not declare.
 ROS_ARGS = [item for name, value in PARAMETERS.items() for item in ('-p', f'{name}:={value}')]
