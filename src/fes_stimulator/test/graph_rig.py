@@ -15,7 +15,7 @@ from typing import Callable, Dict, List, Optional
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from fes_common.qos import COMMAND_QOS, LATCHED_QOS
+from fes_common.qos import COMMAND_QOS, deep_history, LATCHED_QOS
 from fes_common.testing import NodeProcess, SpinningExecutor, stop_all, wait_for
 from fes_msgs.msg import Phase, StimulationCommand, StimulationPulses, StimulatorState
 from fes_stimulator.phase_publisher import create_phase_publisher
@@ -66,9 +66,12 @@ class TestClient(Node):
         self.states: List[StimulatorState] = []
         self.deliveries: List[StimulationPulses] = []
         self._lock = threading.Lock()
-        self.create_subscription(StimulatorState, 'stim/state', self._on_state, LATCHED_QOS)
+        # Deep queues: the tests read ``states`` and ``deliveries`` as whole traces, and a
+        # stalled test process must not drop entries from them.
+        self.create_subscription(StimulatorState, 'stim/state', self._on_state,
+                                 deep_history(LATCHED_QOS))
         self.create_subscription(StimulationPulses, 'stim/delivered', self._on_delivered,
-                                 COMMAND_QOS)
+                                 deep_history(COMMAND_QOS))
         self.clients_by_name: Dict[str, object] = {}
         self.request: Optional[tuple] = None
         self.request_source: Optional[Callable[[], tuple]] = None
