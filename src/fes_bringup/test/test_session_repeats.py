@@ -12,7 +12,8 @@ not.
 A stall of the loaded machine of half a second or more brings in the wall-clock guards, which
 then change the session, as they must (docs/contracts.md, "Lockstep simulation"; seen here at a
 load average of 25 to 31). So, as the soak's ``--tolerant-timing`` does, this test raises those
-bounds to 3 s for its own graph: the plant's lockstep wait, the stimulator's clock-stall guard,
+bounds to 3 s for its own graph: the plant's lockstep wait, the stimulator's clock-stall guard
+(to 6 s, ``STIMULATOR_CLOCK_STALL_S``),
 its hold (the envelope's in simulated time, never reached while commands come, and the device
 I/O's silence bound in wall time) and ack timeout, and the controller's wait for the
 supervisor. It judges the lockstep contract, not the machine's load; the production values, and
@@ -27,9 +28,15 @@ from fes_recording import bag_compare
 import pytest
 
 TOLERANT_S = 3.0
+# The stimulator's clock-stall guard waits longer than the plant's lockstep wait: while the graph
+# comes up the plant may wait its whole timeout for a first delivery (seated, zero output, so it
+# integrates the same either way), and a guard that fired then would move the envelope onto a
+# wall-clock offset for the rest of the session, whose last bits change where a rate-limited
+# rise floors on the wire (seen: 99 against 100 us at the first BUCKLE2 rise).
+STIMULATOR_CLOCK_STALL_S = 2.0 * TOLERANT_S
 TOLERANT_TIMING = {
     'plant': {'lockstep.wait_timeout_s': TOLERANT_S},
-    'stimulator': {'clock_stall_s': TOLERANT_S, 'timeout.hold_s': TOLERANT_S,
+    'stimulator': {'clock_stall_s': STIMULATOR_CLOCK_STALL_S, 'timeout.hold_s': TOLERANT_S,
                    'link.ack_timeout_s': TOLERANT_S},
     'controller': {'lockstep_answer_wait_s': TOLERANT_S},
 }
