@@ -37,6 +37,14 @@ LIVE_VIEW_PORT = 8765
 
 # Ack timeout of the stimulator link to the emulated device, s (the device itself: 0.2 s).
 EMULATOR_ACK_TIMEOUT_S = 1.0
+# The stimulator's clock-stall guard in a lockstep session, s: longer than the plant's wait for
+# a delivery (its lockstep.wait_timeout_s, 0.5 s), so that the plant waiting for the first
+# deliveries as the graph comes up is not taken for a stopped /clock. A guard that fired then
+# would put the envelope's time on a wall-clock offset for the rest of the session, whose last
+# bits change where a rate-limited rise floors on the wire: the same command line would no
+# longer repeat its session. Meanwhile the device I/O's silence bound (wall time) guards the
+# device as always.
+LOCKSTEP_CLOCK_STALL_S = 1.0
 
 
 @dataclasses.dataclass
@@ -195,10 +203,12 @@ def session_graph(options: GraphOptions) -> List[NodeSpec]:
         subsystem=PLANT))
     nodes += sensor_nodes({**sim_time, 'source': 'sim'}, {})
     nodes += control_nodes(options, sim_time)
+    lockstep_clock = {'clock_stall_s': LOCKSTEP_CLOCK_STALL_S} if options.lockstep else {}
     nodes.append(stimulator_node(options, sim_time, options.stimulator_link, autostart=True,
                                  # The emulated device is a Python process sharing the
                                  # machine: it may answer later than a RehaStim's 100 ms.
-                                 extra={'link.ack_timeout_s': EMULATOR_ACK_TIMEOUT_S}))
+                                 extra={'link.ack_timeout_s': EMULATOR_ACK_TIMEOUT_S,
+                                        **lockstep_clock}))
     nodes += output_nodes(options, sim_time)
     return in_namespace(nodes, options.namespace)
 
