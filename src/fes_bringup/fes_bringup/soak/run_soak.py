@@ -64,9 +64,7 @@ BEST_EFFORT_MIN_SHARE = 0.999
 STAND_UP_GIVE_UP_S = 10.0     # the operator abandons a stand-up that has not come up by then
 RETRY_S = 0.5                 # the operator's retry period of re-arm and reset
 # Faults that show most while stimulating: the controller dying (hold, then ramp instead of a
-# cut) and the e-stop (output to zero). Injected in these phases, once the device delivers a
-# pulse, if that comes within the wait: at the start of a stand-up the output is still zero, and
-# an e-stop then would take the ramp's first zero delivery for its Stop.
+# cut) and the e-stop (output to zero). Injected in these phases if one comes within the wait.
 PREFERRED_PHASES = {'controller_restart': (Phase.STANDING_UP, Phase.STANDING),
                     'estop': (Phase.STANDING_UP, Phase.STANDING)}
 PREFERENCE_WAIT_S = 10.0
@@ -504,8 +502,7 @@ class Soak:
                 or self.operator.phase in (Phase.FAULT, Phase.ESTOP, None):
             return
         preferred = PREFERRED_PHASES.get(self.schedule[0].kind)
-        if preferred and (self.operator.phase not in preferred
-                          or not any(self.safety.last_width)) \
+        if preferred and self.operator.phase not in preferred \
                 and now < self.schedule[0].at_s + PREFERENCE_WAIT_S:
             return
         scheduled = self.schedule.pop(0)
