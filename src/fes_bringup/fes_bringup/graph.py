@@ -37,14 +37,15 @@ LIVE_VIEW_PORT = 8765
 
 # Ack timeout of the stimulator link to the emulated device, s (the device itself: 0.2 s).
 EMULATOR_ACK_TIMEOUT_S = 1.0
-# The stimulator's clock-stall guard in a lockstep session, s: longer than the plant's wait for
-# a delivery (its lockstep.wait_timeout_s, 0.5 s), so that the plant waiting for the first
-# deliveries as the graph comes up is not taken for a stopped /clock. A guard that fired then
-# would put the envelope's time on a wall-clock offset for the rest of the session, whose last
-# bits change where a rate-limited rise floors on the wire: the same command line would no
-# longer repeat its session. Meanwhile the device I/O's silence bound (wall time) guards the
-# device as always.
-LOCKSTEP_CLOCK_STALL_S = 1.0
+# The plant's wall-time wait for a period's delivery in a lockstep session, s (its default).
+LOCKSTEP_WAIT_S = 0.5
+# The stimulator's clock-stall guard in a lockstep session, s: longer than the plant's wait, so
+# that the plant waiting for the first deliveries as the graph comes up is not taken for a
+# stopped /clock. A guard that fired then would put the envelope's time on a wall-clock offset
+# for the rest of the session, whose last bits change where a rate-limited rise floors on the
+# wire: the same command line would no longer repeat its session. Meanwhile the device I/O's
+# silence bound (wall time) guards the device as always.
+LOCKSTEP_CLOCK_STALL_S = 2.0 * LOCKSTEP_WAIT_S
 
 
 @dataclasses.dataclass
@@ -193,6 +194,8 @@ def session_graph(options: GraphOptions) -> List[NodeSpec]:
     plant_params: Dict[str, object] = {
         'profile': options.patient, 'mode': 'lockstep' if options.lockstep else 'realtime',
         'initial_posture': 'seated', 'seed': options.seed}
+    if options.lockstep:
+        plant_params['lockstep.wait_timeout_s'] = LOCKSTEP_WAIT_S
     if options.arm_share is not None:
         plant_params['arm_share'] = options.arm_share
     nodes = [NodeSpec('fes_plant_sim', 'plant', params=plant_params, subsystem=PLANT)]

@@ -28,11 +28,9 @@ from fes_recording import bag_compare
 import pytest
 
 TOLERANT_S = 3.0
-# The stimulator's clock-stall guard waits longer than the plant's lockstep wait: while the graph
-# comes up the plant may wait its whole timeout for a first delivery (seated, zero output, so it
-# integrates the same either way), and a guard that fired then would move the envelope onto a
-# wall-clock offset for the rest of the session, whose last bits change where a rate-limited
-# rise floors on the wire (seen: 99 against 100 us at the first BUCKLE2 rise).
+# The stimulator's clock-stall guard waits longer than the plant's lockstep wait, as in every
+# lockstep session (graph.LOCKSTEP_CLOCK_STALL_S says why; seen without it: 99 against 100 us at
+# the first BUCKLE2 rise).
 STIMULATOR_CLOCK_STALL_S = 2.0 * TOLERANT_S
 TOLERANT_TIMING = {
     'plant': {'lockstep.wait_timeout_s': TOLERANT_S},
