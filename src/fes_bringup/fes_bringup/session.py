@@ -60,10 +60,6 @@ EMULATOR_PORT_TIMEOUT_S = 30.0
 SCHEDULE_AHEAD_S = 10.0
 # The default simulated time of the stand-up, s: after the graph is up on a loaded machine.
 STAND_UP_AT_S = 5.0
-# An early stand-up that still leaves the graph the time to come up (the tests use it, to spend
-# less of their wall time seated): the recorder had joined the loop by 0.0 to 0.22 s of
-# simulated time, at load averages up to 6.
-EARLY_STAND_UP_AT_S = 2.0
 # A scheduled request applies at the first sample at or after its time: at most one period late.
 APPLIED_WITHIN_S = 0.011
 # Topics the recorder must have joined before the operator asks to stand up.

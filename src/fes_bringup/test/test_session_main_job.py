@@ -80,8 +80,7 @@ def test_a_whole_session_of_the_graph(ros_domain_id: int, tmp_path: pathlib.Path
     # A stand far longer than the test: only the Ctrl-C can end it.
     status = session.main(['--stand-s', '600', '--name', 'main_job_test', '--bags-dir',
                            str(tmp_path), '--plots-dir', str(tmp_path / 'plots'),
-                           '--wall-timeout-s', '120',
-                           '--stand-up-at-s', str(session.EARLY_STAND_UP_AT_S)])
+                           '--wall-timeout-s', '120'])
     captured = capsys.readouterr()
     output = captured.out
     assert status == 0 and ctrl_c.pressed, output
@@ -162,8 +161,7 @@ def test_a_second_ctrl_c_stops_the_stimulation_at_once(ros_domain_id: int,
 
     monkeypatch.setattr(session.Operator, '_on_clock', watch)
     status = session.main(['--stand-s', '600', '--name', 'stopped', '--bags-dir', str(tmp_path),
-                           '--wall-timeout-s', '120',
-                           '--stand-up-at-s', str(session.EARLY_STAND_UP_AT_S)])
+                           '--wall-timeout-s', '120'])
     output = capsys.readouterr()
     assert status == session.EXIT_STOPPED, output
     assert 'Ctrl-C: sitting the patient down' in output.out

@@ -43,8 +43,7 @@ TOLERANT_TIMING = {
 def run_session(name: str, directory: pathlib.Path) -> tuple:
     """Run one short session; return its recording and its wall time, s."""
     args = session.parse_args(['--stand-s', '1', '--seed', '0', '--name', name, '--bags-dir',
-                               str(directory), '--wall-timeout-s', '120',
-                               '--stand-up-at-s', str(session.EARLY_STAND_UP_AT_S)])
+                               str(directory), '--wall-timeout-s', '120'])
     started = time.monotonic()
     bag = session.run(args)
     return bag, time.monotonic() - started
@@ -70,13 +69,13 @@ def test_two_sessions_with_the_same_arguments_are_the_same(
     output = capsys.readouterr().out
     # Both sessions' requests applied at the samples they named (else nothing could repeat).
     assert output.count('requests as scheduled') == 2, output
-    from_s = session.EARLY_STAND_UP_AT_S - session.START_MARGIN_S
+    from_s = session.STAND_UP_AT_S - session.START_MARGIN_S
     comparisons = bag_compare.compare(str(first), str(second), from_s=from_s)
     walls = f'wall times {first_wall_s:.1f} s and {second_wall_s:.1f} s'
     assert all(c.identical for c in comparisons), \
         f'{bag_compare.describe(comparisons)}\n{walls}'
     counts = {c.topic: c.count_a for c in comparisons}
-    # The stand-up at 2 s, 1 s of standing, the sit-down and a second seated: about 6 s of
+    # The stand-up at 5 s, 1 s of standing, the sit-down and a second seated: about 6 s of
     # 100 Hz samples compared on each topic, and at least the phases of one cycle.
     assert counts['/stim/command'] > 500 and counts['/plant/truth/joint_states'] > 500, counts
     assert counts['/phase'] >= 6, counts
